@@ -1,0 +1,509 @@
+/*
+ * Integrators over the generated tube model: the paper's fixed-step RK4, the adaptive explicit
+ * Dormand-Prince 5(4) and the L-stable Rosenbrock method RODAS4 (Hairer & Wanner, Solving ODEs II,
+ * Sec. IV.7, coefficients of rodas.f METH=1) for stiff cases.
+ *
+ * The ODE is x' = F(x) with x = (q, q', E):
+ *     q'' = a,  M(q) a = f(q, q', p, u)   (dense Cholesky of the mass matrix)
+ *     E'  = P(q, q', p, u)                 (energy quadratures)
+ * and its Jacobian, for RODAS4, from the generated partial derivatives:
+ *     dF/dx = [ 0            I            0 ]
+ *             [ M^-1 A       M^-1 B       0 ]   A = d(f - M a)/dq (a fixed), B = df/dq'
+ *             [ dP/dq        dP/dq'       0 ]
+ *
+ * This file is included by the generated glue, which defines MIURA_N (DOF), MIURA_NQ, MIURA_NP,
+ * MIURA_NU, MIURA_NY, MIURA_NV and the generated functions mz_mass, mz_force, mz_power,
+ * mz_jacobian, mz_outputs, mz_vertices (CasADi calling convention).
+ *
+ * Every call returns a status: 0 success, 1 too many steps, 2 step size underflow,
+ * 3 non-finite value, 4 singular matrix (mass matrix not positive definite or singular
+ * iteration matrix), 5 bad argument.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define API __attribute__((visibility("default")))
+
+#define NX (2 * MIURA_N + MIURA_NQ)
+#define NMON 6 /* per DOF: fold first time, fold count, max |q|, time of max, zero first time, zero count */
+
+enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5 };
+enum { M_RK4 = 0, M_DOPRI5 = 1, M_RODAS4 = 2 };
+/* solver options (doubles): */
+enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_NOPT };
+/* carry state (doubles), saved with the FMU state: */
+enum { C_HNEXT, C_NFEV, C_NJEV, C_NLU, C_NSTEPS, C_NACC, C_NREJ, C_LASTSTATUS, C_HLAST, C_NCARRY };
+#define CARRY_SIZE (C_NCARRY + NMON * MIURA_N)
+
+typedef struct {
+  const casadi_real **arg;
+  casadi_real **res;
+  casadi_int *iw;
+  casadi_real *w;
+  double M[MIURA_N * MIURA_N], Lc[MIURA_N * MIURA_N];
+  double f[MIURA_N], A[MIURA_N * MIURA_N], B[MIURA_N * MIURA_N];
+  double Pq[MIURA_NQ * MIURA_N + 1], Pqd[MIURA_NQ * MIURA_N + 1];
+  double J[NX * NX], E[NX * NX];
+  int piv[NX];
+  double k[7][NX];
+  double y1[NX], yt[NX], fx[NX], f1[NX];
+  double carry[CARRY_SIZE];
+  const double *p, *u;
+} ws_t;
+
+static int work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w,
+                    int (*fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *)) {
+  casadi_int sa, sr, si, sw;
+  fn(&sa, &sr, &si, &sw);
+  if (sa > *a) *a = sa;
+  if (sr > *r) *r = sr;
+  if (si > *i) *i = si;
+  if (sw > *w) *w = sw;
+  return 0;
+}
+
+API int miura_dims(int *out) {
+  out[0] = MIURA_N; out[1] = MIURA_NQ; out[2] = MIURA_NP; out[3] = MIURA_NU;
+  out[4] = MIURA_NY; out[5] = MIURA_NV; out[6] = NX; out[7] = CARRY_SIZE; out[8] = NMON;
+  return 0;
+}
+
+API void miura_reset(ws_t *ws) {
+  memset(ws->carry, 0, sizeof(ws->carry));
+  for (int i = 0; i < MIURA_N; ++i) {
+    double *m = ws->carry + C_NCARRY + NMON * i;
+    m[0] = -1.0; m[4] = -1.0;
+  }
+}
+
+API ws_t *miura_new(void) {
+  ws_t *ws = (ws_t *)calloc(1, sizeof(ws_t));
+  if (!ws) return NULL;
+  casadi_int a = 0, r = 0, i = 0, w = 0;
+  work_max(&a, &r, &i, &w, mz_mass_work);
+  work_max(&a, &r, &i, &w, mz_force_work);
+  work_max(&a, &r, &i, &w, mz_power_work);
+  work_max(&a, &r, &i, &w, mz_jacobian_work);
+  work_max(&a, &r, &i, &w, mz_outputs_work);
+  work_max(&a, &r, &i, &w, mz_vertices_work);
+  ws->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
+  ws->res = (casadi_real **)calloc(r + 1, sizeof(void *));
+  ws->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
+  ws->w = (casadi_real *)calloc(w + 1, sizeof(casadi_real));
+  if (!ws->arg || !ws->res || !ws->iw || !ws->w) { free(ws->arg); free(ws->res); free(ws->iw); free(ws->w); free(ws); return NULL; }
+  miura_reset(ws);
+  return ws;
+}
+
+API void miura_free(ws_t *ws) {
+  if (!ws) return;
+  free(ws->arg); free(ws->res); free(ws->iw); free(ws->w); free(ws);
+}
+
+API int miura_carry_get(ws_t *ws, double *buf) { memcpy(buf, ws->carry, sizeof(ws->carry)); return 0; }
+API int miura_carry_set(ws_t *ws, const double *buf) { memcpy(ws->carry, buf, sizeof(ws->carry)); return 0; }
+
+static int all_finite(const double *v, int n) {
+  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
+/* Cholesky M = L L^T in place (lower, column-major); 0 on success */
+static int chol(double *Lc, const double *M, int n) {
+  memcpy(Lc, M, sizeof(double) * n * n);
+  for (int j = 0; j < n; ++j) {
+    double d = Lc[j + j * n];
+    for (int k = 0; k < j; ++k) d -= Lc[j + k * n] * Lc[j + k * n];
+    if (!(d > 0.0)) return 1;
+    d = sqrt(d);
+    Lc[j + j * n] = d;
+    for (int i = j + 1; i < n; ++i) {
+      double s = Lc[i + j * n];
+      for (int k = 0; k < j; ++k) s -= Lc[i + k * n] * Lc[j + k * n];
+      Lc[i + j * n] = s / d;
+    }
+  }
+  return 0;
+}
+
+static void chol_solve(const double *Lc, double *b, int n) {
+  for (int i = 0; i < n; ++i) {
+    double s = b[i];
+    for (int k = 0; k < i; ++k) s -= Lc[i + k * n] * b[k];
+    b[i] = s / Lc[i + i * n];
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    double s = b[i];
+    for (int k = i + 1; k < n; ++k) s -= Lc[k + i * n] * b[k];
+    b[i] = s / Lc[i + i * n];
+  }
+}
+
+/* LU with partial pivoting in place (column-major); 0 on success */
+static int lu(double *E, int *piv, int n) {
+  for (int j = 0; j < n; ++j) {
+    int pr = j;
+    double mx = fabs(E[j + j * n]);
+    for (int i = j + 1; i < n; ++i) if (fabs(E[i + j * n]) > mx) { mx = fabs(E[i + j * n]); pr = i; }
+    piv[j] = pr;
+    if (!(mx > 0.0) || !isfinite(mx)) return 1;
+    if (pr != j) for (int k = 0; k < n; ++k) { double t = E[j + k * n]; E[j + k * n] = E[pr + k * n]; E[pr + k * n] = t; }
+    double d = E[j + j * n];
+    for (int i = j + 1; i < n; ++i) E[i + j * n] /= d;
+    for (int k = j + 1; k < n; ++k) {
+      double ejk = E[j + k * n];
+      if (ejk != 0.0) for (int i = j + 1; i < n; ++i) E[i + k * n] -= E[i + j * n] * ejk;
+    }
+  }
+  return 0;
+}
+
+static void lu_solve(const double *E, const int *piv, double *b, int n) {
+  for (int j = 0; j < n; ++j) { int pr = piv[j]; if (pr != j) { double t = b[j]; b[j] = b[pr]; b[pr] = t; } }
+  for (int j = 0; j < n; ++j) { double bj = b[j]; for (int i = j + 1; i < n; ++i) b[i] -= E[i + j * n] * bj; }
+  for (int j = n - 1; j >= 0; --j) { b[j] /= E[j + j * n]; double bj = b[j]; for (int i = 0; i < j; ++i) b[i] -= E[i + j * n] * bj; }
+}
+
+/* mass matrix and its Cholesky factor at q */
+static int eval_mass(ws_t *ws, const double *q) {
+  ws->arg[0] = q; ws->arg[1] = ws->p; ws->res[0] = ws->M;
+  if (mz_mass(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  if (!all_finite(ws->M, MIURA_N * MIURA_N)) return ST_NONFINITE;
+  if (chol(ws->Lc, ws->M, MIURA_N)) return ST_SINGULAR;
+  return ST_OK;
+}
+
+/* x' = F(x) */
+static int rhs(ws_t *ws, const double *x, double *xd) {
+  const double *q = x, *qd = x + MIURA_N;
+  int st = eval_mass(ws, q);
+  if (st) return st;
+  ws->arg[0] = q; ws->arg[1] = qd; ws->arg[2] = ws->p; ws->arg[3] = ws->u;
+  ws->res[0] = xd + MIURA_N;
+  if (mz_force(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  chol_solve(ws->Lc, xd + MIURA_N, MIURA_N);
+#if MIURA_NQ > 0
+  ws->arg[0] = q; ws->arg[1] = qd; ws->arg[2] = ws->p; ws->arg[3] = ws->u;
+  ws->res[0] = xd + 2 * MIURA_N;
+  if (mz_power(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+#endif
+  memmove(xd, qd, sizeof(double) * MIURA_N);
+  ws->carry[C_NFEV] += 1;
+  return all_finite(xd, NX) ? ST_OK : ST_NONFINITE;
+}
+
+/* dF/dx into ws->J (column-major); xd = F(x) must be current (uses the acceleration) */
+static int jacobian(ws_t *ws, const double *x, const double *xd) {
+  const int n = MIURA_N;
+  const double *q = x, *qd = x + n;
+  int st = eval_mass(ws, q);
+  if (st) return st;
+  ws->arg[0] = q; ws->arg[1] = qd; ws->arg[2] = xd + n; ws->arg[3] = ws->p; ws->arg[4] = ws->u;
+  ws->res[0] = ws->A; ws->res[1] = ws->B; ws->res[2] = ws->Pq; ws->res[3] = ws->Pqd;
+  if (mz_jacobian(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  memset(ws->J, 0, sizeof(ws->J));
+  for (int i = 0; i < n; ++i) ws->J[i + (n + i) * NX] = 1.0;
+  for (int c = 0; c < n; ++c) {
+    chol_solve(ws->Lc, ws->A + c * n, n);
+    chol_solve(ws->Lc, ws->B + c * n, n);
+    for (int r = 0; r < n; ++r) {
+      ws->J[(n + r) + c * NX] = ws->A[r + c * n];
+      ws->J[(n + r) + (n + c) * NX] = ws->B[r + c * n];
+    }
+    for (int r = 0; r < MIURA_NQ; ++r) {
+      ws->J[(2 * n + r) + c * NX] = ws->Pq[r + c * MIURA_NQ];
+      ws->J[(2 * n + r) + (n + c) * NX] = ws->Pqd[r + c * MIURA_NQ];
+    }
+  }
+  ws->carry[C_NJEV] += 1;
+  return all_finite(ws->J, NX * NX) ? ST_OK : ST_NONFINITE;
+}
+
+static double err_norm(const double *e, const double *y0, const double *y1, double rtol, double atol) {
+  double s = 0.0;
+  for (int i = 0; i < NX; ++i) {
+    double sc = atol + rtol * fmax(fabs(y0[i]), fabs(y1[i]));
+    double r = e[i] / sc;
+    s += r * r;
+  }
+  return sqrt(s / NX);
+}
+
+/* monitors: fold-through (|q| passing pi/2) and snap-through (q changing sign), per accepted step */
+static void monitor(ws_t *ws, double t0, const double *x0, double t1, const double *x1) {
+  const double half_pi = 1.5707963267948966;
+  for (int i = 0; i < MIURA_N; ++i) {
+    double *m = ws->carry + C_NCARRY + NMON * i;
+    double a0 = fabs(x0[i]), a1 = fabs(x1[i]);
+    if (a0 < half_pi && a1 >= half_pi) {
+      double s = (half_pi - a0) / (a1 - a0);
+      if (m[0] < 0) m[0] = t0 + s * (t1 - t0);
+      m[1] += 1;
+    }
+    if (a1 > m[2]) { m[2] = a1; m[3] = t1; }
+    if ((x0[i] > 0 && x1[i] <= 0) || (x0[i] < 0 && x1[i] >= 0)) {
+      double s = x0[i] / (x0[i] - x1[i]);
+      if (m[4] < 0) m[4] = t0 + s * (t1 - t0);
+      m[5] += 1;
+    }
+  }
+}
+
+static double initial_step(ws_t *ws, const double *x, const double *fx, double rtol, double atol, int order, double span, int *st) {
+  double d0 = 0, d1 = 0, d2 = 0;
+  for (int i = 0; i < NX; ++i) {
+    double sc = atol + rtol * fabs(x[i]);
+    d0 += (x[i] / sc) * (x[i] / sc);
+    d1 += (fx[i] / sc) * (fx[i] / sc);
+  }
+  d0 = sqrt(d0 / NX); d1 = sqrt(d1 / NX);
+  double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+  h0 = fmin(h0, span);
+  for (int i = 0; i < NX; ++i) ws->yt[i] = x[i] + h0 * fx[i];
+  *st = rhs(ws, ws->yt, ws->f1);
+  if (*st) { *st = 0; return h0 * 1e-3; }
+  for (int i = 0; i < NX; ++i) {
+    double sc = atol + rtol * fabs(x[i]);
+    double r = (ws->f1[i] - fx[i]) / sc;
+    d2 += r * r;
+  }
+  d2 = sqrt(d2 / NX) / h0;
+  double h1 = (fmax(d1, d2) <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / (order + 1));
+  return fmin(100 * h0, h1);
+}
+
+/* ---- one step of each method; return status, err (adaptive) in *err, new state in ws->y1 ---- */
+
+static int step_rk4(ws_t *ws, const double *x, double h) {
+  double *k1 = ws->k[0], *k2 = ws->k[1], *k3 = ws->k[2], *k4 = ws->k[3], *yt = ws->yt;
+  int st;
+  if ((st = rhs(ws, x, k1))) return st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + 0.5 * h * k1[i];
+  if ((st = rhs(ws, yt, k2))) return st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + 0.5 * h * k2[i];
+  if ((st = rhs(ws, yt, k3))) return st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + h * k3[i];
+  if ((st = rhs(ws, yt, k4))) return st;
+  for (int i = 0; i < NX; ++i) ws->y1[i] = x[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+  return all_finite(ws->y1, NX) ? ST_OK : ST_NONFINITE;
+}
+
+/* Dormand-Prince 5(4); ws->fx holds F(x) on entry (FSAL), ws->f1 = F(y1) on exit */
+static int step_dopri5(ws_t *ws, const double *x, double h, double rtol, double atol, double *err) {
+  static const double a21 = 1.0 / 5, a31 = 3.0 / 40, a32 = 9.0 / 40, a41 = 44.0 / 45, a42 = -56.0 / 15,
+                      a43 = 32.0 / 9, a51 = 19372.0 / 6561, a52 = -25360.0 / 2187, a53 = 64448.0 / 6561,
+                      a54 = -212.0 / 729, a61 = 9017.0 / 3168, a62 = -355.0 / 33, a63 = 46732.0 / 5247,
+                      a64 = 49.0 / 176, a65 = -5103.0 / 18656, b1 = 35.0 / 384, b3 = 500.0 / 1113,
+                      b4 = 125.0 / 192, b5 = -2187.0 / 6784, b6 = 11.0 / 84, e1 = 71.0 / 57600,
+                      e3 = -71.0 / 16695, e4 = 71.0 / 1920, e5 = -17253.0 / 339200, e6 = 22.0 / 525,
+                      e7 = -1.0 / 40;
+  double *k1 = ws->fx, *k2 = ws->k[1], *k3 = ws->k[2], *k4 = ws->k[3], *k5 = ws->k[4], *k6 = ws->k[5],
+         *k7 = ws->f1, *yt = ws->yt, *y1 = ws->y1;
+  int st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + h * a21 * k1[i];
+  if ((st = rhs(ws, yt, k2))) return st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + h * (a31 * k1[i] + a32 * k2[i]);
+  if ((st = rhs(ws, yt, k3))) return st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + h * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]);
+  if ((st = rhs(ws, yt, k4))) return st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + h * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]);
+  if ((st = rhs(ws, yt, k5))) return st;
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + h * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i]);
+  if ((st = rhs(ws, yt, k6))) return st;
+  for (int i = 0; i < NX; ++i) y1[i] = x[i] + h * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i] + b6 * k6[i]);
+  if ((st = rhs(ws, y1, k7))) return st;
+  for (int i = 0; i < NX; ++i)
+    yt[i] = h * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i]);
+  *err = err_norm(yt, x, y1, rtol, atol);
+  return ST_OK;
+}
+
+/* RODAS4; ws->fx holds F(x) and ws->J the Jacobian at x on entry */
+static int step_rodas4(ws_t *ws, const double *x, double h, double rtol, double atol, double *err) {
+  static const double gam = 0.25,
+    a21 = 1.544, a31 = 0.9466785280815826, a32 = 0.2557011698983284,
+    a41 = 3.314825187068521, a42 = 2.896124015972201, a43 = 0.9986419139977817,
+    a51 = 1.221224509226641, a52 = 6.019134481288629, a53 = 12.53708332932087, a54 = -0.6878860361058950,
+    c21 = -5.6688, c31 = -2.430093356833875, c32 = -0.2063599157091915,
+    c41 = -0.1073529058151375, c42 = -9.594562251023355, c43 = -20.47028614809616,
+    c51 = 7.496443313967647, c52 = -10.24680431464352, c53 = -33.99990352819905, c54 = 11.70890893206160,
+    c61 = 8.083246795921522, c62 = -7.981132988064893, c63 = -31.52159432874371, c64 = 16.31930543123136,
+    c65 = -6.058818238834054;
+  double *k1 = ws->k[0], *k2 = ws->k[1], *k3 = ws->k[2], *k4 = ws->k[3], *k5 = ws->k[4], *k6 = ws->k[5];
+  double *yt = ws->yt, *ft = ws->f1;
+  int st;
+  const double d = 1.0 / (gam * h);
+  for (int j = 0; j < NX; ++j)
+    for (int i = 0; i < NX; ++i) ws->E[i + j * NX] = (i == j ? d : 0.0) - ws->J[i + j * NX];
+  if (lu(ws->E, ws->piv, NX)) return ST_SINGULAR;
+  ws->carry[C_NLU] += 1;
+  for (int i = 0; i < NX; ++i) k1[i] = ws->fx[i];
+  lu_solve(ws->E, ws->piv, k1, NX);
+
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + a21 * k1[i];
+  if ((st = rhs(ws, yt, ft))) return st;
+  for (int i = 0; i < NX; ++i) k2[i] = ft[i] + c21 * k1[i] / h;
+  lu_solve(ws->E, ws->piv, k2, NX);
+
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + a31 * k1[i] + a32 * k2[i];
+  if ((st = rhs(ws, yt, ft))) return st;
+  for (int i = 0; i < NX; ++i) k3[i] = ft[i] + (c31 * k1[i] + c32 * k2[i]) / h;
+  lu_solve(ws->E, ws->piv, k3, NX);
+
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + a41 * k1[i] + a42 * k2[i] + a43 * k3[i];
+  if ((st = rhs(ws, yt, ft))) return st;
+  for (int i = 0; i < NX; ++i) k4[i] = ft[i] + (c41 * k1[i] + c42 * k2[i] + c43 * k3[i]) / h;
+  lu_solve(ws->E, ws->piv, k4, NX);
+
+  for (int i = 0; i < NX; ++i) yt[i] = x[i] + a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i];
+  if ((st = rhs(ws, yt, ft))) return st;
+  for (int i = 0; i < NX; ++i) k5[i] = ft[i] + (c51 * k1[i] + c52 * k2[i] + c53 * k3[i] + c54 * k4[i]) / h;
+  lu_solve(ws->E, ws->piv, k5, NX);
+
+  for (int i = 0; i < NX; ++i) yt[i] += k5[i];
+  if ((st = rhs(ws, yt, ft))) return st;
+  for (int i = 0; i < NX; ++i) k6[i] = ft[i] + (c61 * k1[i] + c62 * k2[i] + c63 * k3[i] + c64 * k4[i] + c65 * k5[i]) / h;
+  lu_solve(ws->E, ws->piv, k6, NX);
+
+  for (int i = 0; i < NX; ++i) ws->y1[i] = yt[i] + k6[i];
+  if (!all_finite(ws->y1, NX)) { *err = INFINITY; return ST_OK; }
+  *err = err_norm(k6, x, ws->y1, rtol, atol);
+  return ST_OK;
+}
+
+/*
+ * Integrate x from t0 to t1 in place. opts: rtol, atol, h_max (<= 0: none), h_fixed (RK4),
+ * max_steps (per call), h_init (<= 0: automatic). The proposed step size is carried across calls.
+ */
+API int miura_integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
+                        const double *u, const double *opts) {
+  const double rtol = opts[O_RTOL], atol = opts[O_ATOL];
+  const double hmax = opts[O_HMAX] > 0 ? opts[O_HMAX] : INFINITY;
+  const long maxsteps = (long)opts[O_MAXSTEPS];
+  ws->p = p; ws->u = u;
+  int st = ST_OK;
+  if (!(t1 >= t0) || !isfinite(t0) || !isfinite(t1)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
+  if (!all_finite(x, NX)) return ws->carry[C_LASTSTATUS] = ST_NONFINITE;
+  if (t1 == t0) return ST_OK;
+  const double span = t1 - t0;
+
+  if (method == M_RK4) {
+    double hf = opts[O_HFIXED];
+    if (!(hf > 0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
+    long m = (long)ceil(span / hf - 1e-9);
+    if (m < 1) m = 1;
+    if (m > maxsteps) return ws->carry[C_LASTSTATUS] = ST_MAXSTEPS;
+    const double h = span / m;
+    for (long s = 0; s < m; ++s) {
+      double ta = t0 + s * h, tb = (s + 1 == m) ? t1 : t0 + (s + 1) * h;
+      if ((st = step_rk4(ws, x, tb - ta))) return ws->carry[C_LASTSTATUS] = st;
+      monitor(ws, ta, x, tb, ws->y1);
+      memcpy(x, ws->y1, sizeof(double) * NX);
+      ws->carry[C_NSTEPS] += 1; ws->carry[C_NACC] += 1; ws->carry[C_HLAST] = tb - ta;
+    }
+    return ws->carry[C_LASTSTATUS] = ST_OK;
+  }
+  if (method != M_DOPRI5 && method != M_RODAS4) return ws->carry[C_LASTSTATUS] = ST_BADARG;
+  if (!(rtol > 0) || !(atol > 0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
+
+  const int order = (method == M_DOPRI5) ? 4 : 3; /* order of the error estimate */
+  double t = t0;
+  if ((st = rhs(ws, x, ws->fx))) return ws->carry[C_LASTSTATUS] = st;
+  double h = ws->carry[C_HNEXT];
+  if (!(h > 0)) {
+    h = opts[O_HINIT] > 0 ? opts[O_HINIT] : initial_step(ws, x, ws->fx, rtol, atol, order, span, &st);
+    if (st) return ws->carry[C_LASTSTATUS] = st;
+  }
+  h = fmin(h, hmax);
+  int need_jac = 1, rejected = 0;
+  long steps = 0;
+  while (t < t1) {
+    if (steps >= maxsteps) { ws->carry[C_HNEXT] = h; return ws->carry[C_LASTSTATUS] = ST_MAXSTEPS; }
+    double hs = h, hprop = h;
+    int last = 0;
+    if (t + hs >= t1 || t + 1.0001 * hs >= t1) { hs = t1 - t; last = 1; }
+    if (hs < 1e-14 * fmax(1.0, fabs(t))) { ws->carry[C_HNEXT] = h; return ws->carry[C_LASTSTATUS] = ST_HMIN; }
+    double err = 0;
+    if (method == M_DOPRI5) {
+      st = step_dopri5(ws, x, hs, rtol, atol, &err);
+    } else {
+      if (need_jac) { if ((st = jacobian(ws, x, ws->fx))) return ws->carry[C_LASTSTATUS] = st; need_jac = 0; }
+      st = step_rodas4(ws, x, hs, rtol, atol, &err);
+    }
+    ++steps;
+    ws->carry[C_NSTEPS] += 1;
+    if (st == ST_NONFINITE || st == ST_SINGULAR) { err = INFINITY; st = ST_OK; }
+    else if (st) return ws->carry[C_LASTSTATUS] = st;
+    if (!isfinite(err)) err = 1e10;
+    if (err <= 1.0) {
+      double tn = last ? t1 : t + hs;
+      monitor(ws, t, x, tn, ws->y1);
+      memcpy(x, ws->y1, sizeof(double) * NX);
+      t = tn;
+      ws->carry[C_NACC] += 1;
+      ws->carry[C_HLAST] = hs;
+      if (method == M_DOPRI5) memcpy(ws->fx, ws->f1, sizeof(double) * NX);
+      else { if ((st = rhs(ws, x, ws->fx))) return ws->carry[C_LASTSTATUS] = st; need_jac = 1; }
+      double fac = 0.9 * pow(fmax(err, 1e-10), -1.0 / (order + 1));
+      fac = fmin(rejected ? 1.0 : (method == M_DOPRI5 ? 10.0 : 6.0), fmax(0.2, fac));
+      /* a step cut short to hit t1 keeps the step it had planned, unless its error asks for less */
+      h = fmin(hmax, (last && hs < hprop) ? fmin(hprop, hs * fac) : hs * fac);
+      rejected = 0;
+    } else {
+      ws->carry[C_NREJ] += 1;
+      double fac = fmax(0.1, 0.9 * pow(err, -1.0 / (order + 1)));
+      h = hs * fac;
+      rejected = 1;
+    }
+  }
+  ws->carry[C_HNEXT] = h;
+  return ws->carry[C_LASTSTATUS] = ST_OK;
+}
+
+API int miura_rhs(ws_t *ws, const double *x, const double *p, const double *u, double *xd) {
+  ws->p = p; ws->u = u;
+  return rhs(ws, x, xd);
+}
+
+/* full Jacobian dF/dx, column-major NX x NX */
+API int miura_jac(ws_t *ws, const double *x, const double *p, const double *u, double *J) {
+  ws->p = p; ws->u = u;
+  int st = rhs(ws, x, ws->fx);
+  if (st) return st;
+  if ((st = jacobian(ws, x, ws->fx))) return st;
+  memcpy(J, ws->J, sizeof(ws->J));
+  return ST_OK;
+}
+
+API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *u, double *y) {
+  ws->arg[0] = x; ws->arg[1] = x + MIURA_N; ws->arg[2] = p; ws->arg[3] = u; ws->res[0] = y;
+  if (mz_outputs(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  return all_finite(y, MIURA_NY) ? ST_OK : ST_NONFINITE;
+}
+
+API int miura_vertices(ws_t *ws, const double *x, const double *p, double *v) {
+  ws->arg[0] = x; ws->arg[1] = p; ws->res[0] = v;
+  if (mz_vertices(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  return ST_OK;
+}
+
+/*
+ * Integrate over an output grid t[0..nt-1] from x0 = X[0..NX-1], storing the state X[k*NX] and the
+ * outputs Y[k*NY] at every grid time. Returns the status; *reached is the last grid index stored.
+ */
+API int miura_simulate(ws_t *ws, int method, const double *tgrid, int nt, const double *p, const double *u,
+                       const double *opts, double *X, double *Y, int *reached) {
+  int st = miura_outputs(ws, X, p, u, Y);
+  *reached = 0;
+  if (st) return st;
+  for (int k = 1; k < nt; ++k) {
+    memcpy(X + (long)k * NX, X + (long)(k - 1) * NX, sizeof(double) * NX);
+    st = miura_integrate(ws, method, tgrid[k - 1], tgrid[k], X + (long)k * NX, p, u, opts);
+    if (st) return st;
+    st = miura_outputs(ws, X + (long)k * NX, p, u, Y + (long)k * MIURA_NY);
+    if (st) return st;
+    *reached = k;
+  }
+  return ST_OK;
+}

@@ -1,0 +1,76 @@
+"""Kinetic and potential energy of the tube (Eq. 8-17 with the signed offsets of MODEL-NOTES).
+
+Kinetic energy, per half-cell i and sheet k, with m_k = rho a_k b sin(gamma_k), m = m_A + m_B,
+u_i = (-1)^(i-1) S_i and X = xdot_{i-1}, Y = ydot_{i-1} the velocity of vertex (i-1,1)::
+
+    T_{i,kx} = m_k (L'^2/3 + X^2 + L' X)
+    T_{i,ky} = m_k (u'^2/3 + 4/3 W'^2 + Y^2 + 2 W' Y + u' Y + W' u')
+    T_{i,kz} = m_k H_k'^2 / 3                                               (10-12)
+
+Potential energy (stress-free angles phi^0 at theta_A^0 for every half-cell)::
+
+    V_b = sum_i 1/2 k b [(phi_A1 - phi_A1^0)^2 + (phi_B1 - phi_B1^0)^2 + 2 (phi_C - phi_C^0)^2]   (14)
+    V_S = sum_{i<2N} k a_A  ((phi_iA2 + phi_(i+1)A2)/2 - phi_A2^0)^2
+        + sum_{i<2N} mu k a_B ((phi_iB2 + phi_(i+1)B2)/2 - phi_B2^0)^2                            (15)
+    V_theta = sum_{i<2N} k* [(xi_iA - xi_(i+1)A)^2 + (xi_iB - xi_(i+1)B)^2],
+        k* = lambda k (1 mm)                                                                     (16)
+
+V_theta belongs to the `transverse` effect (it is identically zero in the rigid-folding limit).
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .kinematics import Geometry, HalfCell, half_cell, signed_offset
+from .params import LAMBDA_REFERENCE_LENGTH
+
+
+def kinetic_energy(cells: list[HalfCell], rates: list[dict], g: Geometry, rho):
+    """T from the cells and the time derivatives of their dimensions.
+
+    ``rates[i]`` holds the time derivatives 'L', 'u', 'W', 'H_A', 'H_B' of half-cell i+1.
+    """
+    m = {k: rho * g.a(k) * g.b * ca.sin(g.gamma(k)) for k in ("A", "B")}
+    mm = m["A"] + m["B"]
+    T = 0
+    X = 0  # xdot of vertex (i-1,1)
+    Y = 0  # ydot of vertex (i-1,1)
+    for r in rates:
+        Ld, ud, Wd = r["L"], r["u"], r["W"]
+        T += mm * (Ld * Ld / 3 + X * X + Ld * X)
+        T += mm * (ud * ud / 3 + 4.0 / 3.0 * Wd * Wd + Y * Y + 2 * Wd * Y + ud * Y + Wd * ud)
+        T += m["A"] * r["H_A"] ** 2 / 3 + m["B"] * r["H_B"] ** 2 / 3
+        X = X + Ld
+        Y = Y + ud
+    return T
+
+
+def dimension_vector(cells: list[HalfCell]):
+    """The dimensions whose rates enter T, stacked per half-cell: (L, u, W, H_A, H_B)."""
+    out = []
+    for i, c in enumerate(cells, start=1):
+        out += [c.L, signed_offset(c, i), c.W, c.H_A, c.H_B]
+    return ca.vertcat(*out)
+
+
+def crease_energy(cells: list[HalfCell], g: Geometry, k, mu, theta0):
+    """V_b + V_S (Eq. 14-15)."""
+    c0 = half_cell(theta0, g)
+    Vb = 0
+    for c in cells:
+        Vb += 0.5 * k * g.b * ((c.phi_A1 - c0.phi_A1) ** 2 + (c.phi_B1 - c0.phi_B1) ** 2
+                               + 2 * (c.phi_C - c0.phi_C) ** 2)
+    VS = 0
+    for c1, c2 in zip(cells[:-1], cells[1:]):
+        VS += k * g.a_A * ((c1.phi_A2 + c2.phi_A2) / 2 - c0.phi_A2) ** 2
+        VS += mu * k * g.a_B * ((c1.phi_B2 + c2.phi_B2) / 2 - c0.phi_B2) ** 2
+    return Vb + VS
+
+
+def deviation_energy(cells: list[HalfCell], k, lam):
+    """V_theta (Eq. 16) with k* = lambda k (1 mm)."""
+    kstar = lam * k * LAMBDA_REFERENCE_LENGTH
+    V = 0
+    for c1, c2 in zip(cells[:-1], cells[1:]):
+        V += kstar * ((c1.xi_A - c2.xi_A) ** 2 + (c1.xi_B - c2.xi_B) ** 2)
+    return V

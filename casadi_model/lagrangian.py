@@ -1,0 +1,195 @@
+"""Equations of motion from the Lagrangian by automatic differentiation (Eq. 7, S6, S21).
+
+With generalized coordinates q (2N fold angles, or one in the rigid-folding limit), T = T(q, q')
+quadratic in q', V = V(q) and a Rayleigh function R(q, q'), Lagrange's equations read::
+
+    d/dt dT/dq' - dT/dq + dV/dq = Q = -dR/dq'
+
+and with M(q) = d2T/dq'2 (dense, symmetric positive definite)::
+
+    M(q) q'' = f(q, q'),   f = dT/dq - (d/dq dT/dq') q' - dV/dq - dR/dq'
+
+CasADi builds T, V, R symbolically; M and f come from its AD (jacobian / jtimes), never by hand.
+The integrated state is x = (q, q', E): E are energy quadratures (E_dissipated' = 2R).
+
+The generated functions (all dense, column-major, see `codegen`):
+
+    mass(q, p)            -> M                       (n x n)
+    force(q, qd, p, u)    -> f                       (n)
+    power(q, qd, p, u)    -> dE/dt                   (nq)
+    jac(q, qd, a, p, u)   -> d(f - M a)/dq, df/dqd, dP/dq, dP/dqd   (a held fixed)
+    outputs(q, qd, p, u)  -> theta(2N), omega(2N), x(2N), y(2N), T, V
+    vertices(q, p)        -> positions of vertices (i,1..4), i = 0..2N, for pictures
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+from .effects import BASE_PARAMETERS, EFFECTS, normalize_effects
+from .energy import crease_energy, dimension_vector, kinetic_energy
+from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
+
+
+@dataclass
+class ModelContext:
+    """What an effect sees while the model is assembled."""
+
+    N: int
+    q: ca.SX
+    qd: ca.SX
+    p: dict
+    u: dict
+    geometry: Geometry
+    theta: list
+    theta_dot: list
+    cells: list
+
+
+@dataclass
+class SymbolicModel:
+    N: int
+    effects: tuple[str, ...]
+    param_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    quad_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    n_dof: int
+    functions: dict = field(default_factory=dict)
+    expr: dict = field(default_factory=dict)
+
+    @property
+    def n_half_cells(self) -> int:
+        return 2 * self.N
+
+    @property
+    def n_state(self) -> int:
+        return 2 * self.n_dof + len(self.quad_names)
+
+    def state_names(self) -> list[str]:
+        if self.n_dof == 1:
+            qn = ["q"]
+        else:
+            qn = [f"theta[{i}]" for i in range(1, self.n_dof + 1)]
+        return qn + [f"d/dt({n})" for n in qn] + list(self.quad_names)
+
+    def ode(self) -> ca.Function:
+        """x' = F(x, p, u) with the mass matrix solved symbolically (MX, for checks and CVODES)."""
+        n = self.n_dof
+        x = ca.MX.sym("x", self.n_state)
+        p = ca.MX.sym("p", len(self.param_names))
+        u = ca.MX.sym("u", len(self.input_names))
+        q, qd = x[:n], x[n:2 * n]
+        M = self.functions["mass"](q, p)
+        f = self.functions["force"](q, qd, p, u)
+        a = ca.solve(M, f, "qr")
+        P = self.functions["power"](q, qd, p, u)
+        return ca.Function("ode", [x, p, u], [ca.vertcat(qd, a, P)], ["x", "p", "u"], ["xdot"])
+
+
+def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
+    """Assemble the symbolic model of an N-cell tube with the given effects."""
+    if isinstance(N, bool) or not isinstance(N, int) or N < 1:
+        raise ValueError(f"`N` = {N!r} is invalid: it must be a whole number >= 1")
+    effects = normalize_effects(effects)
+    active = [EFFECTS[e] for e in effects]
+    pnames = list(BASE_PARAMETERS)
+    for e in active:
+        pnames += [n for n in e.parameters if n not in pnames]
+    unames: list[str] = []
+    for e in active:
+        unames += [n for n in e.inputs if n not in unames]
+
+    n2 = 2 * N
+    n = n2 if "transverse" in effects else 1
+    q = ca.SX.sym("q", n)
+    qd = ca.SX.sym("qd", n)
+    psym = ca.SX.sym("p", len(pnames))
+    usym = ca.SX.sym("u", len(unames))
+    p = {name: psym[i] for i, name in enumerate(pnames)}
+    u = {name: usym[i] for i, name in enumerate(unames)}
+    g = Geometry(p["a_A"], p["b"], p["gamma_A"], p["gamma_B"])
+    theta = [q[i] for i in range(n2)] if n == n2 else [q[0]] * n2
+    theta_dot = [qd[i] for i in range(n2)] if n == n2 else [qd[0]] * n2
+    cells = [half_cell(th, g) for th in theta]
+    ctx = ModelContext(N, q, qd, p, u, g, theta, theta_dot, cells)
+
+    # kinetic energy: rates of the external dimensions by forward AD
+    dims = dimension_vector(cells)
+    drate = ca.jtimes(dims, q, qd)
+    keys = ("L", "u", "W", "H_A", "H_B")
+    rates = [{k: drate[5 * i + j] for j, k in enumerate(keys)} for i in range(n2)]
+    T = kinetic_energy(cells, rates, g, p["rho"])
+
+    V = crease_energy(cells, g, p["k"], p["mu"], p["theta0"])
+    R = 0
+    for e in active:
+        V = V + e.potential(ctx)
+        R = R + e.rayleigh(ctx)
+    V = ca.SX(V)
+    R = ca.SX(R)
+
+    dTdqd = ca.gradient(T, qd)
+    M = ca.densify(ca.jacobian(dTdqd, qd))
+    f = ca.gradient(T, q) - ca.jtimes(dTdqd, q, qd) - ca.gradient(V, q)
+    if "damping" in effects:
+        f = f - ca.gradient(R, qd)
+    quad_names: list[str] = []
+    powers = []
+    if "damping" in effects:
+        quad_names.append("E_dissipated")
+        powers.append(2 * R)
+    P = ca.vertcat(*powers) if powers else ca.SX(0, 1)
+    f = ca.densify(f)
+
+    # Jacobian columns by forward AD, one seed per column, evaluated in a loop (CasADi map): the
+    # generated code stays O(N) in size while the expanded 2N x 4N Jacobian would be O(N^2).
+    a = ca.SX.sym("a", n)
+    h = f - ca.gradient(ca.dot(dTdqd, a), qd)  # f - M a  (dT/dqd = M qd is linear in qd)
+    z = ca.vertcat(q, qd)
+    dz = ca.SX.sym("dz", 2 * n)
+    dh = ca.jtimes(h, z, dz)
+    dP = ca.jtimes(P, z, dz) if powers else ca.SX(0, 1)
+    column = ca.Function("jac_column", [q, qd, a, psym, usym, dz], [ca.densify(dh), ca.densify(dP)])
+    cmap = column.map(2 * n, "serial")
+    qm, qdm, am = ca.MX.sym("q", n), ca.MX.sym("qd", n), ca.MX.sym("a", n)
+    pm, um = ca.MX.sym("p", len(pnames)), ca.MX.sym("u", len(unames))
+    Hm, Pm = cmap(qm, qdm, am, pm, um, ca.DM.eye(2 * n))
+    A, B = Hm[:, :n], Hm[:, n:]
+    Pq, Pqd = Pm[:, :n], Pm[:, n:]
+    jac_fun = ca.Function("mz_jacobian", [qm, qdm, am, pm, um], [A, B, Pq, Pqd],
+                          ["q", "qd", "a", "p", "u"], ["A", "B", "Pq", "Pqd"])
+
+    xs, ys = vertex_positions(cells)
+    thd = [ca.SX(t) for t in theta_dot]
+    outputs = ca.vertcat(*theta, *thd, *xs[1:], *ys[1:], T, V)
+    output_names = ([f"theta[{i}]" for i in range(1, n2 + 1)] + [f"omega[{i}]" for i in range(1, n2 + 1)]
+                    + [f"x[{i}]" for i in range(1, n2 + 1)] + [f"y[{i}]" for i in range(1, n2 + 1)]
+                    + ["T", "V"])
+    v1, v2, v3, v4 = picture_vertices(cells)
+    origin = half_cell(theta[0], g)  # vertices (0,j): the fixed end takes the shape of half-cell 1
+    v0 = [(0, 0, 0), (0, origin.W, origin.H_A), (0, 2 * origin.W, 0), (0, origin.W, origin.H_B)]
+    verts = []
+    for j, vj in enumerate((v1, v2, v3, v4)):
+        for c in [v0[j]] + vj:
+            verts += list(c)
+    verts = ca.densify(ca.vertcat(*[ca.SX(v) for v in verts]))
+
+    ins4 = [q, qd, psym, usym]
+    names4 = ["q", "qd", "p", "u"]
+    F = {
+        "mass": ca.Function("mz_mass", [q, psym], [M], ["q", "p"], ["M"]),
+        "force": ca.Function("mz_force", ins4, [f], names4, ["f"]),
+        "power": ca.Function("mz_power", ins4, [ca.densify(P)], names4, ["P"]),
+        "jacobian": jac_fun,
+        "jac_column": column,
+        "outputs": ca.Function("mz_outputs", ins4, [ca.densify(outputs)], names4, ["y"]),
+        "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"]),
+        "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"]),
+    }
+    return SymbolicModel(
+        N=N, effects=effects, param_names=tuple(pnames), input_names=tuple(unames),
+        quad_names=tuple(quad_names), output_names=tuple(output_names), n_dof=n, functions=F,
+        expr={"T": T, "V": V, "R": R, "M": M, "f": f, "q": q, "qd": qd, "p": psym, "u": usym},
+    )

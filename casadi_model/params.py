@@ -1,0 +1,219 @@
+"""The validated parameter object of the Miura-ori tube.
+
+Geometry (Table 1 of Wu, Fang, Chen, Xu; SI units)::
+
+    a_A = 38.1 mm, b = 38.1 mm, gamma_A = 60 deg, gamma_B = 75 deg,
+    a_B = a_A cos(gamma_A) / cos(gamma_B) = 73.6 mm            (Eq. 1, derived)
+
+Physical parameters (Table 2, in SI; see MODEL-NOTES)::
+
+    k      = 0.02 N/rad        crease stiffness per unit crease length
+    mu     = 10                stiffness ratio of the top-sheet shared creases
+    lambda = 2e4               k* = lambda * k * (1 mm)   (Eq. 16, reference length 1 mm)
+    c0     = 0.005 N s/rad     crease damping per unit crease length
+    rho    = 1.95 kg/m^2       areal density of the facets
+    theta0 = 60 deg            stress-free fold angle theta_A^0
+    theta_init = 86.4 deg      initial fold angle of every half-cell (released at rest)
+
+This module is free of casadi: the FMU runtime imports it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+#: reference length that turns lambda into k* = lambda * k * LAMBDA_REFERENCE_LENGTH (m)
+LAMBDA_REFERENCE_LENGTH = 1e-3
+
+DEG = math.pi / 180.0
+
+#: the names a scene, the CLI (--set) and the FMU use, with their units and meaning
+PARAMETER_INFO: dict[str, tuple[str, str]] = {
+    "N": ("1", "number of stacked Miura-ori cells (2N half-cells)"),
+    "a_A": ("m", "crease length a of the bottom sheet A"),
+    "b": ("m", "crease length b shared by both sheets"),
+    "gamma_A": ("rad", "sector angle of sheet A"),
+    "gamma_B": ("rad", "sector angle of sheet B"),
+    "k": ("N/rad", "crease rotational stiffness per unit length"),
+    "mu": ("1", "stiffness ratio of the shared creases of sheet B"),
+    "lambda": ("1", "ratio k*/k of the shared-crease deviation stiffness (k* = lambda k 1 mm)"),
+    "c0": ("N.s/rad", "crease viscous damping per unit length"),
+    "rho": ("kg/m2", "areal density of the facets"),
+    "theta0": ("rad", "stress-free fold angle theta_A^0"),
+    "theta_init": ("rad", "initial fold angle theta_A of the half-cells"),
+    "theta_dot_init": ("rad/s", "initial fold rate of the half-cells"),
+}
+
+
+def _fail(name: str, value: Any, rule: str) -> ValueError:
+    return ValueError(f"parameter `{name}` = {value!r} is invalid: it must be {rule}")
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            import numpy as np  # numpy scalars are fine
+
+            if isinstance(value, np.generic) and np.issubdtype(type(value), np.number):
+                value = float(value)
+            else:
+                raise TypeError
+        except TypeError:
+            raise TypeError(
+                f"parameter `{name}` must be a real number, got {type(value).__name__} {value!r}"
+            ) from None
+    value = float(value)
+    if not math.isfinite(value):
+        raise _fail(name, value, "a finite number")
+    return value
+
+
+def _angles(name: str, value: Any, n: int) -> tuple[float, ...]:
+    """A scalar (uniform) or one value per half-cell."""
+    if isinstance(value, (list, tuple)) or (hasattr(value, "shape") and getattr(value, "ndim", 0) > 0):
+        vals = tuple(_real(f"{name}[{i + 1}]", v) for i, v in enumerate(list(value)))
+        if len(vals) != n:
+            raise ValueError(
+                f"parameter `{name}` has {len(vals)} values; give one number (uniform) "
+                f"or one per half-cell, i.e. 2N = {n}"
+            )
+        return vals
+    return (_real(name, value),) * n
+
+
+@dataclass(frozen=True)
+class TubeParameters:
+    """All parameters of one tube, validated when made; SI units, angles in rad.
+
+    ``theta_init`` and ``theta_dot_init`` accept a number (uniform over the 2N half-cells)
+    or a sequence of 2N numbers; they are stored as 2N-tuples.
+    """
+
+    N: int = 6
+    a_A: float = 38.1e-3
+    b: float = 38.1e-3
+    gamma_A: float = 60.0 * DEG
+    gamma_B: float = 75.0 * DEG
+    k: float = 0.02
+    mu: float = 10.0
+    lambda_: float = 2e4
+    c0: float = 0.005
+    rho: float = 1.95
+    theta0: float = 60.0 * DEG
+    theta_init: Any = 86.4 * DEG
+    theta_dot_init: Any = 0.0
+    a_B: float = field(default=float("nan"), compare=False)
+
+    def __post_init__(self) -> None:
+        put = lambda n, v: object.__setattr__(self, n, v)  # noqa: E731 (frozen dataclass)
+        N = self.N
+        if isinstance(N, bool) or not isinstance(N, (int, float)) or isinstance(N, float) and not N.is_integer():
+            raise TypeError(f"parameter `N` = {N!r} must be a whole number >= 1")
+        N = int(N)
+        if N < 1:
+            raise _fail("N", N, "a whole number >= 1")
+        put("N", N)
+        for name in ("a_A", "b", "k", "rho", "mu"):
+            v = _real(name, getattr(self, name))
+            if v <= 0:
+                raise _fail(name, v, "> 0")
+            put(name, v)
+        lam = _real("lambda", self.lambda_)
+        if lam <= 0:
+            raise _fail("lambda", lam, "> 0")
+        put("lambda_", lam)
+        c0 = _real("c0", self.c0)
+        if c0 < 0:
+            raise _fail("c0", c0, ">= 0")
+        put("c0", c0)
+        gA = _real("gamma_A", self.gamma_A)
+        gB = _real("gamma_B", self.gamma_B)
+        if not 0 < gA < math.pi / 2:
+            raise _fail("gamma_A", gA, "inside (0, pi/2) rad, i.e. (0, 90) deg")
+        if not 0 < gB < math.pi / 2:
+            raise _fail("gamma_B", gB, "inside (0, pi/2) rad, i.e. (0, 90) deg")
+        if not gA < gB:
+            raise ValueError(
+                f"parameters `gamma_A` = {gA!r} and `gamma_B` = {gB!r} are invalid: "
+                "the sector angles must satisfy 0 < gamma_A < gamma_B < pi/2 (sheet A has the shorter crease a)"
+            )
+        put("gamma_A", gA)
+        put("gamma_B", gB)
+        aB = self.a_A * math.cos(gA) / math.cos(gB)
+        if not math.isnan(self.a_B):
+            given = _real("a_B", self.a_B)
+            if abs(given - aB) > 1e-6 * aB:
+                raise ValueError(
+                    f"parameter `a_B` = {given!r} violates Eq. (1) a_A cos(gamma_A) = a_B cos(gamma_B): "
+                    f"with a_A = {self.a_A!r}, gamma_A = {gA!r}, gamma_B = {gB!r} it must be {aB!r} "
+                    "(leave a_B out: it is derived)"
+                )
+        put("a_B", aB)
+        t0 = _real("theta0", self.theta0)
+        if not abs(t0) < math.pi / 2:
+            raise _fail("theta0", t0, "strictly inside (-pi/2, pi/2) rad, i.e. (-90, 90) deg")
+        put("theta0", t0)
+        ti = _angles("theta_init", self.theta_init, 2 * N)
+        for i, v in enumerate(ti):
+            if not abs(v) < math.pi / 2:
+                nm = "theta_init" if len(set(ti)) == 1 else f"theta_init[{i + 1}]"
+                raise _fail(nm, v, "strictly inside (-pi/2, pi/2) rad, i.e. (-90, 90) deg")
+        put("theta_init", ti)
+        put("theta_dot_init", _angles("theta_dot_init", self.theta_dot_init, 2 * N))
+
+    # -- construction from scene / CLI names ---------------------------------------------
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], base: "TubeParameters | None" = None) -> "TubeParameters":
+        """Make parameters from scene names (``lambda``, not ``lambda_``); unknown names are errors."""
+        known = list(PARAMETER_INFO) + ["a_B"]
+        kw: dict[str, Any] = {}
+        for name, value in values.items():
+            if name not in known:
+                hint = difflib.get_close_matches(name, known, n=1)
+                extra = f" (did you mean `{hint[0]}`?)" if hint else ""
+                raise ValueError(
+                    f"unknown parameter `{name}`{extra}; known parameters: {', '.join(known)}"
+                )
+            kw["lambda_" if name == "lambda" else name] = value
+        if base is not None:
+            return base.replace(**kw)
+        return cls(**kw)
+
+    def replace(self, **changes: Any) -> "TubeParameters":
+        if "lambda" in changes:
+            changes["lambda_"] = changes.pop("lambda")
+        if "N" in changes and "theta_init" not in changes and len(set(self.theta_init)) == 1:
+            changes["theta_init"] = self.theta_init[0]
+        if "N" in changes and "theta_dot_init" not in changes and len(set(self.theta_dot_init)) == 1:
+            changes["theta_dot_init"] = self.theta_dot_init[0]
+        # a_B is derived: recompute it unless given
+        changes.setdefault("a_B", float("nan"))
+        return dataclasses.replace(self, **changes)
+
+    def get(self, name: str) -> Any:
+        """Value by scene name."""
+        if name == "lambda":
+            return self.lambda_
+        if name not in PARAMETER_INFO and name != "a_B":
+            raise ValueError(f"unknown parameter `{name}`; known parameters: {', '.join(PARAMETER_INFO)}")
+        return getattr(self, name)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Scene names to values (SI)."""
+        out = {name: self.get(name) for name in PARAMETER_INFO}
+        for name in ("theta_init", "theta_dot_init"):
+            v = out[name]
+            out[name] = v[0] if len(set(v)) == 1 else list(v)
+        out["a_B"] = self.a_B
+        return out
+
+    @property
+    def n_half_cells(self) -> int:
+        return 2 * self.N
+
+    def values_for(self, names: Sequence[str]) -> list[float]:
+        """The numeric parameter vector in the order a generated model expects."""
+        return [float(self.get(n)) for n in names]

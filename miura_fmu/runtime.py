@@ -1,0 +1,244 @@
+"""Loads a compiled tube model and runs its integrators: numpy and ctypes only, no casadi.
+
+This is what runs inside the FMU. A model library (built by `casadi_model.codegen`) exports::
+
+    miura_new / miura_free / miura_reset          one workspace per instance
+    miura_integrate(ws, method, t0, t1, x, p, u, opts)      x in place
+    miura_simulate(ws, method, t[], nt, p, u, opts, X, Y, &reached)
+    miura_rhs / miura_jac / miura_outputs / miura_vertices
+    miura_carry_get / miura_carry_set             solver state carried between calls
+
+State x = (q, q', E) as listed in ``meta.json`` ('state_names').
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+METHODS = {"rk4": 0, "dopri5": 1, "rodas4": 2}
+METHOD_INFO = {
+    "rk4": "classical fixed-step Runge-Kutta 4 (the paper's method; step `h`)",
+    "dopri5": "adaptive explicit Dormand-Prince 5(4) (non-stiff)",
+    "rodas4": "adaptive L-stable Rosenbrock RODAS4 with the exact Jacobian (stiff)",
+}
+STATUS = {
+    0: "success",
+    1: "the maximum number of steps was reached (raise `max_steps`, or use method 'rodas4' for stiff cases)",
+    2: "the step size fell below its floor (the solution may be singular here)",
+    3: "a non-finite value (NaN or Inf) appeared in the model",
+    4: "a singular matrix (mass matrix not positive definite, or singular iteration matrix)",
+    5: "a bad argument reached the solver",
+}
+CARRY_FIELDS = ("h_next", "rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps",
+                "accepted_steps", "rejected_steps", "last_status", "h_last")
+MONITOR_FIELDS = ("fold_first_time", "fold_count", "max_abs_q", "max_abs_q_time", "zero_first_time", "zero_count")
+
+_dp = ctypes.POINTER(ctypes.c_double)
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_dp)
+
+
+class SolverError(RuntimeError):
+    """The integrator stopped with a failure status (see `status`, `message`)."""
+
+    def __init__(self, status: int, where: str):
+        self.status = status
+        self.message = STATUS.get(status, f"unknown status {status}")
+        super().__init__(f"{where}: {self.message}")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Integration options. `rtol`/`atol` for the adaptive methods, `h` the RK4 step (s)."""
+
+    method: str = "dopri5"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    h: float = 1e-4
+    h_max: float = 0.0
+    max_steps: int = 10_000_000
+    h_init: float = 0.0
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"solver `method` = {self.method!r} is invalid: choose one of {', '.join(METHODS)}")
+        for name in ("rtol", "atol", "h"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"solver option `{name}` = {v!r} is invalid: it must be a finite number > 0")
+        if self.rtol < 1e-14:
+            raise ValueError(f"solver option `rtol` = {self.rtol!r} is invalid: it must be >= 1e-14 (double precision)")
+        for name in ("h_max", "h_init"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"solver option `{name}` = {v!r} is invalid: it must be a finite number >= 0 (0: automatic)")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ValueError(f"solver option `max_steps` = {self.max_steps!r} is invalid: it must be a whole number >= 1")
+
+    def vector(self) -> np.ndarray:
+        return np.array([self.rtol, self.atol, self.h_max, self.h, float(self.max_steps), self.h_init])
+
+
+class CompiledModel:
+    """A loaded model library and its metadata (shared by all instances in a process)."""
+
+    _cache: dict[str, "CompiledModel"] = {}
+
+    def __init__(self, folder: str | Path):
+        folder = Path(folder)
+        meta_path = folder / "meta.json"
+        if not meta_path.exists():
+            raise FileNotFoundError(f"no compiled model in {folder} (meta.json missing)")
+        self.folder = folder
+        self.meta = json.loads(meta_path.read_text())
+        self.lib = ctypes.CDLL(str(folder / self.meta["library"]))
+        L = self.lib
+        L.miura_new.restype = ctypes.c_void_p
+        L.miura_free.argtypes = [ctypes.c_void_p]
+        L.miura_reset.argtypes = [ctypes.c_void_p]
+        L.miura_integrate.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, _dp, _dp, _dp, _dp]
+        L.miura_simulate.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, ctypes.c_int, _dp, _dp, _dp, _dp, _dp,
+                                     ctypes.POINTER(ctypes.c_int)]
+        for name in ("miura_rhs", "miura_jac", "miura_outputs"):
+            getattr(L, name).argtypes = [ctypes.c_void_p, _dp, _dp, _dp, _dp]
+        L.miura_vertices.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
+        L.miura_carry_get.argtypes = [ctypes.c_void_p, _dp]
+        L.miura_carry_set.argtypes = [ctypes.c_void_p, _dp]
+        dims = (ctypes.c_int * 9)()
+        L.miura_dims(dims)
+        self.n_dof, self.n_quad, self.n_param, self.n_input, self.n_out, self.n_vert, self.n_state, self.n_carry, self.n_mon = list(dims)
+        if self.n_dof != self.meta["n_dof"] or self.n_param != len(self.meta["param_names"]):
+            raise RuntimeError(f"compiled model in {folder} does not match its meta.json")
+        self.N = int(self.meta["N"])
+        self.effects = tuple(self.meta["effects"])
+        self.param_names = tuple(self.meta["param_names"])
+        self.input_names = tuple(self.meta["input_names"])
+        self.quad_names = tuple(self.meta["quad_names"])
+        self.output_names = tuple(self.meta["output_names"])
+
+    @classmethod
+    def load(cls, folder: str | Path) -> "CompiledModel":
+        key = str(Path(folder).resolve())
+        if key not in cls._cache:
+            cls._cache[key] = cls(folder)
+        return cls._cache[key]
+
+    def instance(self) -> "Instance":
+        return Instance(self)
+
+
+class Instance:
+    """One workspace of a compiled model: the integrator's carried state lives here."""
+
+    def __init__(self, model: CompiledModel):
+        self.model = model
+        self._ws = model.lib.miura_new()
+        if not self._ws:
+            raise MemoryError("could not allocate the model workspace")
+        self._free = model.lib.miura_free
+
+    def close(self) -> None:
+        if self._ws:
+            self._free(self._ws)
+            self._ws = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    def reset(self) -> None:
+        self.model.lib.miura_reset(self._ws)
+
+    # -- carried solver state ------------------------------------------------------------
+    def carry(self) -> np.ndarray:
+        buf = np.empty(self.model.n_carry)
+        self.model.lib.miura_carry_get(self._ws, _ptr(buf))
+        return buf
+
+    def set_carry(self, buf: np.ndarray) -> None:
+        buf = np.ascontiguousarray(buf, dtype=float)
+        if buf.shape != (self.model.n_carry,):
+            raise ValueError(f"solver state must have {self.model.n_carry} values, got {buf.shape}")
+        self.model.lib.miura_carry_set(self._ws, _ptr(buf))
+
+    def stats(self) -> dict:
+        c = self.carry()
+        return {k: (float(c[i]) if k in ("h_next", "h_last") else int(c[i])) for i, k in enumerate(CARRY_FIELDS)}
+
+    def monitors(self) -> np.ndarray:
+        """Per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count."""
+        c = self.carry()
+        return c[len(CARRY_FIELDS):].reshape(self.model.n_dof, self.model.n_mon)
+
+    # -- evaluation -------------------------------------------------------------------------
+    def _vec(self, v, n, what):
+        a = np.ascontiguousarray(v, dtype=float).reshape(-1)
+        if a.size != n:
+            raise ValueError(f"`{what}` must have {n} values, got {a.size}")
+        return a
+
+    def rhs(self, x, p, u=()) -> np.ndarray:
+        m = self.model
+        x, p, u = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p"), self._vec(u, m.n_input, "u")
+        out = np.empty(m.n_state)
+        st = m.lib.miura_rhs(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
+        if st:
+            raise SolverError(st, "rhs")
+        return out
+
+    def jacobian(self, x, p, u=()) -> np.ndarray:
+        m = self.model
+        x, p, u = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p"), self._vec(u, m.n_input, "u")
+        out = np.empty(m.n_state * m.n_state)
+        st = m.lib.miura_jac(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
+        if st:
+            raise SolverError(st, "jacobian")
+        return out.reshape(m.n_state, m.n_state, order="F")
+
+    def outputs(self, x, p, u=()) -> np.ndarray:
+        m = self.model
+        x, p, u = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p"), self._vec(u, m.n_input, "u")
+        out = np.empty(m.n_out)
+        st = m.lib.miura_outputs(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
+        if st:
+            raise SolverError(st, "outputs")
+        return out
+
+    def vertices(self, x, p) -> np.ndarray:
+        """Vertices (i,j), j = 1..4, i = 0..2N: array (4, 2N+1, 3)."""
+        m = self.model
+        x, p = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p")
+        out = np.empty(m.n_vert)
+        m.lib.miura_vertices(self._ws, _ptr(x), _ptr(p), _ptr(out))
+        return out.reshape(4, 2 * m.N + 1, 3)
+
+    # -- integration ------------------------------------------------------------------------
+    def integrate(self, t0: float, t1: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
+                  method: int) -> int:
+        """Advance x (float64, contiguous, modified in place) from t0 to t1; return the status."""
+        return self.model.lib.miura_integrate(self._ws, method, t0, t1, _ptr(x), _ptr(p), _ptr(u), _ptr(opts))
+
+    def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
+        """States and outputs at the grid t; returns (X, Y, status, reached index)."""
+        m = self.model
+        t = np.ascontiguousarray(t, dtype=float)
+        p = self._vec(p, m.n_param, "p")
+        u = self._vec(u, m.n_input, "u") if m.n_input else np.zeros(1)
+        X = np.zeros((t.size, m.n_state))
+        X[0] = self._vec(x0, m.n_state, "x0")
+        Y = np.full((t.size, m.n_out), np.nan)
+        reached = ctypes.c_int(0)
+        st = m.lib.miura_simulate(self._ws, METHODS[options.method], _ptr(t), int(t.size), _ptr(p), _ptr(u),
+                                  _ptr(options.vector()), _ptr(X), _ptr(Y), ctypes.byref(reached))
+        r = reached.value
+        if r + 1 < t.size:
+            X[r + 1:] = np.nan
+        return X, Y, int(st), r

@@ -1,0 +1,208 @@
+"""Scenes: TOML files under `scenes/` that describe one situation to simulate.
+
+A scene has the tables (all optional but `name`; SI units, angles in rad)::
+
+    name, description
+    [tube]        N, a_A, b, gamma_A, gamma_B
+    [parameters]  k, mu, lambda, c0, rho, theta0
+    [initial]     theta, theta_dot      (a number for all half-cells, or a list of 2N)
+    [effects]     <effect> = true/false, or [effects.<effect>] with its options
+    [simulation]  t_end, dt_out
+    [solver]      method, rtol, atol, h, h_max, max_steps
+
+Unknown keys are errors with a "did you mean" hint; every value is validated.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from casadi_model.params import TubeParameters
+from .runtime import SolverOptions
+
+SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+DEFAULT_SCENE = "paper-nominal"
+
+_TABLES = {
+    "tube": ("N", "a_A", "b", "gamma_A", "gamma_B"),
+    "parameters": ("k", "mu", "lambda", "c0", "rho", "theta0"),
+    "initial": ("theta", "theta_dot"),
+    "effects": None,  # validated against casadi_model.effects
+    "simulation": ("t_end", "dt_out"),
+    "solver": ("method", "rtol", "atol", "h", "h_max", "max_steps"),
+}
+_TOP = ("name", "description") + tuple(_TABLES)
+
+#: names accepted by `Scene.with_overrides` (the CLI's --set)
+OVERRIDES = ("N", "k", "mu", "lambda", "c0", "rho", "theta0", "theta_init", "theta_dot_init", "a_A", "b",
+             "gamma_A", "gamma_B", "t_end", "dt_out")
+
+
+class SceneError(ValueError):
+    """A scene file or a scene value is invalid."""
+
+
+def _unknown(where: str, key: str, known) -> SceneError:
+    hint = difflib.get_close_matches(key, list(known), n=1)
+    extra = f" (did you mean `{hint[0]}`?)" if hint else ""
+    return SceneError(f"{where}: unknown key `{key}`{extra}; known keys: {', '.join(known)}")
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    params: TubeParameters = field(default_factory=TubeParameters)
+    effects: tuple[str, ...] = ("transverse", "damping")
+    t_end: float = 6.0
+    dt_out: float = 1e-3
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    description: str = ""
+    path: Path | None = None
+
+    def __post_init__(self):
+        from casadi_model.effects import normalize_effects  # validation only
+
+        object.__setattr__(self, "effects", normalize_effects(self.effects))
+        for name in ("t_end", "dt_out"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise SceneError(f"`{name}` = {v!r} is invalid: it must be a finite number of seconds > 0")
+        if self.dt_out > self.t_end:
+            raise SceneError(f"`dt_out` = {self.dt_out!r} is invalid: it must not exceed `t_end` = {self.t_end!r}")
+        n_out = self.t_end / self.dt_out
+        if n_out > 5e7:
+            raise SceneError(f"`t_end` / `dt_out` = {n_out:.3g} output times is too many (at most 5e7)")
+
+    def with_overrides(self, values: dict[str, Any]) -> "Scene":
+        """A copy with --set style overrides (names in OVERRIDES)."""
+        pvals: dict[str, Any] = {}
+        sc: dict[str, Any] = {}
+        for name, v in values.items():
+            if name not in OVERRIDES:
+                hint = difflib.get_close_matches(name, OVERRIDES, n=1)
+                extra = f" (did you mean `{hint[0]}`?)" if hint else ""
+                raise SceneError(f"cannot set `{name}`{extra}; settable names: {', '.join(OVERRIDES)}")
+            if name in ("t_end", "dt_out"):
+                sc[name] = v
+            else:
+                pvals[name] = v
+        params = TubeParameters.from_mapping(pvals, base=self.params) if pvals else self.params
+        return replace(self, params=params, **sc)
+
+    @property
+    def grid_size(self) -> int:
+        return int(round(self.t_end / self.dt_out)) + 1
+
+
+def scene_path(name_or_path: str | Path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.exists():
+            raise SceneError(f"scene file {p} does not exist")
+        return p
+    cand = SCENES_DIR / f"{name_or_path}.toml"
+    if cand.exists():
+        return cand
+    names = list_scenes()
+    hint = difflib.get_close_matches(str(name_or_path), names, n=1)
+    extra = f" (did you mean `{hint[0]}`?)" if hint else ""
+    raise SceneError(f"no scene `{name_or_path}`{extra}; shipped scenes: {', '.join(names)}; or give a path to a .toml file")
+
+
+def list_scenes() -> list[str]:
+    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
+
+
+def load_scene(name_or_path: str | Path = DEFAULT_SCENE) -> Scene:
+    """Load and validate a scene by name (under scenes/) or path."""
+    path = scene_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: malformed TOML: {e}") from None
+    return scene_from_dict(data, path)
+
+
+def _number(path, key, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise SceneError(f"{path}: `{key}` = {v!r} has the wrong type: expected a number, got {type(v).__name__}")
+    return v
+
+
+def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
+    for key in data:
+        if key not in _TOP:
+            raise _unknown(str(path), key, _TOP)
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise SceneError(f"{path}: `name` must be a non-empty string")
+    for t, keys in _TABLES.items():
+        if t in data and not isinstance(data[t], dict):
+            raise SceneError(f"{path}: `{t}` must be a table ([{t}])")
+        if keys is not None:
+            for key in data.get(t, {}):
+                if key not in keys:
+                    raise _unknown(f"{path} [{t}]", key, keys)
+    pvals: dict[str, Any] = {}
+    for t in ("tube", "parameters"):
+        for key, v in data.get(t, {}).items():
+            pvals[key] = _number(path, f"{t}.{key}", v)
+    init = data.get("initial", {})
+    for key, pname in (("theta", "theta_init"), ("theta_dot", "theta_dot_init")):
+        if key in init:
+            v = init[key]
+            if isinstance(v, list):
+                v = [_number(path, f"initial.{key}", e) for e in v]
+            else:
+                v = _number(path, f"initial.{key}", v)
+            pvals[pname] = v
+    try:
+        params = TubeParameters.from_mapping(pvals)
+    except (ValueError, TypeError) as e:
+        raise SceneError(f"{path}: {e}") from None
+
+    from casadi_model.effects import EFFECTS
+
+    effects = []
+    for key, v in data.get("effects", {}).items():
+        if key not in EFFECTS:
+            raise _unknown(f"{path} [effects]", key, EFFECTS)
+        if isinstance(v, bool):
+            on = v
+        elif isinstance(v, dict):
+            on = v.get("enabled", True)
+            for opt in v:
+                if opt != "enabled":
+                    raise _unknown(f"{path} [effects.{key}]", opt, ("enabled",))
+            if not isinstance(on, bool):
+                raise SceneError(f"{path}: `effects.{key}.enabled` must be true or false")
+        else:
+            raise SceneError(f"{path}: `effects.{key}` = {v!r} must be true, false or a table of options")
+        if on:
+            effects.append(key)
+    if "effects" not in data:
+        effects = ["transverse", "damping"]
+    sim = data.get("simulation", {})
+    skw = {k: _number(path, f"simulation.{k}", v) for k, v in sim.items()}
+    solver_kw = dict(data.get("solver", {}))
+    for k, v in solver_kw.items():
+        if k == "method":
+            if not isinstance(v, str):
+                raise SceneError(f"{path}: `solver.method` = {v!r} must be a string")
+        elif k == "max_steps":
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise SceneError(f"{path}: `solver.max_steps` = {v!r} must be a whole number")
+        else:
+            _number(path, f"solver.{k}", v)
+    try:
+        solver = SolverOptions(**solver_kw)
+        return Scene(name=name, params=params, effects=tuple(effects), solver=solver,
+                     description=str(data.get("description", "")), path=Path(path), **skw)
+    except SceneError as e:
+        raise SceneError(f"{path}: {e}") from None
+    except (ValueError, TypeError) as e:
+        raise SceneError(f"{path}: {e}") from None

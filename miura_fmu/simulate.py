@@ -1,0 +1,208 @@
+"""Simulate a scene: build (or reuse) the compiled model, integrate in compiled code, reduce.
+
+`simulate(scene)` returns a `SimulationResult` holding the time grid, theta(t), theta'(t), the
+positions of vertices (i,1), the tip, the energies and their balance, the paper's indexes, the
+solver's status and work counts, and warnings such as fold-through (a half-cell passing
+|theta| = 90 deg, the flat-folded state beyond which facets pass through each other).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .indexes import transient_indexes
+from .runtime import METHODS, STATUS, CompiledModel, SolverOptions
+from .scenes import Scene, load_scene
+
+HALF_PI = math.pi / 2
+
+
+def model_library(N: int, effects) -> Path:
+    """The cache folder of the compiled model (generated and compiled on first use)."""
+    from casadi_model.codegen import build_library  # needs casadi and a C compiler on first use
+
+    return build_library(N, effects)
+
+
+def initial_state(scene: Scene, model: CompiledModel) -> np.ndarray:
+    P = scene.params
+    n = model.n_dof
+    x0 = np.zeros(model.n_state)
+    th, thd = np.array(P.theta_init), np.array(P.theta_dot_init)
+    if n == 1:
+        if np.ptp(th) > 0 or np.ptp(thd) > 0:
+            raise ValueError(
+                "without the `transverse` effect all half-cells fold alike: `theta_init` and "
+                "`theta_dot_init` must be uniform (one number), got per-half-cell values"
+            )
+        x0[0], x0[1] = th[0], thd[0]
+    else:
+        x0[:n], x0[n:2 * n] = th, thd
+    return x0
+
+
+@dataclass
+class SimulationResult:
+    scene: Scene
+    t: np.ndarray
+    theta: np.ndarray          # (nt, 2N) rad
+    theta_dot: np.ndarray      # (nt, 2N) rad/s
+    x: np.ndarray              # (nt, 2N+1) m, vertex (i,1), i = 0..2N
+    y: np.ndarray              # (nt, 2N+1) m
+    T: np.ndarray              # J
+    V: np.ndarray              # J
+    E_dissipated: np.ndarray   # J
+    status: int
+    message: str
+    stats: dict
+    wall_time: float
+    indexes: dict
+    events: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.status == 0
+
+    @property
+    def tip_x(self) -> np.ndarray:
+        return self.x[:, -1]
+
+    @property
+    def tip_y(self) -> np.ndarray:
+        return self.y[:, -1]
+
+    @property
+    def energy_residual(self) -> np.ndarray:
+        """(T + V + E_dissipated)(t) - (T + V)(0), J."""
+        E = self.T + self.V + self.E_dissipated
+        return E - E[0]
+
+    @property
+    def energy_residual_relative(self) -> float:
+        scale = max(abs(self.T[0] + self.V[0]), 1e-300)
+        r = self.energy_residual
+        r = r[np.isfinite(r)]
+        return float(np.max(np.abs(r)) / scale) if r.size else float("nan")
+
+    def summary(self) -> dict:
+        """The JSON summary (SI units: m, s, rad, J)."""
+        s = {
+            "scene": self.scene.name,
+            "N": self.scene.params.N,
+            "effects": list(self.scene.effects),
+            **{k: self.indexes[k] for k in ("settling_time_x", "settling_time_y", "overshoot_x",
+                                             "overshoot_y_plus", "overshoot_y_minus", "settled")},
+            "x_tip_final": float(self.tip_x[-1]),
+            "y_tip_final": float(self.tip_y[-1]),
+            "max_theta": float(np.nanmax(self.theta)),
+            "min_theta": float(np.nanmin(self.theta)),
+            "energy_residual_relative": self.energy_residual_relative,
+            "status": "success" if self.success else "failure",
+            "status_code": self.status,
+            "message": self.message,
+            "method": self.scene.solver.method,
+            "rtol": self.scene.solver.rtol,
+            "atol": self.scene.solver.atol,
+            "rhs_evaluations": self.stats["rhs_evaluations"],
+            "jacobian_evaluations": self.stats["jacobian_evaluations"],
+            "steps": self.stats["steps"],
+            "rejected_steps": self.stats["rejected_steps"],
+            "wall_time": self.wall_time,
+            "events": self.events,
+            "warnings": self.warnings,
+        }
+        return s
+
+    def write_csv(self, path: str | Path) -> None:
+        n2 = self.theta.shape[1]
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["time", "tip_x", "tip_y"] + [f"theta[{i}]" for i in range(1, n2 + 1)])
+            for k in range(self.t.size):
+                w.writerow([repr(float(self.t[k])), repr(float(self.tip_x[k])), repr(float(self.tip_y[k]))]
+                           + [repr(float(v)) for v in self.theta[k]])
+
+
+def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarray, t: np.ndarray):
+    """Fold-through and snap-through events per half-cell from the integrator's monitors."""
+    n2 = 2 * scene.params.N
+    dof = (lambda i: i) if model.n_dof == n2 else (lambda i: 0)
+    events, warnings = [], []
+    for i in range(n2):
+        m = mon[dof(i)]
+        if m[0] >= 0:
+            k = int(np.nanargmax(np.abs(theta[:, i])))
+            ev = {"kind": "fold_through", "half_cell": i + 1, "time": float(m[0]), "count": int(m[1]),
+                  "max_abs_theta": float(m[2]), "time_of_max": float(m[3]),
+                  "final_theta": float(theta[-1, i])}
+            events.append(ev)
+            warnings.append(
+                f"fold-through: half-cell {i + 1} passes |theta| = 90 deg (the flat-folded state; facets "
+                f"pass through each other) at t = {m[0]:.4f} s, reaching {math.degrees(m[2]):.1f} deg at "
+                f"t = {m[3]:.4f} s" + ("" if abs(theta[-1, i]) < HALF_PI else
+                                       f", and ends folded through at {math.degrees(theta[-1, i]):.1f} deg"))
+            del k
+        if m[4] >= 0:
+            events.append({"kind": "snap_through", "half_cell": i + 1, "time": float(m[4]), "count": int(m[5])})
+    return events, warnings
+
+
+def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None = None,
+             library: str | Path | None = None) -> SimulationResult:
+    """Simulate a scene (a Scene, a scene name or path; default paper-nominal)."""
+    if scene is None or isinstance(scene, (str, Path)):
+        scene = load_scene(scene or "paper-nominal")
+    if not isinstance(scene, Scene):
+        raise TypeError(f"`scene` must be a Scene, a scene name or a path, got {type(scene).__name__}")
+    opts = options or scene.solver
+    folder = Path(library) if library else model_library(scene.params.N, scene.effects)
+    model = CompiledModel.load(folder)
+    if model.N != scene.params.N or tuple(model.effects) != tuple(scene.effects):
+        raise ValueError(f"the model library in {folder} is for N={model.N}, effects={model.effects}, "
+                         f"not the scene's N={scene.params.N}, effects={scene.effects}")
+    inst = model.instance()
+    p = np.array(scene.params.values_for(model.param_names))
+    x0 = initial_state(scene, model)
+    nt = scene.grid_size
+    t = np.linspace(0.0, scene.dt_out * (nt - 1), nt)
+    t[-1] = min(t[-1], scene.t_end) if abs(t[-1] - scene.t_end) < 1e-9 * scene.t_end else t[-1]
+    u = np.zeros(model.n_input)
+    t0 = time.perf_counter()
+    X, Y, st, reached = inst.simulate(t, x0, p, u, opts)
+    wall = time.perf_counter() - t0
+    stats = inst.stats()
+    mon = inst.monitors()
+    inst.close()
+
+    n2 = 2 * model.N
+    theta, omega = Y[:, :n2], Y[:, n2:2 * n2]
+    xs = np.hstack([np.zeros((nt, 1)), Y[:, 2 * n2:3 * n2]])
+    ys = np.hstack([np.zeros((nt, 1)), Y[:, 3 * n2:4 * n2]])
+    Tk, Vp = Y[:, 4 * n2], Y[:, 4 * n2 + 1]
+    qn = list(model.quad_names)
+    Ed = X[:, 2 * model.n_dof + qn.index("E_dissipated")] if "E_dissipated" in qn else np.zeros(nt)
+    message = STATUS.get(st, f"status {st}")
+    if st:
+        message = f"integration failed at t = {t[reached]:.6g} s: {message}"
+    ok = slice(0, reached + 1)
+    idx = transient_indexes(t[ok], xs[ok, -1], ys[ok, -1]) if reached >= 1 else {
+        k: float("nan") for k in ("settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus",
+                                  "overshoot_y_minus")} | {"settled": False}
+    events, warnings = _events(scene, model, mon, theta[ok], t[ok])
+    if st == 0 and not idx["settled"]:
+        warnings.append(f"not settled: the tip is still outside its error band at t_end = {scene.t_end} s; "
+                        "the indexes use the last value as the final one (raise t_end)")
+    if st:
+        warnings.append(message)
+    return SimulationResult(scene=scene, t=t, theta=theta, theta_dot=omega, x=xs, y=ys, T=Tk, V=Vp,
+                            E_dissipated=Ed, status=st, message=message, stats=stats, wall_time=wall,
+                            indexes=idx, events=events, warnings=warnings)
+
+
+__all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "METHODS"]
