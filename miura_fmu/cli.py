@@ -1,0 +1,142 @@
+"""The `miura` command: a thin layer over the library.
+
+    miura simulate [SCENE] [--set NAME=VALUE ...] [--json] [--csv FILE] [--plot FILE.png]
+                   [--method M] [--rtol R] [--atol A] [--h H]
+    miura scenes
+
+Exit codes: 0 success, 1 the simulation failed (solver status), 2 bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import replace
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _parse_set(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        name = name.strip()
+        try:
+            v = float(value)
+        except ValueError:
+            raise ValueError(f"--set {name}: {value!r} is not a number") from None
+        out[name] = int(v) if name == "N" and v.is_integer() else v
+    return out
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "item"):
+        return _jsonable(v.item())
+    return v
+
+
+def _print_summary(r) -> None:
+    s = r.summary()
+    sc = r.scene
+    print(f"scene {sc.name}: N = {sc.params.N} ({2 * sc.params.N} half-cells), effects: {', '.join(sc.effects) or 'none'}")
+    print(f"  t_end = {sc.t_end} s, output every {sc.dt_out * 1e3:g} ms, solver {sc.solver.method if True else ''}")
+    print(f"  status: {s['status']} ({s['message']})")
+    print(f"  settling time   Ts,x = {s['settling_time_x']:.4f} s   Ts,y = {s['settling_time_y']:.4f} s")
+    print(f"  overshoot       x^ = {s['overshoot_x'] * 1e3:.3f} mm   y^+ = {s['overshoot_y_plus'] * 1e3:.3f} mm"
+          f"   y^- = {s['overshoot_y_minus'] * 1e3:.3f} mm")
+    print(f"  final tip       x = {s['x_tip_final'] * 1e3:.3f} mm   y = {s['y_tip_final'] * 1e3:.4f} mm")
+    print(f"  theta range     {math.degrees(s['min_theta']):.2f} .. {math.degrees(s['max_theta']):.2f} deg")
+    print(f"  energy balance  max |T + V + E_diss - E0| / E0 = {s['energy_residual_relative']:.2e}")
+    print(f"  work            {s['steps']} steps ({s['rejected_steps']} rejected), {s['rhs_evaluations']} RHS, "
+          f"{s['jacobian_evaluations']} Jacobians, {s['wall_time'] * 1e3:.1f} ms integrating")
+    for w in s["warnings"]:
+        print(f"  warning: {w}")
+
+
+def cmd_simulate(args) -> int:
+    from .runtime import SolverOptions
+    from .scenes import load_scene
+    from .simulate import simulate
+
+    scene = load_scene(args.scene)
+    if args.set:
+        scene = scene.with_overrides(_parse_set(args.set))
+    sopts = {k: getattr(args, k) for k in ("method", "rtol", "atol", "h") if getattr(args, k) is not None}
+    if sopts:
+        scene = replace(scene, solver=replace(scene.solver, **sopts))
+    result = simulate(scene)
+    if args.csv:
+        result.write_csv(args.csv)
+    if args.plot:
+        from .plots import plot_tip
+
+        plot_tip(result, args.plot)
+    if args.json:
+        print(json.dumps(_jsonable(result.summary()), indent=1))
+    else:
+        _print_summary(result)
+        if args.csv:
+            print(f"  wrote {args.csv}")
+        if args.plot:
+            print(f"  wrote {args.plot}")
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def cmd_scenes(args) -> int:
+    from .scenes import list_scenes, load_scene
+
+    for name in list_scenes():
+        sc = load_scene(name)
+        print(f"{name:24s} N={sc.params.N:<3d} [{', '.join(sc.effects)}]  {sc.description}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="miura", description="Transient deployment dynamics of a Miura-origami tube")
+    sub = ap.add_subparsers(dest="command")
+    s = sub.add_parser("simulate", help="simulate a scene and print its summary")
+    s.add_argument("scene", nargs="?", default="paper-nominal", help="scene name (see `miura scenes`) or path to a .toml")
+    s.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter by its scene name (SI units, angles in rad); repeatable")
+    s.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    s.add_argument("--csv", metavar="FILE", help="write time, tip_x, tip_y, theta[1..2N] at every output time")
+    s.add_argument("--plot", metavar="FILE.png", help="draw the tip histories with bands, settling times and overshoots")
+    s.add_argument("--method", choices=["rk4", "dopri5", "rodas4"], help="integration method")
+    s.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods)")
+    s.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods)")
+    s.add_argument("--h", type=float, help="step size of rk4 (s)")
+    s.set_defaults(func=cmd_simulate)
+    sc = sub.add_parser("scenes", help="list the shipped scenes")
+    sc.set_defaults(func=cmd_scenes)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:
+        argv = ["simulate"]
+    args = ap.parse_args(argv)
+    if args.command is None:
+        args = ap.parse_args(["simulate", *argv])
+    try:
+        return args.func(args)
+    except (ValueError, TypeError) as e:
+        print(f"miura: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except RuntimeError as e:
+        print(f"miura: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
