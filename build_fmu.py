@@ -1,0 +1,58 @@
+#!/usr/bin/env python3
+"""Build the Miura tube FMI 2.0 co-simulation FMU.
+
+    python build_fmu.py [--scene paper-nominal] [--set NAME=VALUE ...] [-o FILE.fmu]
+
+--set takes the names of `Scene.with_overrides` (N, k, mu, lambda, c0, rho, theta0, theta_init, a_A,
+b, gamma_A, gamma_B, t_end, dt_out; SI units, angles in rad). N and the effects are fixed in the FMU;
+the other values become the start values of its parameters. Exit codes: 0 built, 2 bad arguments or
+scene, 1 build failure.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def parse_set(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--set {item!r} is invalid: write NAME=VALUE, e.g. --set k=0.03")
+        try:
+            v = int(value) if name == "N" else float(value)
+        except ValueError:
+            raise ValueError(f"--set {name}={value!r} is invalid: the value must be a number") from None
+        out[name] = v
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="paper-nominal", help="scene name (under scenes/) or path to a .toml")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a scene value (repeatable)")
+    ap.add_argument("-o", "--output", default=None, help="FMU file (default MiuraTube.fmu)")
+    args = ap.parse_args(argv)
+    from miura_fmu.fmu_build import FmuBuildError, build_fmu
+    from miura_fmu.scenes import SceneError
+
+    try:
+        overrides = parse_set(args.sets)
+        path = build_fmu(args.scene, overrides, args.output, quiet=False)
+    except (SceneError, ValueError, TypeError) as e:
+        print(f"build_fmu: {e}", file=sys.stderr)
+        return 2
+    except FmuBuildError as e:
+        print(f"build_fmu: {e}", file=sys.stderr)
+        return 1
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,383 @@
+"""Build the FMI 2.0 co-simulation FMU of a scene (the library behind `build_fmu.py`).
+
+`build_fmu(scene, overrides, output)`:
+
+1. compiles the model (`casadi_model.codegen.build_library(N, effects)`, cached) and stages, for
+   pythonfmu's ``resources/``: the slave (`miura_fmu/slave.py` as ``miura_tube_slave.py``), the
+   numpy-only runtime (``miura_fmu_rt/``: copies of `miura_fmu/runtime.py` and
+   `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
+   scene: N, effects, parameter start values, solver options);
+2. writes the documentation: ``index.html``, ``model.png`` (initial and final shapes) and the
+   reference result ``MiuraTube_ref.csv`` / ``MiuraTube_ref.opt`` (cross-check format) from the
+   in-process `miura_fmu.simulate.simulate`;
+3. runs pythonfmu's builder and post-processes the zip: a complete ModelStructure (Outputs with
+   ``dependencies=""``: no output depends on an input; InitialUnknowns with their parameters),
+   UnitDefinitions and units, DefaultExperiment, and the status shim (`fmu_shim.c`) as the FMU
+   binary in front of pythonfmu's library (so errors are fmi2Error and visible without debug logging).
+
+At run time the FMU needs Python with numpy (and pythonfmu's library, which is inside the FMU):
+no casadi, no compiler. Linux x86-64 only (the model library is compiled for the build machine).
+"""
+from __future__ import annotations
+
+import csv
+import html
+import io
+import json
+import math
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+
+from .scenes import Scene, load_scene
+
+MODEL_IDENTIFIER = "MiuraTube"
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+SLAVE_MODULE = "miura_tube_slave"
+
+#: unit name -> (base-unit exponents, [(displayUnit, factor, offset)])
+UNITS = {
+    "m": ({"m": 1}, [("mm", 1000.0, 0.0)]),
+    "rad": ({"rad": 1}, [("deg", 180.0 / math.pi, 0.0)]),
+    "rad/s": ({"rad": 1, "s": -1}, [("deg/s", 180.0 / math.pi, 0.0)]),
+    "J": ({"kg": 1, "m": 2, "s": -2}, [("mJ", 1000.0, 0.0)]),
+    "s": ({"s": 1}, [("ms", 1000.0, 0.0)]),
+    "N/rad": ({"kg": 1, "m": 1, "s": -2, "rad": -1}, [("mN/rad", 1000.0, 0.0)]),
+    "N.s/rad": ({"kg": 1, "m": 1, "s": -1, "rad": -1}, []),
+    "kg/m2": ({"kg": 1, "m": -2}, [("g/m2", 1000.0, 0.0)]),
+}
+DISPLAY = {"m": "mm", "rad": "deg", "rad/s": "deg/s"}
+
+
+class FmuBuildError(RuntimeError):
+    """The FMU could not be built (the message says why and what to do)."""
+
+
+def variable_unit(name: str) -> str | None:
+    """The SI unit of an FMU variable by name (None: dimensionless)."""
+    base = name.split("[")[0]
+    table = {"theta": "rad", "omega": "rad/s", "x": "m", "y": "m", "dx": "m", "dy": "m", "tip_x": "m",
+             "tip_y": "m", "length": "m", "T": "J", "V": "J", "E_dissipated": "J", "energy_residual": "J",
+             "k": "N/rad", "c0": "N.s/rad", "rho": "kg/m2", "theta0": "rad", "theta_init": "rad", "a_A": "m",
+             "b": "m", "gamma_A": "rad", "gamma_B": "rad", "max_step": "s", "rk4_step": "s"}
+    return table.get(base)
+
+
+# -- staging -----------------------------------------------------------------------------------
+def scene_config(scene: Scene) -> dict:
+    P = scene.params
+    if len(set(P.theta_init)) != 1:
+        raise FmuBuildError("the FMU has one parameter `theta_init` for all half-cells, but the scene gives "
+                            f"per-half-cell values {list(P.theta_init)}: use a uniform theta_init")
+    params = {k: v for k, v in P.as_dict().items() if k not in ("a_B", "theta_dot_init")}
+    s = scene.solver
+    return {
+        "scene": scene.name, "scene_path": str(scene.path) if scene.path else None,
+        "description": scene.description, "N": P.N, "effects": list(scene.effects),
+        "parameters": params, "theta_dot_init": list(P.theta_dot_init),
+        "t_end": scene.t_end, "dt_out": scene.dt_out,
+        "solver": {"method": s.method, "rtol": s.rtol, "atol": s.atol, "h": s.h, "h_max": s.h_max,
+                   "max_steps": s.max_steps},
+    }
+
+
+def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
+    """Write the slave script and its project files into `folder`; return the project files."""
+    shutil.copy2(HERE / "slave.py", folder / f"{SLAVE_MODULE}.py")
+    rt = folder / "miura_fmu_rt"
+    rt.mkdir()
+    (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
+    shutil.copy2(HERE / "runtime.py", rt / "runtime.py")
+    shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
+    mdir = folder / "model"
+    mdir.mkdir()
+    meta = json.loads((library / "meta.json").read_text())
+    for name in ("meta.json", meta["library"]):
+        shutil.copy2(library / name, mdir / name)
+    cfg = folder / "miura_fmu.json"
+    cfg.write_text(json.dumps(scene_config(scene), indent=1))
+    return [rt, mdir, cfg]
+
+
+# -- documentation -----------------------------------------------------------------------------
+def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path) -> None:
+    """The tube at the start and at the end of the scene (vertices from Instance.vertices)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from .runtime import CompiledModel
+    from .simulate import initial_state
+
+    model = CompiledModel.load(library)
+    inst = model.instance()
+    p = np.array(scene.params.values_for(model.param_names))
+    x0 = initial_state(scene, model)
+    fig = plt.figure(figsize=(8, 4.2), dpi=110)
+    for k, (x, title) in enumerate(((x0, "initial, t = 0"), (x_final, f"final, t = {scene.t_end:g} s"))):
+        V = inst.vertices(x, p) * 1e3  # (4, 2N+1, 3) in mm
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        polys, colors = [], []
+        for i in range(V.shape[1] - 1):
+            for j, jn, c in ((1, 0, "#4c72b0"), (1, 2, "#4c72b0"), (3, 0, "#dd8452"), (3, 2, "#dd8452")):
+                polys.append([V[jn, i], V[j, i], V[j, i + 1], V[jn, i + 1]])
+                colors.append(c)
+        ax.add_collection3d(Poly3DCollection(polys, facecolors=colors, edgecolors="k", linewidths=0.4, alpha=0.8))
+        pts = V.reshape(-1, 3)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        mid, span = (lo + hi) / 2, float((hi - lo).max()) / 2 or 1.0
+        ax.set_xlim(mid[0] - span, mid[0] + span)
+        ax.set_ylim(mid[1] - span, mid[1] + span)
+        ax.set_zlim(mid[2] - span, mid[2] + span)
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_zlabel("z (mm)")
+        ax.view_init(elev=22, azim=-60)
+        ax.set_title(f"{title}\nlength {V[0, -1, 0]:.1f} mm")
+    fig.suptitle(f"Miura-ori tube, N = {scene.params.N} ({scene.name})")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    inst.close()
+
+
+def write_reference(result, folder: Path) -> list[str]:
+    """<model>_ref.csv / _ref.opt in the FMI cross-check form; returns the columns."""
+    n2 = result.theta.shape[1]
+    cols = ["tip_x", "tip_y", "theta[1]", f"theta[{n2}]", "T", "V", "E_dissipated"]
+    data = [result.tip_x, result.tip_y, result.theta[:, 0], result.theta[:, -1], result.T, result.V,
+            result.E_dissipated]
+    with open(folder / f"{MODEL_IDENTIFIER}_ref.csv", "w", newline="") as fh:
+        fh.write(",".join(f'"{c}"' for c in ["time"] + cols) + "\n")
+        for k in range(result.t.size):
+            fh.write(",".join(f"{v:.12g}" for v in [result.t[k]] + [d[k] for d in data]) + "\n")
+    sc = result.scene
+    (folder / f"{MODEL_IDENTIFIER}_ref.opt").write_text(
+        f"StartTime, 0.0\nStopTime, {sc.t_end!r}\nStepSize, {sc.dt_out!r}\nRelTol, {sc.solver.rtol!r}\n")
+    return cols
+
+
+def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref_cols: list[str]) -> None:
+    rows = "\n".join(
+        f"<tr><td><code>{html.escape(v['name'])}</code></td><td>{v['causality']}</td><td>{v['variability']}</td>"
+        f"<td>{html.escape(v.get('unit') or '1')}</td><td>{html.escape(str(v.get('start', '')))}</td>"
+        f"<td>{html.escape(v.get('description') or '')}</td></tr>" for v in variables)
+    s = result.summary()
+    pars = "".join(f"<li><code>{html.escape(k)}</code> = {v!r}</li>" for k, v in cfg["parameters"].items())
+    doc = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{MODEL_IDENTIFIER}: Miura-origami tube</title>
+<style>body{{font-family:sans-serif;max-width:60em;margin:auto}} td,th{{padding:2px 8px;border-bottom:1px solid #ddd}}</style>
+</head><body>
+<h1>{MODEL_IDENTIFIER}: transient deployment of a Miura-origami tube</h1>
+<p>FMI 2.0 co-simulation FMU of the free deployment of a Miura-ori tube of N = {cfg['N']} cells (2N = {2 * cfg['N']}
+half-cells), after Wu, Fang, Chen, Xu, <i>Transient Dynamics of a Miura-Origami Tube during Free Deployment</i>.
+The generalized coordinates are the fold angles theta_i of the half-cells; the equations of motion come from the
+Lagrangian (kinetic energy of the facets, crease energies) and are integrated in compiled code
+(method {html.escape(cfg['solver']['method'])}, error controlled) once per communication step.
+Effects built in: {', '.join(cfg['effects']) or 'none'}. N and the effects are fixed at build time.</p>
+<img src="model.png" alt="the tube at the start and at the end of the scene" style="max-width:100%">
+<h2>Built from</h2>
+<p>Scene <code>{html.escape(cfg['scene'])}</code>: {html.escape(cfg['description'])}.
+t_end = {cfg['t_end']} s (the default stop time), dt_out = {cfg['dt_out']} s (the default step size).</p>
+<ul>{pars}</ul>
+<h2>Variables (SI units; display units mm, deg)</h2>
+<p>Physical coefficients k, mu, lambda, c0 and the solver settings are tunable (a value set between steps acts
+from the next step); geometry, rho, theta0, theta_init and solver_method are fixed (set them before
+fmi2ExitInitializationMode). Invalid values are refused with fmi2Error and a message naming the parameter,
+the value and the valid range. Outputs depend on no input (there are none). <code>fold_through</code> counts
+the half-cells past |theta| = 90 deg (the flat-folded state beyond which the facets of the model, which has no
+contact, pass through each other); in the nominal scene half-cell 1 does so near t = 0.09 s.</p>
+<table><tr><th>name</th><th>causality</th><th>variability</th><th>unit</th><th>start</th><th>description</th></tr>
+{rows}</table>
+<h2>State</h2>
+<p>canGetAndSetFMUstate and canSerializeFMUstate: the state holds the time, the ODE state, all parameter
+values, the solver's carried step size and counters, the start energies and positions.</p>
+<h2>Reference result</h2>
+<p><code>{MODEL_IDENTIFIER}_ref.csv</code> (columns time, {', '.join(ref_cols)}) and
+<code>{MODEL_IDENTIFIER}_ref.opt</code>: the in-process simulation of the scene with the same solver
+(final tip x = {s['x_tip_final']:.6f} m, settling times {s['settling_time_x']:.4f} s in x and
+{s['settling_time_y']:.4f} s in y, {s['steps']} solver steps).</p>
+<h2>Runtime dependencies</h2>
+<p>Linux x86-64, Python 3 with numpy (found as pythonfmu finds Python: the interpreter the host runs in, or
+libpython). Everything else is inside the FMU: pythonfmu's library, the compiled model
+<code>resources/model/libmiura.so</code> and its numpy/ctypes loader. No casadi, no compiler.</p>
+</body></html>
+"""
+    (folder / "index.html").write_text(doc)
+
+
+# -- modelDescription post-processing ----------------------------------------------------------
+def _initial_dependencies(name: str, index_of: dict, cfg: dict) -> str:
+    geom = ["a_A", "b", "gamma_A", "gamma_B", "theta_init"]
+    base = name.split("[")[0]
+    if base in ("theta", "fold_through"):
+        deps = ["theta_init"]
+    elif base in ("x", "y", "tip_x", "tip_y", "length"):
+        deps = geom
+    elif base == "T":
+        deps = geom + ["rho"]
+    elif base == "V":
+        deps = geom + ["k", "mu", "lambda", "theta0"]
+    else:  # omega (theta_dot_init is fixed in the scene), dx, dy, E_dissipated, energy_residual: 0 at start
+        deps = []
+    return " ".join(str(index_of[d]) for d in deps if d in index_of)
+
+
+def fix_model_description(xml: bytes, cfg: dict) -> tuple[bytes, list[dict]]:
+    root = ET.fromstring(xml)
+    root.set("description", f"Miura-origami tube, N = {cfg['N']}, effects {', '.join(cfg['effects'])}, "
+                            f"built from scene {cfg['scene']}")
+    cs = root.find("CoSimulation")
+    children = list(root)
+    # UnitDefinitions right after CoSimulation
+    ud = ET.Element("UnitDefinitions")
+    for name, (base, displays) in UNITS.items():
+        u = ET.SubElement(ud, "Unit", name=name)
+        ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
+        for dn, factor, offset in displays:
+            ET.SubElement(u, "DisplayUnit", name=dn, factor=repr(factor), offset=repr(offset))
+    root.insert(children.index(cs) + 1, ud)
+    # DefaultExperiment after LogCategories (or after UnitDefinitions)
+    for old in root.findall("DefaultExperiment"):
+        root.remove(old)
+    de = ET.Element("DefaultExperiment", startTime="0.0", stopTime=repr(cfg["t_end"]),
+                    stepSize=repr(cfg["dt_out"]), tolerance=repr(cfg["solver"]["rtol"]))
+    children = list(root)
+    anchor = root.find("LogCategories")
+    root.insert(children.index(anchor if anchor is not None else ud) + 1, de)
+
+    mv = root.find("ModelVariables")
+    variables, index_of = [], {}
+    for i, sv in enumerate(mv.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        index_of[name] = i
+        typ = next(iter(sv))
+        unit = variable_unit(name) if typ.tag == "Real" else None
+        if unit:
+            typ.set("unit", unit)
+            if unit in DISPLAY:
+                typ.set("displayUnit", DISPLAY[unit])
+        variables.append({"name": name, "index": i, "causality": sv.get("causality"),
+                          "variability": sv.get("variability"), "unit": unit, "start": typ.get("start"),
+                          "description": sv.get("description")})
+    for old in root.findall("ModelStructure"):
+        root.remove(old)
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = [v for v in variables if v["causality"] == "output"]
+    o = ET.SubElement(ms, "Outputs")
+    for v in outs:
+        ET.SubElement(o, "Unknown", index=str(v["index"]), dependencies="")
+    iu = ET.SubElement(ms, "InitialUnknowns")
+    for v in outs:
+        ET.SubElement(iu, "Unknown", index=str(v["index"]),
+                      dependencies=_initial_dependencies(v["name"], index_of, cfg))
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True), variables
+
+
+# -- shim ----------------------------------------------------------------------------------------
+def compile_shim(out: Path) -> None:
+    from casadi_model.codegen import compiler
+
+    cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-o", str(out), str(HERE / "fmu_shim.c"),
+           "-ldl"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise FmuBuildError(f"compiling the FMU status shim failed ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
+
+
+def pythonfmu_library() -> Path:
+    import pythonfmu
+
+    lib = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
+    if not lib.exists():
+        raise FmuBuildError(f"pythonfmu's Linux library {lib} is missing (reinstall pythonfmu==0.7.0)")
+    return lib
+
+
+# -- entry point ---------------------------------------------------------------------------------
+def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = None,
+              output: str | Path | None = None, *, quiet: bool = True) -> Path:
+    """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory)."""
+    if sys.platform != "linux":
+        raise FmuBuildError(f"building the FMU is supported on Linux only (this is {sys.platform})")
+    from pythonfmu.builder import FmuBuilder
+
+    from casadi_model.codegen import build_library
+    from .simulate import simulate
+
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    if overrides:
+        scene = scene.with_overrides(overrides)
+    output = Path(output) if output else Path.cwd() / f"{MODEL_IDENTIFIER}.fmu"
+    if output.suffix != ".fmu":
+        raise FmuBuildError(f"output file {output} must end in .fmu")
+    library = build_library(scene.params.N, scene.effects, quiet=quiet)
+    cfg = scene_config(scene)
+    result = simulate(scene, library=library)
+    if not result.success:
+        raise FmuBuildError(f"the reference simulation of scene {scene.name} failed: {result.message}")
+
+    with tempfile.TemporaryDirectory(prefix="miura_fmu_build_") as tmp:
+        tmp = Path(tmp)
+        stage, doc = tmp / "stage", tmp / "doc"
+        stage.mkdir()
+        doc.mkdir()
+        project = stage_resources(scene, library, stage)
+        n = result.t.size
+        from .runtime import CompiledModel
+        from .simulate import initial_state
+
+        model = CompiledModel.load(library)
+        x_final = initial_state(scene, model)
+        x_final[:model.n_dof] = result.theta[n - 1] if model.n_dof > 1 else result.theta[n - 1, 0]
+        x_final[model.n_dof:2 * model.n_dof] = (result.theta_dot[n - 1] if model.n_dof > 1
+                                                 else result.theta_dot[n - 1, 0])
+        draw_model_png(library, scene, x_final, doc / "model.png")
+        ref_cols = write_reference(result, doc)
+        raw = tmp / "raw.fmu"
+        saved_modules = set(sys.modules)
+        try:
+            FmuBuilder.build_FMU(stage / f"{SLAVE_MODULE}.py", dest=raw, project_files=project,
+                                 documentation_folder=None, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        finally:  # the builder imports the staged slave; forget it (its folder is about to go)
+            for name in set(sys.modules) - saved_modules:
+                if name == SLAVE_MODULE or name.startswith("miura_fmu_rt"):
+                    del sys.modules[name]
+            while str(stage) in sys.path:
+                sys.path.remove(str(stage))
+        shim = tmp / f"{MODEL_IDENTIFIER}.so"
+        compile_shim(shim)
+        with zipfile.ZipFile(raw) as zin:
+            xml, variables = fix_model_description(zin.read("modelDescription.xml"), cfg)
+            write_index_html(doc, cfg, variables, result, ref_cols)
+            output.parent.mkdir(parents=True, exist_ok=True)
+            part = output.with_suffix(".fmu.part")
+            with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
+                zout.writestr("modelDescription.xml", xml)
+                for info in zin.infolist():
+                    nm = info.filename
+                    if nm == "modelDescription.xml" or nm.startswith("binaries/") or "__pycache__" in nm:
+                        continue
+                    zout.writestr(nm, zin.read(nm))
+                zout.write(shim, f"binaries/linux64/{MODEL_IDENTIFIER}.so")
+                zout.write(pythonfmu_library(), "binaries/linux64/pythonfmu-export.so")
+                for f in sorted(doc.iterdir()):
+                    zout.write(f, f"documentation/{f.name}")
+                zout.write(doc / "model.png", "model.png")  # FMI 2.0: the icon at the archive root
+            part.replace(output)
+    return output
+
+
+__all__ = ["build_fmu", "FmuBuildError", "MODEL_IDENTIFIER", "fix_model_description", "variable_unit"]

@@ -1,0 +1,435 @@
+"""The pythonfmu slave of the Miura tube FMU: a thin adapter over `miura_fmu.runtime`.
+
+Runs inside the FMU with numpy only (no casadi, no compiler). `build_fmu.py` ships, in
+``resources/``: this file (as ``miura_tube_slave.py``), the package ``miura_fmu_rt`` (copies of
+``miura_fmu/runtime.py`` and ``casadi_model/params.py``), ``model/`` (``libmiura.so`` +
+``meta.json`` from `casadi_model.codegen.build_library`) and ``miura_fmu.json`` (the scene the FMU
+was built from: N, effects, parameter start values, solver options).
+
+Value references follow the registration order below; the Real values live in one numpy array
+``_R`` indexed by value reference, so ``fmi2GetReal`` is one fancy-index. ``do_step`` is one
+``Instance.integrate`` call (compiled, error controlled, the step size carried in the C workspace)
+and one ``miura_outputs`` call writing straight into ``_R``.
+
+Errors (invalid parameter values, solver failures, anything raised) are caught, logged with status
+fmi2Error through the FMU's status shim (`fmu_shim.c`) so that hosts see them with debug logging
+off, and returned as fmi2Error; the instance stays usable (a failed step leaves the state as it
+was before the step).
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import traceback
+from pathlib import Path
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+try:  # inside the FMU: the copies shipped in resources/
+    from miura_fmu_rt.params import TubeParameters
+    from miura_fmu_rt.runtime import METHODS, STATUS, CompiledModel
+except ImportError:  # in the repository (tests, build-time checks)
+    from casadi_model.params import TubeParameters
+    from miura_fmu.runtime import METHODS, STATUS, CompiledModel
+
+HALF_PI = math.pi / 2
+CONFIG_NAME = "miura_fmu.json"
+
+#: FMU parameters from the model's parameters: (variability, description); units from PARAMETER_INFO
+TUNABLE = ("k", "mu", "lambda", "c0")
+FIXED = ("rho", "theta0", "theta_init", "a_A", "b", "gamma_A", "gamma_B")
+PARAM_UNITS = {"k": "N/rad", "mu": "1", "lambda": "1", "c0": "N.s/rad", "rho": "kg/m2", "theta0": "rad",
+               "theta_init": "rad", "a_A": "m", "b": "m", "gamma_A": "rad", "gamma_B": "rad"}
+PARAM_DESCRIPTIONS = {
+    "k": "crease rotational stiffness per unit crease length",
+    "mu": "stiffness ratio of the shared creases of sheet B",
+    "lambda": "ratio k*/k of the shared-crease deviation stiffness (k* = lambda k 1 mm)",
+    "c0": "crease viscous damping per unit crease length",
+    "rho": "areal density of the facets",
+    "theta0": "stress-free fold angle theta_A^0",
+    "theta_init": "initial fold angle theta_A of every half-cell (released at the theta_dot of the scene)",
+    "a_A": "crease length a of the bottom sheet A",
+    "b": "crease length b shared by both sheets",
+    "gamma_A": "sector angle of sheet A",
+    "gamma_B": "sector angle of sheet B",
+}
+
+
+class _Shim:
+    """The FMU binary's status/log entry points (absent when run outside an FMU)."""
+
+    def __init__(self, resources: str | None):
+        self.lib = None
+        if not resources:
+            return
+        ident = "MiuraTube"
+        for cand in (Path(resources).parent / "binaries" / "linux64" / f"{ident}.so",):
+            if cand.exists():
+                try:
+                    lib = ctypes.CDLL(str(cand))
+                    lib.miura_shim_log.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p]
+                    lib.miura_shim_status.argtypes = [ctypes.c_int]
+                    self.lib = lib
+                except (OSError, AttributeError):
+                    self.lib = None
+
+
+class MiuraTube(Fmi2Slave):
+    author = "miura-fmu"
+    description = "Transient deployment dynamics of a Miura-origami tube (Wu, Fang, Chen, Xu)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        res = Path(self.resources) if self.resources else Path(__file__).resolve().parent
+        self._shim = _Shim(self.resources)
+        cfg = json.loads((res / CONFIG_NAME).read_text())
+        self.config = cfg
+        self.model = CompiledModel.load(res / "model")
+        self.inst = self.model.instance()
+        m = self.model
+        self.n2 = n2 = 2 * m.N
+        self._mode = "instantiated"
+
+        # -- parameter values (scene names) and the model's p vector --------------------------
+        self._pnames = [n for n in TUNABLE + FIXED if n in m.param_names or n == "theta_init"]
+        self._params = TubeParameters.from_mapping(cfg["parameters"])
+        self._p = np.array(self._params.values_for(m.param_names))
+        self._u = np.zeros(max(m.n_input, 1))
+        s = cfg["solver"]
+        self.solver_method = int(METHODS[s["method"]])
+        self.tolerance = float(s["rtol"])
+        self.abs_tolerance = float(s["atol"])
+        self.max_step = float(s.get("h_max", 0.0))
+        self.rk4_step = float(s.get("h", 1e-4))
+        self.max_steps = int(min(s.get("max_steps", 10_000_000), 2**31 - 1))
+        self._opts = np.zeros(6)
+        self._set_opts()
+
+        # -- the Real value table, laid out as the registration order --------------------------
+        names = list(m.output_names)  # theta[1..2N], omega, x[1..2N], y[1..2N], T, V
+        extra = (["E_dissipated", "energy_residual"] + [f"dx[{i}]" for i in range(1, n2 + 1)]
+                 + [f"dy[{i}]" for i in range(1, n2 + 1)] + ["tip_x", "tip_y", "length"])
+        self._real_outputs = names + extra
+        self._idx = {nm: i for i, nm in enumerate(self._real_outputs)}
+        n_out = len(self._real_outputs)
+        self._param_vr = {nm: n_out + j for j, nm in enumerate(self._pnames)}
+        solver_reals = ["tolerance", "abs_tolerance", "max_step", "rk4_step"]
+        self._solver_vr = {nm: n_out + len(self._pnames) + j for j, nm in enumerate(solver_reals)}
+        self._R = np.zeros(n_out + len(self._pnames) + len(solver_reals))
+        self._y_view = self._R[:m.n_out]
+        self._sl_x = slice(2 * n2, 3 * n2)
+        self._sl_y = slice(3 * n2, 4 * n2)
+        i = self._idx
+        self._sl_dx = slice(i["dx[1]"], i["dx[1]"] + n2)
+        self._sl_dy = slice(i["dy[1]"], i["dy[1]"] + n2)
+        self._i_T, self._i_V, self._i_E, self._i_res = i["T"], i["V"], i["E_dissipated"], i["energy_residual"]
+        self._i_tipx, self._i_tipy, self._i_len = i["tip_x"], i["tip_y"], i["length"]
+        self._iE_state = (2 * m.n_dof + list(m.quad_names).index("E_dissipated")
+                          if "E_dissipated" in m.quad_names else None)
+        lib = m.lib
+        self._c_outputs = lib.miura_outputs
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._x = np.zeros(m.n_state)
+        self._px = self._x.ctypes.data_as(dp)
+        self._pp = self._p.ctypes.data_as(dp)
+        self._pu = self._u.ctypes.data_as(dp)
+        self._py = self._y_view.ctypes.data_as(dp)
+        self._ws = self.inst._ws
+        self._x_backup = np.zeros(m.n_state)
+        self._t = 0.0
+        self._E0 = 0.0
+        self._x_start = np.zeros(n2)
+        self._y_start = np.zeros(n2)
+
+        self._register(n2)
+        self._start()
+
+    # -- variables -------------------------------------------------------------------------
+    def _register(self, n2: int) -> None:
+        out = Fmi2Causality.output
+        desc = {}
+        for i in range(1, n2 + 1):
+            desc[f"theta[{i}]"] = f"fold angle theta_A of half-cell {i}"
+            desc[f"omega[{i}]"] = f"fold rate d(theta_A)/dt of half-cell {i}"
+            desc[f"x[{i}]"] = f"x position of vertex ({i},1)"
+            desc[f"y[{i}]"] = f"y position of vertex ({i},1)"
+            desc[f"dx[{i}]"] = f"x displacement of vertex ({i},1) since the start"
+            desc[f"dy[{i}]"] = f"y displacement of vertex ({i},1) since the start"
+        desc.update({
+            "T": "kinetic energy", "V": "potential (crease) energy",
+            "E_dissipated": "energy dissipated by crease damping since the start",
+            "energy_residual": "energy balance T + V + E_dissipated - (T + V)(start) (0 up to solver error; "
+                               "not meaningful after tuning k, mu, lambda)",
+            "tip_x": f"x position of the free end, vertex ({n2},1)",
+            "tip_y": f"y position of the free end, vertex ({n2},1)",
+            "length": f"tube length x[{n2}]",
+        })
+        R = self._R
+        for j, nm in enumerate(self._real_outputs):
+            self.register_variable(Real(nm, causality=out, variability=Fmi2Variability.continuous,
+                                        description=desc[nm], getter=(lambda j=j: R[j])), nested=False)
+        for nm in self._pnames:
+            var = Fmi2Variability.tunable if nm in TUNABLE else Fmi2Variability.fixed
+            vr = self._param_vr[nm]
+            self.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=var,
+                                        initial=Fmi2Initial.exact, description=PARAM_DESCRIPTIONS[nm],
+                                        getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_param(nm, v))),
+                                   nested=False)
+        sdesc = {"tolerance": "relative tolerance rtol of the adaptive solver",
+                 "abs_tolerance": "absolute tolerance atol of the adaptive solver",
+                 "max_step": "largest solver step h_max (0: unlimited)",
+                 "rk4_step": "step of the fixed-step RK4 method (solver_method = 0)"}
+        for nm, vr in self._solver_vr.items():
+            self.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
+                                        initial=Fmi2Initial.exact, description=sdesc[nm],
+                                        getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_solver(nm, v))),
+                                   nested=False)
+        self.register_variable(Integer("fold_through", causality=out, variability=Fmi2Variability.discrete,
+                                       description="number of half-cells with |theta| > pi/2 (folded through the "
+                                                   "flat-folded state: facets pass through each other)",
+                                       getter=self._fold_through), nested=False)
+        self.register_variable(Integer("solver_method", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
+                                       description="integrator: 0 rk4 (fixed step), 1 dopri5 (adaptive), 2 rodas4 (stiff)",
+                                       getter=lambda: self.solver_method,
+                                       setter=lambda v: self._set_int("solver_method", v)), nested=False)
+        self.register_variable(Integer("max_steps", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.tunable, initial=Fmi2Initial.exact,
+                                       description="largest number of solver steps in one communication step",
+                                       getter=lambda: self.max_steps,
+                                       setter=lambda v: self._set_int("max_steps", v)), nested=False)
+        self._int_vrs = {v.value_reference for v in self.vars.values() if isinstance(v, Integer)}
+        self._real_vr_max = len(R)
+
+    def _fold_through(self) -> int:
+        return int(np.count_nonzero(np.abs(self._R[:self.n2]) > HALF_PI))
+
+    # -- errors --------------------------------------------------------------------------------
+    def _report(self, msg: str, status: Fmi2Status = Fmi2Status.error) -> None:
+        """Log `msg` so the host sees it with debug logging off, and raise the call's status."""
+        msg = msg.replace("%", " percent")
+        category = f"logStatus{status.name.capitalize()}"
+        if self._shim.lib is not None:
+            self._shim.lib.miura_shim_log(int(status), category.encode(), msg.encode())
+            self._shim.lib.miura_shim_status(int(status))
+        else:
+            self.log(msg, status, category)
+
+    # -- parameters ------------------------------------------------------------------------
+    def _set_param(self, name: str, value) -> None:
+        if name in FIXED and self._mode == "stepping":
+            self._report(f"parameter `{name}` is fixed: it can only be set before fmi2ExitInitializationMode "
+                         f"(got {value!r} at t = {self._t:.9g} s); value unchanged")
+            return
+        try:
+            new = self._params.replace(**{"lambda" if name == "lambda" else name: float(value)})
+        except (ValueError, TypeError) as e:
+            self._report(f"fmi2SetReal: {e}; value unchanged")
+            return
+        self._params = new
+        self._p[:] = new.values_for(self.model.param_names)
+        self._R[self._param_vr[name]] = float(value)
+        if self._mode != "stepping":
+            self._start()
+
+    def _set_opts(self) -> None:
+        o = self._opts
+        o[0], o[1], o[2], o[3], o[4], o[5] = (self.tolerance, self.abs_tolerance, self.max_step, self.rk4_step,
+                                              float(self.max_steps), 0.0)
+
+    def _set_solver(self, name: str, value) -> None:
+        v = float(value)
+        ok = math.isfinite(v) and (v >= 0 if name == "max_step" else v > 0)
+        if name == "tolerance" and ok and v < 1e-14:
+            ok = False
+        if not ok:
+            rule = {"tolerance": "a finite number in [1e-14, inf)", "abs_tolerance": "a finite number > 0",
+                    "max_step": "a finite number of seconds >= 0 (0: unlimited)",
+                    "rk4_step": "a finite number of seconds > 0"}[name]
+            self._report(f"fmi2SetReal: parameter `{name}` = {v!r} is invalid: it must be {rule}; value unchanged")
+            return
+        setattr(self, name, v)
+        self._R[self._solver_vr[name]] = v
+        self._set_opts()
+
+    def _set_int(self, name: str, value) -> None:
+        v = int(value)
+        if name == "solver_method":
+            if self._mode == "stepping":
+                self._report(f"parameter `solver_method` is fixed: it can only be set before "
+                             f"fmi2ExitInitializationMode (got {v}); value unchanged")
+                return
+            if v not in METHODS.values():
+                self._report(f"fmi2SetInteger: parameter `solver_method` = {v} is invalid: it must be one of "
+                             + ", ".join(f"{i} ({k})" for k, i in METHODS.items()) + "; value unchanged")
+                return
+            if v != self.solver_method:
+                self.inst.reset()
+        elif v < 1:
+            self._report(f"fmi2SetInteger: parameter `max_steps` = {v} is invalid: it must be a whole number >= 1; "
+                         "value unchanged")
+            return
+        setattr(self, name, v)
+        self._set_opts()
+
+    # -- state -------------------------------------------------------------------------------
+    def _start(self) -> None:
+        """The initial state from the parameters (before stepping starts)."""
+        m, P = self.model, self._params
+        n = m.n_dof
+        th, thd = np.array(P.theta_init), np.array(self.config.get("theta_dot_init", [0.0] * self.n2))
+        x = self._x
+        x[:] = 0.0
+        if n == 1:
+            x[0], x[1] = th[0], thd[0]
+        else:
+            x[:n], x[n:2 * n] = th, thd
+        self._t = float(self._t0) if hasattr(self, "_t0") else 0.0
+        self.inst.reset()
+        for nm, vr in self._param_vr.items():
+            v = P.get(nm)
+            self._R[vr] = v[0] if isinstance(v, tuple) else v
+        for nm, vr in self._solver_vr.items():
+            self._R[vr] = getattr(self, nm)
+        st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
+        if st:
+            self._report(f"the initial state gives non-finite outputs ({STATUS.get(st, st)})")
+        self._x_start[:] = self._R[self._sl_x]
+        self._y_start[:] = self._R[self._sl_y]
+        self._E0 = float(self._R[self._i_T] + self._R[self._i_V])
+        self._derived()
+
+    def _derived(self) -> None:
+        R = self._R
+        np.subtract(R[self._sl_x], self._x_start, out=R[self._sl_dx])
+        np.subtract(R[self._sl_y], self._y_start, out=R[self._sl_dy])
+        R[self._i_tipx] = R[self._i_len] = R[3 * self.n2 - 1]
+        R[self._i_tipy] = R[4 * self.n2 - 1]
+        E = self._x[self._iE_state] if self._iE_state is not None else 0.0
+        R[self._i_E] = E
+        R[self._i_res] = R[self._i_T] + R[self._i_V] + E - self._E0
+
+    # -- FMI -----------------------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        self._t0 = float(start_time)
+        self._t = self._t0
+
+    def enter_initialization_mode(self):
+        self._mode = "initialization"
+
+    def exit_initialization_mode(self):
+        self._start()
+        self._mode = "stepping"
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            x = self._x
+            self._x_backup[:] = x
+            st = self.inst.integrate(current_time, current_time + step_size, x, self._p, self._u, self._opts,
+                                     self.solver_method)
+            if st == 0:
+                st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
+            if st:
+                reached = self._t
+                x[:] = self._x_backup
+                self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
+                self._derived()
+                msg = {1: f"the maximum number of solver steps (max_steps = {self.max_steps}) was reached in this "
+                          "communication step (raise `max_steps`, or use solver_method = 2 (rodas4) for stiff cases)",
+                       3: f"{STATUS[3]} (check the parameters; the tube may have reached a singular configuration)",
+                       }.get(st, STATUS.get(st, f"status {st}"))
+                self._report(f"fmi2DoStep from t = {current_time:.9g} s with h = {step_size:.6g} s failed: "
+                             f"{msg}; the state is left at t = {reached:.9g} s")
+                return False
+            self._t = current_time + step_size
+            self._derived()
+            return True
+        except Exception as e:  # never let an exception become fmi2Fatal
+            self._report(f"fmi2DoStep at t = {current_time!r} s failed: {type(e).__name__}: {e}\n"
+                         + traceback.format_exc(limit=4))
+            return False
+
+    def terminate(self):
+        pass
+
+    # -- fast getters/setters (the default ones loop over variable objects) --------------------
+    def get_real(self, vrs):
+        try:
+            return self._R[vrs].tolist()
+        except IndexError:
+            return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        for vr, v in zip(vrs, values):
+            var = self.vars.get(vr)
+            if var is None or not isinstance(var, Real):
+                self._report(f"fmi2SetReal: value reference {vr} is not a Real variable")
+            elif var.setter is None or var.causality != Fmi2Causality.parameter:
+                self._report(f"fmi2SetReal: variable `{var.name}` (value reference {vr}) is an output: "
+                             "it cannot be set")
+            else:
+                var.setter(v)
+
+    def set_integer(self, vrs, values):
+        for vr, v in zip(vrs, values):
+            var = self.vars.get(vr)
+            if var is None or not isinstance(var, Integer) or var.setter is None:
+                name = f"`{var.name}` " if var is not None else ""
+                self._report(f"fmi2SetInteger: variable {name}(value reference {vr}) is not a settable Integer")
+            else:
+                var.setter(v)
+
+    # -- FMU state: everything needed to continue exactly -------------------------------------
+    def _get_fmu_state(self):
+        return {
+            "version": 1,
+            "t": self._t,
+            "x": self._x.tolist(),
+            "R": self._R.tolist(),
+            "carry": self.inst.carry().tolist(),
+            "params": {nm: self._R[vr] for nm, vr in self._param_vr.items()},
+            "solver": [self.solver_method, self.tolerance, self.abs_tolerance, self.max_step, self.rk4_step,
+                       self.max_steps],
+            "E0": self._E0,
+            "x_start": self._x_start.tolist(),
+            "y_start": self._y_start.tolist(),
+            "mode": self._mode,
+            "t0": getattr(self, "_t0", 0.0),
+        }
+
+    def _set_fmu_state(self, state):
+        try:
+            if state.get("version") != 1 or len(state["x"]) != self._x.size or len(state["R"]) != self._R.size:
+                raise ValueError("the FMU state is not from this FMU (wrong version or sizes)")
+            kw = {("lambda" if nm == "lambda" else nm): v for nm, v in state["params"].items()}
+            self._params = self._params.replace(**kw)
+            self._p[:] = self._params.values_for(self.model.param_names)
+            (self.solver_method, self.tolerance, self.abs_tolerance, self.max_step, self.rk4_step,
+             self.max_steps) = state["solver"]
+            self._set_opts()
+            self._x[:] = state["x"]
+            self._R[:] = state["R"]
+            self.inst.set_carry(np.array(state["carry"]))
+            self._t = state["t"]
+            self._t0 = state["t0"]
+            self._E0 = state["E0"]
+            self._x_start[:] = state["x_start"]
+            self._y_start[:] = state["y_start"]
+            self._mode = state["mode"]
+        except Exception as e:
+            self._report(f"fmi2SetFMUstate: {type(e).__name__}: {e}")
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return json.dumps(state, allow_nan=True).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return json.loads(data.decode("utf-8"))
+
+
+__all__ = ["MiuraTube"]
