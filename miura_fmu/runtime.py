@@ -185,32 +185,28 @@ class Instance:
             raise ValueError(f"`{what}` must have {n} values, got {a.size}")
         return a
 
-    def rhs(self, x, p, u=()) -> np.ndarray:
+    def _call(self, fname: str, size: int, x, p, u) -> np.ndarray:
+        """The one place that calls an evaluation function of the library; a status becomes SolverError."""
         m = self.model
         x, p, u = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p"), self._vec(u, m.n_input, "u")
-        out = np.empty(m.n_state)
-        st = m.lib.miura_rhs(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
+        out = np.empty(size)
+        st = getattr(m.lib, fname)(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
         if st:
-            raise SolverError(st, "rhs")
+            raise SolverError(st, fname)
         return out
+
+    def rhs(self, x, p, u=()) -> np.ndarray:
+        """x' = F(x, p, u)."""
+        return self._call("miura_rhs", self.model.n_state, x, p, u)
 
     def jacobian(self, x, p, u=()) -> np.ndarray:
-        m = self.model
-        x, p, u = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p"), self._vec(u, m.n_input, "u")
-        out = np.empty(m.n_state * m.n_state)
-        st = m.lib.miura_jac(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
-        if st:
-            raise SolverError(st, "jacobian")
-        return out.reshape(m.n_state, m.n_state, order="F")
+        """dF/dx (n_state x n_state)."""
+        n = self.model.n_state
+        return self._call("miura_jac", n * n, x, p, u).reshape(n, n, order="F")
 
     def outputs(self, x, p, u=()) -> np.ndarray:
-        m = self.model
-        x, p, u = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p"), self._vec(u, m.n_input, "u")
-        out = np.empty(m.n_out)
-        st = m.lib.miura_outputs(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
-        if st:
-            raise SolverError(st, "outputs")
-        return out
+        """theta, omega, x[i], y[i] of vertices (i,1), T, V (see meta 'output_names')."""
+        return self._call("miura_outputs", self.model.n_out, x, p, u)
 
     def vertices(self, x, p) -> np.ndarray:
         """Vertices (i,j), j = 1..4, i = 0..2N: array (4, 2N+1, 3)."""
