@@ -129,3 +129,29 @@ def test_methods_agree_on_nominal(nominal_scene, nominal_result, method, opts):
     assert np.max(np.abs(r.tip_x - nominal_result.tip_x[:k])) < 2e-6
     assert np.max(np.abs(r.tip_y - nominal_result.tip_y[:k])) < 2e-6
     assert r.stats["rhs_evaluations"] > 0 and r.stats["steps"] > 0
+
+
+def test_rk4_converges_at_fourth_order(nominal_scene):
+    """Slope of log(error) against log(h) for the paper's RK4, against a tight RODAS4 reference."""
+    sc = replace(nominal_scene, t_end=0.2, dt_out=0.01)
+    ref = simulate(sc, options=SolverOptions("dopri5", rtol=1e-13, atol=1e-15))
+    hs = [8e-4, 4e-4, 2e-4]
+    errs = []
+    for h in hs:
+        r = simulate(sc, options=SolverOptions("rk4", h=h))
+        errs.append(np.max(np.abs(r.theta - ref.theta)))
+    slopes = np.diff(np.log(errs)) / np.diff(np.log(hs))
+    assert np.all(slopes > 3.6) and np.all(slopes < 4.6), (errs, slopes)
+
+
+def test_adaptive_error_follows_tolerance(nominal_scene):
+    """Tip error of DOPRI5 and RODAS4 shrinks with the tolerance (and stays within a few 1e3 tol)."""
+    sc = replace(nominal_scene, t_end=0.5)
+    ref = simulate(sc, options=SolverOptions("dopri5", rtol=1e-13, atol=1e-15))
+    for method in ("dopri5", "rodas4"):
+        e = []
+        for tol in (1e-5, 1e-7, 1e-9):
+            r = simulate(sc, options=SolverOptions(method, rtol=tol, atol=tol * 1e-2))
+            e.append(np.max(np.abs(r.tip_x - ref.tip_x)))
+            assert e[-1] < 3e3 * tol * 0.3, (method, tol, e[-1])
+        assert e[0] > e[1] > e[2], (method, e)
