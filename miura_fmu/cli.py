@@ -3,8 +3,10 @@
     miura simulate [SCENE] [--set NAME=VALUE ...] [--json] [--csv FILE] [--plot FILE.png]
                    [--method M] [--rtol R] [--atol A] [--h H]
     miura scenes
+    miura sweep [SCENE] --grid NAME=a:b:n[:log] | --grid NAME=v1,v2 | --list POINTS.csv [--set NAME=VALUE]
+                --out FILE.csv [--workers N] [--scheduler ADDRESS] [--no-progress]
 
-Exit codes: 0 success, 1 the simulation failed (solver status), 2 bad input.
+Exit codes: 0 success, 1 the simulation failed (solver status; for sweep: any point failed), 2 bad input.
 """
 from __future__ import annotations
 
@@ -100,6 +102,12 @@ def cmd_scenes(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import cli_sweep
+
+    return cli_sweep(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="miura", description="Transient deployment dynamics of a Miura-origami tube")
     sub = ap.add_subparsers(dest="command")
@@ -117,6 +125,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
     sc = sub.add_parser("scenes", help="list the shipped scenes")
     sc.set_defaults(func=cmd_scenes)
+    sw = sub.add_parser("sweep", help="simulate a grid or list of parameter points; one CSV row of indexes each")
+    sw.add_argument("scene", nargs="?", default="paper-nominal", help="scene name or path to a .toml")
+    sw.add_argument("--grid", action="append", default=[], metavar="NAME=SPEC",
+                    help="a grid axis: a:b:n (linspace), a:b:n:log (geomspace) or v1,v2,...; repeatable (cartesian product)")
+    sw.add_argument("--list", metavar="POINTS.csv", help="explicit points: a CSV with a header of parameter names")
+    sw.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a fixed value for every point; repeatable")
+    sw.add_argument("--out", required=True, metavar="FILE.csv",
+                    help="results CSV; rows are appended as points finish and points already in it are skipped (resume)")
+    sw.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all cores)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.set_defaults(func=cmd_sweep)
     return ap
 
 
