@@ -128,10 +128,12 @@ def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path)
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         polys, colors = [], []
         for i in range(V.shape[1] - 1):
-            for j, jn, c in ((1, 0, "#4c72b0"), (1, 2, "#4c72b0"), (3, 0, "#dd8452"), (3, 2, "#dd8452")):
+            # sheet A (vertex 2, blue) and sheet B (vertex 4, orange, see-through: A nests inside it)
+            for j, jn, c in ((1, 0, (0.30, 0.45, 0.69, 0.95)), (1, 2, (0.30, 0.45, 0.69, 0.95)),
+                             (3, 0, (0.87, 0.52, 0.32, 0.35)), (3, 2, (0.87, 0.52, 0.32, 0.35))):
                 polys.append([V[jn, i], V[j, i], V[j, i + 1], V[jn, i + 1]])
                 colors.append(c)
-        ax.add_collection3d(Poly3DCollection(polys, facecolors=colors, edgecolors="k", linewidths=0.4, alpha=0.8))
+        ax.add_collection3d(Poly3DCollection(polys, facecolors=colors, edgecolors="k", linewidths=0.4))
         pts = V.reshape(-1, 3)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         mid, span = (lo + hi) / 2, float((hi - lo).max()) / 2 or 1.0
@@ -143,7 +145,7 @@ def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path)
         ax.set_ylabel("y (mm)")
         ax.set_zlabel("z (mm)")
         ax.view_init(elev=22, azim=-60)
-        ax.set_title(f"{title}\nlength {V[0, -1, 0]:.1f} mm")
+        ax.set_title(f"{title}\nlength {V[0, -1, 0]:.1f} mm (blue: sheet A, orange: sheet B)", fontsize=9)
     fig.suptitle(f"Miura-ori tube, N = {scene.params.N} ({scene.name})")
     fig.tight_layout()
     fig.savefig(path)
