@@ -35,6 +35,7 @@ import os
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -467,7 +468,8 @@ def _run_local(scene, todo, libs, workers, record, progress) -> None:
                 record(run_point(scene, p, libs))
                 bar.update()
             return
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        ex = ProcessPoolExecutor(max_workers=workers)
+        try:
             futs = {ex.submit(run_point, scene, p, libs): p for p in todo}
             pending = set(futs)
             while pending:
@@ -475,10 +477,16 @@ def _run_local(scene, todo, libs, workers, record, progress) -> None:
                 for f in finished:
                     try:
                         row = f.result()
-                    except Exception as e:  # the worker process died (BrokenProcessPool, ...)
+                    except BrokenProcessPool as e:  # every pending point fails with it: keep them for a resume
+                        raise RuntimeError(
+                            f"a worker process died ({e}); the finished points are saved: rerun to compute the "
+                            "rest (with --workers 1 to see which point kills it)") from e
+                    except Exception as e:  # the point could not be sent or returned (pickling, ...)
                         row = {**futs[f], **_error_row(f"{type(e).__name__}: {e}")}
                     record(row)
                     bar.update()
+        finally:  # on Ctrl-C do not run the rest: the finished rows are in the CSV already
+            ex.shutdown(wait=True, cancel_futures=True)
     finally:
         bar.close()
 
@@ -489,23 +497,41 @@ def _run_dask(scene, todo, libs, scheduler, record, progress) -> int:
     except ImportError:
         raise SweepError("`scheduler` needs dask.distributed: pip install 'dask[distributed]'") from None
     own = isinstance(scheduler, str)
-    client = Client(scheduler, timeout="30s") if own else scheduler
+    if own:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as e:
+            raise SweepError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there ({e}); start one "
+                             "with `dask scheduler` and workers with `dask worker ADDRESS`") from None
+    else:
+        client = scheduler
     bar = _progress(len(todo), progress, "sweep (dask)")
+    futs: dict = {}
     try:
         n_workers = len(client.nthreads())
+        if n_workers == 0:
+            try:
+                client.wait_for_workers(1, timeout=30)
+            except TimeoutError:
+                raise SweepError(f"--scheduler {client.scheduler.address}: no Dask workers connected within 30 s; "
+                                 "start some with `dask worker ADDRESS`") from None
+            n_workers = len(client.nthreads())
         if not todo:
             return n_workers
         scene_f = client.scatter(scene, broadcast=True)
         futs = {client.submit(run_point, scene_f, p, libs, pure=False): p for p in todo}
         for f in as_completed(list(futs)):
+            p = futs.pop(f)
             try:
                 row = f.result()
             except Exception as e:  # a worker died or the task could not run
-                row = {**futs[f], **_error_row(f"{type(e).__name__}: {e}")}
+                row = {**p, **_error_row(f"{type(e).__name__}: {e}")}
             record(row)
             bar.update()
-            f.release()
         return n_workers
+    except BaseException:
+        client.cancel(list(futs))
+        raise
     finally:
         bar.close()
         if own:
@@ -535,7 +561,7 @@ def print_summary(res: SweepResult, file=None) -> None:
     print(f"sweep: {res.total} points over {', '.join(res.parameters)}", file=file)
     print(f"  done {res.computed} ({res.failed} failed), skipped {res.skipped} already in {res.out}"
           + (f", {res.duplicates} duplicate points ignored" if res.duplicates else ""), file=file)
-    print(f"  wall time {res.wall_time:.2f} s on {where}", file=file)
+    print(f"  wall time {res.wall_time:.2f} s" + (f" on {where}" if res.computed else " (nothing left to compute)"), file=file)
     if res.failed:
         msgs: dict[str, int] = {}
         for r in res.rows:
@@ -546,12 +572,18 @@ def print_summary(res: SweepResult, file=None) -> None:
 
 
 def cli_sweep(args) -> int:
-    """The `miura sweep` handler: 0 all points succeeded, 1 some failed (SweepError -> exit 2 in cli.main)."""
+    """The `miura sweep` handler: 0 all points succeeded, 1 some failed, 130 interrupted (resumable);
+    a SweepError (bad input) is exit 2 in cli.main."""
     grid = parse_grid(args.grid) if args.grid else None
     points = read_points_csv(args.list) if args.list else None
     fixed = parse_set(args.set) if args.set else None
-    res = sweep(args.scene, grid, points, fixed, out=args.out, workers=args.workers, scheduler=args.scheduler,
-                progress=not args.no_progress)
+    try:
+        res = sweep(args.scene, grid, points, fixed, out=args.out, workers=args.workers, scheduler=args.scheduler,
+                    progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"miura sweep: interrupted; the finished points are in {args.out}: rerun the same command to "
+              "compute the rest", file=sys.stderr)
+        return 130
     print_summary(res)
     return 0 if res.success else 1
 
