@@ -7,6 +7,7 @@ rtol 1e-8). The full grid is 46 x 50 = 2300 points (k in steps of 1 mN/rad, mu i
     python3 benchmarks/sweep_fig8.py            # full grid on all cores, then 1 vs 2 Dask workers
     python3 benchmarks/sweep_fig8.py --quick    # 5 x 5 grid, and 1 vs 2 Dask workers on 4 x 4
     python3 benchmarks/sweep_fig8.py --workers 2 --dask-grid 8x8 --no-plot
+    python3 benchmarks/sweep_fig8.py --set dt_out=0.01 --no-dask   # output every 10 ms instead of 1 ms
 
 Writes to benchmarks/results/: fig8_<grid>.csv (one row per point, `miura sweep` format),
 fig8_dask_<n>w.csv, sweep_fig8_timing<suffix>.csv (one row per run: wall time, points, failures,
@@ -28,7 +29,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from miura_fmu.sweep import parse_row, read_results, sweep  # noqa: E402
+from miura_fmu.sweep import parse_row, parse_set, read_results, sweep  # noqa: E402
 
 RESULTS = HERE / "results"
 K_RANGE = (0.005, 0.05)   # N/rad
@@ -65,11 +66,12 @@ def _row(run: str, executor: str, res, csv_path: Path) -> dict:
     }
 
 
-def run_local(shape, workers, progress) -> tuple[dict, Path]:
+def run_local(shape, workers, progress, fixed=None) -> tuple[dict, Path]:
     grid = fig8_grid(*shape)
-    out = _fresh(RESULTS / f"fig8_{shape[0]}x{shape[1]}.csv")
-    res = sweep("paper-nominal", grid, out=out, workers=workers, progress=progress)
-    return _row(f"fig8 {shape[0]}x{shape[1]}", "local processes", res, out), out
+    tag = "".join(f"_{k}{v:g}" for k, v in (fixed or {}).items())
+    out = _fresh(RESULTS / f"fig8_{shape[0]}x{shape[1]}{tag}.csv")
+    res = sweep("paper-nominal", grid, fixed=fixed, out=out, workers=workers, progress=progress)
+    return _row(f"fig8 {shape[0]}x{shape[1]}{tag}", "local processes", res, out), out
 
 
 def run_dask(shape, n_workers_list, progress) -> list[dict]:
@@ -135,6 +137,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count(), help="local worker processes (default: all cores)")
     ap.add_argument("--dask-grid", type=_shape, help="grid of the 1 vs 2 Dask workers comparison (default 10x10, --quick 4x4)")
     ap.add_argument("--dask-workers", default="1,2", help="Dask worker counts to compare (default 1,2)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a fixed value for the local grid, e.g. dt_out=0.01 (coarser output)")
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask comparison")
     ap.add_argument("--no-local", action="store_true", help="skip the local grid")
     ap.add_argument("--no-plot", action="store_true", help="no index maps")
@@ -143,12 +147,12 @@ def main(argv=None) -> int:
     shape = a.grid or ((5, 5) if a.quick else (46, 50))
     dshape = a.dask_grid or ((4, 4) if a.quick else (10, 10))
     RESULTS.mkdir(parents=True, exist_ok=True)
-    suffix = "_quick" if a.quick else ""
+    suffix = ("_quick" if a.quick else "") + "".join(f"_{x.replace('=', '')}" for x in a.set)
     rows = []
     t0 = time.perf_counter()
     if not a.no_local:
         print(f"local sweep: {shape[0]} x {shape[1]} = {shape[0] * shape[1]} points on {a.workers} workers", file=sys.stderr)
-        row, out = run_local(shape, a.workers, not a.no_progress)
+        row, out = run_local(shape, a.workers, not a.no_progress, parse_set(a.set) if a.set else None)
         rows.append(row)
         if not a.no_plot:
             plot(out, out.with_suffix(".png"))
