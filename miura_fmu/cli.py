@@ -50,7 +50,7 @@ def _print_summary(r) -> None:
     s = r.summary()
     sc = r.scene
     print(f"scene {sc.name}: N = {sc.params.N} ({2 * sc.params.N} half-cells), effects: {', '.join(sc.effects) or 'none'}")
-    print(f"  t_end = {sc.t_end} s, output every {sc.dt_out * 1e3:g} ms, solver {sc.solver.method if True else ''}")
+    print(f"  t_end = {sc.t_end} s, output every {sc.dt_out * 1e3:g} ms, solver {sc.solver.method}")
     print(f"  status: {s['status']} ({s['message']})")
     print(f"  settling time   Ts,x = {s['settling_time_x']:.4f} s   Ts,y = {s['settling_time_y']:.4f} s")
     print(f"  overshoot       x^ = {s['overshoot_x'] * 1e3:.3f} mm   y^+ = {s['overshoot_y_plus'] * 1e3:.3f} mm"

@@ -129,7 +129,7 @@ class SimulationResult:
                            + [repr(float(v)) for v in self.theta[k]])
 
 
-def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarray, t: np.ndarray):
+def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarray):
     """Fold-through and snap-through events per half-cell from the integrator's monitors."""
     n2 = 2 * scene.params.N
     dof = (lambda i: i) if model.n_dof == n2 else (lambda i: 0)
@@ -137,7 +137,6 @@ def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarr
     for i in range(n2):
         m = mon[dof(i)]
         if m[0] >= 0:
-            k = int(np.nanargmax(np.abs(theta[:, i])))
             ev = {"kind": "fold_through", "half_cell": i + 1, "time": float(m[0]), "count": int(m[1]),
                   "max_abs_theta": float(m[2]), "time_of_max": float(m[3]),
                   "final_theta": float(theta[-1, i])}
@@ -147,7 +146,6 @@ def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarr
                 f"pass through each other) at t = {m[0]:.4f} s, reaching {math.degrees(m[2]):.1f} deg at "
                 f"t = {m[3]:.4f} s" + ("" if abs(theta[-1, i]) < HALF_PI else
                                        f", and ends folded through at {math.degrees(theta[-1, i]):.1f} deg"))
-            del k
         if m[4] >= 0:
             events.append({"kind": "snap_through", "half_cell": i + 1, "time": float(m[4]), "count": int(m[5])})
     return events, warnings
@@ -194,7 +192,7 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     idx = transient_indexes(t[ok], xs[ok, -1], ys[ok, -1]) if reached >= 1 else {
         k: float("nan") for k in ("settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus",
                                   "overshoot_y_minus")} | {"settled": False}
-    events, warnings = _events(scene, model, mon, theta[ok], t[ok])
+    events, warnings = _events(scene, model, mon, theta[ok])
     if st == 0 and not idx["settled"]:
         warnings.append(f"not settled: the tip is still outside its error band at t_end = {scene.t_end} s; "
                         "the indexes use the last value as the final one (raise t_end)")
