@@ -140,6 +140,9 @@ class MiuraTube(Fmi2Slave):
         self._py = self._y_view.ctypes.data_as(dp)
         self._ws = self.inst._ws
         self._x_backup = np.zeros(m.n_state)
+        self._carry_backup = np.zeros(m.n_carry)  # the C workspace's carried solver state
+        self._p_carry = self._carry_backup.ctypes.data_as(dp)
+        self._c_carry_get, self._c_carry_set = lib.miura_carry_get, lib.miura_carry_set
         self._t = 0.0
         self._E0 = 0.0
         self._x_start = np.zeros(n2)
@@ -329,6 +332,7 @@ class MiuraTube(Fmi2Slave):
         try:
             x = self._x
             self._x_backup[:] = x
+            self._c_carry_get(self._ws, self._p_carry)
             st = self.inst.integrate(current_time, current_time + step_size, x, self._p, self._u, self._opts,
                                      self.solver_method)
             if st == 0:
@@ -336,6 +340,7 @@ class MiuraTube(Fmi2Slave):
             if st:
                 reached = self._t
                 x[:] = self._x_backup
+                self._c_carry_set(self._ws, self._p_carry)
                 self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
                 self._derived()
                 msg = {1: f"the maximum number of solver steps (max_steps = {self.max_steps}) was reached in this "

@@ -334,6 +334,29 @@ def test_failed_step_is_an_error_with_a_visible_message(fmu_path, md):
     s.freeInstance()
 
 
+def test_failed_step_leaves_the_solver_state_untouched(fmu_path, md):
+    """After a failed step the run goes on exactly as if the step had never been tried."""
+    v = vrs(md)
+    outs = [v["tip_x"], v["tip_y"], v["theta[1]"]]
+    runs = []
+    for fail in (False, True):
+        s = open_slave(fmu_path, md, f"carry{int(fail)}", capture=LogCapture())
+        s.doStep(0.0, 1e-3)
+        if fail:
+            s.setInteger([v["max_steps"]], [2])
+            with pytest.raises(Exception):
+                s.doStep(1e-3, 0.5)
+            s.setInteger([v["max_steps"]], [10_000_000])
+        t = 1e-3
+        for _ in range(50):
+            s.doStep(t, 1e-3)
+            t += 1e-3
+        runs.append(s.getReal(outs))
+        s.terminate()
+        s.freeInstance()
+    assert runs[0] == runs[1]
+
+
 # -- contents --------------------------------------------------------------------------------------
 def test_fmu_contents(fmu_path, reference):
     with zipfile.ZipFile(fmu_path) as z:
