@@ -55,7 +55,14 @@ class SolverError(RuntimeError):
 
 @dataclass(frozen=True)
 class SolverOptions:
-    """Integration options. `rtol`/`atol` for the adaptive methods, `h` the RK4 step (s)."""
+    """Integration options. `rtol`/`atol` for the adaptive methods, `h` the RK4 step (s).
+
+    `dense` (adaptive methods): True integrates continuously over the whole output grid and
+    interpolates the outputs (DOPRI5's order-4 continuous extension, RODAS4's order-3 one), so the
+    output grid does not limit the step size; False stops the integrator at every output time (what
+    an FMU does at its communication points). RK4 is fixed-step and always stops at output times.
+    `max_steps` counts per output interval with dense = False, per run with dense = True.
+    """
 
     method: str = "dopri5"
     rtol: float = 1e-8
@@ -64,6 +71,7 @@ class SolverOptions:
     h_max: float = 0.0
     max_steps: int = 10_000_000
     h_init: float = 0.0
+    dense: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -80,9 +88,17 @@ class SolverOptions:
                 raise ValueError(f"solver option `{name}` = {v!r} is invalid: it must be a finite number >= 0 (0: automatic)")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ValueError(f"solver option `max_steps` = {self.max_steps!r} is invalid: it must be a whole number >= 1")
+        if not isinstance(self.dense, (bool, np.bool_)):
+            raise TypeError(f"solver option `dense` = {self.dense!r} is invalid: it must be True or False")
 
     def vector(self) -> np.ndarray:
-        return np.array([self.rtol, self.atol, self.h_max, self.h, float(self.max_steps), self.h_init])
+        """The C options vector, laid out as O_RTOL..O_DENSE in csrc/miura_solvers.c."""
+        return np.array([self.rtol, self.atol, self.h_max, self.h, float(self.max_steps), self.h_init,
+                         1.0 if self.dense else 0.0])
+
+
+#: length of the C options vector (O_NOPT in csrc/miura_solvers.c)
+N_OPTIONS = 7
 
 
 class CompiledModel:

@@ -31,10 +31,10 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 try:  # inside the FMU: the copies shipped in resources/
     from miura_fmu_rt.params import TubeParameters
-    from miura_fmu_rt.runtime import METHODS, STATUS, CompiledModel
+    from miura_fmu_rt.runtime import METHODS, N_OPTIONS, STATUS, CompiledModel
 except ImportError:  # in the repository (tests, build-time checks)
     from casadi_model.params import TubeParameters
-    from miura_fmu.runtime import METHODS, STATUS, CompiledModel
+    from miura_fmu.runtime import METHODS, N_OPTIONS, STATUS, CompiledModel
 
 HALF_PI = math.pi / 2
 CONFIG_NAME = "miura_fmu.json"
@@ -106,7 +106,7 @@ class MiuraTube(Fmi2Slave):
         self.max_step = float(s.get("h_max", 0.0))
         self.rk4_step = float(s.get("h", 1e-4))
         self.max_steps = int(min(s.get("max_steps", 10_000_000), 2**31 - 1))
-        self._opts = np.zeros(6)
+        self._opts = np.zeros(N_OPTIONS)  # the C layout O_RTOL..O_DENSE
         self._set_opts()
 
         # -- the Real value table, laid out as the registration order --------------------------
@@ -241,8 +241,9 @@ class MiuraTube(Fmi2Slave):
 
     def _set_opts(self) -> None:
         o = self._opts
-        o[0], o[1], o[2], o[3], o[4], o[5] = (self.tolerance, self.abs_tolerance, self.max_step, self.rk4_step,
-                                              float(self.max_steps), 0.0)
+        # dense = 0: the FMU stops the integrator at every communication point
+        o[0], o[1], o[2], o[3], o[4], o[5], o[6] = (self.tolerance, self.abs_tolerance, self.max_step,
+                                                    self.rk4_step, float(self.max_steps), 0.0, 0.0)
 
     def _set_solver(self, name: str, value) -> None:
         v = float(value)

@@ -15,6 +15,17 @@
  * MIURA_NU, MIURA_NY, MIURA_NV and the generated functions mz_mass, mz_force, mz_power,
  * mz_jacobian, mz_outputs, mz_vertices (CasADi calling convention).
  *
+ * Dense output (miura_simulate with opts[O_DENSE] = 1, adaptive methods): the integration runs
+ * continuously over the whole grid and the states at the output times are interpolated inside the
+ * accepted steps, so the output grid no longer limits the step size:
+ *   DOPRI5: Shampine's (1986) continuous extension of order 4, as in Hairer's dopri5.f (CONTD5):
+ *     y(t0 + s h) = r1 + s (r2 + (1-s) (r3 + s (r4 + (1-s) r5))),
+ *     r1 = y0, r2 = y1 - y0, r3 = h k1 - r2, r4 = r2 - h k7 - r3, r5 = h sum_j d_j k_j.
+ *   RODAS4: the order-3 continuous extension of rodas.f (CONTRO, METH = 1):
+ *     y(t0 + s h) = (1-s) y0 + s (y1 + (1-s) (c2 + s c3)),  c2 = sum_j d2j k_j, c3 = sum_j d3j k_j.
+ * The monitors (fold-through, snap-through) are updated per accepted step either way. With
+ * opts[O_DENSE] = 0 every output time is a step end (what an FMU communication point needs).
+ *
  * Every call returns a status: 0 success, 1 too many steps, 2 step size underflow,
  * 3 non-finite value, 4 singular matrix (mass matrix not positive definite or singular
  * iteration matrix), 5 bad argument.
@@ -31,7 +42,7 @@
 enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5 };
 enum { M_RK4 = 0, M_DOPRI5 = 1, M_RODAS4 = 2 };
 /* solver options (doubles): */
-enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_NOPT };
+enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_DENSE, O_NOPT };
 /* carry state (doubles), saved with the FMU state: */
 enum { C_HNEXT, C_NFEV, C_NJEV, C_NLU, C_NSTEPS, C_NACC, C_NREJ, C_LASTSTATUS, C_HLAST, C_NCARRY };
 #define CARRY_SIZE (C_NCARRY + NMON * MIURA_N)
@@ -48,6 +59,7 @@ typedef struct {
   int piv[NX];
   double k[7][NX];
   double y1[NX], yt[NX], fx[NX], f1[NX];
+  double cont[5][NX]; /* dense output of the last accepted step (see dense_prepare) */
   double carry[CARRY_SIZE];
   const double *p, *u;
 } ws_t;
@@ -372,12 +384,76 @@ static int step_rodas4(ws_t *ws, const double *x, double h, double rtol, double 
   return ST_OK;
 }
 
+
+/* ---- dense output: coefficients of the accepted step (x -> ws->y1, size h), and evaluation ---- */
+
+static void dense_prepare(ws_t *ws, int method, const double *x, double h) {
+  double *r1 = ws->cont[0], *r2 = ws->cont[1], *r3 = ws->cont[2], *r4 = ws->cont[3], *r5 = ws->cont[4];
+  if (method == M_DOPRI5) {
+    static const double d1 = -12715105075.0 / 11282082432.0, d3 = 87487479700.0 / 32700410799.0,
+                        d4 = -10690763975.0 / 1880347072.0, d5 = 701980252875.0 / 199316789632.0,
+                        d6 = -1453857185.0 / 822651844.0, d7 = 69997945.0 / 29380423.0;
+    const double *k1 = ws->fx, *k3 = ws->k[2], *k4 = ws->k[3], *k5 = ws->k[4], *k6 = ws->k[5], *k7 = ws->f1;
+    for (int i = 0; i < NX; ++i) {
+      double dy = ws->y1[i] - x[i], bs = h * k1[i] - dy;
+      r1[i] = x[i]; r2[i] = dy; r3[i] = bs; r4[i] = dy - h * k7[i] - bs;
+      r5[i] = h * (d1 * k1[i] + d3 * k3[i] + d4 * k4[i] + d5 * k5[i] + d6 * k6[i] + d7 * k7[i]);
+    }
+  } else { /* RODAS4 (rodas.f METH = 1) */
+    static const double d21 = 10.12623508344586, d22 = -7.487995877610167, d23 = -34.80091861555747,
+                        d24 = -7.992771707568823, d25 = 1.025137723295662, d31 = -0.6762803392801253,
+                        d32 = 6.087714651680015, d33 = 16.43084320892478, d34 = 24.76722511418386,
+                        d35 = -6.594389125716872;
+    const double *k1 = ws->k[0], *k2 = ws->k[1], *k3 = ws->k[2], *k4 = ws->k[3], *k5 = ws->k[4];
+    for (int i = 0; i < NX; ++i) {
+      r1[i] = x[i]; r2[i] = ws->y1[i];
+      r3[i] = d21 * k1[i] + d22 * k2[i] + d23 * k3[i] + d24 * k4[i] + d25 * k5[i];
+      r4[i] = d31 * k1[i] + d32 * k2[i] + d33 * k3[i] + d34 * k4[i] + d35 * k5[i];
+    }
+  }
+}
+
+static void dense_eval(const ws_t *ws, int method, double s, double *y) {
+  const double *r1 = ws->cont[0], *r2 = ws->cont[1], *r3 = ws->cont[2], *r4 = ws->cont[3], *r5 = ws->cont[4];
+  const double s1 = 1.0 - s;
+  if (method == M_DOPRI5)
+    for (int i = 0; i < NX; ++i) y[i] = r1[i] + s * (r2[i] + s1 * (r3[i] + s * (r4[i] + s1 * r5[i])));
+  else
+    for (int i = 0; i < NX; ++i) y[i] = s1 * r1[i] + s * (r2[i] + s1 * (r3[i] + s * r4[i]));
+}
+
+API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *u, double *y);
+
+/* the output request of a dense integration: grid tg[0..nt-1], next index k to fill, X/Y storage */
+typedef struct {
+  const double *tg;
+  int nt, k;
+  double *X, *Y;
+} dense_out_t;
+
+/* store every grid time in (t, tn] of the accepted step t -> tn (state x -> ws->y1, size hs) */
+static int dense_store(ws_t *ws, int method, dense_out_t *d, double t, const double *x, double tn, double hs) {
+  int prepared = 0;
+  while (d->k < d->nt && d->tg[d->k] <= tn) {
+    double *xk = d->X + (long)d->k * NX;
+    if (d->tg[d->k] == tn) memcpy(xk, ws->y1, sizeof(double) * NX);
+    else {
+      if (!prepared) { dense_prepare(ws, method, x, hs); prepared = 1; }
+      dense_eval(ws, method, (d->tg[d->k] - t) / hs, xk);
+    }
+    int st = miura_outputs(ws, xk, ws->p, ws->u, d->Y + (long)d->k * MIURA_NY);
+    if (st) return st;
+    d->k += 1;
+  }
+  return ST_OK;
+}
+
 /*
  * Integrate x from t0 to t1 in place. opts: rtol, atol, h_max (<= 0: none), h_fixed (RK4),
  * max_steps (per call), h_init (<= 0: automatic). The proposed step size is carried across calls.
  */
-API int miura_integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
-                        const double *u, const double *opts) {
+static int integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
+                     const double *u, const double *opts, dense_out_t *dout) {
   const double rtol = opts[O_RTOL], atol = opts[O_ATOL];
   const double hmax = opts[O_HMAX] > 0 ? opts[O_HMAX] : INFINITY;
   const long maxsteps = (long)opts[O_MAXSTEPS];
@@ -385,6 +461,7 @@ API int miura_integrate(ws_t *ws, int method, double t0, double t1, double *x, c
   int st = ST_OK;
   if (!(t1 >= t0) || !isfinite(t0) || !isfinite(t1)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
   if (!all_finite(x, NX)) return ws->carry[C_LASTSTATUS] = ST_NONFINITE;
+  if (!(opts[O_DENSE] == 0.0 || opts[O_DENSE] == 1.0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
   if (t1 == t0) return ST_OK;
   const double span = t1 - t0;
 
@@ -439,6 +516,7 @@ API int miura_integrate(ws_t *ws, int method, double t0, double t1, double *x, c
     if (err <= 1.0) {
       double tn = last ? t1 : t + hs;
       monitor(ws, t, x, tn, ws->y1);
+      if (dout && (st = dense_store(ws, method, dout, t, x, tn, hs))) return ws->carry[C_LASTSTATUS] = st;
       memcpy(x, ws->y1, sizeof(double) * NX);
       t = tn;
       ws->carry[C_NACC] += 1;
@@ -459,6 +537,11 @@ API int miura_integrate(ws_t *ws, int method, double t0, double t1, double *x, c
   }
   ws->carry[C_HNEXT] = h;
   return ws->carry[C_LASTSTATUS] = ST_OK;
+}
+
+API int miura_integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
+                        const double *u, const double *opts) {
+  return integrate(ws, method, t0, t1, x, p, u, opts, NULL);
 }
 
 API int miura_rhs(ws_t *ws, const double *x, const double *p, const double *u, double *xd) {
@@ -491,12 +574,28 @@ API int miura_vertices(ws_t *ws, const double *x, const double *p, double *v) {
 /*
  * Integrate over an output grid t[0..nt-1] from x0 = X[0..NX-1], storing the state X[k*NX] and the
  * outputs Y[k*NY] at every grid time. Returns the status; *reached is the last grid index stored.
+ * opts[O_DENSE] = 0: one miura_integrate call per output interval (every output time is a step end;
+ * max_steps counts per interval). opts[O_DENSE] = 1 (dopri5, rodas4): one continuous integration
+ * over the whole grid with the outputs interpolated (max_steps counts for the whole run); RK4 is
+ * fixed-step and always stops at the output times.
  */
 API int miura_simulate(ws_t *ws, int method, const double *tgrid, int nt, const double *p, const double *u,
                        const double *opts, double *X, double *Y, int *reached) {
-  int st = miura_outputs(ws, X, p, u, Y);
   *reached = 0;
+  if (!(opts[O_DENSE] == 0.0 || opts[O_DENSE] == 1.0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
+  int st = miura_outputs(ws, X, p, u, Y);
   if (st) return st;
+  if (opts[O_DENSE] == 1.0 && (method == M_DOPRI5 || method == M_RODAS4) && nt > 1) {
+    for (int k = 1; k < nt; ++k)
+      if (!(tgrid[k] > tgrid[k - 1])) return ws->carry[C_LASTSTATUS] = ST_BADARG;
+    double x[NX];
+    memcpy(x, X, sizeof(double) * NX);
+    dense_out_t d = {tgrid, nt, 1, X, Y};
+    st = integrate(ws, method, tgrid[0], tgrid[nt - 1], x, p, u, opts, &d);
+    *reached = d.k - 1;
+    if (st) return st;
+    return (d.k == nt) ? ST_OK : (ws->carry[C_LASTSTATUS] = ST_BADARG);
+  }
   for (int k = 1; k < nt; ++k) {
     memcpy(X + (long)k * NX, X + (long)(k - 1) * NX, sizeof(double) * NX);
     st = miura_integrate(ws, method, tgrid[k - 1], tgrid[k], X + (long)k * NX, p, u, opts);
