@@ -140,12 +140,15 @@ def build_library(N: int, effects=("transverse", "damping"), *, force: bool = Fa
             "library": LIBRARY_NAME, **sizes,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-        if entry.exists():
-            shutil.rmtree(entry, ignore_errors=True)
+        complete = (entry / "meta.json").exists() and (entry / LIBRARY_NAME).exists()
+        if entry.exists() and (force or not complete):
+            shutil.rmtree(entry, ignore_errors=True)  # rebuilt on request, or a broken entry
         try:
-            os.replace(tmp, entry)
-        except OSError:  # another process won the race: use its entry
-            shutil.rmtree(tmp, ignore_errors=True)
+            os.rename(tmp, entry)  # atomic; fails if another process finished the same entry first
+        except OSError:
+            if not (entry / "meta.json").exists():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)  # the other build of the same content wins
         if not quiet:
             print(f"built model {key} (N={N}, effects={list(effects)}) in {t3 - t0:.1f} s", file=sys.stderr)
         return entry
