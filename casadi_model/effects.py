@@ -1,21 +1,39 @@
 """Physical effects: separate terms from which a model is assembled.
 
 A model always has the kinetic energy T (Eq. 8-12) and the crease energy V_b + V_S (Eq. 14-15).
-Each effect below adds one term, and nothing of a disabled effect is built:
+Each effect adds its own terms, and nothing of a disabled effect is built or generated. How each
+enters the Lagrangian (q: generalized coordinates, r_c: centroids of the sheets of mass m_c,
+r_tip: vertex (2N,1), R: a Rayleigh dissipation function, Q: a generalized force):
 
-- ``transverse``: the paper's 2N-DOF model with non-ideal shared creases. It makes every half-cell
-  fold angle a generalized coordinate (q = theta, 2N DOF) and adds the potential V_theta (Eq. 16).
-  Off, all half-cells fold alike: one DOF q with theta_i = q (the rigid-folding limit
-  lambda -> infinity, where V_theta vanishes identically).
-- ``damping``: viscous crease damping (S1-S5), a Rayleigh dissipation function
-  R = 1/2 sum_i C_ii theta_i'^2 giving Q = -dR/dq'; its power 2R is booked in E_dissipated.
+- ``transverse`` (coordinates + potential): the paper's 2N-DOF model with non-ideal shared creases.
+  Every half-cell fold angle is a coordinate (q = theta) and V_theta (Eq. 16) is added. Off, all
+  half-cells fold alike, theta_i = q (one DOF): the rigid-folding limit lambda -> infinity, where
+  V_theta vanishes identically.
+- ``damping`` (Rayleigh function): the crease damping of S1-S5, R = 1/2 sum_i C_ii theta_i'^2,
+  Q = -dR/dq'; its power 2R is booked in E_dissipated.
+- ``contact`` (potential + Rayleigh function): facet contact at the flat-folded state. With the
+  penetration d_i = max(0, |theta_i| - contact_angle) of half-cell i (contact_angle < 90 deg):
+  V_c = sum_i k_c d_i^3 / 3 (a moment k_c d^2 that grows from zero at first touch) and
+  R_c = 1/2 sum_i d_c d_i^2 theta_i'^2 (Hunt-Crossley-like: damping only while in contact, growing
+  with the penetration, so the law is continuous and unilateral: it only pushes back).
+  Its dissipated power 2 R_c is booked in E_contact; V_c is part of V.
+- ``gravity`` (potential): V_g = -sum_c m_c g . r_c with g = (gravity_x, gravity_y, gravity_z).
+- ``tip_load`` (generalized force from inputs): a force F = (tip_force_x, tip_force_y) on
+  vertex (2N,1): Q = (d r_tip/dq)^T F; its power F . r_tip' is booked in W_external.
+- ``base_motion`` (generalized force from inputs): the fixed end rides on a body with acceleration
+  a_b = (base_acc_x, base_acc_y). In the base frame every mass feels -m_c a_b:
+  Q = -sum_c m_c (d r_c/dq)^T a_b, its power booked in W_external. Outputs: the force the tube
+  exerts on the base, F = F_tip + m g - m (a_b + r_cm''), and the tube's momentum relative to the
+  base, m r_cm'.
 
-Effect records say which parameters and inputs they bring; `lagrangian.build_model` composes them.
+The energy balance T + V + E_dissipated + E_contact - W_external = const holds for any combination.
 """
 from __future__ import annotations
 
 import difflib
 from dataclasses import dataclass, field
+
+import casadi as ca
 
 from .damping import damping_coefficient
 from .energy import deviation_energy
@@ -29,12 +47,22 @@ class Effect:
     inputs: tuple[str, ...] = ()
     requires: tuple[str, ...] = field(default=())
 
-    # hooks, each returning an expression (0 when the effect adds nothing of that kind)
-    def potential(self, m) -> object:  # noqa: D401 - m is the ModelContext
+    # hooks; m is the lagrangian.ModelContext
+    def potential(self, m):
+        """A term of V."""
         return 0
 
-    def rayleigh(self, m) -> object:
-        return 0
+    def dissipation(self, m) -> dict:
+        """Rayleigh functions by the energy account their power is booked in."""
+        return {}
+
+    def applied(self, m):
+        """(generalized force Q, external force on the tube (x, y, z) or None) from inputs."""
+        return None
+
+    def outputs(self, m) -> list:
+        """[(name, expression)]; expressions may use m.qdd (the accelerations)."""
+        return []
 
 
 class _Transverse(Effect):
@@ -43,11 +71,63 @@ class _Transverse(Effect):
 
 
 class _Damping(Effect):
-    def rayleigh(self, m):
+    def dissipation(self, m):
         R = 0
         for th, thd in zip(m.theta, m.theta_dot):
             R += 0.5 * damping_coefficient(th, m.geometry, m.p["c0"]) * thd * thd
-        return R
+        return {"E_dissipated": R}
+
+
+def _penetration(m):
+    return [ca.fmax(0, ca.fabs(th) - m.p["contact_angle"]) for th in m.theta]
+
+
+class _Contact(Effect):
+    def potential(self, m):
+        return sum(m.p["contact_stiffness"] * d ** 3 / 3 for d in _penetration(m))
+
+    def dissipation(self, m):
+        R = 0
+        for d, thd in zip(_penetration(m), m.theta_dot):
+            R += 0.5 * m.p["contact_damping"] * d * d * thd * thd
+        return {"E_contact": R}
+
+    def outputs(self, m):
+        return [(f"contact_penetration[{i}]", d) for i, d in enumerate(_penetration(m), start=1)]
+
+
+class _Gravity(Effect):
+    def potential(self, m):
+        g = (m.p["gravity_x"], m.p["gravity_y"], m.p["gravity_z"])
+        return -sum(mc * (g[0] * r[0] + g[1] * r[1] + g[2] * r[2]) for mc, r in m.mass_points)
+
+    def external_force(self, m):
+        return tuple(m.total_mass * m.p[f"gravity_{c}"] for c in "xyz")
+
+
+class _TipLoad(Effect):
+    def applied(self, m):
+        F = ca.vertcat(m.u["tip_force_x"], m.u["tip_force_y"])
+        J = ca.jacobian(ca.vertcat(m.xs[-1], m.ys[-1]), m.q)
+        return ca.mtimes(J.T, F), (m.u["tip_force_x"], m.u["tip_force_y"], 0)
+
+
+class _BaseMotion(Effect):
+    def applied(self, m):
+        a = ca.vertcat(m.u["base_acc_x"], m.u["base_acc_y"], 0)
+        J = ca.jacobian(m.r_cm, m.q)
+        return -m.total_mass * ca.mtimes(J.T, a), None
+
+    def outputs(self, m):
+        rdot = ca.jtimes(m.r_cm, m.q, m.qd)
+        rddot = ca.jtimes(rdot, ca.vertcat(m.q, m.qd), ca.vertcat(m.qd, m.qdd))
+        a = (m.u["base_acc_x"], m.u["base_acc_y"], 0)
+        F = []
+        for c in range(3):
+            ext = sum(f[c] for f in m.external_forces)
+            F.append(ext - m.total_mass * (a[c] + rddot[c]))
+        return [("base_force_x", F[0]), ("base_force_y", F[1]), ("base_force_z", F[2]),
+                ("momentum_x", m.total_mass * rdot[0]), ("momentum_y", m.total_mass * rdot[1])]
 
 
 EFFECTS: dict[str, Effect] = {
@@ -56,6 +136,12 @@ EFFECTS: dict[str, Effect] = {
         _Transverse("transverse", "2N-DOF model with non-ideal shared creases (V_theta, Eq. 16)",
                     parameters=("lambda",)),
         _Damping("damping", "viscous crease damping (S1-S5)", parameters=("c0",)),
+        _Contact("contact", "facet contact at the flat-folded state (unilateral, dissipative)",
+                 parameters=("contact_angle", "contact_stiffness", "contact_damping")),
+        _Gravity("gravity", "uniform gravity", parameters=("gravity_x", "gravity_y", "gravity_z")),
+        _TipLoad("tip_load", "external force on the free-end vertex (2N,1)", inputs=("tip_force_x", "tip_force_y")),
+        _BaseMotion("base_motion", "fixed end on an accelerating body; reaction force on it",
+                    inputs=("base_acc_x", "base_acc_y")),
     )
 }
 
@@ -64,6 +150,9 @@ BASE_PARAMETERS = ("k", "mu", "rho", "theta0", "a_A", "b", "gamma_A", "gamma_B")
 
 #: the effects of the paper's model
 PAPER_EFFECTS = ("transverse", "damping")
+
+#: energy accounts (quadratures), in state order
+QUADRATURES = ("E_dissipated", "E_contact", "W_external")
 
 
 def normalize_effects(effects) -> tuple[str, ...]:

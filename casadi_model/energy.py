@@ -74,3 +74,21 @@ def deviation_energy(cells: list[HalfCell], k, lam):
     for c1, c2 in zip(cells[:-1], cells[1:]):
         V += kstar * ((c1.xi_A - c2.xi_A) ** 2 + (c1.xi_B - c2.xi_B) ** 2)
     return V
+
+
+def mass_points(cells: list[HalfCell], g: Geometry, rho):
+    """Mass and centroid of every sheet of every half-cell, consistent with the velocity field of T.
+
+    Sheet k of half-cell i has mass 2 m_k (two facets) spread uniformly over x in the half-cell,
+    over the two facet widths in y and over 0..H_k in z, so its centroid is
+    (x_{i-1} + L_i/2, y_{i-1} + u_i/2 + W_i, H_{i,k}/2). Returns [(mass, (cx, cy, cz)), ...].
+    """
+    m = {k: rho * g.a(k) * g.b * ca.sin(g.gamma(k)) for k in ("A", "B")}
+    out = []
+    x0, y0 = 0, 0
+    for i, c in enumerate(cells, start=1):
+        u = signed_offset(c, i)
+        for k in ("A", "B"):
+            out.append((2 * m[k], (x0 + c.L / 2, y0 + u / 2 + c.W, c.H(k) / 2)))
+        x0, y0 = x0 + c.L, y0 + u
+    return out

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .effects import BASE_PARAMETERS, EFFECTS, normalize_effects
-from .energy import crease_energy, dimension_vector, kinetic_energy
+from .effects import BASE_PARAMETERS, EFFECTS, QUADRATURES, normalize_effects
+from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
 from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
 
 
@@ -45,6 +45,13 @@ class ModelContext:
     theta: list
     theta_dot: list
     cells: list
+    xs: list = field(default_factory=list)          # x of vertices (i,1), i = 0..2N
+    ys: list = field(default_factory=list)
+    mass_points: list = field(default_factory=list)  # [(mass, (cx, cy, cz))] per sheet and half-cell
+    total_mass: object = 0
+    r_cm: object = None                              # centre of mass (3-vector)
+    qdd: object = None                               # accelerations, for outputs that need them
+    external_forces: list = field(default_factory=list)
 
 
 @dataclass
@@ -113,7 +120,12 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     theta = [q[i] for i in range(n2)] if n == n2 else [q[0]] * n2
     theta_dot = [qd[i] for i in range(n2)] if n == n2 else [qd[0]] * n2
     cells = [half_cell(th, g) for th in theta]
-    ctx = ModelContext(N, q, qd, p, u, g, theta, theta_dot, cells)
+    xs, ys = vertex_positions(cells)
+    mpts = mass_points(cells, g, p["rho"])
+    mtot = sum(mc for mc, _ in mpts)
+    r_cm = ca.vertcat(*[sum(mc * r[c] for mc, r in mpts) / mtot for c in range(3)])
+    ctx = ModelContext(N, q, qd, p, u, g, theta, theta_dot, cells, xs=xs, ys=ys, mass_points=mpts,
+                       total_mass=mtot, r_cm=r_cm, qdd=ca.SX.sym("qdd", n))
 
     # kinetic energy: rates of the external dimensions by forward AD
     dims = dimension_vector(cells)
@@ -122,24 +134,41 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     rates = [{k: drate[5 * i + j] for j, k in enumerate(keys)} for i in range(n2)]
     T = kinetic_energy(cells, rates, g, p["rho"])
 
+    # potential, dissipation and applied forces of the effects
     V = crease_energy(cells, g, p["k"], p["mu"], p["theta0"])
-    R = 0
+    rayleigh: dict = {}
+    Q_applied = ca.SX.zeros(n)
     for e in active:
         V = V + e.potential(ctx)
-        R = R + e.rayleigh(ctx)
+        for account, Re in e.dissipation(ctx).items():
+            rayleigh[account] = rayleigh.get(account, 0) + Re
+        ap = e.applied(ctx)
+        if ap is not None:
+            Q_applied = Q_applied + ap[0]
+            if ap[1] is not None:
+                ctx.external_forces.append(ap[1])
+        if hasattr(e, "external_force"):
+            ctx.external_forces.append(e.external_force(ctx))
     V = ca.SX(V)
-    R = ca.SX(R)
+    R = ca.SX(sum(rayleigh.values())) if rayleigh else ca.SX(0)
+    has_applied = any(EFFECTS[e].inputs for e in effects)
 
     dTdqd = ca.gradient(T, qd)
     M = ca.densify(ca.jacobian(dTdqd, qd))
     f = ca.gradient(T, q) - ca.jtimes(dTdqd, q, qd) - ca.gradient(V, q)
-    if "damping" in effects:
+    if rayleigh:
         f = f - ca.gradient(R, qd)
+    if has_applied:
+        f = f + Q_applied
     quad_names: list[str] = []
     powers = []
-    if "damping" in effects:
-        quad_names.append("E_dissipated")
-        powers.append(2 * R)
+    for account in QUADRATURES:
+        if account in rayleigh:
+            quad_names.append(account)
+            powers.append(2 * rayleigh[account])
+        elif account == "W_external" and has_applied:
+            quad_names.append(account)
+            powers.append(ca.dot(Q_applied, qd))
     P = ca.vertcat(*powers) if powers else ca.SX(0, 1)
     f = ca.densify(f)
 
@@ -161,12 +190,25 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     jac_fun = ca.Function("mz_jacobian", [qm, qdm, am, pm, um], [A, B, Pq, Pqd],
                           ["q", "qd", "a", "p", "u"], ["A", "B", "Pq", "Pqd"])
 
-    xs, ys = vertex_positions(cells)
     thd = [ca.SX(t) for t in theta_dot]
-    outputs = ca.vertcat(*theta, *thd, *xs[1:], *ys[1:], T, V)
+    extra = [o for e in active for o in e.outputs(ctx)]
+    outputs = ca.vertcat(*theta, *thd, *xs[1:], *ys[1:], T, V, *[ex for _, ex in extra])
     output_names = ([f"theta[{i}]" for i in range(1, n2 + 1)] + [f"omega[{i}]" for i in range(1, n2 + 1)]
                     + [f"x[{i}]" for i in range(1, n2 + 1)] + [f"y[{i}]" for i in range(1, n2 + 1)]
-                    + ["T", "V"])
+                    + ["T", "V"] + [nm for nm, _ in extra])
+    outputs = ca.densify(outputs)
+    if ca.depends_on(outputs, ctx.qdd):
+        # outputs that need the accelerations solve M qdd = f (a code-generated QR solve, only at outputs)
+        out_sx = ca.Function("mz_outputs_sx", [q, qd, ctx.qdd, psym, usym], [outputs])
+        Mf = ca.Function("mz_mass_o", [q, psym], [M])
+        ff = ca.Function("mz_force_o", [q, qd, psym, usym], [f])
+        qm, qdm = ca.MX.sym("q", n), ca.MX.sym("qd", n)
+        pm, um = ca.MX.sym("p", len(pnames)), ca.MX.sym("u", len(unames))
+        acc = ca.solve(Mf(qm, pm), ff(qm, qdm, pm, um), "qr")
+        outputs_fun = ca.Function("mz_outputs", [qm, qdm, pm, um], [out_sx(qm, qdm, acc, pm, um)],
+                                  ["q", "qd", "p", "u"], ["y"])
+    else:
+        outputs_fun = ca.Function("mz_outputs", [q, qd, psym, usym], [outputs], ["q", "qd", "p", "u"], ["y"])
     v1, v2, v3, v4 = picture_vertices(cells)
     origin = half_cell(theta[0], g)  # vertices (0,j): the fixed end takes the shape of half-cell 1
     v0 = [(0, 0, 0), (0, origin.W, origin.H_A), (0, 2 * origin.W, 0), (0, origin.W, origin.H_B)]
@@ -184,7 +226,7 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
         "power": ca.Function("mz_power", ins4, [ca.densify(P)], names4, ["P"]),
         "jacobian": jac_fun,
         "jac_column": column,
-        "outputs": ca.Function("mz_outputs", ins4, [ca.densify(outputs)], names4, ["y"]),
+        "outputs": outputs_fun,
         "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"]),
         "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"]),
     }

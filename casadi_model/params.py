@@ -45,6 +45,14 @@ PARAMETER_INFO: dict[str, tuple[str, str]] = {
     "theta0": ("rad", "stress-free fold angle theta_A^0"),
     "theta_init": ("rad", "initial fold angle theta_A of the half-cells"),
     "theta_dot_init": ("rad/s", "initial fold rate of the half-cells"),
+    # effect `contact`
+    "contact_angle": ("rad", "fold angle |theta| at which facets of a half-cell start to touch (flat-folded at pi/2)"),
+    "contact_stiffness": ("N.m/rad3", "contact law k_c: moment k_c d^2 at penetration d = |theta| - contact_angle"),
+    "contact_damping": ("N.m.s/rad3", "contact law d_c: damping moment d_c d^2 theta'"),
+    # effect `gravity`
+    "gravity_x": ("m/s2", "gravitational acceleration, x component"),
+    "gravity_y": ("m/s2", "gravitational acceleration, y component"),
+    "gravity_z": ("m/s2", "gravitational acceleration, z component"),
 }
 
 
@@ -105,6 +113,12 @@ class TubeParameters:
     theta0: float = 60.0 * DEG
     theta_init: Any = 86.4 * DEG
     theta_dot_init: Any = 0.0
+    contact_angle: float = 88.0 * DEG
+    contact_stiffness: float = 1e4
+    contact_damping: float = 10.0
+    gravity_x: float = 0.0
+    gravity_y: float = 0.0
+    gravity_z: float = -9.81
     a_B: float = field(default=float("nan"), compare=False)
 
     def __post_init__(self) -> None:
@@ -163,6 +177,20 @@ class TubeParameters:
                 raise _fail(nm, v, "strictly inside (-pi/2, pi/2) rad, i.e. (-90, 90) deg")
         put("theta_init", ti)
         put("theta_dot_init", _angles("theta_dot_init", self.theta_dot_init, 2 * N))
+        ca_ = _real("contact_angle", self.contact_angle)
+        if not 0 < ca_ < math.pi / 2:
+            raise _fail("contact_angle", ca_, "inside (0, pi/2) rad, i.e. (0, 90) deg (the flat-folded state is 90 deg)")
+        put("contact_angle", ca_)
+        ks = _real("contact_stiffness", self.contact_stiffness)
+        if ks <= 0:
+            raise _fail("contact_stiffness", ks, "> 0")
+        put("contact_stiffness", ks)
+        kd = _real("contact_damping", self.contact_damping)
+        if kd < 0:
+            raise _fail("contact_damping", kd, ">= 0")
+        put("contact_damping", kd)
+        for name in ("gravity_x", "gravity_y", "gravity_z"):
+            put(name, _real(name, getattr(self, name)))
 
     # -- construction from scene / CLI names ---------------------------------------------
     @classmethod

@@ -6,9 +6,20 @@ A scene has the tables (all optional but `name`; SI units, angles in rad)::
     [tube]        N, a_A, b, gamma_A, gamma_B
     [parameters]  k, mu, lambda, c0, rho, theta0
     [initial]     theta, theta_dot      (a number for all half-cells, or a list of 2N)
-    [effects]     <effect> = true/false, or [effects.<effect>] with its options
+    [effects]     <effect> = true/false, or [effects.<effect>] with its options (below)
     [simulation]  t_end, dt_out
     [solver]      method, rtol, atol, h, h_max, max_steps
+
+Effect options (``enabled`` = true/false in every table; SI units)::
+
+    [effects.contact]      angle (rad), stiffness (N m/rad^3), damping (N m s/rad^3)
+    [effects.gravity]      g = [gx, gy, gz] (m/s^2)
+    [effects.tip_load]     force_x, force_y (N)
+    [effects.base_motion]  acc_x, acc_y (m/s^2)
+
+An input (force_x, force_y, acc_x, acc_y) is a number (constant) or a piecewise-constant schedule
+``[[t0, v0], [t1, v1], ...]`` (v_k from t_k on; 0 before t0), e.g. a load pulse
+``force_y = [[0.0, 0.2], [0.05, 0.0]]``.
 
 Unknown keys are errors with a "did you mean" hint; every value is validated.
 """
@@ -37,9 +48,21 @@ _TABLES = {
 }
 _TOP = ("name", "description") + tuple(_TABLES)
 
+#: effect options that are model parameters: option -> parameter name
+EFFECT_PARAMETERS = {
+    "contact": {"angle": "contact_angle", "stiffness": "contact_stiffness", "damping": "contact_damping"},
+    "gravity": {"g": ("gravity_x", "gravity_y", "gravity_z")},
+}
+#: effect options that are inputs: option -> input name
+EFFECT_INPUTS = {
+    "tip_load": {"force_x": "tip_force_x", "force_y": "tip_force_y"},
+    "base_motion": {"acc_x": "base_acc_x", "acc_y": "base_acc_y"},
+}
+
 #: names accepted by `Scene.with_overrides` (the CLI's --set)
 OVERRIDES = ("N", "k", "mu", "lambda", "c0", "rho", "theta0", "theta_init", "theta_dot_init", "a_A", "b",
-             "gamma_A", "gamma_B", "t_end", "dt_out")
+             "gamma_A", "gamma_B", "t_end", "dt_out", "contact_angle", "contact_stiffness", "contact_damping",
+             "gravity_x", "gravity_y", "gravity_z")
 
 
 class SceneError(ValueError):
@@ -62,11 +85,32 @@ class Scene:
     solver: SolverOptions = field(default_factory=SolverOptions)
     description: str = ""
     path: Path | None = None
+    #: input name -> piecewise-constant schedule ((t0, v0), (t1, v1), ...)
+    inputs: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        from casadi_model.effects import normalize_effects  # validation only
+        from casadi_model.effects import EFFECTS, normalize_effects  # validation only
 
         object.__setattr__(self, "effects", normalize_effects(self.effects))
+        known = {n for e in self.effects for n in EFFECTS[e].inputs}
+        for name, sched in self.inputs.items():
+            if name not in known:
+                owner = [e for e, m in EFFECT_INPUTS.items() if name in m.values()]
+                why = f"effect `{owner[0]}` is not on" if owner else "no such input"
+                raise SceneError(f"input `{name}` is given but {why}; inputs of this scene: {', '.join(sorted(known)) or 'none'}")
+            last = -math.inf
+            for t, v in sched:
+                if not (math.isfinite(t) and math.isfinite(v)):
+                    raise SceneError(f"input `{name}`: schedule entry [{t!r}, {v!r}] must be finite numbers")
+                if t < 0 or t <= last:
+                    raise SceneError(f"input `{name}`: schedule times must be >= 0 and increasing, got {t!r} after {last!r}")
+                last = t
+        if "contact" in self.effects:
+            worst = max(abs(v) for v in self.params.theta_init)
+            if worst > self.params.contact_angle:
+                raise SceneError(
+                    f"initial angle |theta| = {worst!r} rad is beyond `contact_angle` = {self.params.contact_angle!r} rad: "
+                    "with contact on the facets would start interpenetrated; start below the contact angle")
         for name in ("t_end", "dt_out"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -92,6 +136,9 @@ class Scene:
                 pvals[name] = v
         params = TubeParameters.from_mapping(pvals, base=self.params) if pvals else self.params
         return replace(self, params=params, **sc)
+
+    def input_schedule(self, name: str) -> tuple:
+        return tuple(self.inputs.get(name, ()))
 
     @property
     def grid_size(self) -> int:
@@ -133,6 +180,20 @@ def _number(path, key, v):
     return v
 
 
+def _schedule(path, where, v) -> tuple:
+    """A number (constant from t = 0) or [[t, value], ...] -> ((t, value), ...)."""
+    if isinstance(v, list):
+        out = []
+        for e in v:
+            if not (isinstance(e, list) and len(e) == 2):
+                raise SceneError(f"{path}: `{where}` entries must be [time, value] pairs, got {e!r}")
+            out.append((float(_number(path, where, e[0])), float(_number(path, where, e[1]))))
+        if not out:
+            raise SceneError(f"{path}: `{where}` is an empty schedule; give a number or [[time, value], ...]")
+        return tuple(out)
+    return ((0.0, float(_number(path, where, v))),)
+
+
 def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
     for key in data:
         if key not in _TOP:
@@ -160,14 +221,10 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
             else:
                 v = _number(path, f"initial.{key}", v)
             pvals[pname] = v
-    try:
-        params = TubeParameters.from_mapping(pvals)
-    except (ValueError, TypeError) as e:
-        raise SceneError(f"{path}: {e}") from None
-
     from casadi_model.effects import EFFECTS
 
     effects = []
+    inputs: dict[str, tuple] = {}
     for key, v in data.get("effects", {}).items():
         if key not in EFFECTS:
             raise _unknown(f"{path} [effects]", key, EFFECTS)
@@ -175,15 +232,39 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
             on = v
         elif isinstance(v, dict):
             on = v.get("enabled", True)
-            for opt in v:
-                if opt != "enabled":
-                    raise _unknown(f"{path} [effects.{key}]", opt, ("enabled",))
             if not isinstance(on, bool):
                 raise SceneError(f"{path}: `effects.{key}.enabled` must be true or false")
+            popts = EFFECT_PARAMETERS.get(key, {})
+            iopts = EFFECT_INPUTS.get(key, {})
+            allowed = ("enabled", *popts, *iopts)
+            for opt, val in v.items():
+                where = f"effects.{key}.{opt}"
+                if opt == "enabled":
+                    continue
+                if opt not in allowed:
+                    raise _unknown(f"{path} [effects.{key}]", opt, allowed)
+                target = popts.get(opt) or iopts.get(opt)
+                if isinstance(target, tuple):  # a vector option
+                    if not isinstance(val, list) or len(val) != len(target):
+                        raise SceneError(f"{path}: `{where}` = {val!r} must be a list of {len(target)} numbers")
+                    for name, comp in zip(target, val):
+                        pvals[name] = _number(path, where, comp)
+                elif opt in popts:
+                    pvals[target] = _number(path, where, val)
+                else:
+                    inputs[target] = _schedule(path, where, val)
         else:
             raise SceneError(f"{path}: `effects.{key}` = {v!r} must be true, false or a table of options")
         if on:
             effects.append(key)
+    try:
+        params = TubeParameters.from_mapping(pvals)
+    except (ValueError, TypeError) as e:
+        raise SceneError(f"{path}: {e}") from None
+    for name in list(inputs):  # inputs of a disabled effect are validated, then dropped
+        owner = next(e for e, m in EFFECT_INPUTS.items() if name in m.values())
+        if owner not in effects:
+            del inputs[name]
     if "effects" not in data:
         effects = ["transverse", "damping"]
     sim = data.get("simulation", {})
@@ -201,7 +282,7 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
     try:
         solver = SolverOptions(**solver_kw)
         return Scene(name=name, params=params, effects=tuple(effects), solver=solver,
-                     description=str(data.get("description", "")), path=Path(path), **skw)
+                     description=str(data.get("description", "")), path=Path(path), inputs=inputs, **skw)
     except SceneError as e:
         raise SceneError(f"{path}: {e}") from None
     except (ValueError, TypeError) as e:

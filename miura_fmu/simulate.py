@@ -56,7 +56,7 @@ class SimulationResult:
     y: np.ndarray              # (nt, 2N+1) m
     T: np.ndarray              # J
     V: np.ndarray              # J
-    E_dissipated: np.ndarray   # J
+    E_dissipated: np.ndarray   # J, crease damping
     status: int
     message: str
     stats: dict
@@ -64,6 +64,16 @@ class SimulationResult:
     indexes: dict
     events: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
+    E_contact: np.ndarray | None = None   # J, dissipated by facet contact
+    W_external: np.ndarray | None = None  # J, work of the inputs (tip load, base motion)
+    outputs: dict = field(default_factory=dict)  # further outputs of the effects by name
+
+    def __post_init__(self):
+        z = np.zeros_like(self.T)
+        if self.E_contact is None:
+            self.E_contact = z
+        if self.W_external is None:
+            self.W_external = z
 
     @property
     def success(self) -> bool:
@@ -79,8 +89,8 @@ class SimulationResult:
 
     @property
     def energy_residual(self) -> np.ndarray:
-        """(T + V + E_dissipated)(t) - (T + V)(0), J."""
-        E = self.T + self.V + self.E_dissipated
+        """(T + V + E_dissipated + E_contact - W_external)(t) - (T + V)(0), J."""
+        E = self.T + self.V + self.E_dissipated + self.E_contact - self.W_external
         return E - E[0]
 
     @property
@@ -103,6 +113,9 @@ class SimulationResult:
             "max_theta": float(np.nanmax(self.theta)),
             "min_theta": float(np.nanmin(self.theta)),
             "energy_residual_relative": self.energy_residual_relative,
+            "E_dissipated_final": float(self.E_dissipated[-1]),
+            "E_contact_final": float(self.E_contact[-1]),
+            "W_external_final": float(self.W_external[-1]),
             "status": "success" if self.success else "failure",
             "status_code": self.status,
             "message": self.message,
@@ -151,6 +164,39 @@ def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarr
     return events, warnings
 
 
+def _contact_events(t: np.ndarray, pen: np.ndarray) -> list:
+    """Contact of half-cell i: from the penetration outputs (resolved at the output step)."""
+    events = []
+    for i in range(pen.shape[1]):
+        on = pen[:, i] > 0
+        if not on.any():
+            continue
+        starts = np.nonzero(on & ~np.concatenate([[False], on[:-1]]))[0]
+        k = int(np.argmax(pen[:, i]))
+        events.append({"kind": "contact", "half_cell": i + 1, "time": float(t[starts[0]]), "count": int(starts.size),
+                       "max_penetration": float(pen[k, i]), "time_of_max": float(t[k]),
+                       "duration": float(np.count_nonzero(on) * (t[1] - t[0]))})
+    return events
+
+
+def _segments(scene: Scene, model: CompiledModel, t: np.ndarray):
+    """Split the output grid where an input changes: [(grid indexes, u), ...]; breakpoints are added."""
+    names = model.input_names
+    times = sorted({tb for n in names for tb, _ in scene.input_schedule(n) if 0 < tb < t[-1]})
+    tt = np.union1d(t, times) if times else t
+    bounds = [0.0, *times, tt[-1]]
+    segs = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        u = np.zeros(model.n_input)
+        for j, n in enumerate(names):
+            for tb, v in scene.input_schedule(n):
+                if tb <= a:
+                    u[j] = v
+        idx = np.nonzero((tt >= a) & (tt <= b))[0]
+        segs.append((idx, u))
+    return tt, segs
+
+
 def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None = None,
              library: str | Path | None = None) -> SimulationResult:
     """Simulate a scene (a Scene, a scene name or path; default paper-nominal)."""
@@ -170,10 +216,23 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     nt = scene.grid_size
     t = np.linspace(0.0, scene.dt_out * (nt - 1), nt)
     t[-1] = min(t[-1], scene.t_end) if abs(t[-1] - scene.t_end) < 1e-9 * scene.t_end else t[-1]
-    u = np.zeros(model.n_input)
-    t0 = time.perf_counter()
-    X, Y, st, reached = inst.simulate(t, x0, p, u, opts)
-    wall = time.perf_counter() - t0
+    tt, segs = _segments(scene, model, t)
+    X = np.full((tt.size, model.n_state), np.nan)
+    Y = np.full((tt.size, model.n_out), np.nan)
+    xs0 = x0
+    wall, st, reached = 0.0, 0, 0
+    for idx, u in segs:
+        t0 = time.perf_counter()
+        Xs, Ys, st, r = inst.simulate(tt[idx], xs0, p, u, opts)
+        wall += time.perf_counter() - t0
+        X[idx[: r + 1]], Y[idx[: r + 1]] = Xs[: r + 1], Ys[: r + 1]
+        reached = int(idx[r])
+        if st:
+            break
+        xs0 = Xs[-1]
+    keep = np.isin(tt, t)
+    X, Y = X[keep], Y[keep]
+    reached = int(np.count_nonzero(keep[: reached + 1])) - 1
     stats = inst.stats()
     mon = inst.monitors()
     inst.close()
@@ -184,7 +243,10 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     ys = np.hstack([np.zeros((nt, 1)), Y[:, 3 * n2:4 * n2]])
     Tk, Vp = Y[:, 4 * n2], Y[:, 4 * n2 + 1]
     qn = list(model.quad_names)
-    Ed = X[:, 2 * model.n_dof + qn.index("E_dissipated")] if "E_dissipated" in qn else np.zeros(nt)
+    acc = {a: (X[:, 2 * model.n_dof + qn.index(a)] if a in qn else np.zeros(nt))
+           for a in ("E_dissipated", "E_contact", "W_external")}
+    names = list(model.output_names)
+    extra = {nm: Y[:, k] for k, nm in enumerate(names) if k >= 4 * n2 + 2}
     message = STATUS.get(st, f"status {st}")
     if st:
         message = f"integration failed at t = {t[reached]:.6g} s: {message}"
@@ -193,14 +255,18 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
         k: float("nan") for k in ("settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus",
                                   "overshoot_y_minus")} | {"settled": False}
     events, warnings = _events(scene, model, mon, theta[ok])
+    pen_names = [f"contact_penetration[{i}]" for i in range(1, n2 + 1)]
+    if pen_names[0] in extra:
+        events += _contact_events(t[ok], np.column_stack([extra[n] for n in pen_names])[ok])
     if st == 0 and not idx["settled"]:
         warnings.append(f"not settled: the tip is still outside its error band at t_end = {scene.t_end} s; "
                         "the indexes use the last value as the final one (raise t_end)")
     if st:
         warnings.append(message)
     return SimulationResult(scene=scene, t=t, theta=theta, theta_dot=omega, x=xs, y=ys, T=Tk, V=Vp,
-                            E_dissipated=Ed, status=st, message=message, stats=stats, wall_time=wall,
-                            indexes=idx, events=events, warnings=warnings)
+                            E_dissipated=acc["E_dissipated"], status=st, message=message, stats=stats,
+                            wall_time=wall, indexes=idx, events=events, warnings=warnings,
+                            E_contact=acc["E_contact"], W_external=acc["W_external"], outputs=extra)
 
 
 __all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "METHODS"]
