@@ -155,3 +155,17 @@ def test_adaptive_error_follows_tolerance(nominal_scene):
             e.append(np.max(np.abs(r.tip_x - ref.tip_x)))
             assert e[-1] < 3e3 * tol * 0.3, (method, tol, e[-1])
         assert e[0] > e[1] > e[2], (method, e)
+
+
+def test_energy_conserved_through_bulged_out_fold_through():
+    """The bulged-out tube folds half-cell 1 through -90 deg; without damping T + V is conserved."""
+    from miura_fmu.scenes import load_scene
+
+    sc = replace(load_scene("paper-bulged-out").with_overrides({"c0": 0.0, "t_end": 1.0}),
+                 solver=SolverOptions("dopri5", rtol=1e-11, atol=1e-13))
+    r = simulate(sc)
+    assert r.success
+    assert any(e["kind"] == "fold_through" and e["half_cell"] == 1 for e in r.events)
+    assert r.theta[:, 0].min() < -95 * DEG
+    E = r.T + r.V
+    assert np.max(np.abs(E - E[0])) / abs(E[0]) <= 1e-8

@@ -175,3 +175,14 @@ def test_vertex_positions_uniform():
     L = float(cells[0].L)
     assert [float(x) for x in xs] == pytest.approx([0, L, 2 * L, 3 * L, 4 * L])
     assert float(ys[-1]) == pytest.approx(0, abs=1e-17) and float(ys[1]) == pytest.approx(float(cells[0].S))
+
+
+@pytest.mark.parametrize("through", [-90.0, 90.0])
+def test_phi2_continuous_through_both_flat_states(through):
+    """Folding through the flat state (|theta| = 90 deg) on either side keeps every angle continuous."""
+    geom = (0.0381, 0.0381, 60 * DEG, 75 * DEG)
+    eps = 1e-7
+    a, _ = numeric_cell((through - eps) * DEG, geom)
+    b, _ = numeric_cell((through + eps) * DEG, geom)
+    for key in ("phi_A2", "phi_B2", "theta_B", "xi_A", "xi_B", "L", "W", "H_A"):
+        assert abs(a[key] - b[key]) < 1e-6, (key, a[key], b[key])
