@@ -94,11 +94,19 @@ class SimulationResult:
         return E - E[0]
 
     @property
+    def energy_scale(self) -> float:
+        """The energy the balance is measured against (J): the largest of |T + V| at the start,
+        the kinetic energy, the work of the inputs and the energy dissipated."""
+        parts = [np.abs(self.T[0] + self.V[0]), self.T, np.abs(self.W_external), self.E_dissipated + self.E_contact]
+        return float(max(np.nanmax(np.atleast_1d(v)) for v in parts))
+
+    @property
     def energy_residual_relative(self) -> float:
-        scale = max(abs(self.T[0] + self.V[0]), 1e-300)
+        """max |energy_residual| / energy_scale."""
         r = self.energy_residual
         r = r[np.isfinite(r)]
-        return float(np.max(np.abs(r)) / scale) if r.size else float("nan")
+        scale = self.energy_scale
+        return float(np.max(np.abs(r)) / scale) if r.size and scale > 0 else float("nan")
 
     def summary(self) -> dict:
         """The JSON summary (SI units: m, s, rad, J)."""
