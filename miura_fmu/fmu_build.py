@@ -36,6 +36,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from .scenes import Scene, load_scene
+from .slave import QUAD_INFO
 
 MODEL_IDENTIFIER = "MiuraTube"
 HERE = Path(__file__).resolve().parent
@@ -52,6 +53,11 @@ UNITS = {
     "N/rad": ({"kg": 1, "m": 1, "s": -2, "rad": -1}, [("mN/rad", 1000.0, 0.0)]),
     "N.s/rad": ({"kg": 1, "m": 1, "s": -1, "rad": -1}, []),
     "kg/m2": ({"kg": 1, "m": -2}, [("g/m2", 1000.0, 0.0)]),
+    "N": ({"kg": 1, "m": 1, "s": -2}, [("mN", 1000.0, 0.0)]),
+    "N.s": ({"kg": 1, "m": 1, "s": -1}, [("mN.s", 1000.0, 0.0)]),
+    "m/s2": ({"m": 1, "s": -2}, []),
+    "N.m/rad3": ({"kg": 1, "m": 2, "s": -2, "rad": -3}, []),
+    "N.m.s/rad3": ({"kg": 1, "m": 2, "s": -1, "rad": -3}, []),
 }
 DISPLAY = {"m": "mm", "rad": "deg", "rad/s": "deg/s"}
 
@@ -61,13 +67,54 @@ class FmuBuildError(RuntimeError):
 
 
 def variable_unit(name: str) -> str | None:
-    """The SI unit of an FMU variable by name (None: dimensionless)."""
-    base = name.split("[")[0]
-    table = {"theta": "rad", "omega": "rad/s", "x": "m", "y": "m", "dx": "m", "dy": "m", "tip_x": "m",
-             "tip_y": "m", "length": "m", "T": "J", "V": "J", "E_dissipated": "J", "energy_residual": "J",
-             "k": "N/rad", "c0": "N.s/rad", "rho": "kg/m2", "theta0": "rad", "theta_init": "rad", "a_A": "m",
-             "b": "m", "gamma_A": "rad", "gamma_B": "rad", "max_step": "s", "rk4_step": "s"}
-    return table.get(base)
+    """The SI unit of an FMU variable by name (None: dimensionless), from the slave's tables and
+    `casadi_model.params.PARAMETER_INFO`."""
+    from .slave import variable_info
+
+    unit = variable_info(name)[0]
+    if unit is not None and unit not in UNITS:
+        raise FmuBuildError(f"variable `{name}` has unit {unit!r}, which fmu_build.UNITS does not define: add it")
+    return unit
+
+
+def schedule_value(schedule, t: float) -> float:
+    """The value of a piecewise-constant input schedule ((t0, v0), (t1, v1), ...) at time t (0 before t0)."""
+    v = 0.0
+    for tb, vb in schedule:
+        if tb <= t:
+            v = float(vb)
+    return v
+
+
+def output_feedthrough(library: Path, scene: Scene, samples: int = 3) -> dict[str, list[str]]:
+    """Which model outputs depend directly on which inputs: {output: [inputs]}, found by evaluating
+    the compiled outputs at a few random states with each input perturbed (an output that is a
+    function of the state alone does not move)."""
+    from .runtime import CompiledModel
+
+    model = CompiledModel.load(library)
+    if not model.n_input:
+        return {}
+    inst = model.instance()
+    p = np.array(scene.params.values_for(model.param_names))
+    rng = np.random.default_rng(20240611)
+    deps: dict[str, set] = {}
+    try:
+        for _ in range(samples):
+            x = np.zeros(model.n_state)
+            x[:model.n_dof] = rng.uniform(0.5, 1.4, model.n_dof)
+            x[model.n_dof:2 * model.n_dof] = rng.uniform(-5.0, 5.0, model.n_dof)
+            u = rng.uniform(-1.0, 1.0, model.n_input)
+            y0 = inst.outputs(x, p, u)
+            for j, name in enumerate(model.input_names):
+                du = u.copy()
+                du[j] += 1.0
+                y1 = inst.outputs(x, p, du)
+                for k in np.nonzero(np.abs(y1 - y0) > 1e-12 * (1.0 + np.abs(y0)))[0]:
+                    deps.setdefault(model.output_names[k], set()).add(name)
+    finally:
+        inst.close()
+    return {o: [n for n in model.input_names if n in d] for o, d in deps.items()}
 
 
 # -- staging -----------------------------------------------------------------------------------
@@ -77,12 +124,18 @@ def scene_config(scene: Scene) -> dict:
         raise FmuBuildError("the FMU has one parameter `theta_init` for all half-cells, but the scene gives "
                             f"per-half-cell values {list(P.theta_init)}: use a uniform theta_init")
     params = {k: v for k, v in P.as_dict().items() if k not in ("a_B", "theta_dot_init")}
+    from casadi_model.effects import EFFECTS
+
+    inputs = [n for e in scene.effects for n in EFFECTS[e].inputs]
     s = scene.solver
     return {
         "scene": scene.name, "scene_path": str(scene.path) if scene.path else None,
         "description": scene.description, "N": P.N, "effects": list(scene.effects),
         "parameters": params, "theta_dot_init": list(P.theta_dot_init),
         "t_end": scene.t_end, "dt_out": scene.dt_out,
+        # inputs start at the schedule's value at t = 0; the master drives them afterwards
+        "inputs": {n: schedule_value(scene.input_schedule(n), 0.0) for n in inputs},
+        "input_schedules": {n: [list(e) for e in scene.input_schedule(n)] for n in inputs},
         "solver": {"method": s.method, "rtol": s.rtol, "atol": s.atol, "h": s.h, "h_max": s.h_max,
                    "max_steps": s.max_steps},
     }
@@ -113,8 +166,8 @@ def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path)
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+    from .plots import draw_tube
     from .runtime import CompiledModel
     from .simulate import initial_state
 
@@ -126,25 +179,7 @@ def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path)
     for k, (x, title) in enumerate(((x0, "initial, t = 0"), (x_final, f"final, t = {scene.t_end:g} s"))):
         V = inst.vertices(x, p) * 1e3  # (4, 2N+1, 3) in mm
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        polys, colors = [], []
-        for i in range(V.shape[1] - 1):
-            # sheet A (vertex 2, blue) and sheet B (vertex 4, orange, see-through: A nests inside it)
-            for j, jn, c in ((1, 0, (0.30, 0.45, 0.69, 0.95)), (1, 2, (0.30, 0.45, 0.69, 0.95)),
-                             (3, 0, (0.87, 0.52, 0.32, 0.35)), (3, 2, (0.87, 0.52, 0.32, 0.35))):
-                polys.append([V[jn, i], V[j, i], V[j, i + 1], V[jn, i + 1]])
-                colors.append(c)
-        ax.add_collection3d(Poly3DCollection(polys, facecolors=colors, edgecolors="k", linewidths=0.4))
-        pts = V.reshape(-1, 3)
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        mid, span = (lo + hi) / 2, float((hi - lo).max()) / 2 or 1.0
-        ax.set_xlim(mid[0] - span, mid[0] + span)
-        ax.set_ylim(mid[1] - span, mid[1] + span)
-        ax.set_zlim(mid[2] - span, mid[2] + span)
-        ax.set_box_aspect((1, 1, 1))
-        ax.set_xlabel("x (mm)")
-        ax.set_ylabel("y (mm)")
-        ax.set_zlabel("z (mm)")
-        ax.view_init(elev=22, azim=-60)
+        draw_tube(ax, V)  # sheet A blue, sheet B orange and see-through (A nests inside it)
         ax.set_title(f"{title}\nlength {V[0, -1, 0]:.1f} mm (blue: sheet A, orange: sheet B)", fontsize=9)
     fig.suptitle(f"Miura-ori tube, N = {scene.params.N} ({scene.name})")
     fig.tight_layout()
@@ -169,12 +204,31 @@ def write_reference(result, folder: Path) -> list[str]:
     return cols
 
 
-def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref_cols: list[str]) -> None:
+def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref_cols: list[str],
+                     feedthrough: dict | None = None) -> None:
+    feedthrough = feedthrough or {}
     rows = "\n".join(
         f"<tr><td><code>{html.escape(v['name'])}</code></td><td>{v['causality']}</td><td>{v['variability']}</td>"
         f"<td>{html.escape(v.get('unit') or '1')}</td><td>{html.escape(str(v.get('start', '')))}</td>"
         f"<td>{html.escape(v.get('description') or '')}</td></tr>" for v in variables)
     s = result.summary()
+    from .slave import TUNABLE
+
+    names = [v["name"] for v in variables]
+    tunable = ", ".join(n for n in names if n in TUNABLE)
+    fixed_extra = "".join(f", {n}" for n in names if n.startswith("contact_angle"))
+    ins = [v["name"] for v in variables if v["causality"] == "input"]
+    if ins:
+        sched = "; ".join(f"<code>{html.escape(n)}</code>: {html.escape(str(cfg['input_schedules'].get(n)))}"
+                          for n in ins)
+        inputs_text = (f"Inputs {', '.join(ins)} start at the scene schedule's value at t = 0 and are held constant "
+                       "over each communication step; the master drives them afterwards (the scene's schedules, "
+                       f"which the reference result follows, are: {sched}). "
+                       + ("<code>" + ", ".join(sorted(feedthrough)) + "</code> depend directly on the inputs "
+                          "(ModelStructure dependencies); all other outputs depend on the state only."
+                          if feedthrough else "No output depends directly on an input."))
+    else:
+        inputs_text = "There are no inputs, so no output depends on an input."
     pars = "".join(f"<li><code>{html.escape(k)}</code> = {v!r}</li>" for k, v in cfg["parameters"].items())
     doc = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{MODEL_IDENTIFIER}: Miura-origami tube</title>
@@ -193,12 +247,12 @@ Effects built in: {', '.join(cfg['effects']) or 'none'}. N and the effects are f
 t_end = {cfg['t_end']} s (the default stop time), dt_out = {cfg['dt_out']} s (the default step size).</p>
 <ul>{pars}</ul>
 <h2>Variables (SI units; display units mm, deg)</h2>
-<p>Physical coefficients k, mu, lambda, c0 and the solver settings are tunable (a value set between steps acts
-from the next step); geometry, rho, theta0, theta_init and solver_method are fixed (set them before
-fmi2ExitInitializationMode). Invalid values are refused with fmi2Error and a message naming the parameter,
-the value and the valid range. Outputs depend on no input (there are none). <code>fold_through</code> counts
-the half-cells past |theta| = 90 deg (the flat-folded state beyond which the facets of the model, which has no
-contact, pass through each other); in the nominal scene half-cell 1 does so near t = 0.09 s.</p>
+<p>Physical coefficients ({html.escape(tunable)}) and the solver settings are tunable (a value set between
+steps acts from the next step); geometry, rho, theta0, theta_init{html.escape(fixed_extra)} and solver_method are fixed
+(set them before fmi2ExitInitializationMode). Invalid values are refused with fmi2Error and a message naming the
+variable, the value and the valid range. {inputs_text} <code>fold_through</code> counts
+the half-cells past |theta| = 90 deg (the flat-folded state beyond which the facets pass through each other
+unless the effect contact is built in).</p>
 <table><tr><th>name</th><th>causality</th><th>variability</th><th>unit</th><th>start</th><th>description</th></tr>
 {rows}</table>
 <h2>State</h2>
@@ -219,23 +273,35 @@ libpython). Everything else is inside the FMU: pythonfmu's library, the compiled
 
 
 # -- modelDescription post-processing ----------------------------------------------------------
-def _initial_dependencies(name: str, index_of: dict, cfg: dict) -> str:
+def _initial_dependencies(name: str, index_of: dict, params: list[str], inputs: list[str]) -> str | None:
+    """The knowns an output depends on at the start (indexes), or None: all of them (an unknown output)."""
     geom = ["a_A", "b", "gamma_A", "gamma_B", "theta_init"]
     base = name.split("[")[0]
     if base in ("theta", "fold_through"):
         deps = ["theta_init"]
+    elif base == "contact_penetration":
+        deps = ["theta_init", "contact_angle"]
     elif base in ("x", "y", "tip_x", "tip_y", "length"):
         deps = geom
-    elif base == "T":
+    elif base in ("T", "momentum_x", "momentum_y"):  # theta_dot_init (the scene's) is no variable
         deps = geom + ["rho"]
-    elif base == "V":
-        deps = geom + ["k", "mu", "lambda", "theta0"]
-    else:  # omega (theta_dot_init is fixed in the scene), dx, dy, E_dissipated, energy_residual: 0 at start
-        deps = []
-    return " ".join(str(index_of[d]) for d in deps if d in index_of)
+    elif base == "V":  # creases, contact and gravity potentials
+        deps = geom + [n for n in params if n not in ("c0", "contact_damping")]
+    elif base.startswith("base_force_"):  # through the accelerations: everything, and the inputs
+        deps = geom + params + inputs
+    elif base in ("omega", "dx", "dy", "energy_residual") or base in QUAD_INFO:
+        deps = []  # theta_dot_init is fixed in the scene; the rest are 0 at the start
+    else:
+        return None
+    return " ".join(str(index_of[d]) for d in dict.fromkeys(deps) if d in index_of)
 
 
-def fix_model_description(xml: bytes, cfg: dict) -> tuple[bytes, list[dict]]:
+def fix_model_description(xml: bytes, cfg: dict, feedthrough: dict[str, list[str]] | None = None
+                          ) -> tuple[bytes, list[dict]]:
+    """Units, UnitDefinitions, DefaultExperiment and a true ModelStructure: an output lists the inputs
+    it depends on directly (`feedthrough`, from `output_feedthrough`), every other output has
+    ``dependencies=""`` (a function of the state only: no direct dependence on the inputs)."""
+    feedthrough = feedthrough or {}
     root = ET.fromstring(xml)
     root.set("description", f"Miura-origami tube, N = {cfg['N']}, effects {', '.join(cfg['effects'])}, "
                             f"built from scene {cfg['scene']}")
@@ -272,17 +338,23 @@ def fix_model_description(xml: bytes, cfg: dict) -> tuple[bytes, list[dict]]:
         variables.append({"name": name, "index": i, "causality": sv.get("causality"),
                           "variability": sv.get("variability"), "unit": unit, "start": typ.get("start"),
                           "description": sv.get("description")})
+    inputs = [v["name"] for v in variables if v["causality"] == "input"]
+    params = [v["name"] for v in variables if v["causality"] == "parameter"
+              and v["name"] not in ("tolerance", "abs_tolerance", "max_step", "rk4_step", "solver_method", "max_steps")]
     for old in root.findall("ModelStructure"):
         root.remove(old)
     ms = ET.SubElement(root, "ModelStructure")
     outs = [v for v in variables if v["causality"] == "output"]
     o = ET.SubElement(ms, "Outputs")
     for v in outs:
-        ET.SubElement(o, "Unknown", index=str(v["index"]), dependencies="")
+        deps = [index_of[n] for n in feedthrough.get(v["name"], [])]
+        if any(n not in inputs for n in feedthrough.get(v["name"], [])):
+            raise FmuBuildError(f"output `{v['name']}` is said to depend on {feedthrough[v['name']]}, not all inputs")
+        ET.SubElement(o, "Unknown", index=str(v["index"]), dependencies=" ".join(map(str, deps)))
     iu = ET.SubElement(ms, "InitialUnknowns")
     for v in outs:
-        ET.SubElement(iu, "Unknown", index=str(v["index"]),
-                      dependencies=_initial_dependencies(v["name"], index_of, cfg))
+        deps = _initial_dependencies(v["name"], index_of, params, inputs)
+        ET.SubElement(iu, "Unknown", index=str(v["index"]), **({} if deps is None else {"dependencies": deps}))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True), variables
 
@@ -327,6 +399,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         raise FmuBuildError(f"output file {output} must end in .fmu")
     library = build_library(scene.params.N, scene.effects, quiet=quiet)
     cfg = scene_config(scene)
+    feedthrough = output_feedthrough(library, scene)
     result = simulate(scene, library=library)
     if not result.success:
         raise FmuBuildError(f"the reference simulation of scene {scene.name} failed: {result.message}")
@@ -362,8 +435,8 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         shim = tmp / f"{MODEL_IDENTIFIER}.so"
         compile_shim(shim)
         with zipfile.ZipFile(raw) as zin:
-            xml, variables = fix_model_description(zin.read("modelDescription.xml"), cfg)
-            write_index_html(doc, cfg, variables, result, ref_cols)
+            xml, variables = fix_model_description(zin.read("modelDescription.xml"), cfg, feedthrough)
+            write_index_html(doc, cfg, variables, result, ref_cols, feedthrough)
             output.parent.mkdir(parents=True, exist_ok=True)
             part = output.with_suffix(".fmu.part")
             with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
