@@ -3,6 +3,8 @@
     miura simulate [SCENE] [--set NAME=VALUE ...] [--json] [--csv FILE] [--plot FILE.png]
                    [--method M] [--rtol R] [--atol A] [--h H]
     miura scenes
+    miura animate SCENE -o FILE.gif|.mp4|.png [--fps N] [--every K] [--t-end T] [--times T1,T2,...]
+                  [--set NAME=VALUE ...]
     miura sweep [SCENE] --grid NAME=a:b:n[:log] | --grid NAME=v1,v2 | --list POINTS.csv [--set NAME=VALUE]
                 --out FILE.csv [--workers N] [--scheduler ADDRESS] [--no-progress]
 
@@ -108,6 +110,30 @@ def cmd_sweep(args) -> int:
     return cli_sweep(args)
 
 
+def cmd_animate(args) -> int:
+    from .animate import animate, check_output
+    from .scenes import load_scene
+
+    times = None
+    if args.times:
+        try:
+            times = [float(v) for v in args.times.split(",") if v.strip()]
+        except ValueError:
+            raise ValueError(f"--times expects comma-separated seconds, got {args.times!r}") from None
+    check_output(args.output)  # a bad suffix or a missing ffmpeg fails before simulating
+    scene = load_scene(args.scene)
+    if args.set:
+        scene = scene.with_overrides(_parse_set(args.set))
+    out = animate(scene, args.output, fps=args.fps, every=args.every, t_end=args.t_end, times=times)
+    r = out["result"]
+    what = "frame strip" if str(out["path"]).lower().endswith(".png") else f"{out['frames']} frames"
+    print(f"wrote {out['path']}: {what}, t = 0 .. {out['t_end']:.3f} s, every {out['every']} outputs "
+          f"({out['every'] * r.scene.dt_out * 1e3:g} ms) at {out['fps']:g} fps")
+    for w in r.warnings:
+        print(f"  warning: {w}")
+    return EXIT_OK if r.success else EXIT_FAILED
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="miura", description="Transient deployment dynamics of a Miura-origami tube")
     sub = ap.add_subparsers(dest="command")
@@ -125,6 +151,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
     sc = sub.add_parser("scenes", help="list the shipped scenes")
     sc.set_defaults(func=cmd_scenes)
+    an = sub.add_parser("animate", help="render the 3-D tube deploying as a GIF, an MP4 or a PNG strip of frames")
+    an.add_argument("scene", nargs="?", default="paper-nominal", help="scene name (see `miura scenes`) or path to a .toml")
+    an.add_argument("-o", "--output", required=True, metavar="FILE",
+                    help="FILE.gif (pillow), FILE.mp4 (needs ffmpeg) or FILE.png (a strip of frames)")
+    an.add_argument("--fps", type=float, default=25.0, help="frames per second of the animation (default 25)")
+    an.add_argument("--every", type=int, metavar="K",
+                    help="one frame per K outputs (default: real time, 1 / (fps dt_out))")
+    an.add_argument("--t-end", type=float, dest="t_end", metavar="T",
+                    help="animate t = 0 .. T s (default: the first 2 s, or to 0.5 s past the last input change; "
+                         "at most the scene's t_end)")
+    an.add_argument("--times", metavar="T1,T2,...", help="for a .png: the times of the frames in the strip")
+    an.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a parameter by its scene name (SI units, angles in rad); repeatable")
+    an.set_defaults(func=cmd_animate)
     sw = sub.add_parser("sweep", help="simulate a grid or list of parameter points; one CSV row of indexes each")
     sw.add_argument("scene", nargs="?", default="paper-nominal", help="scene name or path to a .toml")
     sw.add_argument("--grid", action="append", default=[], metavar="NAME=SPEC",
