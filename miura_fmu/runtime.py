@@ -32,6 +32,8 @@ STATUS = {
     3: "a non-finite value (NaN or Inf) appeared in the model",
     4: "a singular matrix (mass matrix not positive definite, or singular iteration matrix)",
     5: "a bad argument reached the solver",
+    6: ("a half-cell folded over itself (|theta| reached 180 deg), where the fold-angle model ends; "
+        "add the `contact` effect or reduce the load"),
 }
 CARRY_FIELDS = ("h_next", "rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps",
                 "accepted_steps", "rejected_steps", "last_status", "h_last")

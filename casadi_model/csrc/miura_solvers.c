@@ -28,7 +28,8 @@
  *
  * Every call returns a status: 0 success, 1 too many steps, 2 step size underflow,
  * 3 non-finite value, 4 singular matrix (mass matrix not positive definite or singular
- * iteration matrix), 5 bad argument.
+ * iteration matrix), 5 bad argument, 6 a half-cell left the model's domain |theta| < pi (the state
+ * is left at the last accepted step inside it).
  */
 #include <math.h>
 #include <stdlib.h>
@@ -39,7 +40,7 @@
 #define NX (2 * MIURA_N + MIURA_NQ)
 #define NMON 6 /* per DOF: fold first time, fold count, max |q|, time of max, zero first time, zero count */
 
-enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5 };
+enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5, ST_DOMAIN = 6 };
 enum { M_RK4 = 0, M_DOPRI5 = 1, M_RODAS4 = 2 };
 /* solver options (doubles): */
 enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_DENSE, O_NOPT };
@@ -262,6 +263,12 @@ static void monitor(ws_t *ws, double t0, const double *x0, double t1, const doub
   }
 }
 
+/* the fold-angle parametrization holds for |q| < pi: a half-cell folded over itself is outside it */
+static int outside_domain(const double *x) {
+  for (int i = 0; i < MIURA_N; ++i) if (!(fabs(x[i]) < 3.141592653589793)) return 1;
+  return 0;
+}
+
 static double initial_step(ws_t *ws, const double *x, const double *fx, double rtol, double atol, int order, double span, int *st) {
   double d0 = 0, d1 = 0, d2 = 0;
   for (int i = 0; i < NX; ++i) {
@@ -475,6 +482,7 @@ static int integrate(ws_t *ws, int method, double t0, double t1, double *x, cons
     for (long s = 0; s < m; ++s) {
       double ta = t0 + s * h, tb = (s + 1 == m) ? t1 : t0 + (s + 1) * h;
       if ((st = step_rk4(ws, x, tb - ta))) return ws->carry[C_LASTSTATUS] = st;
+      if (outside_domain(ws->y1)) return ws->carry[C_LASTSTATUS] = ST_DOMAIN;
       monitor(ws, ta, x, tb, ws->y1);
       memcpy(x, ws->y1, sizeof(double) * NX);
       ws->carry[C_NSTEPS] += 1; ws->carry[C_NACC] += 1; ws->carry[C_HLAST] = tb - ta;
@@ -515,6 +523,7 @@ static int integrate(ws_t *ws, int method, double t0, double t1, double *x, cons
     if (!isfinite(err)) err = 1e10;
     if (err <= 1.0) {
       double tn = last ? t1 : t + hs;
+      if (outside_domain(ws->y1)) { ws->carry[C_HNEXT] = h; return ws->carry[C_LASTSTATUS] = ST_DOMAIN; }
       monitor(ws, t, x, tn, ws->y1);
       if (dout && (st = dense_store(ws, method, dout, t, x, tn, hs))) return ws->carry[C_LASTSTATUS] = st;
       memcpy(x, ws->y1, sizeof(double) * NX);
