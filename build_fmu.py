@@ -4,8 +4,10 @@
     python build_fmu.py [--scene paper-nominal] [--set NAME=VALUE ...] [-o FILE.fmu]
 
 --set takes the names of `Scene.with_overrides` (N, k, mu, lambda, c0, rho, theta0, theta_init, a_A,
-b, gamma_A, gamma_B, t_end, dt_out; SI units, angles in rad). N and the effects are fixed in the FMU;
-the other values become the start values of its parameters. Exit codes: 0 built, 2 bad arguments or
+b, gamma_A, gamma_B, t_end, dt_out, contact_*, gravity_*; SI units, angles in rad). N and the effects
+are fixed in the FMU; the other values become the start values of its parameters. The FMU has the
+variables of the scene's effects only; inputs (tip_force_*, base_acc_*) start at the scene schedule's
+value at t = 0 and are driven by the master afterwards (see docs/fmu.md). Exit codes: 0 built, 2 bad arguments or
 scene, 1 build failure.
 """
 from __future__ import annotations

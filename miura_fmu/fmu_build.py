@@ -6,12 +6,14 @@
    pythonfmu's ``resources/``: the slave (`miura_fmu/slave.py` as ``miura_tube_slave.py``), the
    numpy-only runtime (``miura_fmu_rt/``: copies of `miura_fmu/runtime.py` and
    `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
-   scene: N, effects, parameter start values, solver options);
+   scene: N, effects, parameter start values, input start values = the schedules at t = 0, the
+   schedules themselves for the record, solver options);
 2. writes the documentation: ``index.html``, ``model.png`` (initial and final shapes) and the
    reference result ``MiuraTube_ref.csv`` / ``MiuraTube_ref.opt`` (cross-check format) from the
    in-process `miura_fmu.simulate.simulate`;
-3. runs pythonfmu's builder and post-processes the zip: a complete ModelStructure (Outputs with
-   ``dependencies=""``: no output depends on an input; InitialUnknowns with their parameters),
+3. runs pythonfmu's builder and post-processes the zip: a true ModelStructure (Outputs list the
+   inputs they depend on directly, found by `output_feedthrough`, e.g. ``base_force_*``; every other
+   output has ``dependencies=""``; InitialUnknowns with their parameters),
    UnitDefinitions and units, DefaultExperiment, and the status shim (`fmu_shim.c`) as the FMU
    binary in front of pythonfmu's library (so errors are fmi2Error and visible without debug logging).
 

@@ -4,7 +4,14 @@ Runs inside the FMU with numpy only (no casadi, no compiler). `build_fmu.py` shi
 ``resources/``: this file (as ``miura_tube_slave.py``), the package ``miura_fmu_rt`` (copies of
 ``miura_fmu/runtime.py`` and ``casadi_model/params.py``), ``model/`` (``libmiura.so`` +
 ``meta.json`` from `casadi_model.codegen.build_library`) and ``miura_fmu.json`` (the scene the FMU
-was built from: N, effects, parameter start values, solver options).
+was built from: N, effects, parameter start values, input start values, solver options).
+
+The variables follow the compiled model (``CompiledModel.param_names``, ``input_names``,
+``quad_names``, ``output_names``): only the effects built in appear. Units and descriptions come
+from the tables below and `PARAMETER_INFO`; a parameter is tunable if it is in `TUNABLE`, else fixed.
+Inputs (``tip_force_*``, ``base_acc_*``) start at the scene schedule's value at t = 0 and are held
+constant over each communication step; setting one re-evaluates the outputs that depend on it
+directly (``base_force_*``) before they are read.
 
 Value references follow the registration order below; the Real values live in one numpy array
 ``_R`` indexed by value reference, so ``fmi2GetReal`` is one fancy-index. ``do_step`` is one
@@ -30,33 +37,77 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 try:  # inside the FMU: the copies shipped in resources/
-    from miura_fmu_rt.params import TubeParameters
+    from miura_fmu_rt.params import PARAMETER_INFO, TubeParameters
     from miura_fmu_rt.runtime import METHODS, N_OPTIONS, STATUS, CompiledModel
 except ImportError:  # in the repository (tests, build-time checks)
-    from casadi_model.params import TubeParameters
+    from casadi_model.params import PARAMETER_INFO, TubeParameters
     from miura_fmu.runtime import METHODS, N_OPTIONS, STATUS, CompiledModel
 
 HALF_PI = math.pi / 2
 CONFIG_NAME = "miura_fmu.json"
 
-#: FMU parameters from the model's parameters: (variability, description); units from PARAMETER_INFO
-TUNABLE = ("k", "mu", "lambda", "c0")
-FIXED = ("rho", "theta0", "theta_init", "a_A", "b", "gamma_A", "gamma_B")
-PARAM_UNITS = {"k": "N/rad", "mu": "1", "lambda": "1", "c0": "N.s/rad", "rho": "kg/m2", "theta0": "rad",
-               "theta_init": "rad", "a_A": "m", "b": "m", "gamma_A": "rad", "gamma_B": "rad"}
-PARAM_DESCRIPTIONS = {
-    "k": "crease rotational stiffness per unit crease length",
-    "mu": "stiffness ratio of the shared creases of sheet B",
-    "lambda": "ratio k*/k of the shared-crease deviation stiffness (k* = lambda k 1 mm)",
-    "c0": "crease viscous damping per unit crease length",
-    "rho": "areal density of the facets",
-    "theta0": "stress-free fold angle theta_A^0",
-    "theta_init": "initial fold angle theta_A of every half-cell (released at the theta_dot of the scene)",
-    "a_A": "crease length a of the bottom sheet A",
-    "b": "crease length b shared by both sheets",
-    "gamma_A": "sector angle of sheet A",
-    "gamma_B": "sector angle of sheet B",
+#: FMU variability of the model's parameters: these are tunable (act from the next step); any other
+#: parameter (geometry, rho, theta0, contact_angle, and a new effect's parameter until listed here)
+#: is fixed. Units and descriptions come from `PARAMETER_INFO`.
+TUNABLE = frozenset({"k", "mu", "lambda", "c0", "contact_stiffness", "contact_damping",
+                     "gravity_x", "gravity_y", "gravity_z"})
+#: FMU parameters that are not in the model's p vector but set its initial state
+STATE_PARAMETERS = ("theta_init",)
+
+#: inputs of the effects: name -> (unit, description); a name not listed gets no unit
+INPUT_INFO = {
+    "tip_force_x": ("N", "external force on the free-end vertex (2N,1), x component"),
+    "tip_force_y": ("N", "external force on the free-end vertex (2N,1), y component"),
+    "base_acc_x": ("m/s2", "acceleration of the body the fixed end rides on (base frame origin), x component"),
+    "base_acc_y": ("m/s2", "acceleration of the body the fixed end rides on (base frame origin), y component"),
 }
+#: energy accounts (quadrature states): name -> (description, sign in the energy balance)
+QUAD_INFO = {
+    "E_dissipated": ("energy dissipated by crease damping since the start", 1.0),
+    "E_contact": ("energy dissipated by facet contact since the start", 1.0),
+    "W_external": ("work done on the tube by the inputs (tip load, base motion) since the start", -1.0),
+}
+#: outputs by base name (the part before "[i]"): name -> (unit, description; {i} is the index)
+OUTPUT_INFO = {
+    "theta": ("rad", "fold angle theta_A of half-cell {i}"),
+    "omega": ("rad/s", "fold rate d(theta_A)/dt of half-cell {i}"),
+    "x": ("m", "x position of vertex ({i},1)"),
+    "y": ("m", "y position of vertex ({i},1)"),
+    "dx": ("m", "x displacement of vertex ({i},1) since the start"),
+    "dy": ("m", "y displacement of vertex ({i},1) since the start"),
+    "T": ("J", "kinetic energy"),
+    "V": ("J", "potential energy (creases, and contact and gravity where built in)"),
+    "energy_residual": ("J", "energy balance T + V + E_dissipated + E_contact - W_external - (T + V)(start) "
+                             "(the accounts the model has; 0 up to solver error; not meaningful after tuning "
+                             "a physical parameter)"),
+    "tip_x": ("m", "x position of the free end, vertex (2N,1)"),
+    "tip_y": ("m", "y position of the free end, vertex (2N,1)"),
+    "length": ("m", "tube length x[2N]"),
+    "contact_penetration": ("rad", "contact penetration max(0, |theta_{i}| - contact_angle) of half-cell {i}"),
+    "base_force_x": ("N", "force the tube exerts on the base body, x component (depends directly on the inputs)"),
+    "base_force_y": ("N", "force the tube exerts on the base body, y component (depends directly on the inputs)"),
+    "base_force_z": ("N", "force the tube exerts on the base body, z component (depends directly on the inputs)"),
+    "momentum_x": ("N.s", "linear momentum of the tube relative to the base frame, m r_cm', x component"),
+    "momentum_y": ("N.s", "linear momentum of the tube relative to the base frame, m r_cm', y component"),
+    **{q: ("J", d) for q, (d, _) in QUAD_INFO.items()},
+}
+SOLVER_INFO = {
+    "tolerance": ("1", "relative tolerance rtol of the adaptive solver"),
+    "abs_tolerance": ("1", "absolute tolerance atol of the adaptive solver"),
+    "max_step": ("s", "largest solver step h_max (0: unlimited)"),
+    "rk4_step": ("s", "step of the fixed-step RK4 method (solver_method = 0)"),
+}
+
+
+def variable_info(name: str) -> tuple[str | None, str]:
+    """(SI unit or None for dimensionless/unknown, description) of an FMU variable by name."""
+    base, _, rest = name.partition("[")
+    i = rest.rstrip("]")
+    for table in (OUTPUT_INFO, INPUT_INFO, SOLVER_INFO, PARAMETER_INFO):
+        if base in table:
+            unit, desc = table[base]
+            return (None if unit == "1" else unit), desc.replace("{i}", i)
+    return None, f"`{name}` of the model"
 
 
 class _Shim:
@@ -94,11 +145,15 @@ class MiuraTube(Fmi2Slave):
         self.n2 = n2 = 2 * m.N
         self._mode = "instantiated"
 
-        # -- parameter values (scene names) and the model's p vector --------------------------
-        self._pnames = [n for n in TUNABLE + FIXED if n in m.param_names or n == "theta_init"]
+        # -- parameter values (scene names), the model's p vector and its inputs u --------------
+        self._pnames = list(m.param_names) + [n for n in STATE_PARAMETERS if n not in m.param_names]
         self._params = TubeParameters.from_mapping(cfg["parameters"])
         self._p = np.array(self._params.values_for(m.param_names))
-        self._u = np.zeros(max(m.n_input, 1))
+        self._inames = list(m.input_names)
+        u0 = cfg.get("inputs", {})
+        self._u = np.zeros(max(m.n_input, 1))  # held constant over each communication step
+        self._u[:m.n_input] = [float(u0.get(nm, 0.0)) for nm in self._inames]
+        self._dirty = False  # an input changed since the outputs were evaluated (feedthrough)
         s = cfg["solver"]
         self.solver_method = int(METHODS[s["method"]])
         self.tolerance = float(s["rtol"])
@@ -110,26 +165,33 @@ class MiuraTube(Fmi2Slave):
         self._set_opts()
 
         # -- the Real value table, laid out as the registration order --------------------------
-        names = list(m.output_names)  # theta[1..2N], omega, x[1..2N], y[1..2N], T, V
-        extra = (["E_dissipated", "energy_residual"] + [f"dx[{i}]" for i in range(1, n2 + 1)]
+        # model outputs: theta[1..2N], omega, x[1..2N], y[1..2N], T, V, then the effects' outputs
+        names = list(m.output_names)
+        self._quads = list(m.quad_names)
+        extra = (self._quads + ["energy_residual"] + [f"dx[{i}]" for i in range(1, n2 + 1)]
                  + [f"dy[{i}]" for i in range(1, n2 + 1)] + ["tip_x", "tip_y", "length"])
         self._real_outputs = names + extra
         self._idx = {nm: i for i, nm in enumerate(self._real_outputs)}
         n_out = len(self._real_outputs)
         self._param_vr = {nm: n_out + j for j, nm in enumerate(self._pnames)}
-        solver_reals = ["tolerance", "abs_tolerance", "max_step", "rk4_step"]
-        self._solver_vr = {nm: n_out + len(self._pnames) + j for j, nm in enumerate(solver_reals)}
-        self._R = np.zeros(n_out + len(self._pnames) + len(solver_reals))
+        n_pu = n_out + len(self._pnames)
+        self._input_vr = {nm: n_pu + j for j, nm in enumerate(self._inames)}
+        n_pu += len(self._inames)
+        self._solver_vr = {nm: n_pu + j for j, nm in enumerate(SOLVER_INFO)}
+        self._R = np.zeros(n_pu + len(SOLVER_INFO))
+        self._R[n_pu - len(self._inames):n_pu] = self._u[:m.n_input]
         self._y_view = self._R[:m.n_out]
         self._sl_x = slice(2 * n2, 3 * n2)
         self._sl_y = slice(3 * n2, 4 * n2)
         i = self._idx
         self._sl_dx = slice(i["dx[1]"], i["dx[1]"] + n2)
         self._sl_dy = slice(i["dy[1]"], i["dy[1]"] + n2)
-        self._i_T, self._i_V, self._i_E, self._i_res = i["T"], i["V"], i["E_dissipated"], i["energy_residual"]
+        self._i_T, self._i_V, self._i_res = i["T"], i["V"], i["energy_residual"]
         self._i_tipx, self._i_tipy, self._i_len = i["tip_x"], i["tip_y"], i["length"]
-        self._iE_state = (2 * m.n_dof + list(m.quad_names).index("E_dissipated")
-                          if "E_dissipated" in m.quad_names else None)
+        # energy accounts: their state slots, their output slots, their signs in the balance
+        self._sl_qstate = slice(2 * m.n_dof, 2 * m.n_dof + len(self._quads))
+        self._sl_qout = slice(i[self._quads[0]], i[self._quads[0]] + len(self._quads)) if self._quads else slice(0, 0)
+        self._qsign = np.array([QUAD_INFO.get(q, ("", 1.0))[1] for q in self._quads])
         lib = m.lib
         self._c_outputs = lib.miura_outputs
         dp = ctypes.POINTER(ctypes.c_double)
@@ -154,46 +216,35 @@ class MiuraTube(Fmi2Slave):
     # -- variables -------------------------------------------------------------------------
     def _register(self, n2: int) -> None:
         out = Fmi2Causality.output
-        desc = {}
-        for i in range(1, n2 + 1):
-            desc[f"theta[{i}]"] = f"fold angle theta_A of half-cell {i}"
-            desc[f"omega[{i}]"] = f"fold rate d(theta_A)/dt of half-cell {i}"
-            desc[f"x[{i}]"] = f"x position of vertex ({i},1)"
-            desc[f"y[{i}]"] = f"y position of vertex ({i},1)"
-            desc[f"dx[{i}]"] = f"x displacement of vertex ({i},1) since the start"
-            desc[f"dy[{i}]"] = f"y displacement of vertex ({i},1) since the start"
-        desc.update({
-            "T": "kinetic energy", "V": "potential (crease) energy",
-            "E_dissipated": "energy dissipated by crease damping since the start",
-            "energy_residual": "energy balance T + V + E_dissipated - (T + V)(start) (0 up to solver error; "
-                               "not meaningful after tuning k, mu, lambda)",
-            "tip_x": f"x position of the free end, vertex ({n2},1)",
-            "tip_y": f"y position of the free end, vertex ({n2},1)",
-            "length": f"tube length x[{n2}]",
-        })
         R = self._R
         for j, nm in enumerate(self._real_outputs):
+            desc = variable_info(nm)[1].replace("(2N,1)", f"({n2},1)").replace("x[2N]", f"x[{n2}]")
             self.register_variable(Real(nm, causality=out, variability=Fmi2Variability.continuous,
-                                        description=desc[nm], getter=(lambda j=j: R[j])), nested=False)
+                                        description=desc, getter=(lambda j=j: R[j])), nested=False)
         for nm in self._pnames:
             var = Fmi2Variability.tunable if nm in TUNABLE else Fmi2Variability.fixed
             vr = self._param_vr[nm]
             self.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=var,
-                                        initial=Fmi2Initial.exact, description=PARAM_DESCRIPTIONS[nm],
+                                        initial=Fmi2Initial.exact, description=variable_info(nm)[1],
                                         getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_param(nm, v))),
                                    nested=False)
-        sdesc = {"tolerance": "relative tolerance rtol of the adaptive solver",
-                 "abs_tolerance": "absolute tolerance atol of the adaptive solver",
-                 "max_step": "largest solver step h_max (0: unlimited)",
-                 "rk4_step": "step of the fixed-step RK4 method (solver_method = 0)"}
+        for nm, vr in self._input_vr.items():
+            desc = variable_info(nm)[1].replace("(2N,1)", f"({n2},1)")
+            self.register_variable(Real(nm, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                                        description=desc + " (held constant over each communication step)",
+                                        getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_input(nm, v))),
+                                   nested=False)
         for nm, vr in self._solver_vr.items():
             self.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
-                                        initial=Fmi2Initial.exact, description=sdesc[nm],
+                                        initial=Fmi2Initial.exact, description=SOLVER_INFO[nm][1],
                                         getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_solver(nm, v))),
                                    nested=False)
+        contact = "contact" in self.model.effects
         self.register_variable(Integer("fold_through", causality=out, variability=Fmi2Variability.discrete,
                                        description="number of half-cells with |theta| > pi/2 (folded through the "
-                                                   "flat-folded state: facets pass through each other)",
+                                                   "flat-folded state: facets pass through each other"
+                                                   + ("; with contact on, 0 unless contact is too soft)" if contact
+                                                      else ")"),
                                        getter=self._fold_through), nested=False)
         self.register_variable(Integer("solver_method", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
@@ -224,7 +275,7 @@ class MiuraTube(Fmi2Slave):
 
     # -- parameters ------------------------------------------------------------------------
     def _set_param(self, name: str, value) -> None:
-        if name in FIXED and self._mode == "stepping":
+        if name not in TUNABLE and self._mode == "stepping":
             self._report(f"parameter `{name}` is fixed: it can only be set before fmi2ExitInitializationMode "
                          f"(got {value!r} at t = {self._t:.9g} s); value unchanged")
             return
@@ -233,11 +284,39 @@ class MiuraTube(Fmi2Slave):
         except (ValueError, TypeError) as e:
             self._report(f"fmi2SetReal: {e}; value unchanged")
             return
+        if "contact" in self.model.effects and max(abs(v) for v in new.theta_init) >= new.contact_angle:
+            self._report(f"fmi2SetReal: parameter `{name}` = {float(value)!r} is invalid: the initial angle |theta_init| = "
+                         f"{max(abs(v) for v in new.theta_init)!r} rad must stay below `contact_angle` = "
+                         f"{new.contact_angle!r} rad (the facets would start interpenetrated); value unchanged")
+            return
         self._params = new
         self._p[:] = new.values_for(self.model.param_names)
         self._R[self._param_vr[name]] = float(value)
         if self._mode != "stepping":
             self._start()
+        else:
+            self._dirty = True  # outputs that depend on parameters (V, base_force_*) are re-evaluated when read
+
+    def _set_input(self, name: str, value) -> None:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            v = float("nan")
+        if not math.isfinite(v):
+            self._report(f"fmi2SetReal: input `{name}` = {value!r} is invalid: it must be a finite number "
+                         f"({variable_info(name)[0] or '1'}); value unchanged (still {self._R[self._input_vr[name]]!r})")
+            return
+        self._u[self._inames.index(name)] = v
+        self._R[self._input_vr[name]] = v
+        self._dirty = True  # outputs with direct feedthrough (base_force_*) are re-evaluated when read
+
+    def _refresh(self) -> None:
+        """Re-evaluate the outputs at the current state with the current inputs."""
+        self._dirty = False
+        st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
+        if st:
+            self._report(f"the outputs at t = {self._t:.9g} s are not finite ({STATUS.get(st, st)})")
+        self._derived()
 
     def _set_opts(self) -> None:
         o = self._opts
@@ -299,6 +378,7 @@ class MiuraTube(Fmi2Slave):
             self._R[vr] = v[0] if isinstance(v, tuple) else v
         for nm, vr in self._solver_vr.items():
             self._R[vr] = getattr(self, nm)
+        self._dirty = False
         st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
         if st:
             self._report(f"the initial state gives non-finite outputs ({STATUS.get(st, st)})")
@@ -313,9 +393,9 @@ class MiuraTube(Fmi2Slave):
         np.subtract(R[self._sl_y], self._y_start, out=R[self._sl_dy])
         R[self._i_tipx] = R[self._i_len] = R[3 * self.n2 - 1]
         R[self._i_tipy] = R[4 * self.n2 - 1]
-        E = self._x[self._iE_state] if self._iE_state is not None else 0.0
-        R[self._i_E] = E
-        R[self._i_res] = R[self._i_T] + R[self._i_V] + E - self._E0
+        q = self._x[self._sl_qstate]
+        R[self._sl_qout] = q
+        R[self._i_res] = R[self._i_T] + R[self._i_V] + float(np.dot(self._qsign, q)) - self._E0
 
     # -- FMI -----------------------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
@@ -352,6 +432,7 @@ class MiuraTube(Fmi2Slave):
                              f"{msg}; the state is left at t = {reached:.9g} s")
                 return False
             self._t = current_time + step_size
+            self._dirty = False
             self._derived()
             return True
         except Exception as e:  # never let an exception become fmi2Fatal
@@ -364,6 +445,8 @@ class MiuraTube(Fmi2Slave):
 
     # -- fast getters/setters (the default ones loop over variable objects) --------------------
     def get_real(self, vrs):
+        if self._dirty:
+            self._refresh()
         try:
             return self._R[vrs].tolist()
         except IndexError:
@@ -374,7 +457,7 @@ class MiuraTube(Fmi2Slave):
             var = self.vars.get(vr)
             if var is None or not isinstance(var, Real):
                 self._report(f"fmi2SetReal: value reference {vr} is not a Real variable")
-            elif var.setter is None or var.causality != Fmi2Causality.parameter:
+            elif var.setter is None or var.causality not in (Fmi2Causality.parameter, Fmi2Causality.input):
                 self._report(f"fmi2SetReal: variable `{var.name}` (value reference {vr}) is an output: "
                              "it cannot be set")
             else:
@@ -392,9 +475,10 @@ class MiuraTube(Fmi2Slave):
     # -- FMU state: everything needed to continue exactly -------------------------------------
     def _get_fmu_state(self):
         return {
-            "version": 1,
+            "version": 2,
             "t": self._t,
             "x": self._x.tolist(),
+            "u": self._u.tolist(),
             "R": self._R.tolist(),
             "carry": self.inst.carry().tolist(),
             "params": {nm: self._R[vr] for nm, vr in self._param_vr.items()},
@@ -409,7 +493,7 @@ class MiuraTube(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         try:
-            if state.get("version") != 1 or len(state["x"]) != self._x.size or len(state["R"]) != self._R.size:
+            if state.get("version") != 2 or len(state["x"]) != self._x.size or len(state["R"]) != self._R.size:
                 raise ValueError("the FMU state is not from this FMU (wrong version or sizes)")
             kw = {("lambda" if nm == "lambda" else nm): v for nm, v in state["params"].items()}
             self._params = self._params.replace(**kw)
@@ -419,6 +503,8 @@ class MiuraTube(Fmi2Slave):
             self._set_opts()
             self._x[:] = state["x"]
             self._R[:] = state["R"]
+            self._u[:] = state["u"]
+            self._dirty = False
             self.inst.set_carry(np.array(state["carry"]))
             self._t = state["t"]
             self._t0 = state["t0"]
