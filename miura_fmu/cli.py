@@ -7,6 +7,7 @@
                   [--set NAME=VALUE ...]
     miura sweep [SCENE] --grid NAME=a:b:n[:log] | --grid NAME=v1,v2 | --list POINTS.csv [--set NAME=VALUE]
                 --out FILE.csv [--workers N] [--scheduler ADDRESS] [--no-progress]
+    miura optimize-damping [SCENE] [--per-half-cell] [--set NAME=VALUE] [--xhat-max M|none] [--json] ...
 
 Exit codes: 0 success, 1 the simulation failed (solver status; for sweep: any point failed), 2 bad input.
 """
@@ -177,6 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
+    from .design_cli import add_parser as add_optimize_damping  # miura optimize-damping
+
+    add_optimize_damping(sub)
     return ap
 
 

@@ -1,0 +1,174 @@
+"""`miura optimize-damping`: optimal crease damping (casadi_model.design), checked by simulation.
+
+    miura optimize-damping [SCENE] [--per-half-cell] [--set NAME=VALUE ...] [--xhat-max M|none]
+                           [--horizon T] [--intervals K] [--c-min C] [--c-max C] [--budget C]
+                           [--c0-start C] [--sweep a:b:n] [--json] [--ipopt-print L]
+
+Prints the optimum as ``c0 = <value> N s/rad`` (and ``c0[i] = <value> N s/rad`` per half-cell),
+the IPOPT status, iterations and time, and the settling times Ts,x, Ts,y at the start and at the
+optimum, simulated over the scene's t_end (compiled model for a uniform c0; CVODES on the design
+model for per-half-cell values). ``--sweep`` adds a brute-force sweep of Ts,x over uniform c0.
+Exit codes: 0 solved, 1 IPOPT did not succeed, 2 bad input.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+EXIT_OK, EXIT_FAILED = 0, 1
+
+
+def add_parser(sub) -> None:
+    """Register `optimize-damping` on the subparsers of the `miura` command."""
+    p = sub.add_parser("optimize-damping",
+                       help="find the crease damping c0 (or one per half-cell) that settles the tip fastest (IPOPT)")
+    p.add_argument("scene", nargs="?", default="paper-nominal", help="scene name (see `miura scenes`) or path to a .toml")
+    p.add_argument("--per-half-cell", action="store_true", help="one c0 per half-cell (2N variables) instead of one")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a scene parameter (SI units, angles in rad); repeatable")
+    p.add_argument("--xhat-max", default="1e-4", metavar="M|none",
+                   help="overshoot limit x_tip(t_k) - x_f <= M (m) at the grid times; `none` for no limit (default 1e-4)")
+    p.add_argument("--horizon", type=float, default=3.0, metavar="T", help="horizon of the objective (s, default 3)")
+    p.add_argument("--intervals", type=int, default=300, metavar="K", help="grid of the overshoot limit (default 300)")
+    p.add_argument("--c-min", type=float, default=1e-4, metavar="C", help="lower bound of every c0 (N s/rad)")
+    p.add_argument("--c-max", type=float, default=0.1, metavar="C", help="upper bound of every c0 (N s/rad)")
+    p.add_argument("--budget", type=float, metavar="C", help="with --per-half-cell: sum_i c0_i <= 2N C (N s/rad)")
+    p.add_argument("--c0-start", type=float, metavar="C", help="start value (default: the best of a coarse sweep of J)")
+    p.add_argument("--sweep", metavar="a:b:n", help="also simulate n uniform c0 in [a, b] and report the Ts,x minimum")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--ipopt-print", type=int, default=0, metavar="L", help="IPOPT print_level (default 0)")
+    p.set_defaults(func=cli_optimize_damping)
+
+
+def _xhat(text: str):
+    if text.strip().lower() in ("none", "off", "inf"):
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"--xhat-max: {text!r} is not a number of metres or `none`") from None
+
+
+def _sweep_spec(text: str) -> np.ndarray:
+    parts = text.split(":")
+    try:
+        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except (ValueError, IndexError):
+        raise ValueError(f"--sweep expects a:b:n (c0 from a to b N s/rad, n points), got {text!r}") from None
+    if len(parts) != 3 or not (0 <= a < b and n >= 2):
+        raise ValueError(f"--sweep {text!r} is invalid: it needs 0 <= a < b and n >= 2")
+    return np.linspace(a, b, n)
+
+
+def settling(scene, c) -> dict:
+    """Indexes of ``scene`` with damping ``c`` over its t_end: simulate() for a uniform c, else CVODES."""
+    from casadi_model.design import simulate_design
+    from .indexes import transient_indexes
+    from .simulate import simulate
+
+    c = np.atleast_1d(np.asarray(c, dtype=float))
+    if np.ptp(c) == 0:
+        r = simulate(scene.with_overrides({"c0": float(c[0])}))
+        out = dict(r.indexes)
+        out["how"] = "simulate"
+        out["status"] = "success" if r.success else r.message
+        return out
+    t, x, y = simulate_design(scene, c, dt=scene.dt_out)
+    out = transient_indexes(t, x, y)
+    out["how"] = "cvodes-design-model"
+    out["status"] = "success" if np.all(np.isfinite(x)) else "failure"
+    return out
+
+
+def brute_force_sweep(scene, c0_values) -> list[dict]:
+    from .simulate import simulate
+
+    rows = []
+    for c0 in c0_values:
+        r = simulate(scene.with_overrides({"c0": float(c0)}))
+        rows.append({"c0": float(c0), **{k: r.indexes[k] for k in ("settling_time_x", "settling_time_y", "overshoot_x")},
+                     "status": "success" if r.success else r.message})
+    return rows
+
+
+def run(scene, settings, sweep=None) -> dict:
+    """Optimize, verify by simulation, optionally sweep; everything the command prints."""
+    from casadi_model.design import optimize_damping
+    from .simulate import simulate
+
+    first = simulate(scene)  # the settled state of the scene (the equilibrium search starts there)
+    if not first.success:
+        raise RuntimeError(f"the scene's own simulation failed: {first.message}")
+    res = optimize_damping(scene, settings, q_final_guess=first.theta[-1] if first.theta.shape[1] > 1
+                           else first.theta[-1, :1])
+    out = {"result": res, "before": settling(scene, res.c_start), "after": settling(scene, res.c),
+           "scene_c0": scene.params.c0, "sweep": None}
+    if sweep is not None:
+        rows = brute_force_sweep(scene, sweep)
+        ok = [r for r in rows if r["status"] == "success"]
+        best = min(ok, key=lambda r: r["settling_time_x"]) if ok else None
+        out["sweep"] = {"rows": rows, "best": best,
+                        "spacing": float(sweep[1] - sweep[0]) if len(sweep) > 1 else float("nan")}
+    return out
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if hasattr(v, "item"):
+        return _jsonable(v.item())
+    return v
+
+
+def cli_optimize_damping(args) -> int:
+    from casadi_model.design import DesignSettings
+    from .cli import _parse_set
+    from .scenes import load_scene
+
+    settings = DesignSettings(horizon=args.horizon, intervals=args.intervals, per_half_cell=args.per_half_cell,
+                              xhat_max=_xhat(args.xhat_max), c_min=args.c_min, c_max=args.c_max,
+                              budget=args.budget, c0_start=args.c0_start, print_level=args.ipopt_print)
+    sweep = _sweep_spec(args.sweep) if args.sweep else None
+    scene = load_scene(args.scene)
+    if args.set:
+        scene = scene.with_overrides(_parse_set(args.set))
+    if settings.horizon > scene.t_end:
+        raise ValueError(f"--horizon {settings.horizon} s is longer than the scene's t_end = {scene.t_end} s")
+    out = run(scene, settings, sweep)
+    res = out["result"]
+    if args.json:
+        doc = {"scene": scene.name, "N": scene.params.N, **res.summary(),
+               "settling_before": out["before"], "settling_after": out["after"], "sweep": out["sweep"]}
+        print(json.dumps(_jsonable(doc), indent=1))
+    else:
+        s = res.settings
+        lim = "none" if s.xhat_max is None else f"{s.xhat_max * 1e3:g} mm"
+        print(f"scene {scene.name}: N = {scene.params.N}, horizon {s.horizon:g} s, overshoot limit {lim}, "
+              f"{'one c0 per half-cell' if s.per_half_cell else 'uniform c0'}"
+              + (f", budget mean {s.budget:g} N s/rad" if s.budget is not None else ""))
+        print(f"  IPOPT: {res.status}, {res.iterations} iterations, {res.wall_time:.1f} s "
+              f"(setup {res.setup_time:.1f} s), {res.stats['n_eval_f']} objective evaluations")
+        print(f"  objective J: {res.objective_start:.5g} s^2 at the start -> {res.objective:.5g} s^2")
+        print(f"c0 = {res.c0:.6g} N s/rad")
+        if s.per_half_cell:
+            for i, v in enumerate(res.c, start=1):
+                print(f"c0[{i}] = {v:.6g} N s/rad")
+        b, a = out["before"], out["after"]
+        c0s = float(np.mean(res.c_start))
+        print(f"  start  c0 = {c0s:.6g} N s/rad: Ts,x = {b['settling_time_x']:.4f} s, Ts,y = {b['settling_time_y']:.4f} s, "
+              f"x^ = {b['overshoot_x'] * 1e3:.3f} mm")
+        print(f"  optimum: Ts,x = {a['settling_time_x']:.4f} s, Ts,y = {a['settling_time_y']:.4f} s, "
+              f"x^ = {a['overshoot_x'] * 1e3:.3f} mm  ({a['how']}, t_end = {scene.t_end:g} s)")
+        if out["sweep"] is not None and out["sweep"]["best"] is not None:
+            bst = out["sweep"]["best"]
+            print(f"  brute-force sweep ({len(out['sweep']['rows'])} points, spacing {out['sweep']['spacing']:.4g}): "
+                  f"fastest Ts,x = {bst['settling_time_x']:.4f} s at c0 = {bst['c0']:.6g} N s/rad")
+    return EXIT_OK if res.success else EXIT_FAILED
