@@ -247,8 +247,8 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
                 if isinstance(target, tuple):  # a vector option
                     if not isinstance(val, list) or len(val) != len(target):
                         raise SceneError(f"{path}: `{where}` = {val!r} must be a list of {len(target)} numbers")
-                    for name, comp in zip(target, val):
-                        pvals[name] = _number(path, where, comp)
+                    for pname, comp in zip(target, val):
+                        pvals[pname] = _number(path, where, comp)
                 elif opt in popts:
                     pvals[target] = _number(path, where, val)
                 else:
@@ -261,10 +261,10 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
         params = TubeParameters.from_mapping(pvals)
     except (ValueError, TypeError) as e:
         raise SceneError(f"{path}: {e}") from None
-    for name in list(inputs):  # inputs of a disabled effect are validated, then dropped
-        owner = next(e for e, m in EFFECT_INPUTS.items() if name in m.values())
+    for iname in list(inputs):  # inputs of a disabled effect are validated, then dropped
+        owner = next(e for e, m in EFFECT_INPUTS.items() if iname in m.values())
         if owner not in effects:
-            del inputs[name]
+            del inputs[iname]
     if "effects" not in data:
         effects = ["transverse", "damping"]
     sim = data.get("simulation", {})

@@ -189,6 +189,8 @@ EXPECTED = {"paper-nominal", "paper-bulged-out", "stiff-creases", "stiff-creases
 
 def test_shipped_scenes():
     assert EXPECTED <= set(list_scenes())
+    for name in list_scenes():
+        assert load_scene(name).name == name  # the scene's own name, whatever options it has
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED - {"paper-nominal"}))
