@@ -172,3 +172,48 @@ def cli_optimize_damping(args) -> int:
             print(f"  brute-force sweep ({len(out['sweep']['rows'])} points, spacing {out['sweep']['spacing']:.4g}): "
                   f"fastest Ts,x = {bst['settling_time_x']:.4f} s at c0 = {bst['c0']:.6g} N s/rad")
     return EXIT_OK if res.success else EXIT_FAILED
+
+
+def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, path, xhat_max=None) -> None:
+    """Ts,x and Ts,y over uniform c0 (brute-force simulations), the objective J and the overshoot
+    x^ (the NLP's discretization) below, with the optima marked ({label: c0}); c0 shown in paper
+    units (1e-3 N s/rad)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = np.array([r["c0"] for r in rows]) * 1e3
+    fig, axes = plt.subplots(2 if curve else 1, 1, figsize=(7.5, 7 if curve else 4), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    ax.plot(c, [r["settling_time_x"] for r in rows], "o-", ms=3, label="Ts,x (simulated)")
+    ax.plot(c, [r["settling_time_y"] for r in rows], "s-", ms=2.5, alpha=0.6, label="Ts,y (simulated)")
+    colors = ["C3", "C2", "C4", "C5"]
+    for (label, v), col in zip(optima.items(), colors):
+        for a in axes[:, 0]:
+            a.axvline(v * 1e3, color=col, ls="--", lw=1.2)
+        ax.text(v * 1e3, ax.get_ylim()[1] if False else 1.02, f" {label}", color=col, rotation=90, va="bottom",
+                ha="right", transform=ax.get_xaxis_transform(), fontsize=8)
+    ax.axvline(24.92, color="0.5", ls=":", lw=1)
+    ax.text(24.92, 0.02, " critical (24.92)", color="0.4", rotation=90, va="bottom", fontsize=8,
+            transform=ax.get_xaxis_transform())
+    ax.set_ylabel("settling time (s)")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    if curve:
+        ax2 = axes[1, 0]
+        cc = np.array([r["c0"] for r in curve]) * 1e3
+        ax2.plot(cc, [r["objective"] for r in curve], "k-", label="J (s$^2$)")
+        ax2.set_ylabel("objective J (s$^2$)")
+        ax2.grid(alpha=0.3)
+        ax3 = ax2.twinx()
+        ax3.plot(cc, [r["overshoot_x"] * 1e3 for r in curve], "C1-", label="x^ on the grid (mm)")
+        if xhat_max is not None:
+            ax3.axhline(xhat_max * 1e3, color="C1", ls=":", lw=1)
+        ax3.set_ylabel("overshoot x^ (mm)", color="C1")
+        ax2.legend(loc="upper left", fontsize=8)
+        ax3.legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("c0 (paper units, 1e-3 N s/rad)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
