@@ -73,10 +73,12 @@ def generate_c(model: SymbolicModel, folder: Path) -> dict:
         cg.add(f)
         if f.is_a("SXFunction"):
             sizes[key] = int(f.n_instructions())
-    # the Jacobian is a loop over 2n forward-AD columns
-    col = model.functions["jac_column"]
-    sizes["jacobian"] = int(col.n_instructions()) * 2 * model.n_dof
-    sizes["jacobian_code"] = int(col.n_instructions())
+    if not model.functions["jacobian"].is_a("SXFunction"):
+        # the Jacobian is a loop over 2n forward-AD columns: its code is one column, its cost 2n of them
+        col = model.functions["jac_column"]
+        sizes["jacobian"] = int(col.n_instructions()) * 2 * model.n_dof
+    sizes["jacobian_code"] = sizes["jacobian"] if model.functions["jacobian"].is_a("SXFunction") else int(
+        model.functions["jac_column"].n_instructions())
     cg.generate(str(folder) + os.sep)
     n_out = model.functions["outputs"].size1_out(0)
     n_vert = model.functions["vertices"].size1_out(0)

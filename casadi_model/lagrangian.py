@@ -17,7 +17,7 @@ The generated functions (all dense, column-major, see `codegen`):
     mass(q, p)            -> M                       (n x n)
     force(q, qd, p, u)    -> f                       (n)
     power(q, qd, p, u)    -> dE/dt                   (nq)
-    jac(q, qd, a, p, u)   -> d(f - M a)/dq, df/dqd, dP/dq, dP/dqd   (a held fixed)
+    jacobian(q, qd, a, p, u) -> d(f - M a)/dq, df/dqd, dP/dq, dP/dqd   (a held fixed)
     outputs(q, qd, p, u)  -> theta(2N), omega(2N), x(2N), y(2N), T, V
     vertices(q, p)        -> positions of vertices (i,1..4), i = 0..2N, for pictures
 """
@@ -30,6 +30,14 @@ import casadi as ca
 from .effects import BASE_PARAMETERS, EFFECTS, QUADRATURES, normalize_effects
 from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
 from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
+
+
+#: common-subexpression elimination for every generated SX function (the rigid-folding model's
+#: 2N identical half-cells collapse into one; about 30 % fewer instructions for the 2N-DOF model)
+CSE = {"cse": True}
+
+#: up to this many DOF the stiff solver's Jacobian is generated expanded (O(N^2) code), beyond as a loop
+EXPANDED_JACOBIAN_MAX_DOF = 16
 
 
 @dataclass
@@ -172,23 +180,29 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     P = ca.vertcat(*powers) if powers else ca.SX(0, 1)
     f = ca.densify(f)
 
-    # Jacobian columns by forward AD, one seed per column, evaluated in a loop (CasADi map): the
-    # generated code stays O(N) in size while the expanded 2N x 4N Jacobian would be O(N^2).
+    # The Jacobian of (f - M a, P) for the stiff solver. Up to EXPANDED_JACOBIAN_MAX_DOF it is one
+    # expanded SX function (with CSE: 44k instructions at N = 6, about 10x cheaper to evaluate than
+    # the loop below); beyond, its O(N^2) size would dominate compile time, so it is 2n forward-AD
+    # columns evaluated in a loop (CasADi map), whose generated code is O(N).
     a = ca.SX.sym("a", n)
     h = f - ca.gradient(ca.dot(dTdqd, a), qd)  # f - M a  (dT/dqd = M qd is linear in qd)
     z = ca.vertcat(q, qd)
     dz = ca.SX.sym("dz", 2 * n)
     dh = ca.jtimes(h, z, dz)
     dP = ca.jtimes(P, z, dz) if powers else ca.SX(0, 1)
-    column = ca.Function("jac_column", [q, qd, a, psym, usym, dz], [ca.densify(dh), ca.densify(dP)])
-    cmap = column.map(2 * n, "serial")
-    qm, qdm, am = ca.MX.sym("q", n), ca.MX.sym("qd", n), ca.MX.sym("a", n)
-    pm, um = ca.MX.sym("p", len(pnames)), ca.MX.sym("u", len(unames))
-    Hm, Pm = cmap(qm, qdm, am, pm, um, ca.DM.eye(2 * n))
-    A, B = Hm[:, :n], Hm[:, n:]
-    Pq, Pqd = Pm[:, :n], Pm[:, n:]
-    jac_fun = ca.Function("mz_jacobian", [qm, qdm, am, pm, um], [A, B, Pq, Pqd],
-                          ["q", "qd", "a", "p", "u"], ["A", "B", "Pq", "Pqd"])
+    column = ca.Function("jac_column", [q, qd, a, psym, usym, dz], [ca.densify(dh), ca.densify(dP)], CSE)
+    if n <= EXPANDED_JACOBIAN_MAX_DOF:
+        Jh = ca.densify(ca.jacobian(h, z))
+        JP = ca.densify(ca.jacobian(P, z)) if powers else ca.SX(0, 2 * n)
+        jac_fun = ca.Function("mz_jacobian", [q, qd, a, psym, usym], [Jh[:, :n], Jh[:, n:], JP[:, :n], JP[:, n:]],
+                              ["q", "qd", "a", "p", "u"], ["A", "B", "Pq", "Pqd"], CSE)
+    else:
+        cmap = column.map(2 * n, "serial")
+        qm, qdm, am = ca.MX.sym("q", n), ca.MX.sym("qd", n), ca.MX.sym("a", n)
+        pm, um = ca.MX.sym("p", len(pnames)), ca.MX.sym("u", len(unames))
+        Hm, Pm = cmap(qm, qdm, am, pm, um, ca.DM.eye(2 * n))
+        jac_fun = ca.Function("mz_jacobian", [qm, qdm, am, pm, um], [Hm[:, :n], Hm[:, n:], Pm[:, :n], Pm[:, n:]],
+                              ["q", "qd", "a", "p", "u"], ["A", "B", "Pq", "Pqd"])
 
     thd = [ca.SX(t) for t in theta_dot]
     extra = [o for e in active for o in e.outputs(ctx)]
@@ -199,16 +213,16 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     outputs = ca.densify(outputs)
     if ca.depends_on(outputs, ctx.qdd):
         # outputs that need the accelerations solve M qdd = f (a code-generated QR solve, only at outputs)
-        out_sx = ca.Function("mz_outputs_sx", [q, qd, ctx.qdd, psym, usym], [outputs])
-        Mf = ca.Function("mz_mass_o", [q, psym], [M])
-        ff = ca.Function("mz_force_o", [q, qd, psym, usym], [f])
+        out_sx = ca.Function("mz_outputs_sx", [q, qd, ctx.qdd, psym, usym], [outputs], CSE)
+        Mf = ca.Function("mz_mass_o", [q, psym], [M], CSE)
+        ff = ca.Function("mz_force_o", [q, qd, psym, usym], [f], CSE)
         qm, qdm = ca.MX.sym("q", n), ca.MX.sym("qd", n)
         pm, um = ca.MX.sym("p", len(pnames)), ca.MX.sym("u", len(unames))
         acc = ca.solve(Mf(qm, pm), ff(qm, qdm, pm, um), "qr")
         outputs_fun = ca.Function("mz_outputs", [qm, qdm, pm, um], [out_sx(qm, qdm, acc, pm, um)],
                                   ["q", "qd", "p", "u"], ["y"])
     else:
-        outputs_fun = ca.Function("mz_outputs", [q, qd, psym, usym], [outputs], ["q", "qd", "p", "u"], ["y"])
+        outputs_fun = ca.Function("mz_outputs", [q, qd, psym, usym], [outputs], ["q", "qd", "p", "u"], ["y"], CSE)
     v1, v2, v3, v4 = picture_vertices(cells)
     origin = half_cell(theta[0], g)  # vertices (0,j): the fixed end takes the shape of half-cell 1
     v0 = [(0, 0, 0), (0, origin.W, origin.H_A), (0, 2 * origin.W, 0), (0, origin.W, origin.H_B)]
@@ -221,14 +235,14 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     ins4 = [q, qd, psym, usym]
     names4 = ["q", "qd", "p", "u"]
     F = {
-        "mass": ca.Function("mz_mass", [q, psym], [M], ["q", "p"], ["M"]),
-        "force": ca.Function("mz_force", ins4, [f], names4, ["f"]),
-        "power": ca.Function("mz_power", ins4, [ca.densify(P)], names4, ["P"]),
+        "mass": ca.Function("mz_mass", [q, psym], [M], ["q", "p"], ["M"], CSE),
+        "force": ca.Function("mz_force", ins4, [f], names4, ["f"], CSE),
+        "power": ca.Function("mz_power", ins4, [ca.densify(P)], names4, ["P"], CSE),
         "jacobian": jac_fun,
         "jac_column": column,
         "outputs": outputs_fun,
-        "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"]),
-        "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"]),
+        "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"], CSE),
+        "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"], CSE),
     }
     return SymbolicModel(
         N=N, effects=effects, param_names=tuple(pnames), input_names=tuple(unames),
