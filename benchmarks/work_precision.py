@@ -262,7 +262,7 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
                 t1 = time.perf_counter()
                 ok, msg = True, ""
                 for k in range(n):
-                    if s.doStep(k * h, h) != 0:
+                    if s.doStep(k * h, h) not in (None, 0):  # FMPy returns None (and raises on error)
                         ok, msg = False, f"fmi2DoStep failed at t = {k * h:g}"
                         break
                     Y[k + 1] = s.getReal(outs)
@@ -523,6 +523,47 @@ def plan(quick: bool, sc: dict):
     return runs
 
 
+def _num(v):
+    if v in ("True", "False"):
+        return v == "True"
+    try:
+        return int(v)
+    except ValueError:
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+
+def fmu_only(out: Path, repeats: int) -> int:
+    """Rerun the FMU rows of the full run and merge them (the rest of the CSV is kept)."""
+    path = out / "work_precision.csv"
+    rows = [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(open(path))]
+    name = "paper-nominal"
+    scene = load_scene(name)
+    ref = reference(scene, SolverOptions(method="dopri5", rtol=1e-13, atol=1e-15))
+    build_rows = list(csv.DictReader(open(out / "work_precision_build.csv")))
+    build_rows = [b for b in build_rows if not b["item"].startswith("FMU")]
+    new = fmu_rows(name, scene, ref, (1e-3, 1e-2, 1e-1), repeats, build_rows)
+    rows = [r for r in rows if r["family"] != "fmu-fmpy"] + new
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    with open(out / "work_precision_build.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["item", "N", "seconds"])
+        w.writeheader()
+        w.writerows(build_rows)
+    S = json.loads((out / "work_precision_summary.json").read_text())
+    good = [r for r in rows if isinstance(r.get("wall_s"), (int, float))]
+    S.update({k: v for k, v in summary(good, [], build_rows, {}, False).items()
+              if k.startswith("fmu") or k.startswith("speedup") or k.startswith("nominal")})
+    (out / "work_precision_summary.json").write_text(json.dumps(S, indent=1, default=str))
+    print(json.dumps({k: v for k, v in S.items() if k.startswith("fmu")}, indent=1))
+    return 0
+
+
 CVODES_VARIANTS = {
     "bdf": {},
     "bdf maxord 2": {"max_order": 2},
@@ -540,7 +581,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out-dir", default=str(ROOT / "benchmarks" / "results"))
     ap.add_argument("--no-scaling", action="store_true")
     ap.add_argument("--no-fmu", action="store_true")
+    ap.add_argument("--fmu-only", action="store_true",
+                    help="rerun only the FMU rows and merge them into an existing full-run CSV")
     args = ap.parse_args(argv)
+    if args.fmu_only:
+        return fmu_only(Path(args.out_dir), args.repeats or 3)
     quick = args.quick
     repeats = args.repeats or (1 if quick else 3)
     out = Path(args.out_dir)
