@@ -12,11 +12,13 @@ r_tip: vertex (2N,1), R: a Rayleigh dissipation function, Q: a generalized force
 - ``damping`` (Rayleigh function): the crease damping of S1-S5, R = 1/2 sum_i C_ii theta_i'^2,
   Q = -dR/dq'; its power 2R is booked in E_dissipated.
 - ``contact`` (potential + Rayleigh function): facet contact at the flat-folded state. With the
-  penetration d_i = max(0, |theta_i| - contact_angle) of half-cell i (contact_angle < 90 deg):
-  V_c = sum_i k_c d_i^3 / 3 (a moment k_c d^2 that grows from zero at first touch) and
-  R_c = 1/2 sum_i d_c d_i^2 theta_i'^2 (Hunt-Crossley-like: damping only while in contact, growing
-  with the penetration, so the law is continuous and unilateral: it only pushes back).
-  Its dissipated power 2 R_c is booked in E_contact; V_c is part of V.
+  penetration d_i = max(0, |theta_i| - contact_angle) of half-cell i, d_max = pi/2 - contact_angle
+  and s = d / d_max, the contact moment is k_c d^2 / (1 - s): it grows from zero at first touch
+  (like k_c d^2 for small s) and diverges at the flat state |theta| = 90 deg, which therefore no
+  load can pass. Its potential is V_c = sum_i k_c d_max^3 (-s - s^2/2 - ln(1 - s)) (= k_c d^3/3 +
+  ... for small s). Damping R_c = 1/2 sum_i d_c d_i^2 theta_i'^2 (Hunt-Crossley-like: only while in
+  contact, growing with the penetration). The law is continuous and unilateral (it only pushes
+  back). Its dissipated power 2 R_c is booked in E_contact; V_c is part of V.
 - ``gravity`` (potential): V_g = -sum_c m_c g . r_c with g = (gravity_x, gravity_y, gravity_z).
 - ``tip_load`` (generalized force from inputs): a force F = (tip_force_x, tip_force_y) on
   vertex (2N,1): Q = (d r_tip/dq)^T F; its power F . r_tip' is booked in W_external.
@@ -82,9 +84,16 @@ def _penetration(m):
     return [ca.fmax(0, ca.fabs(th) - m.p["contact_angle"]) for th in m.theta]
 
 
+def _barrier(s):
+    """-s - s^2/2 - ln(1 - s) for 0 <= s < 1, by its series where the closed form cancels."""
+    series = s ** 3 / 3 + s ** 4 / 4 + s ** 5 / 5 + s ** 6 / 6 + s ** 7 / 7
+    return ca.if_else(s < 1e-2, series, -s - s * s / 2 - ca.log(1 - s))
+
+
 class _Contact(Effect):
     def potential(self, m):
-        return sum(m.p["contact_stiffness"] * d ** 3 / 3 for d in _penetration(m))
+        dmax = ca.pi / 2 - m.p["contact_angle"]
+        return sum(m.p["contact_stiffness"] * dmax ** 3 * _barrier(d / dmax) for d in _penetration(m))
 
     def dissipation(self, m):
         R = 0

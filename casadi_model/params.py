@@ -47,7 +47,7 @@ PARAMETER_INFO: dict[str, tuple[str, str]] = {
     "theta_dot_init": ("rad/s", "initial fold rate of the half-cells"),
     # effect `contact`
     "contact_angle": ("rad", "fold angle |theta| at which facets of a half-cell start to touch (flat-folded at pi/2)"),
-    "contact_stiffness": ("N.m/rad3", "contact law k_c: moment k_c d^2 at penetration d = |theta| - contact_angle"),
+    "contact_stiffness": ("N.m/rad3", "contact law k_c: moment k_c d^2 / (1 - d/d_max) at penetration d = |theta| - contact_angle, d_max = pi/2 - contact_angle"),
     "contact_damping": ("N.m.s/rad3", "contact law d_c: damping moment d_c d^2 theta'"),
     # effect `gravity`
     "gravity_x": ("m/s2", "gravitational acceleration, x component"),
