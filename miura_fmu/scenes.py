@@ -8,7 +8,7 @@ A scene has the tables (all optional but `name`; SI units, angles in rad)::
     [initial]     theta, theta_dot      (a number for all half-cells, or a list of 2N)
     [effects]     <effect> = true/false, or [effects.<effect>] with its options (below)
     [simulation]  t_end, dt_out
-    [solver]      method, rtol, atol, h, h_max, max_steps
+    [solver]      method, rtol, atol, h, h_max, max_steps, dense (true: interpolate the outputs)
 
 Effect options (``enabled`` = true/false in every table; SI units)::
 
@@ -44,7 +44,7 @@ _TABLES = {
     "initial": ("theta", "theta_dot"),
     "effects": None,  # validated against casadi_model.effects
     "simulation": ("t_end", "dt_out"),
-    "solver": ("method", "rtol", "atol", "h", "h_max", "max_steps"),
+    "solver": ("method", "rtol", "atol", "h", "h_max", "max_steps", "dense"),
 }
 _TOP = ("name", "description") + tuple(_TABLES)
 
@@ -277,6 +277,9 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
         elif k == "max_steps":
             if isinstance(v, bool) or not isinstance(v, int):
                 raise SceneError(f"{path}: `solver.max_steps` = {v!r} must be a whole number")
+        elif k == "dense":
+            if not isinstance(v, bool):
+                raise SceneError(f"{path}: `solver.dense` = {v!r} must be true or false")
         else:
             _number(path, f"solver.{k}", v)
     try:

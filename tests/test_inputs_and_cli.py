@@ -103,6 +103,8 @@ def test_invalid_solver_options(kw, words):
     ({"tube": {}}, ["`name`"]),
     ({"name": "s", "tube": {"gamma_A": 1.4, "gamma_B": 1.2}}, ["gamma_A < gamma_B"]),
     ({"name": "s", "parameters": {"theta0": float("nan")}}, ["`theta0`", "finite"]),
+    ({"name": "s", "solver": {"dense": 1}}, ["`solver.dense`", "true or false"]),
+    ({"name": "s", "solver": {"max_steps": 2.5}}, ["`solver.max_steps`", "whole number"]),
 ])
 def test_invalid_scenes(data, words):
     with pytest.raises(SceneError) as e:
