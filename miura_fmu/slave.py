@@ -275,9 +275,9 @@ class MiuraTube(Fmi2Slave):
 
     # -- parameters ------------------------------------------------------------------------
     def _set_param(self, name: str, value) -> None:
-        if name not in TUNABLE and self._mode == "stepping":
-            self._report(f"parameter `{name}` is fixed: it can only be set before fmi2ExitInitializationMode "
-                         f"(got {value!r} at t = {self._t:.9g} s); value unchanged")
+        if name not in TUNABLE and self._mode in ("stepping", "terminated"):
+            self._report(f"fmi2SetReal: parameter `{name}` is fixed: it can only be set before "
+                         f"fmi2ExitInitializationMode (got {value!r} at t = {self._t:.9g} s); value unchanged")
             return
         try:
             new = self._params.replace(**{"lambda" if name == "lambda" else name: float(value)})
@@ -304,7 +304,7 @@ class MiuraTube(Fmi2Slave):
             v = float("nan")
         if not math.isfinite(v):
             self._report(f"fmi2SetReal: input `{name}` = {value!r} is invalid: it must be a finite number "
-                         f"({variable_info(name)[0] or '1'}); value unchanged (still {self._R[self._input_vr[name]]!r})")
+                         f"({variable_info(name)[0] or '1'}); value unchanged (still {float(self._R[self._input_vr[name]])!r})")
             return
         self._u[self._inames.index(name)] = v
         self._R[self._input_vr[name]] = v
@@ -342,8 +342,8 @@ class MiuraTube(Fmi2Slave):
     def _set_int(self, name: str, value) -> None:
         v = int(value)
         if name == "solver_method":
-            if self._mode == "stepping":
-                self._report(f"parameter `solver_method` is fixed: it can only be set before "
+            if self._mode in ("stepping", "terminated"):
+                self._report(f"fmi2SetInteger: parameter `solver_method` is fixed: it can only be set before "
                              f"fmi2ExitInitializationMode (got {v}); value unchanged")
                 return
             if v not in METHODS.values():
@@ -398,19 +398,78 @@ class MiuraTube(Fmi2Slave):
         R[self._i_res] = R[self._i_T] + R[self._i_V] + float(np.dot(self._qsign, q)) - self._E0
 
     # -- FMI -----------------------------------------------------------------------------------
+    #: the FMI 2.0 co-simulation states (pythonfmu tracks none): which call is allowed in which
+    _STATE_NAMES = {"instantiated": "Instantiated (after fmi2Instantiate or fmi2Reset)",
+                    "initialization": "Initialization Mode", "stepping": "slaveInitialized (stepping)",
+                    "terminated": "Terminated"}
+
+    def _wrong_state(self, call: str, allowed: str) -> bool:
+        """Report `call` made in the wrong FMI state; True if it was (the call must then do nothing)."""
+        modes = allowed.split()
+        if self._mode in modes:
+            return False
+        need = " or ".join(self._STATE_NAMES[m] for m in modes)
+        if self._mode == "terminated":
+            hint = "the instance was terminated: fmi2Reset returns it to Instantiated"
+        else:
+            hint = {"stepping": "call fmi2SetupExperiment, fmi2EnterInitializationMode and "
+                                "fmi2ExitInitializationMode first",
+                    "instantiated": "only fmi2Reset returns an instance to Instantiated",
+                    "initialization": "call fmi2EnterInitializationMode first"}[modes[0]]
+        self._report(f"{call} is not allowed in state {self._STATE_NAMES[self._mode]}: it is allowed in {need} only "
+                     f"({hint}); nothing was done")
+        return True
+
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
-        self._t0 = float(start_time)
-        self._t = self._t0
+        try:
+            if self._wrong_state("fmi2SetupExperiment", "instantiated"):
+                return
+            t0 = float(start_time)
+            if not math.isfinite(t0):
+                self._report(f"fmi2SetupExperiment: startTime = {t0!r} is invalid: it must be a finite number of "
+                             "seconds; nothing was done")
+                return
+            self._t0 = t0
+            self._t = self._t0
+        except Exception as e:  # never let an exception become fmi2Fatal
+            self._report(f"fmi2SetupExperiment failed: {type(e).__name__}: {e}\n" + traceback.format_exc(limit=4))
 
     def enter_initialization_mode(self):
+        if self._wrong_state("fmi2EnterInitializationMode", "instantiated"):
+            return
         self._mode = "initialization"
 
     def exit_initialization_mode(self):
-        self._start()
-        self._mode = "stepping"
+        try:
+            if self._wrong_state("fmi2ExitInitializationMode", "initialization"):
+                return
+            self._start()
+            self._mode = "stepping"
+        except Exception as e:
+            self._report(f"fmi2ExitInitializationMode failed: {type(e).__name__}: {e}\n"
+                         + traceback.format_exc(limit=4))
+
+    def _check_step(self, current_time: float, step_size: float) -> bool:
+        """FMI 2.0: communicationStepSize must be > 0, and the step starts where the FMU is (tc_i+1 = tc_i + hc_i)."""
+        if self._wrong_state("fmi2DoStep", "stepping"):
+            return False
+        t, h = float(current_time), float(step_size)
+        if not (math.isfinite(h) and h > 0.0):
+            self._report(f"fmi2DoStep: communicationStepSize = {h!r} is invalid: FMI 2.0 requires a finite number "
+                         f"of seconds > 0; nothing was done (the FMU stays at t = {self._t:.17g} s)")
+            return False
+        if not math.isfinite(t) or abs(t - self._t) > 1e-9 * max(1.0, abs(self._t)):
+            self._report(f"fmi2DoStep: currentCommunicationPoint = {t!r} s does not match the FMU's time "
+                         f"t = {self._t!r} s (the end of the last step, or the time of a state set with "
+                         "fmi2SetFMUstate): the FMU cannot jump in time; call fmi2DoStep from the FMU's time "
+                         "(to 1e-9 relative), or restore an FMU state; nothing was done")
+            return False
+        return True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
+            if not self._check_step(current_time, step_size):
+                return False
             x = self._x
             self._x_backup[:] = x
             self._c_carry_get(self._ws, self._p_carry)
@@ -441,22 +500,77 @@ class MiuraTube(Fmi2Slave):
             return False
 
     def terminate(self):
-        pass
+        if self._wrong_state("fmi2Terminate", "stepping"):
+            return
+        self._mode = "terminated"
 
     # -- fast getters/setters (the default ones loop over variable objects) --------------------
+    def _not_of_type(self, call: str, typ: str, vr) -> None:
+        var = self.vars.get(vr)
+        if var is None:
+            n = len(self.vars)
+            self._report(f"{call}: value reference {vr} is unknown: this FMU's value references are 0 .. {n - 1} "
+                         "(see modelDescription.xml)")
+        else:
+            self._report(f"{call}: variable `{var.name}` (value reference {vr}) is of type "
+                         f"{type(var).__name__}, not {typ}: use fmi2{'Get' if 'Get' in call else 'Set'}"
+                         f"{type(var).__name__}")
+
     def get_real(self, vrs):
-        if self._dirty:
-            self._refresh()
         try:
-            return self._R[vrs].tolist()
-        except IndexError:
-            return super().get_real(vrs)
+            if self._dirty:
+                self._refresh()
+            vrs = list(vrs)
+            if all(0 <= vr < self._real_vr_max for vr in vrs):
+                return self._R[vrs].tolist()
+            for vr in vrs:
+                if not 0 <= vr < self._real_vr_max:
+                    self._not_of_type("fmi2GetReal", "Real", vr)
+            return [float(self._R[vr]) if 0 <= vr < self._real_vr_max else float("nan") for vr in vrs]
+        except Exception as e:
+            self._report(f"fmi2GetReal failed: {type(e).__name__}: {e}")
+            return [float("nan")] * len(vrs)
+
+    def get_integer(self, vrs):
+        out = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if isinstance(var, Integer):
+                out.append(int(var.getter()))
+            else:
+                self._not_of_type("fmi2GetInteger", "Integer", vr)
+                out.append(0)
+        return out
+
+    def get_boolean(self, vrs):
+        for vr in vrs:
+            self._not_of_type("fmi2GetBoolean", "Boolean (this FMU has no Boolean variables)", vr)
+        return [False] * len(vrs)
+
+    def get_string(self, vrs):
+        for vr in vrs:
+            self._not_of_type("fmi2GetString", "String (this FMU has no String variables)", vr)
+        return [""] * len(vrs)
+
+    def set_boolean(self, vrs, values):
+        for vr in vrs:
+            self._not_of_type("fmi2SetBoolean", "Boolean (this FMU has no Boolean variables)", vr)
+
+    def set_string(self, vrs, values):
+        for vr in vrs:
+            self._not_of_type("fmi2SetString", "String (this FMU has no String variables)", vr)
 
     def set_real(self, vrs, values):
+        try:
+            self._set_real(vrs, values)
+        except Exception as e:
+            self._report(f"fmi2SetReal failed: {type(e).__name__}: {e}\n" + traceback.format_exc(limit=4))
+
+    def _set_real(self, vrs, values):
         for vr, v in zip(vrs, values):
             var = self.vars.get(vr)
             if var is None or not isinstance(var, Real):
-                self._report(f"fmi2SetReal: value reference {vr} is not a Real variable")
+                self._not_of_type("fmi2SetReal", "Real", vr)
             elif var.setter is None or var.causality not in (Fmi2Causality.parameter, Fmi2Causality.input):
                 self._report(f"fmi2SetReal: variable `{var.name}` (value reference {vr}) is an output: "
                              "it cannot be set")
@@ -464,13 +578,18 @@ class MiuraTube(Fmi2Slave):
                 var.setter(v)
 
     def set_integer(self, vrs, values):
-        for vr, v in zip(vrs, values):
-            var = self.vars.get(vr)
-            if var is None or not isinstance(var, Integer) or var.setter is None:
-                name = f"`{var.name}` " if var is not None else ""
-                self._report(f"fmi2SetInteger: variable {name}(value reference {vr}) is not a settable Integer")
-            else:
-                var.setter(v)
+        try:
+            for vr, v in zip(vrs, values):
+                var = self.vars.get(vr)
+                if var is None or not isinstance(var, Integer):
+                    self._not_of_type("fmi2SetInteger", "Integer", vr)
+                elif var.setter is None:
+                    self._report(f"fmi2SetInteger: variable `{var.name}` (value reference {vr}) is an output: "
+                                 "it cannot be set")
+                else:
+                    var.setter(v)
+        except Exception as e:
+            self._report(f"fmi2SetInteger failed: {type(e).__name__}: {e}\n" + traceback.format_exc(limit=4))
 
     # -- FMU state: everything needed to continue exactly -------------------------------------
     def _get_fmu_state(self):
