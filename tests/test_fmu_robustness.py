@@ -1,0 +1,575 @@
+"""Robustness of the FMU (the FMU part of "hard cases stay numerically stable, and bad input gets a
+clear error"): bad input and wrong call order, instance life cycles, hard cases through the FMU.
+
+1. Bad input (`BAD_INPUT`, 30+ cases): every one must return fmi2Error (FMPy raises "... failed with
+   status 3 (error)"), log with debug logging off a message that names what is wrong and what is
+   valid, change nothing (the value, the FMU's time and outputs stay), and leave an instance that can
+   go on stepping and be freed. The cases run in a child process (`python this_file.py bad-input`),
+   so that a crash (segfault after an fmi2Fatal, as pythonfmu gave before the slave caught
+   everything) or a hang (timeout) fails the tests instead of killing pytest.
+   FMI 2.0 facts used: communicationStepSize must be > 0; tc_{i+1} = tc_i + hc_i (a
+   currentCommunicationPoint that is not the FMU's time cannot be honoured, so it is refused);
+   fmi2SetupExperiment is allowed in Instantiated only (calling it twice there is allowed: the last
+   call counts); after fmi2Error the master may only reset, free or restore a state - the FMU is more
+   lenient (the state is left as before the failed call), but the test checks fmi2Reset and reuse.
+2. Life cycles: 500 instantiate / 5 steps / free cycles (child process, RSS from /proc/self/statm),
+   two interleaved instances with different parameters equal their solo runs bit for bit, fmi2Reset
+   returns to the start state exactly and a re-run reproduces the first run bit for bit.
+3. Hard cases of tests/test_hard_cases.py through the FMU with communication steps 1e-5 s (over
+   0.02 s) to 1 s: finite outputs, status ok, tip_x independent of the communication step within
+   max(2e3 tol m, 10 e_tol) (e_tol: the run's own global error against tol/100), energy_residual within
+   50 tol of the energy scale, fold_through = count(|theta| > 90 deg). A step whose solver fails
+   (max_steps tiny; a half-cell folding over itself) is fmi2Error with the solver's message.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: E402
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parent.parent
+DEG = math.pi / 180
+ERROR = r"failed with status 3 \(error\)"
+
+
+# -- helpers (also used by the child process) ------------------------------------------------------
+class LogCapture:
+    def __init__(self):
+        self.messages: list[tuple[int, str]] = []
+
+        def logger(env, instance, status, category, message):
+            self.messages.append((status, message.decode("utf-8", "replace")))
+
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+
+    def errors(self) -> list[str]:
+        return [m for st, m in self.messages if st == 3]
+
+
+_EXTRACTED: dict[str, tuple] = {}
+
+
+def _unpacked(path):
+    key = str(path)
+    if key not in _EXTRACTED:
+        md = read_model_description(key)
+        _EXTRACTED[key] = (md, extract(key), {v.name: v.valueReference for v in md.modelVariables})
+    return _EXTRACTED[key]
+
+
+def open_slave(path, name="robust", log: LogCapture | None = None, init=True, real=None, integer=None):
+    """Instantiate (debug logging off), set `real`/`integer` start values in Initialization Mode."""
+    md, d, vr = _unpacked(path)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
+    s.instantiate(loggingOn=False, callbacks=log.callbacks if log else None)
+    if init:
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        if integer:
+            s.setInteger([vr[k] for k in integer], list(integer.values()))
+        if real:
+            s.setReal([vr[k] for k in real], list(real.values()))
+        s.exitInitializationMode()
+    return s, vr
+
+
+def close(*slaves):
+    for s in slaves:
+        s.terminate()
+        s.freeInstance()
+
+
+# -- 1. bad input ------------------------------------------------------------------------------------
+NAN, INF = float("nan"), float("inf")
+#: name -> (fmu, phase, call, expected substrings of the logged error). phase: "instantiated",
+#: "init" (in Initialization Mode), "step" (after 3 steps of 1 ms), "terminated".
+#: call: ("real", var, value) | ("int", var, value) | ("step", t or None (= the FMU's time), h) |
+#: ("getReal", vr) | ("getInteger", var) | ("setBoolean",) | ("setup",) | ("enter",) | ("exit",)
+BAD_INPUT = {
+    "k = nan": ("nominal", "init", ("real", "k", NAN), ["`k`", "nan", "finite"]),
+    "k = +inf": ("nominal", "step", ("real", "k", INF), ["`k`", "inf", "finite"]),
+    "k = 0": ("nominal", "step", ("real", "k", 0.0), ["`k`", "0.0", "> 0"]),
+    "k = -0.01": ("nominal", "init", ("real", "k", -0.01), ["`k`", "-0.01", "> 0"]),
+    "c0 = -1e-3": ("nominal", "step", ("real", "c0", -1e-3), ["`c0`", "-0.001", ">= 0"]),
+    "c0 = -inf": ("nominal", "init", ("real", "c0", -INF), ["`c0`", "-inf", "finite"]),
+    "lambda = 0": ("nominal", "step", ("real", "lambda", 0.0), ["`lambda`", "> 0"]),
+    "lambda = nan": ("nominal", "init", ("real", "lambda", NAN), ["`lambda`", "nan", "finite"]),
+    "mu = -1": ("nominal", "init", ("real", "mu", -1.0), ["`mu`", "> 0"]),
+    "gamma_A >= gamma_B": ("nominal", "init", ("real", "gamma_A", 1.4), ["`gamma_A` = 1.4", "gamma_A < gamma_B"]),
+    "gamma_B < gamma_A": ("nominal", "init", ("real", "gamma_B", 1.0), ["`gamma_B` = 1.0", "gamma_A < gamma_B"]),
+    "theta_init = pi/2": ("nominal", "init", ("real", "theta_init", math.pi / 2), ["`theta_init`", "(-pi/2, pi/2)"]),
+    "theta_init = -2": ("nominal", "init", ("real", "theta_init", -2.0), ["`theta_init`", "-2.0", "(-pi/2, pi/2)"]),
+    "theta_init = nan": ("nominal", "init", ("real", "theta_init", NAN), ["`theta_init`", "nan", "finite"]),
+    "rho = 0": ("nominal", "init", ("real", "rho", 0.0), ["`rho`", "> 0"]),
+    "tolerance = 0": ("nominal", "step", ("real", "tolerance", 0.0), ["`tolerance`", "0.0", "[1e-14, inf)"]),
+    "tolerance = -1": ("nominal", "init", ("real", "tolerance", -1.0), ["`tolerance`", "[1e-14, inf)"]),
+    "abs_tolerance = nan": ("nominal", "step", ("real", "abs_tolerance", NAN), ["`abs_tolerance`", "nan", "> 0"]),
+    "max_step = -1e-3": ("nominal", "step", ("real", "max_step", -1e-3), ["`max_step`", "-0.001", ">= 0"]),
+    "rk4_step = 0": ("nominal", "init", ("real", "rk4_step", 0.0), ["`rk4_step`", "> 0"]),
+    "solver_method = 7": ("nominal", "init", ("int", "solver_method", 7), ["`solver_method` = 7", "0 (rk4)", "2 (rodas4)"]),
+    "max_steps = 0": ("nominal", "step", ("int", "max_steps", 0), ["`max_steps` = 0", ">= 1"]),
+    "contact_angle = pi/2": ("contact", "init", ("real", "contact_angle", math.pi / 2),
+                             ["`contact_angle`", "(0, pi/2)"]),
+    "contact_angle below theta_init": ("contact", "init", ("real", "contact_angle", 1.0),
+                                       ["`contact_angle`", "theta_init", "below"]),
+    "contact_stiffness = nan": ("contact", "step", ("real", "contact_stiffness", NAN), ["`contact_stiffness`", "finite"]),
+    "input base_acc_x = nan": ("boom", "step", ("real", "base_acc_x", NAN),
+                               ["input `base_acc_x`", "nan", "finite", "m/s2", "unchanged (still 0.0)"]),
+    "input tip_force_y = -inf": ("boom", "init", ("real", "tip_force_y", -INF), ["input `tip_force_y`", "-inf", "(N)"]),
+    "fixed parameter after init": ("nominal", "step", ("real", "rho", 2.0),
+                                   ["`rho` is fixed", "before fmi2ExitInitializationMode", "unchanged"]),
+    "fixed solver_method after init": ("nominal", "step", ("int", "solver_method", 2), ["`solver_method` is fixed"]),
+    "set an output": ("nominal", "step", ("real", "tip_x", 0.1), ["`tip_x`", "is an output", "cannot be set"]),
+    "set an Integer output": ("nominal", "step", ("int", "fold_through", 3), ["`fold_through`", "is an output"]),
+    "unknown vr in fmi2SetReal": ("nominal", "step", ("real", 99999, 1.0), ["value reference 99999 is unknown", "0 .. "]),
+    "unknown vr in fmi2GetReal": ("nominal", "step", ("getReal", 99999), ["fmi2GetReal", "99999 is unknown"]),
+    "fmi2GetInteger of a Real": ("nominal", "step", ("getInteger", "tip_x"), ["`tip_x`", "not Integer", "fmi2GetReal"]),
+    "fmi2SetBoolean (no Booleans)": ("nominal", "step", ("setBoolean",), ["fmi2SetBoolean", "no Boolean variables"]),
+    "doStep in Instantiated": ("nominal", "instantiated", ("step", 0.0, 1e-3),
+                               ["fmi2DoStep is not allowed in state Instantiated", "fmi2ExitInitializationMode first"]),
+    "doStep in Initialization Mode": ("nominal", "init", ("step", 0.0, 1e-3),
+                                      ["fmi2DoStep is not allowed in state Initialization Mode"]),
+    "setupExperiment after init": ("nominal", "step", ("setup",), ["fmi2SetupExperiment is not allowed",
+                                                                   "Instantiated"]),
+    "enterInitializationMode twice": ("nominal", "init", ("enter",), ["fmi2EnterInitializationMode is not allowed"]),
+    "exitInitializationMode when stepping": ("nominal", "step", ("exit",), ["fmi2ExitInitializationMode is not allowed"]),
+    "doStep h = 0": ("nominal", "step", ("step", None, 0.0), ["communicationStepSize = 0.0", "> 0"]),
+    "doStep h < 0": ("nominal", "step", ("step", None, -1e-3), ["communicationStepSize = -0.001", "> 0"]),
+    "doStep h = nan": ("nominal", "step", ("step", None, NAN), ["communicationStepSize = nan", "finite"]),
+    "doStep at the wrong time": ("nominal", "step", ("step", 0.5, 1e-3),
+                                 ["currentCommunicationPoint = 0.5", "does not match the FMU's time", "0.003"]),
+    "doStep after terminate": ("nominal", "terminated", ("step", None, 1e-3),
+                               ["not allowed in state Terminated", "fmi2Reset"]),
+}
+
+
+def run_bad_input_case(paths: dict, name: str) -> None:
+    """One case of `BAD_INPUT`: the call is fmi2Error with its message, changes nothing, and the
+    instance goes on (steps) and is freed; after fmi2Reset it runs again."""
+    key, phase, call, expect = BAD_INPUT[name]
+    log = LogCapture()
+    s, vr = open_slave(paths[key], "bad", log, init=False)
+    t, h = 0.0, 1e-3
+    if phase != "instantiated":
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+    if phase in ("step", "terminated"):
+        s.exitInitializationMode()
+        for _ in range(3):
+            s.doStep(t, h)
+            t += h
+    watch = [vr["tip_x"], vr["theta[1]"], vr["k"]]
+    if call[0] in ("real", "int") and isinstance(call[1], str):
+        watch.append(vr[call[1]])
+    getter = s.getInteger if call[0] == "int" else s.getReal
+    before = getter(watch[-1:]) if call[0] == "int" else s.getReal(watch)
+    if phase == "terminated":
+        s.terminate()
+    n_before = len(log.errors())
+    with pytest.raises(Exception, match=ERROR):
+        kind = call[0]
+        if kind == "real":
+            s.setReal([vr[call[1]] if isinstance(call[1], str) else call[1]], [call[2]])
+        elif kind == "int":
+            s.setInteger([vr[call[1]]], [call[2]])
+        elif kind == "step":
+            s.doStep(t if call[1] is None else call[1], call[2])
+        elif kind == "getReal":
+            s.getReal([call[1]])
+        elif kind == "getInteger":
+            s.getInteger([vr[call[1]]])
+        elif kind == "setBoolean":
+            s.setBoolean([vr["tip_x"]], [True])
+        elif kind == "setup":
+            s.setupExperiment(startTime=0.0)
+        elif kind == "enter":
+            s.enterInitializationMode()
+        elif kind == "exit":
+            s.exitInitializationMode()
+    errors = log.errors()[n_before:]
+    assert errors, f"no error logged with debug logging off: {log.messages}"
+    for e in expect:
+        assert e in errors[-1], (e, errors[-1])
+    after = getter(watch[-1:]) if call[0] == "int" else s.getReal(watch)
+    assert np.array_equal(before, after, equal_nan=True), (before, after)  # nothing changed
+    if phase == "init":
+        s.exitInitializationMode()
+    if phase in ("init", "step"):
+        s.doStep(t, h)  # the instance goes on from its own time
+        assert all(math.isfinite(v) for v in s.getReal(watch[:2]))
+    # the FMU may refuse to continue after fmi2Error only by the standard's letter; fmi2Reset always works
+    s.reset()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.doStep(0.0, h)
+    assert all(math.isfinite(v) for v in s.getReal(watch[:2]))
+    s.terminate()
+    s.freeInstance()
+
+
+def _child_bad_input(paths: dict) -> None:
+    import traceback
+
+    for name in BAD_INPUT:
+        print(json.dumps({"case": name, "started": True}), flush=True)
+        try:
+            run_bad_input_case(paths, name)
+            res = {"case": name, "ok": True}
+        except BaseException as e:  # noqa: BLE001 - report everything to the parent
+            res = {"case": name, "ok": False, "error": f"{type(e).__name__}: {e}\n{traceback.format_exc()}"}
+        print(json.dumps(res), flush=True)
+
+
+def rss_mb() -> float:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def _child_memory(paths: dict, cycles: int, warm: int) -> None:
+    import gc
+
+    path = paths["nominal"]
+    _, _, vr = _unpacked(path)
+
+    def cycle(i):
+        s, _ = open_slave(path, f"cycle{i}")
+        for k in range(5):
+            s.doStep(k * 1e-3, 1e-3)
+        tip = s.getReal([vr["tip_x"]])[0]
+        close(s)
+        return tip
+
+    tips = {cycle(i) for i in range(warm)}
+    gc.collect()
+    r0 = rss_mb()
+    tips |= {cycle(i) for i in range(cycles)}
+    gc.collect()
+    r1 = rss_mb()
+    alive = sum(1 for o in gc.get_objects() if type(o).__name__ == "MiuraTube")
+    workspaces = sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance" and getattr(o, "_ws", None))
+    classes = sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__name__ == "MiuraTube")
+    print(json.dumps({"rss_before": r0, "rss_after": r1, "tips": len(tips), "alive": alive,
+                      "workspaces": workspaces, "classes": classes, "sys_path": len(sys.path)}), flush=True)
+
+
+def run_child(mode: str, paths: dict, *args, timeout: float = 300) -> list[dict]:
+    proc = subprocess.run([sys.executable, str(HERE), mode, json.dumps({k: str(v) for k, v in paths.items()}),
+                           *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    lines = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    if proc.returncode != 0:
+        started = [r["case"] for r in lines if r.get("started")]
+        raise AssertionError(f"the child process died with code {proc.returncode} (signal {-proc.returncode} if < 0)"
+                             f" during case {started[-1] if started else '?'}:\n{proc.stderr[-3000:]}")
+    return [r for r in lines if not r.get("started")]
+
+
+# -- fixtures -----------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    import dataclasses
+
+    from miura_fmu.fmu_build import build_fmu
+    from miura_fmu.scenes import load_scene
+
+    d = tmp_path_factory.mktemp("robust")
+    return {
+        "nominal": build_fmu("paper-nominal", {"t_end": 1.0}, d / "nominal.fmu"),
+        "contact": build_fmu("physical-deployment", {"t_end": 1.0}, d / "contact.fmu"),
+        "boom": build_fmu("boom-on-spacecraft", {"t_end": 1.0}, d / "boom.fmu"),
+        # paper-nominal with a tip load (0 in the scene: the build's reference run must succeed)
+        "tip_load": build_fmu(dataclasses.replace(load_scene("paper-nominal"), t_end=0.2,
+                                                  effects=("transverse", "damping", "tip_load"),
+                                                  inputs={"tip_force_x": ((0.0, 0.0),)}), output=d / "push.fmu"),
+    }
+
+
+@pytest.fixture(scope="module")
+def bad_input_results(fmus) -> dict[str, dict]:
+    return {r["case"]: r for r in run_child("bad-input", fmus, timeout=300)}
+
+
+# -- 1. tests ---------------------------------------------------------------------------------------
+def test_bad_input_matrix_is_large_enough():
+    assert len(BAD_INPUT) >= 15 and len({c[2][0] for c in BAD_INPUT.values()}) >= 8
+
+
+@pytest.mark.parametrize("name", list(BAD_INPUT))
+def test_bad_input_is_a_clear_error(bad_input_results, name):
+    r = bad_input_results.get(name)
+    assert r is not None, f"case {name} did not run"
+    assert r["ok"], r["error"]
+
+
+def test_setup_experiment_twice_is_allowed_and_the_last_one_counts(fmus):
+    """FMI 2.0 allows fmi2SetupExperiment in Instantiated without a once-only rule."""
+    log = LogCapture()
+    s, vr = open_slave(fmus["nominal"], "twice", log, init=False)
+    s.setupExperiment(startTime=0.0)
+    s.setupExperiment(startTime=0.25)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    with pytest.raises(Exception, match=ERROR):
+        s.doStep(0.0, 1e-3)
+    assert "t = 0.25 s" in log.errors()[-1]
+    s.doStep(0.25, 1e-3)
+    close(s)
+
+
+def test_state_restored_after_an_error_continues_exactly(fmus):
+    """After fmi2Error a master may restore a state saved before: the run is the same as one without
+    the error."""
+    v = _unpacked(fmus["nominal"])[2]
+    runs = []
+    for fail in (False, True):
+        s, _ = open_slave(fmus["nominal"], f"restore{fail}", LogCapture())
+        for k in range(10):
+            s.doStep(k * 1e-3, 1e-3)
+        state = s.getFMUstate()
+        if fail:
+            with pytest.raises(Exception, match=ERROR):
+                s.doStep(0.5, 1e-3)
+            with pytest.raises(Exception, match=ERROR):
+                s.setReal([v["k"]], [NAN])
+            s.setFMUstate(state)
+        for k in range(10, 30):
+            s.doStep(k * 1e-3, 1e-3)
+        runs.append(s.getReal([v["tip_x"], v["theta[12]"], v["T"]]))
+        s.freeFMUstate(state)
+        close(s)
+    assert runs[0] == runs[1]
+
+
+# -- 2. life cycles -----------------------------------------------------------------------------------
+CYCLES = 500
+#: RSS growth over 500 cycles. pythonfmu 0.7.0 compiles and executes the slave script at every
+#: fmi2Instantiate and never releases a reference to the class it finds, so every instance leaves its
+#: class and module namespace behind: measured 51 MB over 500 cycles (~100 kB per instance) with the
+#: slave's own objects and C workspaces all freed (a tiny stub script importing the slave from a package
+#: would avoid it, but pythonfmu then segfaults at the second fmi2Instantiate). The bound holds that
+#: leak with room; the slave-level checks (no MiuraTube object, no C workspace left) are exact.
+MEMORY_BOUND_MB = 80.0
+
+
+@pytest.mark.slow
+def test_500_instantiate_free_cycles_do_not_grow_memory_beyond_the_known_pythonfmu_leak(fmus):
+    (r,) = run_child("memory", fmus, CYCLES, 50, timeout=300)
+    growth = r["rss_after"] - r["rss_before"]
+    print(f"RSS {r['rss_before']:.1f} -> {r['rss_after']:.1f} MB over {CYCLES} cycles: {growth:+.1f} MB "
+          f"({1024 * growth / CYCLES:.0f} kB per cycle); {r['classes']} MiuraTube classes alive")
+    assert r["tips"] == 1  # every cycle computed the same
+    assert r["alive"] == 0 and r["workspaces"] == 0  # no slave object, no C workspace survives its instance
+    assert growth < MEMORY_BOUND_MB, f"RSS grew {growth:.1f} MB over {CYCLES} cycles"
+
+
+@pytest.mark.xfail(strict=True, reason="pythonfmu 0.7.0 keeps each instance's class and module namespace "
+                                       "alive (~100 kB per fmi2Instantiate): docs/hard-cases-fmu.md")
+@pytest.mark.slow
+def test_500_cycles_grow_memory_by_less_than_5_mb(fmus):
+    (r,) = run_child("memory", fmus, CYCLES, 50, timeout=300)
+    assert r["rss_after"] - r["rss_before"] < 5.0
+
+
+def _run(s, vr, t0, h, n, names):
+    out = []
+    for k in range(n):
+        s.doStep(t0 + k * h, h)
+        out.append(s.getReal([vr[nm] for nm in names]))
+    return np.array(out)
+
+
+def test_two_instances_with_different_parameters_do_not_interfere(fmus):
+    names = ["tip_x", "tip_y", "theta[1]", "omega[12]", "energy_residual", "T"]
+    pa, pb = {"k": 0.02, "c0": 0.005}, {"k": 0.05, "c0": 0.02, "theta_init": 80 * DEG}
+    h, n = 1e-3, 200
+    solo = []
+    for p in (pa, pb):
+        s, vr = open_slave(fmus["nominal"], "solo", real=p)
+        solo.append(_run(s, vr, 0.0, h, n, names))
+        close(s)
+    a, vr = open_slave(fmus["nominal"], "a", real=pa)
+    b, _ = open_slave(fmus["nominal"], "b", real=pb)
+    ra, rb = [], []
+    for k in range(n):  # interleaved, b steps twice as often in halves
+        a.doStep(k * h, h)
+        b.doStep(k * h, h / 2)
+        b.doStep(k * h + h / 2, h / 2)
+        ra.append(a.getReal([vr[nm] for nm in names]))
+        rb.append(b.getReal([vr[nm] for nm in names]))
+    close(a, b)
+    assert np.array_equal(np.array(ra), solo[0])  # bit for bit
+    # b took half steps: the same trajectory to the solver's accuracy, and different from a
+    assert np.max(np.abs(np.array(rb)[:, 0] - solo[1][:, 0])) < 1e-9
+    assert np.max(np.abs(solo[0][:, 0] - solo[1][:, 0])) > 1e-3
+    # and interleaved with b taking whole steps: bit for bit as well
+    a, _ = open_slave(fmus["nominal"], "a", real=pa)
+    b, _ = open_slave(fmus["nominal"], "b", real=pb)
+    ra, rb = [], []
+    for k in range(n):
+        b.doStep(k * h, h)
+        a.doStep(k * h, h)
+        ra.append(a.getReal([vr[nm] for nm in names]))
+        rb.append(b.getReal([vr[nm] for nm in names]))
+    close(a, b)
+    assert np.array_equal(np.array(ra), solo[0]) and np.array_equal(np.array(rb), solo[1])
+
+
+def test_reset_returns_to_the_initial_state_exactly(fmus):
+    md, _, vr = _unpacked(fmus["boom"])
+    real_outs = [v.valueReference for v in md.modelVariables if v.type == "Real"]
+    int_vars = [v.valueReference for v in md.modelVariables if v.type == "Integer"]
+    fresh, _ = open_slave(fmus["boom"], "fresh")
+    y_fresh, i_fresh = fresh.getReal(real_outs), fresh.getInteger(int_vars)
+    close(fresh)
+    s, _ = open_slave(fmus["boom"], "reset", real={"k": 0.03, "theta_init": 80 * DEG},
+                      integer={"solver_method": 2})
+    s.setReal([vr["base_acc_x"]], [5.0])
+    first = _run(s, vr, 0.0, 1e-3, 100, ["tip_x", "base_force_x", "W_external"])
+    s.reset()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    assert s.getReal(real_outs) == y_fresh and s.getInteger(int_vars) == i_fresh  # every start value back
+    s.reset()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setInteger([vr["solver_method"]], [2])
+    s.setReal([vr["k"], vr["theta_init"]], [0.03, 80 * DEG])
+    s.exitInitializationMode()
+    s.setReal([vr["base_acc_x"]], [5.0])
+    again = _run(s, vr, 0.0, 1e-3, 100, ["tip_x", "base_force_x", "W_external"])
+    close(s)
+    assert np.array_equal(first, again)  # bit for bit
+
+
+# -- 3. hard cases through the FMU ---------------------------------------------------------------------
+OUT = ["tip_x", "tip_y", "T", "V", "energy_residual"]
+
+
+def drive(path, h, t_end, real=None, integer=None, inputs=None, tol=None):
+    """Run one instance with communication step h to t_end; returns (times, outputs, thetas, fold_through)."""
+    real = dict(real or {})
+    if tol is not None:
+        real["tolerance"], real["abs_tolerance"] = tol
+    s, vr = open_slave(path, "hard", real=real, integer=integer)
+    if inputs:
+        s.setReal([vr[k] for k in inputs], list(inputs.values()))
+    n2 = sum(1 for k in vr if k.startswith("theta["))
+    th_vr = [vr[f"theta[{i}]"] for i in range(1, n2 + 1)]
+    n = int(round(t_end / h))
+    T, Y, TH, F = [0.0], [s.getReal([vr[o] for o in OUT])], [s.getReal(th_vr)], [s.getInteger([vr["fold_through"]])[0]]
+    for k in range(n):
+        s.doStep(k * h, h)
+        T.append((k + 1) * h)
+        Y.append(s.getReal([vr[o] for o in OUT]))
+        TH.append(s.getReal(th_vr))
+        F.append(s.getInteger([vr["fold_through"]])[0])
+    tol_used = s.getReal([vr["tolerance"]])[0]
+    close(s)
+    return np.array(T), np.array(Y), np.array(TH), np.array(F), tol_used
+
+
+HARD = {  # name -> (fmu, real, integer, inputs, (rtol, atol), long run t_end)
+    "lambda=2e8 rodas4": ("nominal", {"lambda": 2e8}, {"solver_method": 2}, None, (1e-6, 1e-9), 1.0),
+    "c0=0 (fold-through)": ("nominal", {"c0": 0.0}, None, None, (1e-8, 1e-10), 1.0),
+    "mu=50": ("nominal", {"mu": 50.0}, None, None, (1e-8, 1e-10), 1.0),
+    "near-flat 89.9 deg": ("nominal", {"theta_init": 89.9 * DEG}, None, None, (1e-8, 1e-10), 1.0),
+    "contact (physical-deployment)": ("contact", {}, None, None, (1e-8, 1e-10), 1.0),
+    "boom, base 100 / 1000 m/s2": ("boom", {}, None, {"base_acc_x": 100.0, "base_acc_y": 1000.0}, (1e-8, 1e-10), 1.0),
+}
+SLOW_HARD = {"lambda=2e8 rodas4", "c0=0 (fold-through)"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_HARD else n for n in HARD])
+def test_hard_case_through_the_fmu(fmus, name):
+    key, real, integer, inputs, tol, t_end = HARD[name]
+    path = fmus[key]
+    runs = {h: drive(path, h, t_end, real, integer, inputs, tol) for h in (1e-3, 0.1, 1.0)}
+    runs[1e-5] = drive(path, 1e-5, 0.02, real, integer, inputs, tol)
+    tight = drive(path, 1e-3, t_end, real, integer, inputs, (tol[0] / 100, tol[1] / 100))
+    rtol = tol[0]
+    base_t, base_y, _, _, tol_used = runs[1e-3]
+    assert tol_used == rtol
+    scale = float(np.max(np.abs(base_y[:, 2]) + np.abs(base_y[:, 3])))  # max of |T| + |V|
+    for h, (t, y, th, ft, _) in runs.items():
+        assert np.all(np.isfinite(y)) and np.all(np.isfinite(th)), h
+        assert np.max(np.abs(y[:, 4])) <= 50 * rtol * scale, (h, np.max(np.abs(y[:, 4])) / scale)
+        assert np.array_equal(ft, np.count_nonzero(np.abs(th) > math.pi / 2, axis=1)), h
+        if key == "contact" or key == "boom":
+            assert np.max(np.abs(th)) < math.pi / 2  # contact keeps every half-cell below flat
+    e_tol = float(np.max(np.abs(tight[1][:, 0] - base_y[:, 0])))
+    bound = max(2e3 * rtol, 10 * e_tol)
+    diffs = {}
+    for h, (t, y, *_rest) in runs.items():
+        on_grid = np.abs(t / 1e-3 - np.round(t / 1e-3)) < 1e-6  # the times common with the 1 ms run
+        idx = np.round(t[on_grid] / 1e-3).astype(int)
+        assert np.allclose(base_t[idx], t[on_grid], atol=1e-9)
+        diffs[h] = float(np.max(np.abs(y[on_grid, 0] - base_y[idx, 0])))
+    print(f"{name}: |tip_x(h) - tip_x(1 ms)| = {diffs} m, e_tol = {e_tol:.2e} m, bound {bound:.2e} m")
+    assert max(diffs.values()) <= bound, (diffs, bound)
+
+
+def test_failed_step_too_few_steps_is_an_error_with_the_solver_message(fmus):
+    log = LogCapture()
+    s, vr = open_slave(fmus["nominal"], "few", log, integer={"max_steps": 5})
+    before = s.getReal([vr["tip_x"]])
+    with pytest.raises(Exception, match=ERROR):
+        s.doStep(0.0, 1.0)
+    assert "max_steps = 5" in log.errors()[-1] and "t = 0 s" in log.errors()[-1]
+    assert s.getReal([vr["tip_x"]]) == before
+    close(s)
+
+
+def test_half_cell_folding_over_itself_is_an_error_with_the_solver_message(fmus):
+    """A 10 N push on the tip without contact folds a half-cell past 180 deg (tests/test_hard_cases.py
+    FOLDS_OVER "tip push 10 N"): the step is fmi2Error with status 6's message, the state stays at the
+    step's start (finite, inside the model's domain), and the same step fails again (nothing clamped)."""
+    log = LogCapture()
+    s, vr = open_slave(fmus["tip_load"], "fold", log)
+    s.setReal([vr["tip_force_x"]], [-10.0])
+    h, t, failed = 1e-3, 0.0, None
+    for _ in range(500):
+        try:
+            s.doStep(t, h)
+        except Exception as e:  # noqa: BLE001
+            failed = e
+            break
+        t += h
+    assert failed is not None and "status 3 (error)" in str(failed), "the half-cell never folded over"
+    msg = log.errors()[-1]
+    assert "folded over itself" in msg and "180 deg" in msg and f"from t = {t:.9g} s" in msg, msg
+    assert 0.05 < t < 0.2  # observed 0.105 s, as simulate() reports
+    th = s.getReal([vr[f"theta[{i}]"] for i in range(1, 13)])
+    assert all(math.isfinite(x) and abs(x) < math.pi for x in th)
+    with pytest.raises(Exception, match=ERROR):
+        s.doStep(t, h)
+    assert "folded over itself" in log.errors()[-1]
+    close(s)
+
+
+# -- the child process -----------------------------------------------------------------------------------
+if __name__ == "__main__":
+    mode, paths = sys.argv[1], {k: Path(v) for k, v in json.loads(sys.argv[2]).items()}
+    if mode == "bad-input":
+        _child_bad_input(paths)
+    elif mode == "memory":
+        _child_memory(paths, int(sys.argv[3]), int(sys.argv[4]))
+    else:
+        raise SystemExit(f"unknown mode {mode}")
