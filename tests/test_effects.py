@@ -198,7 +198,8 @@ def test_every_scene_runs_and_balances_energy(name):
     r = simulate(load_scene(name))
     assert r.success, r.message
     assert np.all(np.isfinite(r.theta)) and np.all(np.isfinite(r.tip_x))
-    assert r.energy_residual_relative < 1e-5, r.energy_residual_relative
+    # within the solver tolerance, as in the hard-case matrix (docs/hard-cases.md): 50 rtol
+    assert r.energy_residual_relative < 50 * r.scene.solver.rtol, r.energy_residual_relative
 
 
 def test_bulged_out_settles_faster_than_nested_in(nominal_result):
