@@ -380,7 +380,7 @@ def test_500_instantiate_free_cycles_do_not_grow_memory_beyond_the_known_pythonf
 
 
 @pytest.mark.xfail(strict=True, reason="pythonfmu 0.7.0 keeps each instance's class and module namespace "
-                                       "alive (~100 kB per fmi2Instantiate): docs/hard-cases-fmu.md")
+                                       "alive (~100 kB per fmi2Instantiate): docs/hard-cases.md")
 @pytest.mark.slow
 def test_500_cycles_grow_memory_by_less_than_5_mb(fmus):
     (r,) = run_child("memory", fmus, CYCLES, 50, timeout=300)
