@@ -40,10 +40,9 @@ import casadi as ca
 import numpy as np
 
 from .damping import damping_coefficient
-from .effects import BASE_PARAMETERS, EFFECTS, QUADRATURES, normalize_effects
-from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
-from .kinematics import Geometry, half_cell, vertex_positions
-from .lagrangian import ModelContext
+from .effects import EFFECTS, QUADRATURES, normalize_effects
+from .energy import crease_energy
+from .lagrangian import assemble, parameter_names
 
 #: error bands of the paper (m)
 BAND_X = 2.5e-3
@@ -93,31 +92,13 @@ def build_design_model(N: int, effects=("transverse", "damping")) -> DesignModel
         raise ValueError(f"effect(s) {', '.join(f'`{e}`' for e in with_inputs)} take time-varying inputs, "
                          "which the damping design does not handle; turn them off")
     active = [EFFECTS[e] for e in effects]
-    pnames = list(BASE_PARAMETERS)
-    for e in active:
-        pnames += [n for n in e.parameters if n not in pnames]
+    pnames = parameter_names(effects)
     n2 = 2 * N
-    n = n2 if "transverse" in effects else 1
-    q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
-    psym = ca.SX.sym("p", len(pnames))
+    ctx, psym, _, T = assemble(N, effects, pnames, [])
+    q, qd, p, g, cells, xs, ys = ctx.q, ctx.qd, ctx.p, ctx.geometry, ctx.cells, ctx.xs, ctx.ys
+    theta, theta_dot = ctx.theta, ctx.theta_dot
+    n = q.numel()
     csym = ca.SX.sym("c", n2)
-    p = {name: psym[i] for i, name in enumerate(pnames)}
-    g = Geometry(p["a_A"], p["b"], p["gamma_A"], p["gamma_B"])
-    theta = [q[i] for i in range(n2)] if n == n2 else [q[0]] * n2
-    theta_dot = [qd[i] for i in range(n2)] if n == n2 else [qd[0]] * n2
-    cells = [half_cell(th, g) for th in theta]
-    xs, ys = vertex_positions(cells)
-    mpts = mass_points(cells, g, p["rho"])
-    mtot = sum(mc for mc, _ in mpts)
-    r_cm = ca.vertcat(*[sum(mc * r[c] for mc, r in mpts) / mtot for c in range(3)])
-    ctx = ModelContext(N, q, qd, p, {}, g, theta, theta_dot, cells, xs=xs, ys=ys, mass_points=mpts,
-                       total_mass=mtot, r_cm=r_cm, qdd=ca.SX.sym("qdd", n))
-
-    dims = dimension_vector(cells)
-    drate = ca.jtimes(dims, q, qd)
-    keys = ("L", "u", "W", "H_A", "H_B")
-    rates = [{k: drate[5 * i + j] for j, k in enumerate(keys)} for i in range(n2)]
-    T = kinetic_energy(cells, rates, g, p["rho"])
     V = crease_energy(cells, g, p["k"], p["mu"], p["theta0"])
     rayleigh: dict = {}
     for e in active:

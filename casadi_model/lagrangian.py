@@ -103,19 +103,27 @@ class SymbolicModel:
         return ca.Function("ode", [x, p, u], [ca.vertcat(qd, a, P)], ["x", "p", "u"], ["xdot"])
 
 
-def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
-    """Assemble the symbolic model of an N-cell tube with the given effects."""
-    if isinstance(N, bool) or not isinstance(N, int) or N < 1:
-        raise ValueError(f"`N` = {N!r} is invalid: it must be a whole number >= 1")
-    effects = normalize_effects(effects)
-    active = [EFFECTS[e] for e in effects]
-    pnames = list(BASE_PARAMETERS)
-    for e in active:
-        pnames += [n for n in e.parameters if n not in pnames]
-    unames: list[str] = []
-    for e in active:
-        unames += [n for n in e.inputs if n not in unames]
+def parameter_names(effects) -> list[str]:
+    """The model's parameter vector: the base parameters, then those of the effects, in order."""
+    names = list(BASE_PARAMETERS)
+    for e in normalize_effects(effects):
+        names += [n for n in EFFECTS[e].parameters if n not in names]
+    return names
 
+
+def input_names(effects) -> list[str]:
+    names: list[str] = []
+    for e in normalize_effects(effects):
+        names += [n for n in EFFECTS[e].inputs if n not in names]
+    return names
+
+
+def assemble(N: int, effects, pnames, unames):
+    """Coordinates, symbols, kinematics and the kinetic energy of a tube with these effects.
+
+    Returns (ctx, p, u, T): the ModelContext the effects see, the parameter and input symbols (in the
+    order of `pnames`, `unames`) and T(q, q') (Eq. 8-12, rates of the dimensions by forward AD).
+    """
     n2 = 2 * N
     n = n2 if "transverse" in effects else 1
     q = ca.SX.sym("q", n)
@@ -134,13 +142,25 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     r_cm = ca.vertcat(*[sum(mc * r[c] for mc, r in mpts) / mtot for c in range(3)])
     ctx = ModelContext(N, q, qd, p, u, g, theta, theta_dot, cells, xs=xs, ys=ys, mass_points=mpts,
                        total_mass=mtot, r_cm=r_cm, qdd=ca.SX.sym("qdd", n))
-
-    # kinetic energy: rates of the external dimensions by forward AD
     dims = dimension_vector(cells)
     drate = ca.jtimes(dims, q, qd)
     keys = ("L", "u", "W", "H_A", "H_B")
     rates = [{k: drate[5 * i + j] for j, k in enumerate(keys)} for i in range(n2)]
     T = kinetic_energy(cells, rates, g, p["rho"])
+    return ctx, psym, usym, T
+
+
+def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
+    """Assemble the symbolic model of an N-cell tube with the given effects."""
+    if isinstance(N, bool) or not isinstance(N, int) or N < 1:
+        raise ValueError(f"`N` = {N!r} is invalid: it must be a whole number >= 1")
+    effects = normalize_effects(effects)
+    active = [EFFECTS[e] for e in effects]
+    pnames, unames = parameter_names(effects), input_names(effects)
+    ctx, psym, usym, T = assemble(N, effects, pnames, unames)
+    q, qd, p, g, cells, xs, ys = ctx.q, ctx.qd, ctx.p, ctx.geometry, ctx.cells, ctx.xs, ctx.ys
+    theta, theta_dot = ctx.theta, ctx.theta_dot
+    n2, n = 2 * N, ctx.q.numel()
 
     # potential, dissipation and applied forces of the effects
     V = crease_energy(cells, g, p["k"], p["mu"], p["theta0"])
