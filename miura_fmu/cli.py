@@ -38,12 +38,15 @@ def _parse_set(items: list[str]) -> dict:
 
 
 def _jsonable(v):
+    """Plain JSON values: numpy scalars and arrays unpacked, non-finite floats as null."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
         return {k: _jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
         return [_jsonable(x) for x in v]
+    if hasattr(v, "tolist") and getattr(v, "ndim", 0) > 0:
+        return _jsonable(v.tolist())
     if hasattr(v, "item"):
         return _jsonable(v.item())
     return v
@@ -68,7 +71,6 @@ def _print_summary(r) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from .runtime import SolverOptions
     from .scenes import load_scene
     from .simulate import simulate
 

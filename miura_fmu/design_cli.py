@@ -13,7 +13,6 @@ Exit codes: 0 solved, 1 IPOPT did not succeed, 2 bad input.
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 
@@ -114,20 +113,6 @@ def run(scene, settings, sweep=None) -> dict:
     return out
 
 
-def _jsonable(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if hasattr(v, "item"):
-        return _jsonable(v.item())
-    return v
-
-
 def cli_optimize_damping(args) -> int:
     from casadi_model.design import DesignSettings
     from .cli import _parse_set
@@ -147,6 +132,8 @@ def cli_optimize_damping(args) -> int:
     if args.json:
         doc = {"scene": scene.name, "N": scene.params.N, **res.summary(),
                "settling_before": out["before"], "settling_after": out["after"], "sweep": out["sweep"]}
+        from .cli import _jsonable  # the CLI's JSON conversion (imported late: cli imports this module)
+
         print(json.dumps(_jsonable(doc), indent=1))
     else:
         s = res.settings
