@@ -22,9 +22,7 @@ no casadi, no compiler. Linux x86-64 only (the model library is compiled for the
 """
 from __future__ import annotations
 
-import csv
 import html
-import io
 import json
 import math
 import shutil

@@ -28,7 +28,6 @@ from __future__ import annotations
 import ctypes
 import json
 import math
-import os
 import traceback
 from pathlib import Path
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from .runtime import SolverOptions
 from .scenes import Scene, load_scene
-from .sweep import INDEX_COLUMNS, sweep
+from .sweep import sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -505,7 +505,7 @@ def study_geometry(n_ratio: int = 25, n_gamma: int = 25, *, n_stab: int = 12, qu
             cs = a.contour(sg, sr, np.where(np.isfinite(Bm), Bm * 1e3, np.nan), levels=8, cmap="plasma")
             a.clabel(cs, fontsize=7, fmt="%.1f")
         if np.isfinite(MC).sum() >= 4:
-            c2 = a.contour(sg, sr, MC, levels=[scene.params.mu], colors="k", linewidths=0.8)
+            a.contour(sg, sr, MC, levels=[scene.params.mu], colors="k", linewidths=0.8)
     for p, s in S_POINTS.items():
         a.plot(s["gamma_A"], s["ratio"], "r*", ms=10)
         a.annotate(p, (s["gamma_A"], s["ratio"]), color="r", xytext=(4, 4), textcoords="offset points")
