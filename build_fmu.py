@@ -20,17 +20,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def parse_set(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise ValueError(f"--set {item!r} is invalid: write NAME=VALUE, e.g. --set k=0.03")
-        try:
-            v = int(value) if name == "N" else float(value)
-        except ValueError:
-            raise ValueError(f"--set {name}={value!r} is invalid: the value must be a number") from None
-        out[name] = v
-    return out
+    """The one `--set` parser of every command (miura_fmu.overrides)."""
+    from miura_fmu.overrides import parse_set as parse
+
+    return parse(items)
 
 
 def main(argv=None) -> int:

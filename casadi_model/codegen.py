@@ -26,7 +26,7 @@ from pathlib import Path
 import casadi as ca
 
 from .effects import normalize_effects
-from .lagrangian import SymbolicModel, build_model
+from .lagrangian import CSE, SymbolicModel, build_model
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SOLVER_SOURCE = PACKAGE_DIR / "csrc" / "miura_solvers.c"
@@ -45,23 +45,44 @@ def compiler() -> str:
     return os.environ.get("CC", "cc")
 
 
+#: modules that use the generated code but do not shape it (left out of the cache key)
+CONSUMERS = ("design.py", "design_problem.py", "design_settings.py", "reference.py")
+
+
 def _sources_digest() -> str:
     h = hashlib.sha256()
     for path in sorted(PACKAGE_DIR.rglob("*")):
+        if path.name in CONSUMERS and path.parent == PACKAGE_DIR:
+            continue
         if path.suffix in (".py", ".c", ".h") and "__pycache__" not in path.parts:
             h.update(path.relative_to(PACKAGE_DIR).as_posix().encode())
             h.update(path.read_bytes())
     return h.hexdigest()
 
 
-def model_key(N: int, effects) -> str:
+def model_key(N: int, effects, per_half_cell=(), kind: str = "model") -> str:
     """The hash that names a cache entry."""
     effects = normalize_effects(effects)
-    blob = json.dumps({
+    spec = {
         "N": N, "effects": effects, "casadi": ca.__version__, "sources": _sources_digest(),
         "cc": compiler(), "cflags": CFLAGS, "machine": platform.machine(), "system": platform.system(),
-    }, sort_keys=True)
+    }
+    if per_half_cell:
+        spec["per_half_cell"] = list(per_half_cell)
+    if kind != "model":
+        spec["kind"] = kind
+        spec["cflags"] = DERIVATIVE_CFLAGS
+    blob = json.dumps(spec, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def _describe(N: int, effects, per_half_cell) -> str:
+    extra = f", per-half-cell {', '.join(per_half_cell)}" if per_half_cell else ""
+    return f"N = {N}, effects {', '.join(effects) or 'none'}{extra}"
+
+
+def _progress(msg: str) -> None:
+    print(f"miura: {msg}", file=sys.stderr, flush=True)
 
 
 def generate_c(model: SymbolicModel, folder: Path) -> dict:
@@ -114,10 +135,20 @@ def compile_library(folder: Path) -> None:
         raise RuntimeError(f"compiling the generated model failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
 
 
-def build_library(N: int, effects=("transverse", "damping"), *, force: bool = False, quiet: bool = True) -> Path:
-    """Generate and compile the model for (N, effects) unless cached; return the entry folder."""
+def _rough_seconds(N: int, effects) -> float:
+    """A rough cold-build time of the model library on one core (measured: 18 s at N = 6, 110 s at 32)."""
+    n = 2 * N if "transverse" in effects else 1
+    return 1.0 + 1.4 * n if n <= 16 else 1.5 * n + 20.0
+
+
+def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(), force: bool = False) -> Path:
+    """Generate and compile the model for (N, effects) unless cached; return the entry folder.
+
+    ``per_half_cell``: parameters given per half-cell (``("c0",)``), a build of its own. While a
+    model is generated and compiled, stderr says so (a cache hit is silent).
+    """
     effects = normalize_effects(effects)
-    key = model_key(N, effects)
+    key = model_key(N, effects, per_half_cell)
     root = cache_root()
     entry = root / key
     if not force and (entry / "meta.json").exists() and (entry / LIBRARY_NAME).exists():
@@ -125,15 +156,18 @@ def build_library(N: int, effects=("transverse", "damping"), *, force: bool = Fa
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
     try:
+        _progress(f"compiling the model ({_describe(N, effects, per_half_cell)}), once per model: "
+                  f"about {_rough_seconds(N, effects):.0f} s ...")
         t0 = time.perf_counter()
-        model = build_model(N, effects)
+        model = build_model(N, effects, per_half_cell)
         t1 = time.perf_counter()
         sizes = generate_c(model, tmp)
         t2 = time.perf_counter()
         compile_library(tmp)
         t3 = time.perf_counter()
         meta = {
-            "key": key, "N": N, "effects": list(effects), "n_dof": model.n_dof,
+            "key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
+            "n_dof": model.n_dof,
             "n_state": model.n_state, "param_names": list(model.param_names),
             "input_names": list(model.input_names), "quad_names": list(model.quad_names),
             "output_names": list(model.output_names), "state_names": model.state_names(),
@@ -151,8 +185,135 @@ def build_library(N: int, effects=("transverse", "damping"), *, force: bool = Fa
             if not (entry / "meta.json").exists():
                 raise
             shutil.rmtree(tmp, ignore_errors=True)  # the other build of the same content wins
-        if not quiet:
-            print(f"built model {key} (N={N}, effects={list(effects)}) in {t3 - t0:.1f} s", file=sys.stderr)
+        _progress(f"compiled model {key} in {t3 - t0:.1f} s (cached in {root})")
+        return entry
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+# ---------------------------------------------------------------------------------------------
+# the derivative library: exported functions with their generated derivatives (CasADi externals)
+# ---------------------------------------------------------------------------------------------
+#: compiler flags of the derivative library: its symbols are exported (CasADi's `external` loads
+#: them by name), and -O1 compiles its large second-derivative functions in a fraction of -O2's time
+DERIVATIVE_CFLAGS = ["-O1", "-fPIC", "-fno-fast-math"]
+DERIVATIVE_LIBRARY = "libmiura_derivatives.so" if sys.platform != "win32" else "miura_derivatives.dll"
+#: the model functions the design integrates (CVODES over externals), with what CVODES's forward and
+#: adjoint sensitivities ask of them: the Jacobian, a forward derivative, and its forward derivative
+DERIVATIVE_FUNCTIONS = ("mass", "force", "tip", "base_force")
+#: the derivatives generated of each ("fwd.fwd": the forward derivative of the forward derivative)
+DERIVATIVE_TREE = ("jac", "fwd", "fwd.fwd")
+
+
+def derivative_functions(model: SymbolicModel) -> list:
+    """``f``, ``jac_f``, ``fwd1_f`` and ``fwd1_fwd1_f`` for every function of DERIVATIVE_FUNCTIONS."""
+    e = model.expr
+    q, qd, p = e["q"], e["qd"], e["p"]
+    tip = ca.Function("mz_tip", [q, p], [e["tip"]], ["q", "p"], ["tip"], CSE)
+    # the force on the base (fixed end): applied forces less m r_cm'' (as the base_motion output, at rest base)
+    qdd = ca.SX.sym("qdd", q.numel())
+    rdot = ca.jtimes(e["r_cm"], q, qd)
+    rddot = ca.jtimes(rdot, ca.vertcat(q, qd), ca.vertcat(qd, qdd))
+    F = ca.densify(ca.substitute(e["F_ext"], e["u"], ca.DM.zeros(e["u"].numel())) - e["total_mass"] * rddot)
+    base_force = ca.Function("mz_base_force", [q, qd, qdd, p], [F], ["q", "qd", "qdd", "p"], ["F"], CSE)
+    base = {"mass": model.functions["mass"], "force": model.functions["force"], "tip": tip, "base_force": base_force}
+    out = []
+    for key in DERIVATIVE_FUNCTIONS:
+        f = base[key]
+        out.append(f)
+        for spec in DERIVATIVE_TREE:
+            g = f
+            for step in spec.split("."):
+                g = {"jac": lambda h: h.jacobian(), "fwd": lambda h: h.forward(1), "adj": lambda h: h.reverse(1)}[step](g)
+            out.append(g)
+    return out
+
+
+def _compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int) -> dict:
+    """Compile translation units in parallel (``jobs`` at a time), then link; return seconds per unit."""
+    times: dict = {}
+    pending = list(units)
+    running: list = []
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                src = pending.pop(0)
+                cmd = [compiler(), *flags, "-c", "-o", str(src.with_suffix(".o")), str(src)]
+                running.append((src, cmd, subprocess.Popen(cmd, cwd=folder, stdout=subprocess.PIPE,
+                                                           stderr=subprocess.PIPE, text=True), time.perf_counter()))
+            src, cmd, proc, t0 = running.pop(0)
+            _, err = proc.communicate()
+            times[src.name] = time.perf_counter() - t0
+            if proc.returncode != 0:
+                raise RuntimeError(f"compiling the generated code failed ({' '.join(cmd)}):\n{err[-4000:]}")
+    except FileNotFoundError:
+        raise RuntimeError(f"no C compiler `{compiler()}` found: building a model needs one (install gcc, or set CC)") from None
+    finally:
+        for _, _, proc, _ in running:
+            proc.kill()
+    cmd = [compiler(), "-shared", "-o", str(folder / library), *[str(u.with_suffix(".o")) for u in units], "-lm"]
+    proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"linking the generated code failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+    return times
+
+
+def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(),
+                             force: bool = False) -> Path:
+    """The model's mass, force and tip functions with their generated derivatives, compiled with
+    exported symbols for ``casadi.external`` (what CVODES's sensitivities call); cached like the model.
+
+    One translation unit per function, compiled in parallel on the available cores. ``meta.json``
+    holds the function names, their instruction counts and compile times, and the parameter names.
+    """
+    effects = normalize_effects(effects)
+    key = model_key(N, effects, per_half_cell, kind="derivatives:" + ",".join(DERIVATIVE_TREE))
+    root = cache_root()
+    entry = root / key
+    if not force and (entry / "meta.json").exists() and (entry / DERIVATIVE_LIBRARY).exists():
+        return entry
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
+    try:
+        jobs = max(1, os.cpu_count() or 1)
+        _progress(f"compiling the model's derivatives for CVODES ({_describe(N, effects, per_half_cell)}), once per "
+                  f"model: about {2.5 * _rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
+        t0 = time.perf_counter()
+        model = build_model(N, effects, per_half_cell)
+        funcs = derivative_functions(model)
+        t1 = time.perf_counter()
+        units, sizes = [], {}
+        for f in funcs:
+            cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False, "casadi_real": "double",
+                                                    "casadi_int": "long long int"})
+            cg.add(f)
+            cg.generate(str(tmp) + os.sep)
+            units.append(tmp / f"{f.name()}.c")
+            sizes[f.name()] = int(f.n_instructions())
+        t2 = time.perf_counter()
+        # the largest units first: the last one to finish bounds the wall time
+        units.sort(key=lambda u: -u.stat().st_size)
+        times = _compile_units(tmp, units, DERIVATIVE_LIBRARY, DERIVATIVE_CFLAGS + ["-fPIC"], jobs)
+        t3 = time.perf_counter()
+        meta = {"key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
+                "n_dof": model.n_dof, "param_names": list(model.param_names), "input_names": list(model.input_names),
+                "functions": {k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS},
+                "instructions": sizes, "compile_seconds": times, "time_symbolic": t1 - t0, "time_codegen": t2 - t1,
+                "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,
+                "casadi_version": ca.__version__, "compiler": compiler(), "cflags": DERIVATIVE_CFLAGS}
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
+        for f in tmp.glob("*.o"):
+            f.unlink()
+        if entry.exists():
+            shutil.rmtree(entry, ignore_errors=True)
+        try:
+            os.rename(tmp, entry)
+        except OSError:
+            if not (entry / "meta.json").exists():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+        _progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
         return entry
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

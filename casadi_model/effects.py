@@ -10,7 +10,8 @@ r_tip: vertex (2N,1), R: a Rayleigh dissipation function, Q: a generalized force
   half-cells fold alike, theta_i = q (one DOF): the rigid-folding limit lambda -> infinity, where
   V_theta vanishes identically.
 - ``damping`` (Rayleigh function): the crease damping of S1-S5, R = 1/2 sum_i C_ii theta_i'^2,
-  Q = -dR/dq'; its power 2R is booked in E_dissipated.
+  Q = -dR/dq'; its power 2R is booked in E_dissipated. C_ii is proportional to c0: one c0 for
+  all half-cells, or (a per-half-cell build, parameters c0[1..2N]) c0_i for half-cell i.
 - ``contact`` (potential + Rayleigh function): facet contact at the flat-folded state. With the
   penetration d_i = max(0, |theta_i| - contact_angle) of half-cell i, d_max = pi/2 - contact_angle
   and s = d / d_max, the contact moment is k_c d^2 / (1 - s): it grows from zero at first touch
@@ -75,8 +76,8 @@ class _Transverse(Effect):
 class _Damping(Effect):
     def dissipation(self, m):
         R = 0
-        for th, thd in zip(m.theta, m.theta_dot):
-            R += 0.5 * damping_coefficient(th, m.geometry, m.p["c0"]) * thd * thd
+        for i, (th, thd) in enumerate(zip(m.theta, m.theta_dot)):
+            R += 0.5 * damping_coefficient(th, m.geometry, m.cell_param("c0", i)) * thd * thd
         return {"E_dissipated": R}
 
 

@@ -61,6 +61,10 @@ class ModelContext:
     qdd: object = None                               # accelerations, for outputs that need them
     external_forces: list = field(default_factory=list)
 
+    def cell_param(self, name: str, i: int):
+        """Parameter ``name`` of half-cell i (0-based): ``name[i+1]`` if it is given per half-cell."""
+        return self.p.get(f"{name}[{i + 1}]", self.p.get(name))
+
 
 @dataclass
 class SymbolicModel:
@@ -73,6 +77,7 @@ class SymbolicModel:
     n_dof: int
     functions: dict = field(default_factory=dict)
     expr: dict = field(default_factory=dict)
+    per_half_cell: tuple[str, ...] = ()
 
     @property
     def n_half_cells(self) -> int:
@@ -103,11 +108,40 @@ class SymbolicModel:
         return ca.Function("ode", [x, p, u], [ca.vertcat(qd, a, P)], ["x", "p", "u"], ["xdot"])
 
 
-def parameter_names(effects) -> list[str]:
-    """The model's parameter vector: the base parameters, then those of the effects, in order."""
+def check_per_half_cell(N: int, effects, per_half_cell) -> tuple[str, ...]:
+    """Validate the names of the parameters given per half-cell (2N values) for these effects."""
+    from .params import PER_HALF_CELL
+
+    effects = normalize_effects(effects)
+    names = tuple(per_half_cell)
+    for n in names:
+        if n not in PER_HALF_CELL:
+            raise ValueError(f"`{n}` cannot be given per half-cell; only {', '.join(PER_HALF_CELL)} can")
+        owner = [e for e in effects if n in EFFECTS[e].parameters]
+        if not owner:
+            raise ValueError(f"`{n}` is given per half-cell, but no effect of {list(effects)} has it "
+                             "(c0 belongs to the `damping` effect)")
+    if names and "transverse" not in effects:
+        raise ValueError(f"a per-half-cell {', '.join(names)} needs the `transverse` effect: without it all "
+                         "half-cells fold alike and only the sum of the 2N values matters; give one number "
+                         "(the mean) instead")
+    return tuple(n for n in PER_HALF_CELL if n in names)
+
+
+def parameter_names(effects, N: int | None = None, per_half_cell=()) -> list[str]:
+    """The model's parameter vector: the base parameters, then those of the effects, in order.
+
+    A parameter in ``per_half_cell`` is replaced by its 2N values ``name[1]`` .. ``name[2N]``.
+    """
     names = list(BASE_PARAMETERS)
     for e in normalize_effects(effects):
-        names += [n for n in EFFECTS[e].parameters if n not in names]
+        for n in EFFECTS[e].parameters:
+            if n in per_half_cell:
+                if N is None:
+                    raise ValueError("per-half-cell parameters need N")
+                names += [f"{n}[{i}]" for i in range(1, 2 * N + 1)]
+            elif n not in names:
+                names.append(n)
     return names
 
 
@@ -150,13 +184,18 @@ def assemble(N: int, effects, pnames, unames):
     return ctx, psym, usym, T
 
 
-def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
-    """Assemble the symbolic model of an N-cell tube with the given effects."""
+def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> SymbolicModel:
+    """Assemble the symbolic model of an N-cell tube with the given effects.
+
+    ``per_half_cell``: parameters given per half-cell (``("c0",)``: the damping coefficient of S5
+    for each half-cell, parameters ``c0[1]`` .. ``c0[2N]``).
+    """
     if isinstance(N, bool) or not isinstance(N, int) or N < 1:
         raise ValueError(f"`N` = {N!r} is invalid: it must be a whole number >= 1")
     effects = normalize_effects(effects)
+    per_half_cell = check_per_half_cell(N, effects, per_half_cell)
     active = [EFFECTS[e] for e in effects]
-    pnames, unames = parameter_names(effects), input_names(effects)
+    pnames, unames = parameter_names(effects, N, per_half_cell), input_names(effects)
     ctx, psym, usym, T = assemble(N, effects, pnames, unames)
     q, qd, p, g, cells, xs, ys = ctx.q, ctx.qd, ctx.p, ctx.geometry, ctx.cells, ctx.xs, ctx.ys
     theta, theta_dot = ctx.theta, ctx.theta_dot
@@ -267,5 +306,9 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
     return SymbolicModel(
         N=N, effects=effects, param_names=tuple(pnames), input_names=tuple(unames),
         quad_names=tuple(quad_names), output_names=tuple(output_names), n_dof=n, functions=F,
-        expr={"T": T, "V": V, "R": R, "M": M, "f": f, "q": q, "qd": qd, "p": psym, "u": usym},
+        expr={"T": T, "V": V, "R": R, "M": M, "f": f, "q": q, "qd": qd, "p": psym, "u": usym,
+              "tip": ca.vertcat(xs[-1], ys[-1]), "P": P, "r_cm": ctx.r_cm, "total_mass": ctx.total_mass,
+              "F_ext": ca.vertcat(*[sum(f[c] for f in ctx.external_forces) if ctx.external_forces else 0
+                                    for c in range(3)])},
+        per_half_cell=per_half_cell,
     )

@@ -25,6 +25,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
+#: parameters that may be given per half-cell (a 2N list) instead of one number
+PER_HALF_CELL = ("c0",)
+
 #: reference length that turns lambda into k* = lambda * k * LAMBDA_REFERENCE_LENGTH (m)
 LAMBDA_REFERENCE_LENGTH = 1e-3
 
@@ -40,7 +43,7 @@ PARAMETER_INFO: dict[str, tuple[str, str]] = {
     "k": ("N/rad", "crease rotational stiffness per unit length"),
     "mu": ("1", "stiffness ratio of the shared creases of sheet B"),
     "lambda": ("1", "ratio k*/k of the shared-crease deviation stiffness (k* = lambda k 1 mm)"),
-    "c0": ("N.s/rad", "crease viscous damping per unit length"),
+    "c0": ("N.s/rad", "crease viscous damping per unit length (one number, or 2N: c0[i] of half-cell i)"),
     "rho": ("kg/m2", "areal density of the facets"),
     "theta0": ("rad", "stress-free fold angle theta_A^0"),
     "theta_init": ("rad", "initial fold angle theta_A of the half-cells"),
@@ -92,12 +95,48 @@ def _angles(name: str, value: Any, n: int) -> tuple[float, ...]:
     return (_real(name, value),) * n
 
 
+def _is_sequence(value: Any) -> bool:
+    return isinstance(value, (list, tuple)) or (hasattr(value, "shape") and getattr(value, "ndim", 0) > 0)
+
+
+def _damping(value: Any, n: int) -> float | tuple[float, ...]:
+    """c0: one number (uniform), or one per half-cell (2N numbers, each finite and >= 0)."""
+    if _is_sequence(value):
+        vals = list(value)
+        if len(vals) != n:
+            raise ValueError(
+                f"parameter `c0` = {vals!r} is invalid: a per-half-cell damping needs one value per half-cell, "
+                f"i.e. 2N = {n} values (or give one number for a uniform c0)")
+        out = []
+        for i, v in enumerate(vals, start=1):
+            x = _real(f"c0[{i}]", v)
+            if x < 0:
+                raise ValueError(f"parameter `c0` = {vals!r} is invalid: every c0[i] must be a finite number >= 0 "
+                                 f"(N s/rad), but c0[{i}] = {x!r}")
+            out.append(x)
+        return tuple(out)
+    c0 = _real("c0", value)
+    if c0 < 0:
+        raise _fail("c0", c0, ">= 0")
+    return c0
+
+
+def split_index(name: str) -> tuple[str, int | None]:
+    """``"c0[3]"`` -> (``"c0"``, 3); ``"k"`` -> (``"k"``, None)."""
+    base, bracket, rest = name.partition("[")
+    if not bracket or not rest.endswith("]") or not rest[:-1].isdigit():
+        return name, None
+    return base, int(rest[:-1])
+
+
 @dataclass(frozen=True)
 class TubeParameters:
     """All parameters of one tube, validated when made; SI units, angles in rad.
 
     ``theta_init`` and ``theta_dot_init`` accept a number (uniform over the 2N half-cells)
-    or a sequence of 2N numbers; they are stored as 2N-tuples.
+    or a sequence of 2N numbers; they are stored as 2N-tuples. ``c0`` is one number (uniform
+    damping) or 2N numbers (per-half-cell damping, stored as a 2N-tuple): the model built for a
+    per-half-cell c0 has the parameters ``c0[1]`` .. ``c0[2N]`` (`per_half_cell`).
     """
 
     N: int = 6
@@ -108,7 +147,7 @@ class TubeParameters:
     k: float = 0.02
     mu: float = 10.0
     lambda_: float = 2e4
-    c0: float = 0.005
+    c0: Any = 0.005
     rho: float = 1.95
     theta0: float = 60.0 * DEG
     theta_init: Any = 86.4 * DEG
@@ -139,10 +178,7 @@ class TubeParameters:
         if lam <= 0:
             raise _fail("lambda", lam, "> 0")
         put("lambda_", lam)
-        c0 = _real("c0", self.c0)
-        if c0 < 0:
-            raise _fail("c0", c0, ">= 0")
-        put("c0", c0)
+        put("c0", _damping(self.c0, 2 * N))
         gA = _real("gamma_A", self.gamma_A)
         gB = _real("gamma_B", self.gamma_B)
         if not 0 < gA < math.pi / 2:
@@ -213,18 +249,36 @@ class TubeParameters:
     def replace(self, **changes: Any) -> "TubeParameters":
         if "lambda" in changes:
             changes["lambda_"] = changes.pop("lambda")
+        for name in [n for n in changes if split_index(n)[1] is not None]:
+            base, i = split_index(name)
+            current = getattr(self, base, None) if base in PER_HALF_CELL else None
+            if not isinstance(current, tuple) or not 1 <= i <= len(current):
+                raise ValueError(f"unknown parameter `{name}`: only a per-half-cell "
+                                 f"{' or '.join(PER_HALF_CELL)} has indexed values [1..2N]")
+            vals = list(changes.get(base, current))
+            vals[i - 1] = changes.pop(name)
+            changes[base] = vals
         if "N" in changes and "theta_init" not in changes and len(set(self.theta_init)) == 1:
             changes["theta_init"] = self.theta_init[0]
         if "N" in changes and "theta_dot_init" not in changes and len(set(self.theta_dot_init)) == 1:
             changes["theta_dot_init"] = self.theta_dot_init[0]
+        if "N" in changes and "c0" not in changes and isinstance(self.c0, tuple) and len(set(self.c0)) == 1:
+            changes["c0"] = self.c0[0]
         # a_B is derived: recompute it unless given
         changes.setdefault("a_B", float("nan"))
         return dataclasses.replace(self, **changes)
 
     def get(self, name: str) -> Any:
-        """Value by scene name."""
+        """Value by scene name; ``c0[i]`` is half-cell i's value of a per-half-cell c0."""
         if name == "lambda":
             return self.lambda_
+        base, i = split_index(name)
+        if i is not None and base in PER_HALF_CELL:
+            v = getattr(self, base)
+            if not isinstance(v, tuple) or not 1 <= i <= len(v):
+                raise ValueError(f"parameter `{name}` does not exist: `{base}` is "
+                                 + ("uniform" if not isinstance(v, tuple) else f"given for {len(v)} half-cells"))
+            return v[i - 1]
         if name not in PARAMETER_INFO and name != "a_B":
             raise ValueError(f"unknown parameter `{name}`; known parameters: {', '.join(PARAMETER_INFO)}")
         return getattr(self, name)
@@ -235,6 +289,8 @@ class TubeParameters:
         for name in ("theta_init", "theta_dot_init"):
             v = out[name]
             out[name] = v[0] if len(set(v)) == 1 else list(v)
+        if isinstance(out["c0"], tuple):
+            out["c0"] = list(out["c0"])
         out["a_B"] = self.a_B
         return out
 
@@ -242,6 +298,18 @@ class TubeParameters:
     def n_half_cells(self) -> int:
         return 2 * self.N
 
+    @property
+    def per_half_cell(self) -> tuple[str, ...]:
+        """The parameters given per half-cell (the model is built with ``name[1..2N]`` for them)."""
+        return tuple(n for n in PER_HALF_CELL if isinstance(getattr(self, n), tuple))
+
     def values_for(self, names: Sequence[str]) -> list[float]:
         """The numeric parameter vector in the order a generated model expects."""
-        return [float(self.get(n)) for n in names]
+        out = []
+        for n in names:
+            v = self.get(n)
+            if isinstance(v, tuple):
+                raise ValueError(f"parameter `{n}` is given per half-cell ({len(v)} values), but this model has one "
+                                 f"`{n}`: use the model built for a per-half-cell `{n}` (parameters {n}[1..2N])")
+            out.append(float(v))
+        return out

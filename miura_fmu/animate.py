@@ -96,7 +96,7 @@ def tube_frames(result, indexes, library: str | Path | None = None) -> TubeFrame
     from .simulate import initial_state, model_library
 
     scene = result.scene
-    folder = Path(library) if library else model_library(scene.params.N, scene.effects)
+    folder = Path(library) if library else model_library(scene.params.N, scene.effects, scene.params.per_half_cell)
     model = CompiledModel.load(folder)
     inst = model.instance()
     try:

@@ -19,37 +19,15 @@ import math
 import sys
 from dataclasses import replace
 
+from .overrides import jsonable as _jsonable
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
 def _parse_set(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
-        name, value = item.split("=", 1)
-        name = name.strip()
-        try:
-            v = float(value)
-        except ValueError:
-            raise ValueError(f"--set {name}: {value!r} is not a number") from None
-        out[name] = int(v) if name == "N" and v.is_integer() else v
-    return out
+    from .overrides import parse_set
 
-
-def _jsonable(v):
-    """Plain JSON values: numpy scalars and arrays unpacked, non-finite floats as null."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if hasattr(v, "tolist") and getattr(v, "ndim", 0) > 0:
-        return _jsonable(v.tolist())
-    if hasattr(v, "item"):
-        return _jsonable(v.item())
-    return v
+    return parse_set(items)
 
 
 def _print_summary(r) -> None:

@@ -1,20 +1,24 @@
 """`miura optimize-damping`: optimal crease damping (casadi_model.design), checked by simulation.
 
-    miura optimize-damping [SCENE] [--per-half-cell] [--set NAME=VALUE ...] [--xhat-max M|none]
-                           [--horizon T] [--intervals K] [--c-min C] [--c-max C] [--budget C]
-                           [--c0-start C] [--sweep a:b:n] [--json] [--ipopt-print L]
+    miura optimize-damping [SCENE] [--per-half-cell] [--vary NAME ...] [--bounds NAME=LO:HI ...]
+                           [--set NAME=VALUE ...] [--xhat-max M|none] [--horizon T] [--intervals K]
+                           [--c-min C] [--c-max C] [--budget C] [--c0-start C] [--sweep a:b:n]
+                           [--json] [--ipopt-print L]
 
-Prints the optimum as ``c0 = <value> N s/rad`` (and ``c0[i] = <value> N s/rad`` per half-cell),
-the IPOPT status, iterations and time, and the settling times Ts,x, Ts,y at the start and at the
-optimum, simulated over the scene's t_end (compiled model for a uniform c0; CVODES on the design
-model for per-half-cell values). ``--sweep`` adds a brute-force sweep of Ts,x over uniform c0.
-Exit codes: 0 solved, 1 IPOPT did not succeed, 2 bad input.
+Prints the optimum as ``c0 = <value> N s/rad`` (and ``c0[i] = <value> N s/rad`` per half-cell,
+``k = ...`` etc. for the other design variables), the IPOPT status, iterations and time, the
+active bounds and limits, and the settling times Ts,x, Ts,y at the start and at the optimum,
+simulated by `simulate` over the scene's t_end (a per-half-cell optimum runs as
+``--set c0=[...]``, the model's per-half-cell build). ``--sweep`` adds a brute-force sweep of Ts,x
+over uniform c0. Exit codes: 0 solved, 1 IPOPT did not succeed, 2 bad input.
 """
 from __future__ import annotations
 
 import json
 
 import numpy as np
+
+from casadi_model.reference import CRITICAL_DAMPING_PAPER
 
 EXIT_OK, EXIT_FAILED = 0, 1
 
@@ -25,6 +29,18 @@ def add_parser(sub) -> None:
                        help="find the crease damping c0 (or one per half-cell) that settles the tip fastest (IPOPT)")
     p.add_argument("scene", nargs="?", default="paper-nominal", help="scene name (see `miura scenes`) or path to a .toml")
     p.add_argument("--per-half-cell", action="store_true", help="one c0 per half-cell (2N variables) instead of one")
+    p.add_argument("--vary", action="append", default=[], metavar="NAME",
+                   help="design variable: c0 (always), k, mu, lambda; repeatable (co-design)")
+    p.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI",
+                   help="bounds of a design variable (SI); repeatable")
+    p.add_argument("--base-force-max", type=float, metavar="F",
+                   help="limit of the peak force the tube exerts on its base during deployment (N)")
+    p.add_argument("--frequency-min", type=float, metavar="F",
+                   help="lower limit of the deployed tube's first natural frequency (Hz)")
+    p.add_argument("--scenario", action="append", default=[], metavar="NAME=VALUE[,NAME=VALUE]",
+                   help="a parameter set the design must serve (repeatable): robust design over the scenarios")
+    p.add_argument("--robust", choices=("worst", "mean"), default="worst",
+                   help="with --scenario: minimise the worst-case (default) or the mean objective")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a scene parameter (SI units, angles in rad); repeatable")
     p.add_argument("--xhat-max", default="1e-4", metavar="M|none",
@@ -61,23 +77,54 @@ def _sweep_spec(text: str) -> np.ndarray:
     return np.linspace(a, b, n)
 
 
-def settling(scene, c) -> dict:
-    """Indexes of ``scene`` with damping ``c`` over its t_end: simulate() for a uniform c, else CVODES."""
-    from casadi_model.design import simulate_design
-    from .indexes import transient_indexes
+def _bounds(items) -> dict:
+    out = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        lo, sep2, hi = spec.partition(":")
+        try:
+            if not (sep and sep2):
+                raise ValueError
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise ValueError(f"--bounds expects NAME=LO:HI (SI units), e.g. --bounds k=0.01:0.05, got {item!r}") from None
+        if name.strip() in list(out)[:-1]:
+            raise ValueError(f"--bounds {item}: `{name.strip()}` is given twice")
+    return out
+
+
+def _scenarios(items) -> tuple:
+    from .overrides import parse_set
+
+    out = []
+    for item in items:
+        parts, depth, cur = [], 0, ""
+        for ch in item:  # split on commas outside [...] lists
+            depth += ch == "["
+            depth -= ch == "]"
+            if ch == "," and depth == 0:
+                parts.append(cur)
+                cur = ""
+            else:
+                cur += ch
+        parts.append(cur)
+        out.append(tuple(parse_set([p.strip() for p in parts if p.strip()], option="--scenario").items()))
+    return tuple(out)
+
+
+def settling(scene, c, values: dict | None = None) -> dict:
+    """Indexes of ``scene`` with damping ``c`` (one value, or 2N: ``--set c0=[...]``) and other design
+    values, over its t_end, by simulate()."""
     from .simulate import simulate
 
     c = np.atleast_1d(np.asarray(c, dtype=float))
-    if np.ptp(c) == 0:
-        r = simulate(scene.with_overrides({"c0": float(c[0])}))
-        out = dict(r.indexes)
-        out["how"] = "simulate"
-        out["status"] = "success" if r.success else r.message
-        return out
-    t, x, y = simulate_design(scene, c, dt=scene.dt_out)
-    out = transient_indexes(t, x, y)
-    out["how"] = "cvodes-design-model"
-    out["status"] = "success" if np.all(np.isfinite(x)) else "failure"
+    over = dict(values or {})
+    over["c0"] = float(c[0]) if np.ptp(c) == 0 else [float(v) for v in c]
+    r = simulate(scene.with_overrides(over))
+    out = dict(r.indexes)
+    out["how"] = "simulate (per-half-cell build)" if isinstance(over["c0"], list) else "simulate"
+    out["status"] = "success" if r.success else r.message
+    out["rhs_evaluations"] = r.stats["rhs_evaluations"]
     return out
 
 
@@ -102,7 +149,7 @@ def run(scene, settings, sweep=None) -> dict:
         raise RuntimeError(f"the scene's own simulation failed: {first.message}")
     res = optimize_damping(scene, settings, q_final_guess=first.theta[-1] if first.theta.shape[1] > 1
                            else first.theta[-1, :1])
-    out = {"result": res, "before": settling(scene, res.c_start), "after": settling(scene, res.c),
+    out = {"result": res, "before": settling(scene, res.c_start), "after": settling(scene, res.c, res.values),
            "scene_c0": scene.params.c0, "sweep": None}
     if sweep is not None:
         rows = brute_force_sweep(scene, sweep)
@@ -115,16 +162,19 @@ def run(scene, settings, sweep=None) -> dict:
 
 def cli_optimize_damping(args) -> int:
     from casadi_model.design import DesignSettings
-    from .cli import _parse_set
+    from .overrides import jsonable, parse_set
     from .scenes import load_scene
 
     settings = DesignSettings(horizon=args.horizon, intervals=args.intervals, per_half_cell=args.per_half_cell,
                               xhat_max=_xhat(args.xhat_max), c_min=args.c_min, c_max=args.c_max,
-                              budget=args.budget, c0_start=args.c0_start, print_level=args.ipopt_print)
+                              budget=args.budget, c0_start=args.c0_start, print_level=args.ipopt_print,
+                              vary=tuple(args.vary), bounds=tuple(_bounds(args.bounds).items()),
+                              scenarios=_scenarios(args.scenario), robust=args.robust,
+                              base_force_max=args.base_force_max, frequency_min=args.frequency_min)
     sweep = _sweep_spec(args.sweep) if args.sweep else None
     scene = load_scene(args.scene)
     if args.set:
-        scene = scene.with_overrides(_parse_set(args.set))
+        scene = scene.with_overrides(parse_set(args.set))
     if settings.horizon > scene.t_end:
         raise ValueError(f"--horizon {settings.horizon} s is longer than the scene's t_end = {scene.t_end} s")
     out = run(scene, settings, sweep)
@@ -132,9 +182,7 @@ def cli_optimize_damping(args) -> int:
     if args.json:
         doc = {"scene": scene.name, "N": scene.params.N, **res.summary(),
                "settling_before": out["before"], "settling_after": out["after"], "sweep": out["sweep"]}
-        from .cli import _jsonable  # the CLI's JSON conversion (imported late: cli imports this module)
-
-        print(json.dumps(_jsonable(doc), indent=1))
+        print(json.dumps(jsonable(doc), indent=1))
     else:
         s = res.settings
         lim = "none" if s.xhat_max is None else f"{s.xhat_max * 1e3:g} mm"
@@ -143,11 +191,20 @@ def cli_optimize_damping(args) -> int:
               + (f", budget mean {s.budget:g} N s/rad" if s.budget is not None else ""))
         print(f"  IPOPT: {res.status}, {res.iterations} iterations, {res.wall_time:.1f} s "
               f"(setup {res.setup_time:.1f} s), {res.stats['n_eval_f']} objective evaluations")
-        print(f"  objective J: {res.objective_start:.5g} s^2 at the start -> {res.objective:.5g} s^2")
+        print(f"  objective J: {res.objective_start:.5g} s^2 at the start -> {res.objective:.5g} s^2"
+              + (f" ({s.robust} of {len(s.scenarios)} scenarios)" if s.scenarios else ""))
         print(f"c0 = {res.c0:.6g} N s/rad")
         if s.per_half_cell:
             for i, v in enumerate(res.c, start=1):
                 print(f"c0[{i}] = {v:.6g} N s/rad")
+            print(f"  run it: miura simulate {scene.name} --set 'c0=[{', '.join(f'{v:.6g}' for v in res.c)}]'")
+        for name, v in res.values.items():
+            print(f"{name} = {v:.6g}")
+        lim = res.stats.get("limits", {})
+        print(f"  at the optimum: overshoot (KS) {lim.get('overshoot', float('nan')) * 1e3:.4f} mm"
+              + (f", peak base force {lim['base force']:.4g} N (KS)" if "base force" in lim else "")
+              + (f", first natural frequency {lim['frequency']:.4g} Hz" if "frequency" in lim else ""))
+        print(f"  active at the optimum: {', '.join(res.active) or 'nothing (an interior optimum)'}")
         b, a = out["before"], out["after"]
         c0s = float(np.mean(res.c_start))
         print(f"  start  c0 = {c0s:.6g} N s/rad: Ts,x = {b['settling_time_x']:.4f} s, Ts,y = {b['settling_time_y']:.4f} s, "
@@ -179,10 +236,11 @@ def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, 
     for (label, v), col in zip(optima.items(), colors):
         for a in axes[:, 0]:
             a.axvline(v * 1e3, color=col, ls="--", lw=1.2)
-        ax.text(v * 1e3, ax.get_ylim()[1] if False else 1.02, f" {label}", color=col, rotation=90, va="bottom",
+        ax.text(v * 1e3, 1.02, f" {label}", color=col, rotation=90, va="bottom",
                 ha="right", transform=ax.get_xaxis_transform(), fontsize=8)
-    ax.axvline(24.92, color="0.5", ls=":", lw=1)
-    ax.text(24.92, 0.02, " critical (24.92)", color="0.4", rotation=90, va="bottom", fontsize=8,
+    crit = CRITICAL_DAMPING_PAPER * 1e3
+    ax.axvline(crit, color="0.5", ls=":", lw=1)
+    ax.text(crit, 0.02, f" critical, paper ({crit:g})", color="0.4", rotation=90, va="bottom", fontsize=8,
             transform=ax.get_xaxis_transform())
     ax.set_ylabel("settling time (s)")
     ax.legend(loc="upper right", fontsize=8)
@@ -201,6 +259,42 @@ def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, 
         ax2.legend(loc="upper left", fontsize=8)
         ax3.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("c0 (paper units, 1e-3 N s/rad)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_per_half_cell(scene, uniform, per_half_cell, path) -> None:
+    """The per-half-cell optimum as bars along the tube beside the uniform one (c0 in paper units,
+    1e-3 N s/rad), and the two tip histories x_tip(t) - x_f simulated by simulate()."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .simulate import simulate
+
+    n2 = 2 * scene.params.N
+    i = np.arange(1, n2 + 1)
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(7.5, 7))
+    ax.bar(i - 0.2, np.full(n2, uniform.c0) * 1e3, 0.4, label=f"uniform optimum (J = {uniform.objective:.3g} s$^2$)")
+    ax.bar(i + 0.2, per_half_cell.c * 1e3, 0.4, label=f"per-half-cell optimum (J = {per_half_cell.objective:.3g} s$^2$)")
+    ax.set_xticks(i)
+    ax.set_xlabel("half-cell i (1: fixed end, 2N: free end)")
+    ax.set_ylabel("c0_i (paper units, 1e-3 N s/rad)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    for label, res, over in (("uniform", uniform, {"c0": uniform.c0}),
+                             ("per half-cell", per_half_cell, {"c0": [float(v) for v in per_half_cell.c]})):
+        r = simulate(scene.with_overrides(over))
+        ts = r.indexes["settling_time_x"]
+        bx.plot(r.t, (r.tip_x - res.x_final) * 1e3, label=f"{label}: Ts,x = {ts:.3f} s")
+    bx.axhspan(-2.5, 2.5, color="0.9", zorder=0, label="x band (2.5 mm)")
+    bx.set_xlim(0, min(scene.t_end, 2.0))
+    bx.set_xlabel("t (s)")
+    bx.set_ylabel("x_tip - x_f (mm)")
+    bx.legend(fontsize=8)
+    bx.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -212,10 +212,10 @@ def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref
         f"<td>{html.escape(v.get('unit') or '1')}</td><td>{html.escape(str(v.get('start', '')))}</td>"
         f"<td>{html.escape(v.get('description') or '')}</td></tr>" for v in variables)
     s = result.summary()
-    from .slave import TUNABLE
+    from .slave import is_tunable
 
     names = [v["name"] for v in variables]
-    tunable = ", ".join(n for n in names if n in TUNABLE)
+    tunable = ", ".join(n for n in names if is_tunable(n))
     fixed_extra = "".join(f", {n}" for n in names if n.startswith("contact_angle"))
     ins = [v["name"] for v in variables if v["causality"] == "input"]
     if ins:
@@ -286,7 +286,7 @@ def _initial_dependencies(name: str, index_of: dict, params: list[str], inputs: 
     elif base in ("T", "momentum_x", "momentum_y"):  # theta_dot_init (the scene's) is no variable
         deps = geom + ["rho"]
     elif base == "V":  # creases, contact and gravity potentials
-        deps = geom + [n for n in params if n not in ("c0", "contact_damping")]
+        deps = geom + [n for n in params if n.partition("[")[0] not in ("c0", "contact_damping")]
     elif base.startswith("base_force_"):  # through the accelerations: everything, and the inputs
         deps = geom + params + inputs
     elif base in ("omega", "dx", "dy", "energy_residual") or base in QUAD_INFO:
@@ -397,7 +397,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     output = Path(output) if output else Path.cwd() / f"{MODEL_IDENTIFIER}.fmu"
     if output.suffix != ".fmu":
         raise FmuBuildError(f"output file {output} must end in .fmu")
-    library = build_library(scene.params.N, scene.effects, quiet=quiet)
+    library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell)
     cfg = scene_config(scene)
     feedthrough = output_feedthrough(library, scene)
     result = simulate(scene, library=library)

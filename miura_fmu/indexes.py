@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-BAND_X = 2.5e-3  # m
-BAND_Y = 0.5e-3  # m
+from casadi_model.reference import BAND_X, BAND_Y  # noqa: F401  (the paper's bands, m)
 
 
 def settling_time(t: np.ndarray, x: np.ndarray, band: float, final: float | None = None) -> float:

@@ -4,7 +4,7 @@ A scene has the tables (all optional but `name`; SI units, angles in rad)::
 
     name, description
     [tube]        N, a_A, b, gamma_A, gamma_B
-    [parameters]  k, mu, lambda, c0, rho, theta0
+    [parameters]  k, mu, lambda, c0, rho, theta0  (c0: a number, or a list of 2N: one per half-cell)
     [initial]     theta, theta_dot      (a number for all half-cells, or a list of 2N)
     [effects]     <effect> = true/false, or [effects.<effect>] with its options (below)
     [simulation]  t_end, dt_out
@@ -105,6 +105,14 @@ class Scene:
                 if t < 0 or t <= last:
                     raise SceneError(f"input `{name}`: schedule times must be >= 0 and increasing, got {t!r} after {last!r}")
                 last = t
+        for name in self.params.per_half_cell:
+            if "damping" not in self.effects:
+                raise SceneError(f"`{name}` is given per half-cell, but the `damping` effect is off; turn it on")
+            if "transverse" not in self.effects:
+                raise SceneError(
+                    f"a per-half-cell `{name}` needs the `transverse` effect: without it all half-cells fold alike "
+                    f"and only the sum of the {2 * self.params.N} values matters; give one number (their mean, "
+                    f"{sum(getattr(self.params, name)) / (2 * self.params.N):.6g}) instead")
         if "contact" in self.effects:
             worst = max(abs(v) for v in self.params.theta_init)
             if worst > self.params.contact_angle:
@@ -211,7 +219,10 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
     pvals: dict[str, Any] = {}
     for t in ("tube", "parameters"):
         for key, v in data.get(t, {}).items():
-            pvals[key] = _number(path, f"{t}.{key}", v)
+            if key == "c0" and isinstance(v, list):  # per-half-cell damping
+                pvals[key] = [_number(path, f"{t}.{key}", e) for e in v]
+            else:
+                pvals[key] = _number(path, f"{t}.{key}", v)
     init = data.get("initial", {})
     for key, pname in (("theta", "theta_init"), ("theta_dot", "theta_dot_init")):
         if key in init:

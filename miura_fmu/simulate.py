@@ -22,11 +22,14 @@ from .scenes import Scene, load_scene
 HALF_PI = math.pi / 2
 
 
-def model_library(N: int, effects) -> Path:
-    """The cache folder of the compiled model (generated and compiled on first use)."""
+def model_library(N: int, effects, per_half_cell=()) -> Path:
+    """The cache folder of the compiled model (generated and compiled on first use).
+
+    ``per_half_cell``: the parameters given per half-cell (``scene.params.per_half_cell``).
+    """
     from casadi_model.codegen import build_library  # needs casadi and a C compiler on first use
 
-    return build_library(N, effects)
+    return build_library(N, effects, per_half_cell=tuple(per_half_cell))
 
 
 def initial_state(scene: Scene, model: CompiledModel) -> np.ndarray:
@@ -213,7 +216,7 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     if not isinstance(scene, Scene):
         raise TypeError(f"`scene` must be a Scene, a scene name or a path, got {type(scene).__name__}")
     opts = options or scene.solver
-    folder = Path(library) if library else model_library(scene.params.N, scene.effects)
+    folder = Path(library) if library else model_library(scene.params.N, scene.effects, scene.params.per_half_cell)
     model = CompiledModel.load(folder)
     if model.N != scene.params.N or tuple(model.effects) != tuple(scene.effects):
         raise ValueError(f"the model library in {folder} is for N={model.N}, effects={model.effects}, "

@@ -53,6 +53,12 @@ TUNABLE = frozenset({"k", "mu", "lambda", "c0", "contact_stiffness", "contact_da
 #: FMU parameters that are not in the model's p vector but set its initial state
 STATE_PARAMETERS = ("theta_init",)
 
+
+def is_tunable(name: str) -> bool:
+    """Tunable parameters by name; ``c0[i]`` (per-half-cell damping) is tunable as c0 is."""
+    base, _, rest = name.partition("[")
+    return (base if rest.endswith("]") else name) in TUNABLE
+
 #: inputs of the effects: name -> (unit, description); a name not listed gets no unit
 INPUT_INFO = {
     "tip_force_x": ("N", "external force on the free-end vertex (2N,1), x component"),
@@ -221,7 +227,7 @@ class MiuraTube(Fmi2Slave):
             self.register_variable(Real(nm, causality=out, variability=Fmi2Variability.continuous,
                                         description=desc, getter=(lambda j=j: R[j])), nested=False)
         for nm in self._pnames:
-            var = Fmi2Variability.tunable if nm in TUNABLE else Fmi2Variability.fixed
+            var = Fmi2Variability.tunable if is_tunable(nm) else Fmi2Variability.fixed
             vr = self._param_vr[nm]
             self.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=var,
                                         initial=Fmi2Initial.exact, description=variable_info(nm)[1],
@@ -274,7 +280,7 @@ class MiuraTube(Fmi2Slave):
 
     # -- parameters ------------------------------------------------------------------------
     def _set_param(self, name: str, value) -> None:
-        if name not in TUNABLE and self._mode in ("stepping", "terminated"):
+        if not is_tunable(name) and self._mode in ("stepping", "terminated"):
             self._report(f"fmi2SetReal: parameter `{name}` is fixed: it can only be set before "
                          f"fmi2ExitInitializationMode (got {value!r} at t = {self._t:.9g} s); value unchanged")
             return

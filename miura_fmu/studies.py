@@ -28,6 +28,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from casadi_model.reference import R_POINTS_PAPER
+
 from .runtime import SolverOptions
 from .scenes import Scene, load_scene
 from .sweep import sweep
@@ -385,7 +387,7 @@ def study_k_mu(n_k: int = 19, n_mu: int = 25, *, quick: bool = False, reuse: Pat
 
 # -- Fig. 9: c0 ----------------------------------------------------------------------------------
 
-R_POINTS = {"R1": 0.001, "R2": 0.005, "R3": 0.02492, "R4": 0.05, "R5": 0.1}   # N s/rad (1, 5, 24.92, 50, 100 kg mm/s)
+R_POINTS = R_POINTS_PAPER   # N s/rad (1, 5, 24.92, 50, 100 kg mm/s)
 
 
 def study_c0(n: int = 40, *, quick: bool = False, workers: int | None = None, progress: bool = False,

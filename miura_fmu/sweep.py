@@ -212,16 +212,16 @@ def point_key(point: Mapping[str, Any], names: Sequence[str]) -> tuple:
 _LIBRARIES: dict[tuple, Path] = {}
 
 
-def _library(N: int, effects: tuple, hint: str | None) -> Path:
+def _library(N: int, effects: tuple, hint: str | None, per_half_cell: tuple = ()) -> Path:
     """The compiled model's folder: the parent's hint if it exists here, else build/find it once per process."""
-    key = (N, tuple(effects))
+    key = (N, tuple(effects), tuple(per_half_cell))
     if key not in _LIBRARIES:
         if hint and (Path(hint) / "meta.json").exists():
             _LIBRARIES[key] = Path(hint)
         else:
             from .simulate import model_library
 
-            _LIBRARIES[key] = model_library(N, effects)
+            _LIBRARIES[key] = model_library(N, effects, per_half_cell)
     return _LIBRARIES[key]
 
 
@@ -249,8 +249,9 @@ def run_point(scene: Scene, point: Mapping[str, Any], libraries: Mapping | None 
         from .simulate import simulate
 
         sc = scene.with_overrides(dict(point))
-        hint = (libraries or {}).get((sc.params.N, tuple(sc.effects)))
-        r = simulate(sc, library=_library(sc.params.N, tuple(sc.effects), hint))
+        spec = (sc.params.N, tuple(sc.effects), sc.params.per_half_cell)
+        hint = (libraries or {}).get(spec)
+        r = simulate(sc, library=_library(*spec[:2], hint, spec[2]))
         s = r.summary()
         row = {c: s[c] for c in INDEX_COLUMNS if c in s}
         row["warnings"] = WARNING_SEPARATOR.join(s["warnings"])
@@ -363,13 +364,13 @@ def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
             sc = scene.with_overrides(dict(p))
         except Exception:  # the worker records this point's error
             continue
-        needed.add((sc.params.N, tuple(sc.effects)))
+        needed.add((sc.params.N, tuple(sc.effects), sc.params.per_half_cell))
     libs, errors = {}, {}
-    for N, eff in sorted(needed):
+    for N, eff, phc in sorted(needed):
         try:
-            libs[(N, eff)] = str(model_library(N, eff))
+            libs[(N, eff, phc)] = str(model_library(N, eff, phc))
         except Exception as e:
-            errors[(N, eff)] = f"building the model for N = {N}, effects = {list(eff)} failed: {type(e).__name__}: {e}"
+            errors[(N, eff, phc)] = f"building the model for N = {N}, effects = {list(eff)} failed: {type(e).__name__}: {e}"
     return libs, errors
 
 
@@ -439,7 +440,7 @@ def sweep(scene: Scene | str | None = None, grid: Mapping[str, Iterable] | None 
                 err = None
                 try:
                     sc = scene.with_overrides(dict(p))
-                    err = build_errors.get((sc.params.N, tuple(sc.effects)))
+                    err = build_errors.get((sc.params.N, tuple(sc.effects), sc.params.per_half_cell))
                 except Exception:
                     pass
                 if err:
@@ -542,15 +543,21 @@ def _run_dask(scene, todo, libs, scheduler, record, progress) -> int:
 
 def parse_set(items: Sequence[str]) -> dict:
     """``["t_end=2", "k=0.01"]`` -> {"t_end": 2.0, "k": 0.01}."""
+    from .overrides import parse_value, split_assignment
+
     out: dict[str, Any] = {}
     for item in items:
-        if "=" not in item:
-            raise SweepError(f"--set expects NAME=VALUE, got {item!r}")
-        name, value = item.split("=", 1)
+        try:
+            name, value = split_assignment(item)
+        except ValueError as e:
+            raise SweepError(str(e)) from None
         name = _check_name(name, f"--set {item}")
         if name in out:
             raise SweepError(f"--set {item}: `{name}` is given twice")
-        out[name] = _number(name, value, f"--set {item}")
+        try:
+            out[name] = parse_value(name, value, f"--set {item}")
+        except ValueError as e:
+            raise SweepError(str(e)) from None
     return out
 
 

@@ -50,7 +50,6 @@ def test_frames_follow_the_result(nominal_scene):
 
 
 def test_rigid_state_is_one_angle(nominal_scene):
-    from dataclasses import replace
 
     class M:
         n_dof = 1

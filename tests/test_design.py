@@ -11,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from casadi_model.design import DesignSettings, build_design_model, optimize_damping, simulate_design
-from casadi_model.lagrangian import build_model
+from dataclasses import replace
+
+from casadi_model.design import DesignSettings, design_model, ks_max, optimize_damping, problem_for_scene
+from casadi_model.reference import BAND_X, BAND_Y
 from miura_fmu.cli import main
 from miura_fmu.design_cli import brute_force_sweep
 from miura_fmu.scenes import load_scene
@@ -32,44 +34,59 @@ def small_result(small_scene):
     return optimize_damping(small_scene, DesignSettings(**SMALL_SETTINGS))
 
 
-@pytest.mark.parametrize("N, effects", [(1, ("transverse", "damping")), (2, ("transverse", "damping")),
-                                        (6, ("transverse", "damping")), (2, ("damping",)),
-                                        (2, ("transverse", "damping", "contact", "gravity"))])
-def test_uniform_per_half_cell_damping_equals_build_model(N, effects):
-    ref = build_model(N, effects)
-    des = build_design_model(N, effects)
-    assert des.param_names == ref.param_names and des.quad_names == ref.quad_names
-    scene = load_scene("paper-nominal").with_overrides({"N": N})
-    p = np.array(scene.params.values_for(ref.param_names))
-    c0 = p[ref.param_names.index("c0")]
-    rng = np.random.default_rng(N)
-    ode = ref.ode()
-    n = ref.n_dof
-    for _ in range(5):
-        x = np.concatenate([rng.uniform(-1.5, 1.5, n), rng.normal(0.0, 5.0, n), rng.normal(0.0, 1.0, len(ref.quad_names))])
-        a = np.array(ode(x, p, np.zeros(len(ref.input_names)))).ravel()
-        b = np.array(des.functions["ode_full"](x, p, np.full(2 * N, c0))).ravel()
-        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
+def test_design_integrates_the_models_own_equations(small_scene):
+    """The design's CVODES run is the equations of motion of build_model (per-half-cell damping build):
+    its tip history equals simulate() of the same scene with `--set c0=[...]` (compiled model, dopri5)."""
+    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True)
+    prob = problem_for_scene(small_scene, s)
+    c = np.array([0.003, 0.0015])
+    ev = prob.evaluate(c)
+    sim = simulate(small_scene.with_overrides({"c0": list(c), "t_end": 1.0}))
+    k = np.round(prob.t[1:] / small_scene.dt_out).astype(int)
+    assert np.max(np.abs(ev["tip_x"][1:] - sim.tip_x[k])) < 1e-8
+    assert np.max(np.abs(ev["tip_y"][1:] - sim.tip_y[k])) < 1e-8
 
 
-def test_per_half_cell_damping_is_local():
-    """c0_i acts on half-cell i only: d(theta_j'')/d(c0_i) at rest-but-moving-only-in-i is zero for the
-    damping force of the other cells (the generalized force -C_ii theta_i' is diagonal)."""
-    N = 2
-    des = build_design_model(N)
-    scene = load_scene("paper-nominal").with_overrides({"N": N})
-    p = np.array(scene.params.values_for(des.param_names))
-    q = np.full(4, 1.2)
-    qd = np.array([0.0, 3.0, 0.0, 0.0])  # only half-cell 2 moves
-    f0 = np.array(des.functions["force"](q, qd, p, np.zeros(4))).ravel()
-    for i in range(4):
-        c = np.zeros(4)
-        c[i] = 0.01
-        df = np.array(des.functions["force"](q, qd, p, c)).ravel() - f0
-        if i == 1:
-            assert df[1] < 0 and np.allclose(np.delete(df, 1), 0.0, atol=1e-15)
-        else:
-            assert np.allclose(df, 0.0, atol=1e-15)
+def test_objective_equals_the_quadrature_of_the_compiled_run(small_scene):
+    """J of the NLP equals int t e(t) dt over simulate()'s tip history (Simpson, 0.1 ms) to 1e-6 relative."""
+    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True)
+    prob = problem_for_scene(small_scene, s)
+    c = [0.004, 0.002]
+    J = prob.evaluate(c)["objective"]
+    sc = small_scene.with_overrides({"c0": c, "t_end": 1.0, "dt_out": 1e-4})
+    sim = simulate(replace(sc, solver=replace(sc.solver, rtol=1e-11, atol=1e-13)))
+    e = (sim.tip_x - prob.evaluate(c)["x_final"]) ** 2 / BAND_X ** 2 + (sim.tip_y - prob.evaluate(c)["y_final"]) ** 2 / BAND_Y ** 2
+    f = sim.t * e
+    h = sim.t[1] - sim.t[0]
+    J_sim = h / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum())
+    assert abs(J - J_sim) <= 1e-6 * abs(J_sim)
+
+
+def test_gradients_match_central_differences(small_scene):
+    """Adjoint gradients of J and of the KS overshoot aggregate against central differences (1e-4 relative)."""
+    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True, xhat_max=1e-4,
+                       vary=("c0", "k"))
+    prob = problem_for_scene(small_scene, s)
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        w = prob.w_of(rng.uniform(0.002, 0.006, 2), {"k": rng.uniform(0.015, 0.03)})
+        g = prob.gradient(w)
+        for i in range(w.size):
+            eps = 1e-4 * max(abs(w[i]), 1.0)
+            wp, wm = w.copy(), w.copy()
+            wp[i] += eps
+            wm[i] -= eps
+            (Jp, kp), (Jm, km) = ([float(v) for v in prob.fg(x)] for x in (wp, wm))
+            assert abs((Jp - Jm) / (2 * eps) - g["dJ"][i]) <= 1e-4 * max(abs(g["dJ"][i]), 1e-3 * np.abs(g["dJ"]).max())
+            assert abs((kp - km) / (2 * eps) - g["dks"][i]) <= 1e-4 * max(abs(g["dks"][i]), 1e-3 * np.abs(g["dks"]).max())
+
+
+def test_ks_aggregate_bounds_the_grid_maximum():
+    import casadi as ca
+
+    g = np.array([-3e-4, 1e-4, 0.9e-4, -1e-5])
+    ks = float(ks_max(ca.DM(g), 2e-6))
+    assert g.max() <= ks <= g.max() + 2e-6 * np.log(g.size)
 
 
 def test_small_problem_solves_and_is_confirmed_by_simulation(small_scene, small_result):
@@ -119,10 +136,13 @@ def test_per_half_cell_small_problem(small_scene):
     assert r.c.shape == (2,) and np.all(r.c >= s.c_min - 1e-12) and np.all(r.c <= s.c_max + 1e-12)
     assert r.c.sum() <= 2 * 0.004 * (1 + 1e-6)
     assert r.objective <= r.objective_start + 1e-9
-    # verification of a non-uniform optimum by an independent integration of the design model
-    t, x, y = simulate_design(small_scene, r.c, t_end=2.0)
-    k = np.round(r.t[1:] / 1e-3).astype(int)
-    assert np.max(np.abs(x[k] - r.tip_x[1:])) < 1e-6
+    # verification by the product: simulate() runs the optimum as c0 = [c0_1, c0_2]
+    sim = simulate(small_scene.with_overrides({"c0": list(r.c)}))
+    k = np.round(r.t[1:] / small_scene.dt_out).astype(int)
+    assert np.max(np.abs(sim.tip_x[k] - r.tip_x[1:])) < 1e-6
+    # with the same budget, the best uniform c0 is no better on the objective
+    uni = optimize_damping(small_scene, DesignSettings(**SMALL_SETTINGS, c_max=0.004, start_grid=(0.001, 0.002, 0.003, 0.004)))
+    assert r.objective <= uni.objective * (1 + 1e-6)
 
 
 def test_cli_prints_c0(capsys):
@@ -143,7 +163,12 @@ def test_cli_per_half_cell_json(capsys):
                "--intervals", "50", "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["status"] == "Solve_Succeeded" and len(doc["c"]) == 2
-    assert doc["settling_after"]["how"] == "cvodes-design-model"
+    assert doc["settling_after"]["how"] == "simulate (per-half-cell build)"
+    # `c` feeds `miura simulate --set c0=[...]` directly
+    rc = main(["simulate", "--set", "N=1", "--set", "t_end=2", "--set", "c0=[" + ", ".join(map(repr, doc["c"])) + "]",
+               "--json"])
+    sim = json.loads(capsys.readouterr().out)
+    assert rc == 0 and abs(sim["settling_time_x"] - doc["settling_after"]["settling_time_x"]) < 1e-12
 
 
 @pytest.mark.parametrize("argv, needle", [
@@ -155,6 +180,10 @@ def test_cli_per_half_cell_json(capsys):
     (["--sweep", "1:2"], "--sweep"),
     (["no-such-scene"], "no scene `no-such-scene`"),
     (["--set", "c9=1"], "cannot set `c9`"),
+    (["--vary", "kk"], "did you mean `k`"),
+    (["--vary", "k", "--bounds", "k=0.05:0.01"], "lo < hi"),
+    (["--bounds", "mu=2:20"], "add --vary mu"),
+    (["--bounds", "k=abc"], "NAME=LO:HI"),
 ])
 def test_cli_bad_input_exits_2(capsys, argv, needle):
     rc = main(["optimize-damping", *argv])
@@ -165,8 +194,78 @@ def test_cli_bad_input_exits_2(capsys, argv, needle):
 
 def test_design_rejects_effects_with_inputs():
     with pytest.raises(ValueError, match="inputs"):
-        build_design_model(1, ("transverse", "damping", "tip_load"))
+        design_model(1, ("transverse", "damping", "tip_load"))
     with pytest.raises(ValueError, match="no `damping`"):
-        build_design_model(1, ("transverse",))
+        design_model(1, ("transverse",))
     with pytest.raises(ValueError, match="unknown design setting"):
         DesignSettings.from_mapping({"horizn": 1.0})
+
+
+# -- co-design and robust design (N = 1, 1 s horizon) ------------------------------------------------
+
+CO = dict(horizon=1.0, intervals=100, xhat_max=1e-4)
+
+
+@pytest.fixture(scope="module")
+def co_scene():
+    return load_scene("paper-nominal").with_overrides({"N": 1, "t_end": 2.0})
+
+
+def test_codesign_without_limits_takes_the_stiffest_creases(co_scene):
+    r = optimize_damping(co_scene, DesignSettings(**CO, vary=("c0", "k", "mu")))
+    assert r.success
+    assert "k at its upper bound" in r.active and "mu at its upper bound" in r.active
+
+
+def test_codesign_with_an_active_base_force_limit(co_scene):
+    """The boom designer's case: k, mu and c0 with a base-force limit below the nominal peak; the
+    limit is active at the optimum, and simulate() of the optimum confirms the peak force."""
+    from casadi_model.design import problem_for_scene
+
+    prob = problem_for_scene(co_scene, DesignSettings(**CO, base_force_max=10.0))
+    peak = prob.evaluate(0.003)["base_force_peak"]
+    s = DesignSettings(**CO, vary=("c0", "k", "mu"), base_force_max=0.8 * peak)
+    r = optimize_damping(co_scene, s)
+    assert r.success, r.status
+    assert "base force limit" in r.active
+    assert r.stats["limits"]["base force"] <= 0.8 * peak * (1 + 1e-5)
+    assert r.values["k"] < 0.08 and r.objective < 1.0
+
+
+def test_codesign_frequency_limit(co_scene):
+    from casadi_model.design import problem_for_scene
+
+    prob = problem_for_scene(co_scene, DesignSettings(**CO, frequency_min=1.0))
+    f1 = prob._frequency.value(prob.p)
+    assert 1.0 < f1 < 100.0
+    r = optimize_damping(co_scene, DesignSettings(**CO, vary=("c0", "k"), bounds=(("k", (0.005, 0.02)),),
+                                                  frequency_min=0.95 * f1 * np.sqrt(0.015 / 0.02)))
+    assert r.success
+    assert r.stats["limits"]["frequency"] >= 0.95 * f1 * np.sqrt(0.015 / 0.02) * (1 - 1e-6)
+
+
+def test_robust_design_over_three_scenarios(co_scene):
+    s = DesignSettings(**CO, per_half_cell=True, scenarios=({"lambda": 2e3}, {"lambda": 2e4}, {"lambda": 2e5}))
+    r = optimize_damping(co_scene, s)
+    assert r.success, r.status
+    Js = r.stats["scenario_objectives"]
+    assert len(Js) == 3 and abs(r.objective - max(Js)) <= 1e-9 * max(Js)
+    assert max(r.stats["scenario_ks_overshoot"]) <= 1e-4 * (1 + 1e-6)
+    mean = optimize_damping(co_scene, DesignSettings(**CO, per_half_cell=True, robust="mean",
+                                                     scenarios=s.scenarios))
+    assert mean.success and mean.objective <= r.objective * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("argv, needle, code", [
+    (["--scenario", "lamda=2e3"], "did you mean `lambda`", 2),
+    (["--scenario", "N=2"], "cannot change `N`", 2),
+    (["--vary", "k", "--scenario", "k=0.03"], "is a design variable", 2),
+    (["--base-force-max", "-1"], "base_force_max", 2),
+    (["--vary", "k", "--bounds", "k=0.07:0.08", "--base-force-max", "0.05"], "Infeasible", 1),
+])
+def test_cli_codesign_bad_input_and_infeasible_limits(capsys, argv, needle, code):
+    rc = main(["optimize-damping", "--set", "N=1", "--set", "t_end=2", "--horizon", "1", "--intervals", "100", *argv])
+    cap = capsys.readouterr()
+    assert rc == code
+    assert needle in (cap.err if code == 2 else cap.out)
+    assert "Traceback" not in cap.err

@@ -6,7 +6,6 @@ Tolerances are stated where they are used.
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import os
 import subprocess

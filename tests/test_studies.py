@@ -4,7 +4,6 @@ from __future__ import annotations
 import csv
 import math
 
-import numpy as np
 import pytest
 
 from miura_fmu import studies

@@ -1,0 +1,339 @@
+"""The compiled design problem: CVODES over the model's generated, compiled functions.
+
+`design_model(N, effects)` loads the model's mass matrix, force and tip position, with their
+generated Jacobians and forward derivatives, from `codegen.build_derivative_library` as CasADi
+externals. `DampingProblem` integrates the equations of motion from the scene's initial state
+with CVODES (BDF), J as a quadrature and the tip on the overshoot grid, and aggregates the grid
+by a KS function; its `fg(w)` gives (J, KS) of the scaled design variables w, and its
+derivatives are CVODES adjoint sensitivities. See `casadi_model.design` for the problem.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .design_settings import DesignSettings
+from .effects import EFFECTS, normalize_effects
+from .reference import BAND_X, BAND_Y
+
+#: further CVODES options (measured choices; docs/damping-design.md)
+INTEGRATOR_OPTIONS: dict = {}
+#: the linear solver of M(q) a = f inside the right-hand side
+LINEAR_SOLVER = "symbolicqr"
+
+
+# ---------------------------------------------------------------------------------------------
+# the compiled model with its derivatives
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class DesignModel:
+    """The tube's equations of motion with per-half-cell damping, as CasADi externals over compiled C.
+
+    ``mass(q, p)``, ``force(q, qd, p)`` and ``tip(q, p)`` are the model's functions (parameter vector
+    in the order of ``param_names``, with ``c0[1]`` .. ``c0[2N]``), each with its generated Jacobian
+    and forward derivatives, loaded from `codegen.build_derivative_library`.
+    """
+
+    N: int
+    effects: tuple[str, ...]
+    param_names: tuple[str, ...]
+    n_dof: int
+    folder: Path
+    functions: dict = field(default_factory=dict)
+
+    @property
+    def n_half_cells(self) -> int:
+        return 2 * self.N
+
+    def ode(self, x, p):
+        """x' = (q', M(q)^-1 f(q, q', p)) as an MX expression."""
+        n = self.n_dof
+        q, qd = x[:n], x[n:2 * n]
+        M = self.functions["mass"](q, p)
+        f = self.functions["force"](q, qd, p, ca.MX(0, 1))
+        return ca.vertcat(qd, ca.solve(M, f, LINEAR_SOLVER))
+
+
+def design_model(N: int, effects=("transverse", "damping")) -> DesignModel:
+    """Load (building on first use) the compiled design model of an N-cell tube with these effects."""
+    from .codegen import build_derivative_library
+
+    if isinstance(N, bool) or not isinstance(N, int) or N < 1:
+        raise ValueError(f"`N` = {N!r} is invalid: it must be a whole number >= 1")
+    effects = normalize_effects(effects)
+    if "damping" not in effects:
+        raise ValueError(f"effects {list(effects)} have no `damping`: there is no damping to design; "
+                         "turn the `damping` effect on")
+    with_inputs = [e for e in effects if EFFECTS[e].inputs]
+    if with_inputs:
+        raise ValueError(f"effect(s) {', '.join(f'`{e}`' for e in with_inputs)} take time-varying inputs, "
+                         "which the damping design does not handle; turn them off")
+    per_half_cell = ("c0",) if "transverse" in effects else ()
+    folder = build_derivative_library(N, effects, per_half_cell=per_half_cell)
+    meta = json.loads((folder / "meta.json").read_text())
+    lib = str(folder / meta["library"])
+    funcs = {k: ca.external(name, lib) for k, name in meta["functions"].items()}
+    return DesignModel(N=N, effects=effects, param_names=tuple(meta["param_names"]), n_dof=int(meta["n_dof"]),
+                       folder=folder, functions=funcs)
+
+
+def equilibrium_function(model: DesignModel) -> ca.Function:
+    """q_f(q_guess, p): the rest state near q_guess, a root of f(q, 0, p) = -dV/dq (Newton on the
+    compiled force and its Jacobian); differentiable in p (implicit function theorem)."""
+    n = model.n_dof
+    q = ca.MX.sym("q", n)
+    p = ca.MX.sym("p", len(model.param_names))
+    G = ca.Function("rest_residual", [q, p], [model.functions["force"](q, ca.DM.zeros(n), p, ca.MX(0, 1))])
+    return ca.rootfinder("equilibrium", "newton", G, {"abstol": 1e-13, "max_iter": 60, "error_on_fail": False})
+
+
+def equilibrium(model: DesignModel, p, q_guess) -> np.ndarray:
+    """A stationary point of V near ``q_guess``: the settled state."""
+    q = np.array(equilibrium_function(model)(ca.DM(q_guess), ca.DM(p))).ravel()
+    n = model.n_dof
+    res = np.array(model.functions["force"](q, np.zeros(n), p, ca.DM(0, 1))).ravel()
+    if not np.all(np.isfinite(q)) or np.max(np.abs(res)) > 1e-9:
+        raise RuntimeError(f"the equilibrium search did not converge (|dV/dq| = {np.max(np.abs(res)):.3g} "
+                           f"from {list(q_guess)})")
+    return q
+
+
+class LowestFrequency(ca.Callback):
+    """f_1(p) (Hz): the lowest natural frequency of the tube linearised at its rest state,
+    sqrt(lambda_min(K, M)) / (2 pi) with K = d2V/dq2 = -df/dq (q' = 0) and M the mass matrix at the
+    rest state q_f(p). Its gradient is by central differences over p (a few ms: each point is a
+    Newton solve and one eigenproblem of the compiled functions)."""
+
+    def __init__(self, name: str, model: DesignModel, q_guess):
+        ca.Callback.__init__(self)
+        n = model.n_dof
+        qs, ps = ca.MX.sym("q", n), ca.MX.sym("p", len(model.param_names))
+        f0 = model.functions["force"](qs, ca.DM.zeros(n), ps, ca.MX(0, 1))
+        self._KM = ca.Function("stiffness_mass", [qs, ps], [-ca.jacobian(f0, qs), model.functions["mass"](qs, ps)])
+        self._eq = equilibrium_function(model)
+        self._q_guess = np.asarray(q_guess, dtype=float)
+        self._np = len(model.param_names)
+        self._jacobian = None
+        self.construct(name, {"enable_fd": False})
+
+    def value(self, p) -> float:
+        p = np.asarray(p, dtype=float).ravel()
+        q = np.array(self._eq(ca.DM(self._q_guess), ca.DM(p))).ravel()
+        K, M = (np.array(v) for v in self._KM(q, p))
+        L = np.linalg.cholesky(M)
+        Li = np.linalg.inv(L)
+        lam = np.linalg.eigvalsh(Li @ (0.5 * (K + K.T)) @ Li.T)[0]
+        return float(np.sqrt(max(lam, 0.0)) / (2 * np.pi))
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self._np, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, 1)
+
+    def eval(self, args):
+        return [ca.DM(self.value(args[0]))]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jacobian = _FrequencyJacobian(name, self)
+        return self._jacobian
+
+
+class _FrequencyJacobian(ca.Callback):
+    def __init__(self, name: str, parent: LowestFrequency):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.parent._np, 1) if i == 0 else ca.Sparsity.dense(1, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, self.parent._np)
+
+    def eval(self, args):
+        p = np.array(args[0]).ravel()
+        g = np.zeros(p.size)
+        for i in range(p.size):
+            h = 1e-6 * max(abs(p[i]), 1e-6)
+            pp, pm = p.copy(), p.copy()
+            pp[i] += h
+            pm[i] -= h
+            g[i] = (self.parent.value(pp) - self.parent.value(pm)) / (2 * h)
+        return [ca.DM(g).T]
+
+
+def ks_max(g, s: float):
+    """Smooth maximum m + s ln sum exp((g - m)/s) of the entries of g (max <= KS <= max + s ln len(g))."""
+    m = ca.mmax(g)
+    return m + s * ca.log(ca.sum1(ca.exp((g - m) / s)))
+
+
+class DampingProblem:
+    """The design problem of one tube and its initial state (see the module doc).
+
+    ``p`` is the model parameter vector (``model.param_names``), ``x0`` = (q0, q0') the initial state.
+    Design variables are scaled by their start values: w = d / d_start.
+    """
+
+    def __init__(self, model: DesignModel, p, x0, settings: DesignSettings, q_final_guess=None):
+        self.model, self.settings = model, settings
+        self.p = np.asarray(p, dtype=float)
+        self.x0 = np.asarray(x0, dtype=float)
+        s, n, names = settings, model.n_dof, list(model.param_names)
+        K = s.intervals
+        self.t = np.linspace(0.0, s.horizon, K + 1)
+        self.q_guess = self.x0[:n] if q_final_guess is None else np.asarray(q_final_guess, dtype=float)
+        # design variables -> parameter vector
+        self.c_index = [names.index(nm) for nm in names if nm == "c0" or nm.startswith("c0[")]
+        self.n_c = len(self.c_index) if s.per_half_cell else 1
+        if s.per_half_cell and len(self.c_index) == 1:
+            raise ValueError("without the `transverse` effect all half-cells fold alike and only the sum of the "
+                             "c0_i matters: a per-half-cell design is meaningless here; design one c0")
+        self.others = [v for v in s.vary if v != "c0"]
+        self.other_index = [names.index(v) for v in self.others]
+        for v in self.others:
+            if v not in names:
+                raise ValueError(f"--vary {v}: the model has no parameter `{v}` (effects {list(model.effects)})")
+        self.scale = np.concatenate([np.full(self.n_c, 0.01), [abs(self.p[i]) for i in self.other_index]])
+        self.n_w = self.scale.size
+        w = ca.MX.sym("w", self.n_w)
+        self.w = w
+        p_sym = self.params_of(w)
+        # the rest state (depends on k, mu, lambda, not on c0), differentiable in the parameters
+        eq = equilibrium_function(model)
+        q_f = eq(ca.DM(self.q_guess), p_sym)
+        tip_f = model.functions["tip"](q_f, p_sym)
+        # the integrator: full parameter vector and the rest tip as parameters
+        x = ca.MX.sym("x", 2 * n)
+        pp = ca.MX.sym("p", len(names))
+        tf = ca.MX.sym("tip_f", 2)
+        t = ca.MX.sym("t")
+        tip = model.functions["tip"](x[:n], pp)
+        ex, ey = tip[0] - tf[0], tip[1] - tf[1]
+        dae = {"x": x, "p": ca.vertcat(pp, tf), "t": t, "ode": model.ode(x, pp),
+               "quad": t * (ex ** 2 / BAND_X ** 2 + ey ** 2 / BAND_Y ** 2)}
+        self.integrator = ca.integrator("tube", "cvodes", dae, 0.0, self.t[1:],
+                                        {"reltol": s.rtol, "abstol": s.atol, "max_num_steps": 200000, **INTEGRATOR_OPTIONS})
+        out = self.integrator(x0=ca.DM(self.x0), p=ca.vertcat(p_sym, tip_f))
+        X = out["xf"]
+        tips = model.functions["tip"].map(K)(X[:n, :], ca.repmat(p_sym, 1, K))
+        exk = (tips[0, :] - tip_f[0]).T
+        eyk = (tips[1, :] - tip_f[1]).T
+        J = out["qf"][-1]
+        g_ks = ks_max(exk, s.ks_resolution)
+        # the limits beyond the overshoot: (name, expression, upper bound); each a scalar output of fg
+        self.limits = [("overshoot", g_ks, s.xhat_max)]
+        extra = []
+        if s.base_force_max is not None:
+            Xa = ca.horzcat(ca.DM(self.x0), X)
+            acc = ca.Function("acceleration", [x, pp], [model.ode(x, pp)[n:]]).map(K + 1)
+            A = acc(Xa, ca.repmat(p_sym, 1, K + 1))
+            F = model.functions["base_force"].map(K + 1)(Xa[:n, :], Xa[n:, :], A, ca.repmat(p_sym, 1, K + 1))
+            self.base_force = ca.sqrt(ca.sum1(F ** 2)).T
+            extra.append(("base force", ks_max(self.base_force, s.force_resolution), s.base_force_max))
+        else:
+            self.base_force = ca.MX(0, 1)
+        if s.frequency_min is not None:
+            self._frequency = LowestFrequency("first_frequency", model, self.q_guess)
+            extra.append(("frequency", -self._frequency(p_sym), -s.frequency_min))
+        self.limits += extra
+        # J and the limits in one function whose derivatives are adjoint (reverse) sensitivities
+        self.fg = ca.Function("objective_and_limits", [w], [J] + [e for _, e, _ in self.limits],
+                              {"ad_weight": 1, "ad_weight_sp": 1})
+        self.trajectory = ca.Function("trajectory", [w], [J, exk, eyk, X, tip_f, self.base_force])
+
+    # -- variables ------------------------------------------------------------------------------
+    def params_of(self, w):
+        """Scaled design variables -> the full parameter vector (MX)."""
+        p = [ca.MX(v) for v in self.p]
+        cs = w[:self.n_c] * 0.01
+        for j, i in enumerate(self.c_index):
+            p[i] = cs[j] if self.n_c > 1 else cs[0]
+        for j, i in enumerate(self.other_index):
+            p[i] = w[self.n_c + j] * self.scale[self.n_c + j]
+        return ca.vertcat(*p)
+
+    def w_of(self, c, others: dict | None = None) -> np.ndarray:
+        c = np.broadcast_to(np.asarray(c, dtype=float), (len(self.c_index),))
+        if self.n_c == 1 and np.ptp(c) > 0:
+            raise ValueError("`c` must be uniform for a scalar design problem")
+        wc = c[:1] / 0.01 if self.n_c == 1 else c / 0.01
+        vals = [(others or {}).get(v, self.p[i]) for v, i in zip(self.others, self.other_index)]
+        return np.concatenate([wc, np.array(vals, dtype=float) / self.scale[self.n_c:]])
+
+    def c_of(self, w) -> np.ndarray:
+        w = np.asarray(w, dtype=float).ravel()
+        return np.broadcast_to(w[:self.n_c] * 0.01, (len(self.c_index),)).copy()
+
+    def others_of(self, w) -> dict:
+        w = np.asarray(w, dtype=float).ravel()
+        return {v: float(w[self.n_c + j] * self.scale[self.n_c + j]) for j, v in enumerate(self.others)}
+
+    # -- evaluation -----------------------------------------------------------------------------
+    def evaluate(self, c, others: dict | None = None) -> dict:
+        """J, the grid overshoot and the tip on the grid for damping ``c`` (scalar or 2N) and other values."""
+        w = self.w_of(c, others)
+        try:
+            J, exk, eyk, X, tf, Fb = (np.array(v) for v in self.trajectory(w))
+        except RuntimeError as e:
+            return {"objective": float("inf"), "overshoot_x": float("inf"), "finite": False, "error": str(e)}
+        exk, eyk, tf = exk.ravel(), eyk.ravel(), tf.ravel()
+        return {"objective": float(J.ravel()[0]), "overshoot_x": float(max(exk.max(), 0.0)),
+                "tip_x": np.concatenate([[np.nan], exk + tf[0]]), "tip_y": np.concatenate([[np.nan], eyk + tf[1]]),
+                "x_final": float(tf[0]), "y_final": float(tf[1]),
+                "base_force_peak": float(Fb.max()) if Fb.size else float("nan"),
+                "finite": bool(np.isfinite(J).all() and np.all(np.isfinite(X)))}
+
+    def gradient(self, w) -> dict:
+        """J, KS and their gradients with respect to the scaled variables (one adjoint pass)."""
+        jac = self.fg.jacobian()
+        w = np.asarray(w, dtype=float)
+        vals = self.fg(w)
+        vals = list(vals) if isinstance(vals, (list, tuple)) else [vals]
+        d = jac(w, *vals)
+        d = list(d) if isinstance(d, (list, tuple)) else [d]
+        return {"J": float(vals[0]), "ks": float(vals[1]), "dJ": np.array(d[0]).ravel(), "dks": np.array(d[1]).ravel(),
+                "limits": [float(v) for v in vals[1:]], "dlimits": [np.array(v).ravel() for v in d[1:]]}
+
+
+def problem_for_scene(scene, settings: DesignSettings, q_final_guess=None) -> DampingProblem:
+    """The design problem of a scene (a miura_fmu Scene: ``params`` and ``effects``)."""
+    P = scene.params
+    if P.per_half_cell and "transverse" not in scene.effects:
+        raise ValueError("a per-half-cell c0 needs the `transverse` effect")
+    model = design_model(P.N, scene.effects)
+    Pd = P if P.per_half_cell or "transverse" not in scene.effects else P.replace(c0=[P.c0] * (2 * P.N))
+    p = np.array(Pd.values_for(model.param_names))
+    n = model.n_dof
+    th, thd = np.array(P.theta_init), np.array(P.theta_dot_init)
+    if n == 1:
+        if np.ptp(th) > 0 or np.ptp(thd) > 0:
+            raise ValueError("without the `transverse` effect `theta_init` and `theta_dot_init` must be uniform")
+        x0 = np.array([th[0], thd[0]])
+    else:
+        x0 = np.concatenate([th, thd])
+    return DampingProblem(model, p, x0, settings, q_final_guess=q_final_guess)
+
+
+__all__ = ["DesignModel", "design_model", "equilibrium", "equilibrium_function", "DampingProblem",
+           "problem_for_scene", "ks_max", "INTEGRATOR_OPTIONS"]
