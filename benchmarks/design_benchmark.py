@@ -104,6 +104,13 @@ def main(argv=None) -> int:
                                  "objective": r2.objective, "active": r2.active,
                                  **{k: r2.stats[k] for k in ("integrations", "gradients", "integration_seconds",
                                                              "gradient_seconds")}}
+    if args.robust:
+        scen = ({"lambda": 2e3}, {"lambda": 2e4}, {"lambda": 2e5})
+        r3, t3 = timed(optimize_damping, scene, DesignSettings(**base, per_half_cell=True, scenarios=scen))
+        rows["robust"] = {"seconds": t3, "status": r3.status, "iterations": r3.iterations, "c": list(r3.c),
+                          "objective": r3.objective, "scenario_objectives": r3.stats["scenario_objectives"],
+                          **{k: r3.stats[k] for k in ("integrations", "gradients", "integration_seconds",
+                                                      "gradient_seconds")}}
     # -- ratios -----------------------------------------------------------------------------------
     sw = rows["sweep"]["seconds"]
     ratios = {"uniform / sweep": t1 / sw,
@@ -111,6 +118,8 @@ def main(argv=None) -> int:
               "gradient (2N dampers, non-uniform point) / simulate()": evals["non-uniform"]["gradient_seconds"] / sim.wall_time}
     if "per_half_cell" in rows:
         ratios["per-half-cell / sweep"] = rows["per_half_cell"]["seconds"] / sw
+    if "robust" in rows and "per_half_cell" in rows:
+        ratios["robust (3 scenarios) / per-half-cell"] = rows["robust"]["seconds"] / rows["per_half_cell"]["seconds"]
     rows["ratios"] = ratios
     RESULTS.mkdir(parents=True, exist_ok=True)
     stem = "design_benchmark_quick" if args.quick else "design_benchmark"
@@ -129,6 +138,11 @@ def main(argv=None) -> int:
         p = rows["per_half_cell"]
         lines.append(f"| per-half-cell design, {2 * N} dampers | {p['seconds']:.2f} | {p['status']}, {p['iterations']} iterations, "
                      f"{p['integrations']} integrations, {p['gradients']} gradients ({p['gradient_seconds']:.2f} s) |")
+    if "robust" in rows:
+        p = rows["robust"]
+        lines.append(f"| robust per-half-cell design, 3 scenarios (lambda 2e3, 2e4, 2e5; worst case) | {p['seconds']:.2f} | "
+                     f"{p['status']}, {p['iterations']} iterations, {p['integrations']} x 3 integrations, "
+                     f"{p['gradients']} x 3 gradients |")
     lines += ["", "| ratio | value |", "|---|---:|"] + [f"| {k} | {v:.2f} |" for k, v in ratios.items()]
     lines += ["", f"Builds (cold or cached, apart): model {t_model:.1f} s, per-half-cell model {t_model_phc:.1f} s, "
               f"derivatives {t_deriv:.1f} s."]

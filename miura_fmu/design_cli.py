@@ -197,9 +197,12 @@ def cli_optimize_damping(args) -> int:
         if s.per_half_cell:
             for i, v in enumerate(res.c, start=1):
                 print(f"c0[{i}] = {v:.6g} N s/rad")
-            print(f"  run it: miura simulate {scene.name} --set 'c0=[{', '.join(f'{v:.6g}' for v in res.c)}]'")
         for name, v in res.values.items():
             print(f"{name} = {v:.6g}")
+        sets = " ".join(f"--set '{k}=[{', '.join(f'{x:.6g}' for x in v)}]'" if isinstance(v, list) else f"--set {k}={v:.6g}"
+                        for k, v in res.overrides().items())
+        own = "".join(f"--set {x} " for x in args.set if x.partition("=")[0].strip() not in res.overrides())
+        print(f"  run it: miura simulate {scene.name} {own}{sets}")
         lim = res.stats.get("limits", {})
         print(f"  at the optimum: overshoot (KS) {lim.get('overshoot', float('nan')) * 1e3:.4f} mm"
               + (f", peak base force {lim['base force']:.4g} N (KS)" if "base force" in lim else "")

@@ -105,3 +105,24 @@ def test_fmu_with_per_half_cell_damping(tmp_path, small):
     ref2 = simulate(small.with_overrides({"c0": [c[0], 0.02]}))
     assert np.max(np.abs(res2["tip_x"] - ref2.tip_x)) < 1e-6
     assert fmpy is not None
+
+
+@pytest.mark.parametrize("items", [["N=6.0"], ["k=1", "k=2"], ["c0=[1, 2"], ["k=abc"], ["c0=[0.1, 0.2]", "N=3"],
+                                   ["lambda=inf"]])
+def test_the_same_set_text_gives_the_same_answer_everywhere(items):
+    """`miura simulate`/`animate`/`optimize-damping` (cli), `miura sweep` and build_fmu.py share one parser."""
+    import importlib.util
+    from pathlib import Path
+
+    from miura_fmu import cli, sweep
+
+    spec = importlib.util.spec_from_file_location("build_fmu", Path(__file__).resolve().parent.parent / "build_fmu.py")
+    build_fmu = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build_fmu)
+    answers = []
+    for parse in (cli._parse_set, sweep.parse_set, build_fmu.parse_set):
+        try:
+            answers.append(("ok", parse(items)))
+        except ValueError as e:
+            answers.append(("error", str(e)))
+    assert answers[0] == answers[1] == answers[2], answers
