@@ -31,6 +31,9 @@ from .lagrangian import CSE, SymbolicModel, build_model
 PACKAGE_DIR = Path(__file__).resolve().parent
 SOLVER_SOURCE = PACKAGE_DIR / "csrc" / "miura_solvers.c"
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
+#: optimisation level per translation unit where it differs from CFLAGS (measured: the expanded Jacobian,
+#: the largest unit and used by rodas4 alone, compiles in half the time at -O1)
+UNIT_OPTIMIZATION = {"unit_jacobian.c": "-O1"}
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 
 GENERATED = ("mass", "force", "power", "jacobian", "outputs", "vertices")
@@ -65,7 +68,8 @@ def model_key(N: int, effects, per_half_cell=(), kind: str = "model") -> str:
     effects = normalize_effects(effects)
     spec = {
         "N": N, "effects": effects, "casadi": ca.__version__, "sources": _sources_digest(),
-        "cc": compiler(), "cflags": CFLAGS, "machine": platform.machine(), "system": platform.system(),
+        "cc": compiler(), "cflags": CFLAGS, "unit_optimization": UNIT_OPTIMIZATION,
+        "machine": platform.machine(), "system": platform.system(),
     }
     if per_half_cell:
         spec["per_half_cell"] = list(per_half_cell)
@@ -100,13 +104,24 @@ def generate_c(model: SymbolicModel, folder: Path) -> dict:
         sizes["jacobian"] = int(col.n_instructions()) * 2 * model.n_dof
     sizes["jacobian_code"] = sizes["jacobian"] if model.functions["jacobian"].is_a("SXFunction") else int(
         model.functions["jac_column"].n_instructions())
-    cg.generate(str(folder) + os.sep)
+    cg.generate(str(folder) + os.sep)  # model.c: the whole model in one file (its size is reported)
+    # one translation unit per function, compiled in parallel, and a header that declares them all
+    hg = ca.CodeGenerator("model_all.c", {"with_header": True, "casadi_real": "double", "casadi_int": "long long int"})
+    for key in GENERATED:
+        f = model.functions[key]
+        hg.add(f)
+        ug = ca.CodeGenerator(f"unit_{key}.c", {"with_header": False, "casadi_real": "double",
+                                                 "casadi_int": "long long int"})
+        ug.add(f)
+        ug.generate(str(folder) + os.sep)
+    hg.generate(str(folder) + os.sep)
+    (folder / "model_all.c").unlink()
     n_out = model.functions["outputs"].size1_out(0)
     n_vert = model.functions["vertices"].size1_out(0)
     glue = "\n".join([
         "/* generated: model dimensions and the integrators over the generated model */",
         "#define CASADI_SYMBOL_EXPORT",
-        '#include "model.c"',
+        '#include "model_all.h"',
         f"#define MIURA_N {model.n_dof}",
         f"#define MIURA_NQ {len(model.quad_names)}",
         f"#define MIURA_NP {len(model.param_names)}",
@@ -123,16 +138,15 @@ def generate_c(model: SymbolicModel, folder: Path) -> dict:
             "n_outputs": n_out, "n_vertices": n_vert}
 
 
-def compile_library(folder: Path) -> None:
-    cmd = [compiler(), *CFLAGS, "-o", str(folder / LIBRARY_NAME), str(folder / "glue.c"), "-lm"]
-    try:
-        proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
-    except FileNotFoundError:
-        raise RuntimeError(
-            f"no C compiler `{compiler()}` found: building a model needs one (install gcc, or set CC)"
-        ) from None
-    if proc.returncode != 0:
-        raise RuntimeError(f"compiling the generated model failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+def compile_library(folder: Path) -> dict:
+    """Compile the glue (integrators) and one unit per generated function in parallel; link; return
+    the seconds each unit took."""
+    units = sorted(folder.glob("unit_*.c"), key=lambda u: -u.stat().st_size) + [folder / "glue.c"]
+    flags = [f for f in CFLAGS if f != "-shared"]
+    times = _compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION)
+    for o in folder.glob("*.o"):
+        o.unlink()
+    return times
 
 
 def _rough_seconds(N: int, effects) -> float:
@@ -163,7 +177,7 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
         t1 = time.perf_counter()
         sizes = generate_c(model, tmp)
         t2 = time.perf_counter()
-        compile_library(tmp)
+        unit_seconds = compile_library(tmp)
         t3 = time.perf_counter()
         meta = {
             "key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
@@ -173,6 +187,7 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
             "output_names": list(model.output_names), "state_names": model.state_names(),
             "casadi_version": ca.__version__, "compiler": compiler(), "cflags": CFLAGS,
             "time_symbolic": t1 - t0, "time_codegen": t2 - t1, "time_compile": t3 - t2,
+            "compile_seconds": unit_seconds,
             "library": LIBRARY_NAME, **sizes,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
@@ -230,8 +245,10 @@ def derivative_functions(model: SymbolicModel) -> list:
     return out
 
 
-def _compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int) -> dict:
-    """Compile translation units in parallel (``jobs`` at a time), then link; return seconds per unit."""
+def _compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int,
+                   levels: dict | None = None) -> dict:
+    """Compile translation units in parallel (``jobs`` at a time), then link; return seconds per unit.
+    ``levels`` overrides the optimisation flag of units by file name."""
     times: dict = {}
     pending = list(units)
     running: list = []
@@ -239,7 +256,9 @@ def _compile_units(folder: Path, units: list[Path], library: str, flags: list[st
         while pending or running:
             while pending and len(running) < jobs:
                 src = pending.pop(0)
-                cmd = [compiler(), *flags, "-c", "-o", str(src.with_suffix(".o")), str(src)]
+                uflags = [f for f in flags if not f.startswith("-O")] + [(levels or {}).get(src.name, next(
+                    (f for f in flags if f.startswith("-O")), "-O2"))]
+                cmd = [compiler(), *uflags, "-c", "-o", str(src.with_suffix(".o")), str(src)]
                 running.append((src, cmd, subprocess.Popen(cmd, cwd=folder, stdout=subprocess.PIPE,
                                                            stderr=subprocess.PIPE, text=True), time.perf_counter()))
             src, cmd, proc, t0 = running.pop(0)

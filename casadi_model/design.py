@@ -44,9 +44,10 @@ from .design_settings import DEFAULT_BOUNDS, VARIABLES, DesignResult, DesignSett
 from .reference import BAND_X, BAND_Y
 
 #: further IPOPT options: the constraint (mm) is met to 1e-6 mm; a simulation-based J is noisy at the level of
-#: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-4 relative over 5 iterations
+#: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-3 relative over 5 iterations
+#: (nominal, 12 dampers: the same J to 1e-5 as with 1e-4, in 44 iterations instead of 56)
 IPOPT_OPTIONS: dict = {"constr_viol_tol": 1e-6, "acceptable_tol": 1.0, "acceptable_iter": 5,
-                        "acceptable_obj_change_tol": 1e-4, "acceptable_constr_viol_tol": 1e-4}
+                        "acceptable_obj_change_tol": 1e-3, "acceptable_constr_viol_tol": 1e-4}
 
 
 class _Cached(ca.Callback):
@@ -153,7 +154,7 @@ class DesignNLP:
         outs = [list(o) if isinstance(o, (list, tuple)) else [o] for o in outs]
         L = len(first.limits)
         self.fg = ca.Function("design_fg", [w], [o[0] for o in outs] + [o[1 + j] for o in outs for j in range(L)],
-                              {"ad_weight": 1, "ad_weight_sp": 1})
+                              {"ad_weight": first.ad_weight, "ad_weight_sp": first.ad_weight})
         self.counts = {"integrations": 0, "gradients": 0, "integration_seconds": 0.0, "gradient_seconds": 0.0}
         self.callback = _Cached("design_fg", self.fg, self.counts)
         S = len(probs)
@@ -299,7 +300,8 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
              "intervals": s.intervals, "ks_overshoot": max(ks), "scenarios": len(probs),
              "limits": nlp.limit_values(w), "base_force_peak_grid": ev["base_force_peak"],
              "scenario_objectives": Js, "scenario_ks_overshoot": ks,
-             "transcription": "single shooting (CVODES over compiled externals, adjoint sensitivities)",
+             "transcription": "single shooting (CVODES over compiled externals, "
+                              + ("forward" if prob.ad_weight == 0 else "adjoint") + " sensitivities)",
              "hessian": s.hessian}
     return DesignResult(
         c=c, c_start=prob.c_of(w0), objective=comb, objective_start=comb0,

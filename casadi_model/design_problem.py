@@ -20,6 +20,17 @@ from .design_settings import DesignSettings
 from .effects import EFFECTS, normalize_effects
 from .reference import BAND_X, BAND_Y
 
+#: up to this many design variables the gradients are forward sensitivities, beyond adjoint ones
+#: (measured at N = 6: 1 variable, forward 0.18 s against adjoint 0.82 s; 12 variables, adjoint
+#: 0.23-1.5 s against forward 0.9-4.8 s)
+FORWARD_SENSITIVITY_MAX_VARIABLES = 3
+
+
+def sensitivity_weight(n_variables: int) -> float:
+    """CasADi's ad_weight: 0 (forward sensitivities) for few design variables, 1 (adjoint) for many."""
+    return 0.0 if n_variables <= FORWARD_SENSITIVITY_MAX_VARIABLES else 1.0
+
+
 #: further CVODES options (measured choices; docs/damping-design.md)
 INTEGRATOR_OPTIONS: dict = {}
 #: the linear solver of M(q) a = f inside the right-hand side
@@ -258,8 +269,9 @@ class DampingProblem:
             extra.append(("frequency", -self._frequency(p_sym), -s.frequency_min))
         self.limits += extra
         # J and the limits in one function whose derivatives are adjoint (reverse) sensitivities
+        self.ad_weight = sensitivity_weight(self.n_w)
         self.fg = ca.Function("objective_and_limits", [w], [J] + [e for _, e, _ in self.limits],
-                              {"ad_weight": 1, "ad_weight_sp": 1})
+                              {"ad_weight": self.ad_weight, "ad_weight_sp": self.ad_weight})
         self.trajectory = ca.Function("trajectory", [w], [J, exk, eyk, X, tip_f, self.base_force])
 
     # -- variables ------------------------------------------------------------------------------
