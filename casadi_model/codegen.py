@@ -75,6 +75,7 @@ def model_key(N: int, effects, per_half_cell=(), kind: str = "model") -> str:
         spec["per_half_cell"] = list(per_half_cell)
     if kind != "model":
         spec["kind"] = kind
+    if kind.startswith("derivatives"):
         spec["cflags"] = DERIVATIVE_CFLAGS
     blob = json.dumps(spec, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
@@ -89,8 +90,13 @@ def _progress(msg: str) -> None:
     print(f"miura: {msg}", file=sys.stderr, flush=True)
 
 
-def generate_c(model: SymbolicModel, folder: Path) -> dict:
-    """Write model.c (CasADi) and glue.c into ``folder``; return sizes."""
+def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dict:
+    """Write model.c (CasADi), one unit per function and glue.c into ``folder``; return sizes.
+
+    ``jacobian`` False leaves the stiff solver's Jacobian out of the library: glue.c then defines
+    `mz_jacobian` as a call through a pointer that `miura_set_jacobian` binds to the separate
+    Jacobian library (`build_jacobian_library`), built on first use by a method that needs it.
+    """
     cg = ca.CodeGenerator("model.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"})
     sizes = {}
     for key in GENERATED:
@@ -110,6 +116,8 @@ def generate_c(model: SymbolicModel, folder: Path) -> dict:
     for key in GENERATED:
         f = model.functions[key]
         hg.add(f)
+        if key == "jacobian" and not jacobian:
+            continue
         ug = ca.CodeGenerator(f"unit_{key}.c", {"with_header": False, "casadi_real": "double",
                                                  "casadi_int": "long long int"})
         ug.add(f)
@@ -128,6 +136,7 @@ def generate_c(model: SymbolicModel, folder: Path) -> dict:
         f"#define MIURA_NU {len(model.input_names)}",
         f"#define MIURA_NY {n_out}",
         f"#define MIURA_NV {n_vert}",
+        *([] if jacobian else _jacobian_stub(model.functions["jacobian"])),
         f'#include "{SOLVER_SOURCE.as_posix()}"',
         "",
     ])
@@ -136,6 +145,77 @@ def generate_c(model: SymbolicModel, folder: Path) -> dict:
     return {"instructions": sizes, "instructions_total": sum(sizes.values()),
             "model_c_bytes": len(code.encode()), "model_c_lines": code.count("\n"),
             "n_outputs": n_out, "n_vertices": n_vert}
+
+
+def _jacobian_stub(jac: ca.Function) -> list[str]:
+    """C of an `mz_jacobian` that calls the separately compiled one through a pointer (work sizes fixed
+    here, from the symbolic function); 5 (a bad argument) until `miura_set_jacobian` binds it."""
+    return [
+        "typedef int (*miura_jac_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);",
+        "static miura_jac_fn miura_jacobian_impl = 0;",
+        "__attribute__((visibility(\"default\"))) void miura_set_jacobian(void *f) { miura_jacobian_impl = (miura_jac_fn)f; }",
+        "__attribute__((visibility(\"default\"))) int miura_has_jacobian(void) { return miura_jacobian_impl != 0; }",
+        "int mz_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {",
+        "  return miura_jacobian_impl ? miura_jacobian_impl(arg, res, iw, w, mem) : 5;",
+        "}",
+        "int mz_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {",
+        f"  if (sz_arg) *sz_arg = {int(jac.sz_arg())};",
+        f"  if (sz_res) *sz_res = {int(jac.sz_res())};",
+        f"  if (sz_iw) *sz_iw = {int(jac.sz_iw())};",
+        f"  if (sz_w) *sz_w = {int(jac.sz_w())};",
+        "  return 0;",
+        "}",
+    ]
+
+
+def jacobian_library_key(N: int, effects, per_half_cell=()) -> str:
+    return model_key(N, effects, per_half_cell, kind="jacobian")
+
+
+def build_jacobian_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(), force: bool = False) -> Path:
+    """The stiff solver's Jacobian of the model alone, as a library that exports `mz_jacobian`
+    (cached like the model); `miura_fmu.runtime.CompiledModel.bind_jacobian` plugs it in."""
+    effects = normalize_effects(effects)
+    key = jacobian_library_key(N, effects, per_half_cell)
+    root = cache_root()
+    entry = root / key
+    lib = "libmiura_jacobian.so" if sys.platform != "win32" else "miura_jacobian.dll"
+    if not force and (entry / "meta.json").exists() and (entry / lib).exists():
+        return entry
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
+    try:
+        _progress(f"compiling the model's Jacobian for rodas4 ({_describe(N, effects, per_half_cell)}), once per "
+                  f"model: about {_rough_seconds(N, effects) - _rough_seconds(N, effects, False):.0f} s ...")
+        t0 = time.perf_counter()
+        model = build_model(N, effects, per_half_cell)
+        ug = ca.CodeGenerator("unit_jacobian.c", {"with_header": False, "casadi_real": "double",
+                                                   "casadi_int": "long long int"})
+        ug.add(model.functions["jacobian"])
+        ug.generate(str(tmp) + os.sep)
+        t1 = time.perf_counter()
+        flags = ["-fPIC", "-fno-fast-math", UNIT_OPTIMIZATION.get("unit_jacobian.c", "-O2")]
+        times = _compile_units(tmp, [tmp / "unit_jacobian.c"], lib, flags, 1)
+        for o in tmp.glob("*.o"):
+            o.unlink()
+        t2 = time.perf_counter()
+        (tmp / "meta.json").write_text(json.dumps({"key": key, "N": N, "effects": list(effects),
+                                                   "per_half_cell": list(per_half_cell), "library": lib,
+                                                   "time_codegen": t1 - t0, "time_compile": t2 - t1,
+                                                   "compile_seconds": times}, indent=1))
+        if entry.exists():
+            shutil.rmtree(entry, ignore_errors=True)
+        try:
+            os.rename(tmp, entry)
+        except OSError:
+            if not (entry / "meta.json").exists():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+        _progress(f"compiled the Jacobian {key} in {t2 - t0:.1f} s")
+        return entry
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def compile_library(folder: Path) -> dict:
@@ -149,20 +229,26 @@ def compile_library(folder: Path) -> dict:
     return times
 
 
-def _rough_seconds(N: int, effects) -> float:
-    """A rough cold-build time of the model library on one core (measured: 18 s at N = 6, 110 s at 32)."""
+def _rough_seconds(N: int, effects, jacobian: bool = True) -> float:
+    """A rough cold-build time on this kind of machine (measured at N = 6: 3 s without the expanded
+    Jacobian, 9 s for the Jacobian alone at -O1; both grow about like N^2 up to 16 DOF)."""
     n = 2 * N if "transverse" in effects else 1
-    return 1.0 + 1.4 * n if n <= 16 else 1.5 * n + 20.0
+    if not jacobian:
+        return 1.0 + 0.15 * n if n <= 16 else 0.6 * n
+    return 1.0 + 0.7 * n if n <= 16 else 1.2 * n + 20.0
 
 
-def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(), force: bool = False) -> Path:
+def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(), jacobian: bool = False,
+                  force: bool = False) -> Path:
     """Generate and compile the model for (N, effects) unless cached; return the entry folder.
 
-    ``per_half_cell``: parameters given per half-cell (``("c0",)``), a build of its own. While a
-    model is generated and compiled, stderr says so (a cache hit is silent).
+    ``per_half_cell``: parameters given per half-cell (``("c0",)``), a build of its own.
+    ``jacobian``: compile the stiff solver's Jacobian into the library (the FMU's build); without it
+    (in process) the Jacobian is a second library built on first use by rodas4. While a model is
+    generated and compiled, stderr says so (a cache hit is silent).
     """
     effects = normalize_effects(effects)
-    key = model_key(N, effects, per_half_cell)
+    key = model_key(N, effects, per_half_cell, kind="model" if jacobian else "model:lazy-jacobian")
     root = cache_root()
     entry = root / key
     if not force and (entry / "meta.json").exists() and (entry / LIBRARY_NAME).exists():
@@ -171,16 +257,17 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
     try:
         _progress(f"compiling the model ({_describe(N, effects, per_half_cell)}), once per model: "
-                  f"about {_rough_seconds(N, effects):.0f} s ...")
+                  f"about {_rough_seconds(N, effects, jacobian):.0f} s ...")
         t0 = time.perf_counter()
         model = build_model(N, effects, per_half_cell)
         t1 = time.perf_counter()
-        sizes = generate_c(model, tmp)
+        sizes = generate_c(model, tmp, jacobian=jacobian)
         t2 = time.perf_counter()
         unit_seconds = compile_library(tmp)
         t3 = time.perf_counter()
         meta = {
             "key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
+            "jacobian": "linked" if jacobian else "separate",
             "n_dof": model.n_dof,
             "n_state": model.n_state, "param_names": list(model.param_names),
             "input_names": list(model.input_names), "quad_names": list(model.quad_names),

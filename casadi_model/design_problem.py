@@ -21,9 +21,11 @@ from .effects import EFFECTS, normalize_effects
 from .reference import BAND_X, BAND_Y
 
 #: up to this many design variables the gradients are forward sensitivities, beyond adjoint ones
-#: (measured at N = 6: 1 variable, forward 0.18 s against adjoint 0.82 s; 12 variables, adjoint
-#: 0.23-1.5 s against forward 0.9-4.8 s)
-FORWARD_SENSITIVITY_MAX_VARIABLES = 3
+#: (measured at N = 6: 1 variable, forward 0.18 s against adjoint 0.82 s per gradient, and the
+#: uniform design 2.7 s against 64 s; 12 variables, adjoint 0.23-1.5 s against forward 0.9-4.8 s;
+#: the 3-variable co-design (N = 1, base-force limit) stalled 1.2 % above the adjoint's optimum with
+#: forward sensitivities)
+FORWARD_SENSITIVITY_MAX_VARIABLES = 1
 
 
 def sensitivity_weight(n_variables: int) -> float:

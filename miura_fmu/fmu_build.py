@@ -397,7 +397,9 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     output = Path(output) if output else Path.cwd() / f"{MODEL_IDENTIFIER}.fmu"
     if output.suffix != ".fmu":
         raise FmuBuildError(f"output file {output} must end in .fmu")
-    library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell)
+    # the FMU cannot compile at run time and its solver_method can change at instantiation: the
+    # Jacobian is linked into its library
+    library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell, jacobian=True)
     cfg = scene_config(scene)
     feedthrough = output_feedthrough(library, scene)
     result = simulate(scene, library=library)

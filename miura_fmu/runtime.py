@@ -139,6 +139,38 @@ class CompiledModel:
         self.input_names = tuple(self.meta["input_names"])
         self.quad_names = tuple(self.meta["quad_names"])
         self.output_names = tuple(self.meta["output_names"])
+        # the stiff solver's Jacobian: linked in (the FMU), or a second library bound on first use
+        self._jacobian_lib = None
+        if self.meta.get("jacobian", "linked") == "separate":
+            L.miura_set_jacobian.argtypes = [ctypes.c_void_p]
+            L.miura_has_jacobian.restype = ctypes.c_int
+            self.jacobian_bound = bool(L.miura_has_jacobian())
+        else:
+            self.jacobian_bound = True
+
+    def bind_jacobian(self, folder: str | Path) -> None:
+        """Plug in the separately compiled Jacobian (``casadi_model.codegen.build_jacobian_library``)."""
+        meta = json.loads((Path(folder) / "meta.json").read_text())
+        if (meta["N"], tuple(meta["effects"]), tuple(meta.get("per_half_cell", ()))) != (
+                self.N, self.effects, tuple(self.meta.get("per_half_cell", ()))):
+            raise RuntimeError(f"the Jacobian library in {folder} is for another model")
+        jlib = ctypes.CDLL(str(Path(folder) / meta["library"]))
+        self.lib.miura_set_jacobian(ctypes.cast(jlib.mz_jacobian, ctypes.c_void_p))
+        self._jacobian_lib = jlib  # keep it loaded
+        self.jacobian_bound = True
+
+    def ensure_jacobian(self) -> None:
+        """Bind the Jacobian if this library was built without it, building it on first use (this
+        needs casadi and a C compiler: in process, never in the FMU, whose library links it)."""
+        if self.jacobian_bound:
+            return
+        try:
+            from casadi_model.codegen import build_jacobian_library
+        except ImportError:
+            raise RuntimeError("this model library has no Jacobian (needed by rodas4) and casadi is not "
+                               "available to build it; build the model with its Jacobian linked") from None
+        self.bind_jacobian(build_jacobian_library(self.N, self.effects,
+                                                  per_half_cell=tuple(self.meta.get("per_half_cell", ()))))
 
     @classmethod
     def load(cls, folder: str | Path) -> "CompiledModel":
@@ -219,6 +251,7 @@ class Instance:
 
     def jacobian(self, x, p, u=()) -> np.ndarray:
         """dF/dx (n_state x n_state)."""
+        self.model.ensure_jacobian()
         n = self.model.n_state
         return self._call("miura_jac", n * n, x, p, u).reshape(n, n, order="F")
 
@@ -238,11 +271,15 @@ class Instance:
     def integrate(self, t0: float, t1: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
                   method: int) -> int:
         """Advance x (float64, contiguous, modified in place) from t0 to t1; return the status."""
+        if method == METHODS["rodas4"]:
+            self.model.ensure_jacobian()
         return self.model.lib.miura_integrate(self._ws, method, t0, t1, _ptr(x), _ptr(p), _ptr(u), _ptr(opts))
 
     def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
         """States and outputs at the grid t; returns (X, Y, status, reached index)."""
         m = self.model
+        if options.method == "rodas4":
+            m.ensure_jacobian()
         t = np.ascontiguousarray(t, dtype=float)
         p = self._vec(p, m.n_param, "p")
         u = self._vec(u, m.n_input, "u") if m.n_input else np.zeros(1)

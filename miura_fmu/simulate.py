@@ -218,6 +218,8 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     opts = options or scene.solver
     folder = Path(library) if library else model_library(scene.params.N, scene.effects, scene.params.per_half_cell)
     model = CompiledModel.load(folder)
+    if opts.method == "rodas4":
+        model.ensure_jacobian()  # a second cached library, built on first use (not timed as integration)
     if model.N != scene.params.N or tuple(model.effects) != tuple(scene.effects):
         raise ValueError(f"the model library in {folder} is for N={model.N}, effects={model.effects}, "
                          f"not the scene's N={scene.params.N}, effects={scene.effects}")
