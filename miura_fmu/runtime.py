@@ -4,9 +4,13 @@ This is what runs inside the FMU. A model library (built by `casadi_model.codege
 
     miura_new / miura_free / miura_reset          one workspace per instance
     miura_integrate(ws, method, t0, t1, x, p, u, opts)      x in place
+    miura_advance(ws, method, t, t_target, t_stop, x, p, u, opts, restart)
+                                                  x in place, continuing from the lead point
     miura_simulate(ws, method, t[], nt, p, u, opts, X, Y, &reached)
     miura_rhs / miura_jac / miura_outputs / miura_vertices
     miura_carry_get / miura_carry_set             solver state carried between calls
+    miura_cosim_bind / miura_cosim_step / miura_cosim_outputs
+                                                  miura_advance and miura_outputs on arrays bound once
 
 State x = (q, q', E) as listed in ``meta.json`` ('state_names').
 """
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,10 +41,19 @@ STATUS = {
         "add the `contact` effect or reduce the load"),
 }
 CARRY_FIELDS = ("h_next", "rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps",
-                "accepted_steps", "rejected_steps", "last_status", "h_last")
+                "accepted_steps", "rejected_steps", "last_status", "h_last", "lead", "t_lead", "t_prev", "h_dense")
+#: carry fields that are counts (the others are times and step sizes)
+_COUNTS = frozenset({"rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps", "accepted_steps",
+                     "rejected_steps", "last_status", "lead"})
 MONITOR_FIELDS = ("fold_first_time", "fold_count", "max_abs_q", "max_abs_q_time", "zero_first_time", "zero_count")
 
 _dp = ctypes.POINTER(ctypes.c_double)
+
+
+def monitors_of(carry: np.ndarray, n_dof: int, n_mon: int) -> np.ndarray:
+    """The monitors in a carry buffer (see `Instance.monitors`)."""
+    k = len(CARRY_FIELDS)
+    return np.asarray(carry[k:k + n_dof * n_mon]).reshape(n_dof, n_mon)
 
 
 def _ptr(a: np.ndarray):
@@ -121,6 +135,12 @@ class CompiledModel:
         L.miura_free.argtypes = [ctypes.c_void_p]
         L.miura_reset.argtypes = [ctypes.c_void_p]
         L.miura_integrate.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, _dp, _dp, _dp, _dp]
+        L.miura_advance.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                    _dp, _dp, _dp, _dp, ctypes.c_int]
+        L.miura_cosim_bind.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, _dp, _dp, _dp, _dp]
+        L.miura_cosim_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                       ctypes.c_int]
+        L.miura_cosim_outputs.argtypes = [ctypes.c_void_p]
         L.miura_simulate.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, ctypes.c_int, _dp, _dp, _dp, _dp, _dp,
                                      ctypes.POINTER(ctypes.c_int)]
         for name in ("miura_rhs", "miura_jac", "miura_outputs"):
@@ -189,12 +209,11 @@ class Instance:
 
     def stats(self) -> dict:
         c = self.carry()
-        return {k: (float(c[i]) if k in ("h_next", "h_last") else int(c[i])) for i, k in enumerate(CARRY_FIELDS)}
+        return {k: (int(c[i]) if k in _COUNTS else float(c[i])) for i, k in enumerate(CARRY_FIELDS)}
 
     def monitors(self) -> np.ndarray:
         """Per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count."""
-        c = self.carry()
-        return c[len(CARRY_FIELDS):].reshape(self.model.n_dof, self.model.n_mon)
+        return monitors_of(self.carry(), self.model.n_dof, self.model.n_mon)
 
     # -- evaluation -------------------------------------------------------------------------
     def _vec(self, v, n, what):
@@ -239,6 +258,13 @@ class Instance:
                   method: int) -> int:
         """Advance x (float64, contiguous, modified in place) from t0 to t1; return the status."""
         return self.model.lib.miura_integrate(self._ws, method, t0, t1, _ptr(x), _ptr(p), _ptr(u), _ptr(opts))
+
+    def advance(self, t: float, t_target: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
+                method: int, t_stop: float = math.inf, restart: bool = False) -> int:
+        """The state x at t (modified in place) becomes the state at t_target, continuing from the lead
+        point of the last call (see miura_advance); return the status. On failure nothing changes."""
+        return self.model.lib.miura_advance(self._ws, method, t, t_target, t_stop, _ptr(x), _ptr(p), _ptr(u),
+                                            _ptr(opts), int(restart))
 
     def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
         """States and outputs at the grid t; returns (X, Y, status, reached index)."""

@@ -24,7 +24,10 @@
  *   RODAS4: the order-3 continuous extension of rodas.f (CONTRO, METH = 1):
  *     y(t0 + s h) = (1-s) y0 + s (y1 + (1-s) (c2 + s c3)),  c2 = sum_j d2j k_j, c3 = sum_j d3j k_j.
  * The monitors (fold-through, snap-through) are updated per accepted step either way. With
- * opts[O_DENSE] = 0 every output time is a step end (what an FMU communication point needs).
+ * opts[O_DENSE] = 0 every output time is a step end. miura_advance (the FMU's doStep) uses the same
+ * steps and interpolants one communication point at a time: it keeps the lead point, the last accepted
+ * step's coefficients and the monitors before that step in the carry buffer (miura_carry_get/set), so
+ * a saved and restored workspace continues bit for bit.
  *
  * Every call returns a status: 0 success, 1 too many steps, 2 step size underflow,
  * 3 non-finite value, 4 singular matrix (mass matrix not positive definite or singular
@@ -44,9 +47,21 @@ enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 
 enum { M_RK4 = 0, M_DOPRI5 = 1, M_RODAS4 = 2 };
 /* solver options (doubles): */
 enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_DENSE, O_NOPT };
-/* carry state (doubles), saved with the FMU state: */
-enum { C_HNEXT, C_NFEV, C_NJEV, C_NLU, C_NSTEPS, C_NACC, C_NREJ, C_LASTSTATUS, C_HLAST, C_NCARRY };
-#define CARRY_SIZE (C_NCARRY + NMON * MIURA_N)
+/*
+ * carry state (doubles), saved with the FMU state: the work counters, the proposed step size, and the
+ * lead point of miura_advance: C_LEAD = 0 none, 1 the lead (C_TLEAD, x_lead, F(x_lead)), 2 the lead and
+ * the dense-output coefficients of the accepted step [C_TPREV, C_TLEAD] of size C_HDENSE that led to it.
+ * Then the monitors (NMON per DOF), the monitors before the lead step, x_lead, F(x_lead), and the five
+ * coefficient vectors of dense_prepare.
+ */
+enum { C_HNEXT, C_NFEV, C_NJEV, C_NLU, C_NSTEPS, C_NACC, C_NREJ, C_LASTSTATUS, C_HLAST, C_LEAD, C_TLEAD, C_TPREV,
+       C_HDENSE, C_NCARRY };
+#define OFF_MON C_NCARRY
+#define OFF_MON0 (OFF_MON + NMON * MIURA_N)
+#define OFF_XL (OFF_MON0 + NMON * MIURA_N)
+#define OFF_FL (OFF_XL + NX)
+#define OFF_CONT (OFF_FL + NX)
+#define CARRY_SIZE (OFF_CONT + 5 * NX)
 
 typedef struct {
   const casadi_real **arg;
@@ -60,9 +75,13 @@ typedef struct {
   int piv[NX];
   double k[7][NX];
   double y1[NX], yt[NX], fx[NX], f1[NX];
-  double cont[5][NX]; /* dense output of the last accepted step (see dense_prepare) */
-  double carry[CARRY_SIZE];
+  double carry[CARRY_SIZE];      /* see C_HNEXT .. CARRY_SIZE; the dense coefficients live at OFF_CONT */
+  double carry_bak[CARRY_SIZE];  /* miura_advance's copy at entry: a failed call leaves the workspace as it was */
   const double *p, *u;
+  /* the arrays of miura_cosim_bind (a co-simulation slave's state, parameters, inputs, options, outputs) */
+  int b_method;
+  double *b_x, *b_y;
+  const double *b_p, *b_u, *b_opts;
 } ws_t;
 
 static int work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w,
@@ -85,7 +104,7 @@ API int miura_dims(int *out) {
 API void miura_reset(ws_t *ws) {
   memset(ws->carry, 0, sizeof(ws->carry));
   for (int i = 0; i < MIURA_N; ++i) {
-    double *m = ws->carry + C_NCARRY + NMON * i;
+    double *m = ws->carry + OFF_MON + NMON * i;
     m[0] = -1.0; m[4] = -1.0;
   }
 }
@@ -247,7 +266,7 @@ static double err_norm(const double *e, const double *y0, const double *y1, doub
 static void monitor(ws_t *ws, double t0, const double *x0, double t1, const double *x1) {
   const double half_pi = 1.5707963267948966;
   for (int i = 0; i < MIURA_N; ++i) {
-    double *m = ws->carry + C_NCARRY + NMON * i;
+    double *m = ws->carry + OFF_MON + NMON * i;
     double a0 = fabs(x0[i]), a1 = fabs(x1[i]);
     if (a0 < half_pi && a1 >= half_pi) {
       double s = (half_pi - a0) / (a1 - a0);
@@ -395,7 +414,7 @@ static int step_rodas4(ws_t *ws, const double *x, double h, double rtol, double 
 /* ---- dense output: coefficients of the accepted step (x -> ws->y1, size h), and evaluation ---- */
 
 static void dense_prepare(ws_t *ws, int method, const double *x, double h) {
-  double *r1 = ws->cont[0], *r2 = ws->cont[1], *r3 = ws->cont[2], *r4 = ws->cont[3], *r5 = ws->cont[4];
+  double *r1 = ws->carry + OFF_CONT, *r2 = r1 + NX, *r3 = r2 + NX, *r4 = r3 + NX, *r5 = r4 + NX;
   if (method == M_DOPRI5) {
     static const double d1 = -12715105075.0 / 11282082432.0, d3 = 87487479700.0 / 32700410799.0,
                         d4 = -10690763975.0 / 1880347072.0, d5 = 701980252875.0 / 199316789632.0,
@@ -421,7 +440,7 @@ static void dense_prepare(ws_t *ws, int method, const double *x, double h) {
 }
 
 static void dense_eval(const ws_t *ws, int method, double s, double *y) {
-  const double *r1 = ws->cont[0], *r2 = ws->cont[1], *r3 = ws->cont[2], *r4 = ws->cont[3], *r5 = ws->cont[4];
+  const double *r1 = ws->carry + OFF_CONT, *r2 = r1 + NX, *r3 = r2 + NX, *r4 = r3 + NX, *r5 = r4 + NX;
   const double s1 = 1.0 - s;
   if (method == M_DOPRI5)
     for (int i = 0; i < NX; ++i) y[i] = r1[i] + s * (r2[i] + s1 * (r3[i] + s * (r4[i] + s1 * r5[i])));
@@ -456,15 +475,98 @@ static int dense_store(ws_t *ws, int method, dense_out_t *d, double t, const dou
 }
 
 /*
- * Integrate x from t0 to t1 in place. opts: rtol, atol, h_max (<= 0: none), h_fixed (RK4),
- * max_steps (per call), h_init (<= 0: automatic). The proposed step size is carried across calls.
+ * The adaptive loop (DOPRI5, RODAS4) from the lead point (*t_io, x) with ws->fx = F(x) and the proposed
+ * step size *h_io: steps until *t_io >= t_until, no step ending past t_cap (>= t_until; a step that would
+ * end within 1.0001 of its size before t_cap ends at t_cap). *steps counts the attempts against
+ * max_steps. Per accepted step: the monitors, the dense-output request `dout`; with `lead`, a step that
+ * ends past t_until also keeps the monitors before it and its dense coefficients (miura_advance).
+ * On failure *t_fail is the end of the step being attempted.
  */
-static int integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
-                     const double *u, const double *opts, dense_out_t *dout) {
+static int adaptive_loop(ws_t *ws, int method, double *t_io, double t_until, double t_cap, double *x,
+                         double *h_io, const double *opts, long *steps, dense_out_t *dout, int lead,
+                         double *t_fail) {
   const double rtol = opts[O_RTOL], atol = opts[O_ATOL];
   const double hmax = opts[O_HMAX] > 0 ? opts[O_HMAX] : INFINITY;
   const long maxsteps = (long)opts[O_MAXSTEPS];
+  const int order = (method == M_DOPRI5) ? 4 : 3; /* order of the error estimate */
+  double t = *t_io, h = *h_io;
+  int need_jac = 1, rejected = 0, st = ST_OK;
+  while (t < t_until) {
+    *t_fail = t + h;
+    if (*steps >= maxsteps) { st = ST_MAXSTEPS; break; }
+    double hs = h, hprop = h;
+    int last = 0;
+    if (t + hs >= t_cap || t + 1.0001 * hs >= t_cap) { hs = t_cap - t; last = 1; }
+    *t_fail = t + hs;
+    if (hs < 1e-14 * fmax(1.0, fabs(t))) { st = ST_HMIN; break; }
+    double err = 0;
+    if (method == M_DOPRI5) {
+      st = step_dopri5(ws, x, hs, rtol, atol, &err);
+    } else {
+      if (need_jac) { if ((st = jacobian(ws, x, ws->fx))) break; need_jac = 0; }
+      st = step_rodas4(ws, x, hs, rtol, atol, &err);
+    }
+    ++*steps;
+    ws->carry[C_NSTEPS] += 1;
+    if (st == ST_NONFINITE || st == ST_SINGULAR) { err = INFINITY; st = ST_OK; }
+    else if (st) break;
+    if (!isfinite(err)) err = 1e10;
+    if (err <= 1.0) {
+      double tn = last ? t_cap : t + hs;
+      if (outside_domain(ws->y1)) { st = ST_DOMAIN; break; }
+      const int lead_step = lead && tn > t_until;
+      if (lead_step) memcpy(ws->carry + OFF_MON0, ws->carry + OFF_MON, sizeof(double) * NMON * MIURA_N);
+      monitor(ws, t, x, tn, ws->y1);
+      if (dout && (st = dense_store(ws, method, dout, t, x, tn, hs))) break;
+      if (lead_step) { dense_prepare(ws, method, x, hs); ws->carry[C_TPREV] = t; ws->carry[C_HDENSE] = hs; }
+      memcpy(x, ws->y1, sizeof(double) * NX);
+      t = tn;
+      ws->carry[C_NACC] += 1;
+      ws->carry[C_HLAST] = hs;
+      if (method == M_DOPRI5) memcpy(ws->fx, ws->f1, sizeof(double) * NX);
+      else { if ((st = rhs(ws, x, ws->fx))) break; need_jac = 1; }
+      double fac = 0.9 * pow(fmax(err, 1e-10), -1.0 / (order + 1));
+      fac = fmin(rejected ? 1.0 : (method == M_DOPRI5 ? 10.0 : 6.0), fmax(0.2, fac));
+      /* a step cut short to hit t_cap keeps the step it had planned, unless its error asks for less */
+      h = fmin(hmax, (last && hs < hprop) ? fmin(hprop, hs * fac) : hs * fac);
+      rejected = 0;
+    } else {
+      ws->carry[C_NREJ] += 1;
+      double fac = fmax(0.1, 0.9 * pow(err, -1.0 / (order + 1)));
+      h = hs * fac;
+      rejected = 1;
+    }
+  }
+  *t_io = t;
+  *h_io = h;
+  return st;
+}
+
+static int check_adaptive(int method, const double *opts) {
+  if (method != M_DOPRI5 && method != M_RODAS4) return ST_BADARG;
+  if (!(opts[O_RTOL] > 0) || !(opts[O_ATOL] > 0)) return ST_BADARG;
+  return ST_OK;
+}
+
+/* the first step size: the carried proposal, else h_init, else estimated over `span` */
+static double first_step(ws_t *ws, int method, const double *x, const double *opts, double span, int *st) {
+  double h = ws->carry[C_HNEXT];
+  *st = ST_OK;
+  if (!(h > 0))
+    h = opts[O_HINIT] > 0 ? opts[O_HINIT]
+                          : initial_step(ws, x, ws->fx, opts[O_RTOL], opts[O_ATOL], method == M_DOPRI5 ? 4 : 3, span, st);
+  return fmin(h, opts[O_HMAX] > 0 ? opts[O_HMAX] : INFINITY);
+}
+
+/*
+ * Integrate x from t0 to t1 in place. opts: rtol, atol, h_max (<= 0: none), h_fixed (RK4),
+ * max_steps (per call), h_init (<= 0: automatic). The proposed step size is carried across calls;
+ * the lead point of miura_advance is dropped.
+ */
+static int integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
+                     const double *u, const double *opts, dense_out_t *dout) {
   ws->p = p; ws->u = u;
+  ws->carry[C_LEAD] = 0; /* the state is the caller's x from here: miura_advance starts anew */
   int st = ST_OK;
   if (!(t1 >= t0) || !isfinite(t0) || !isfinite(t1)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
   if (!all_finite(x, NX)) return ws->carry[C_LASTSTATUS] = ST_NONFINITE;
@@ -477,7 +579,7 @@ static int integrate(ws_t *ws, int method, double t0, double t1, double *x, cons
     if (!(hf > 0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
     long m = (long)ceil(span / hf - 1e-9);
     if (m < 1) m = 1;
-    if (m > maxsteps) return ws->carry[C_LASTSTATUS] = ST_MAXSTEPS;
+    if (m > (long)opts[O_MAXSTEPS]) return ws->carry[C_LASTSTATUS] = ST_MAXSTEPS;
     const double h = span / m;
     for (long s = 0; s < m; ++s) {
       double ta = t0 + s * h, tb = (s + 1 == m) ? t1 : t0 + (s + 1) * h;
@@ -489,68 +591,123 @@ static int integrate(ws_t *ws, int method, double t0, double t1, double *x, cons
     }
     return ws->carry[C_LASTSTATUS] = ST_OK;
   }
-  if (method != M_DOPRI5 && method != M_RODAS4) return ws->carry[C_LASTSTATUS] = ST_BADARG;
-  if (!(rtol > 0) || !(atol > 0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
+  if ((st = check_adaptive(method, opts))) return ws->carry[C_LASTSTATUS] = st;
 
-  const int order = (method == M_DOPRI5) ? 4 : 3; /* order of the error estimate */
   double t = t0;
   if ((st = rhs(ws, x, ws->fx))) return ws->carry[C_LASTSTATUS] = st;
-  double h = ws->carry[C_HNEXT];
-  if (!(h > 0)) {
-    h = opts[O_HINIT] > 0 ? opts[O_HINIT] : initial_step(ws, x, ws->fx, rtol, atol, order, span, &st);
-    if (st) return ws->carry[C_LASTSTATUS] = st;
-  }
-  h = fmin(h, hmax);
-  int need_jac = 1, rejected = 0;
+  double h = first_step(ws, method, x, opts, span, &st);
+  if (st) return ws->carry[C_LASTSTATUS] = st;
   long steps = 0;
-  while (t < t1) {
-    if (steps >= maxsteps) { ws->carry[C_HNEXT] = h; return ws->carry[C_LASTSTATUS] = ST_MAXSTEPS; }
-    double hs = h, hprop = h;
-    int last = 0;
-    if (t + hs >= t1 || t + 1.0001 * hs >= t1) { hs = t1 - t; last = 1; }
-    if (hs < 1e-14 * fmax(1.0, fabs(t))) { ws->carry[C_HNEXT] = h; return ws->carry[C_LASTSTATUS] = ST_HMIN; }
-    double err = 0;
-    if (method == M_DOPRI5) {
-      st = step_dopri5(ws, x, hs, rtol, atol, &err);
-    } else {
-      if (need_jac) { if ((st = jacobian(ws, x, ws->fx))) return ws->carry[C_LASTSTATUS] = st; need_jac = 0; }
-      st = step_rodas4(ws, x, hs, rtol, atol, &err);
-    }
-    ++steps;
-    ws->carry[C_NSTEPS] += 1;
-    if (st == ST_NONFINITE || st == ST_SINGULAR) { err = INFINITY; st = ST_OK; }
-    else if (st) return ws->carry[C_LASTSTATUS] = st;
-    if (!isfinite(err)) err = 1e10;
-    if (err <= 1.0) {
-      double tn = last ? t1 : t + hs;
-      if (outside_domain(ws->y1)) { ws->carry[C_HNEXT] = h; return ws->carry[C_LASTSTATUS] = ST_DOMAIN; }
-      monitor(ws, t, x, tn, ws->y1);
-      if (dout && (st = dense_store(ws, method, dout, t, x, tn, hs))) return ws->carry[C_LASTSTATUS] = st;
-      memcpy(x, ws->y1, sizeof(double) * NX);
-      t = tn;
-      ws->carry[C_NACC] += 1;
-      ws->carry[C_HLAST] = hs;
-      if (method == M_DOPRI5) memcpy(ws->fx, ws->f1, sizeof(double) * NX);
-      else { if ((st = rhs(ws, x, ws->fx))) return ws->carry[C_LASTSTATUS] = st; need_jac = 1; }
-      double fac = 0.9 * pow(fmax(err, 1e-10), -1.0 / (order + 1));
-      fac = fmin(rejected ? 1.0 : (method == M_DOPRI5 ? 10.0 : 6.0), fmax(0.2, fac));
-      /* a step cut short to hit t1 keeps the step it had planned, unless its error asks for less */
-      h = fmin(hmax, (last && hs < hprop) ? fmin(hprop, hs * fac) : hs * fac);
-      rejected = 0;
-    } else {
-      ws->carry[C_NREJ] += 1;
-      double fac = fmax(0.1, 0.9 * pow(err, -1.0 / (order + 1)));
-      h = hs * fac;
-      rejected = 1;
-    }
-  }
+  double t_fail;
+  st = adaptive_loop(ws, method, &t, t1, t1, x, &h, opts, &steps, dout, 0, &t_fail);
   ws->carry[C_HNEXT] = h;
-  return ws->carry[C_LASTSTATUS] = ST_OK;
+  return ws->carry[C_LASTSTATUS] = st;
 }
 
 API int miura_integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
                         const double *u, const double *opts) {
   return integrate(ws, method, t0, t1, x, p, u, opts, NULL);
+}
+
+/* one attempt of miura_advance with the steps capped at t_cap; see there */
+static int advance_once(ws_t *ws, int method, double t, double t_target, double t_cap, double t_stop,
+                        double *x, const double *opts, int restart, double *t_fail) {
+  double *c = ws->carry, *xl = c + OFF_XL, *fl = c + OFF_FL;
+  int st = ST_OK;
+  *t_fail = t;
+  if (restart || c[C_LEAD] == 0) {
+    /* a restart inside the lead step: its events after t have not happened (yet) */
+    if (c[C_LEAD] == 2 && t >= c[C_TPREV] && t < c[C_TLEAD]) {
+      memcpy(c + OFF_MON, c + OFF_MON0, sizeof(double) * NMON * MIURA_N);
+      if (t > c[C_TPREV]) monitor(ws, c[C_TPREV], c + OFF_CONT, t, x);
+    }
+    c[C_LEAD] = 0;
+    memcpy(xl, x, sizeof(double) * NX);
+    if ((st = rhs(ws, xl, fl))) return st;
+    memcpy(ws->fx, fl, sizeof(double) * NX);
+    c[C_HNEXT] = first_step(ws, method, xl, opts, isfinite(t_stop) ? t_stop - t : INFINITY, &st);
+    if (st) return st;
+    c[C_TLEAD] = c[C_TPREV] = t;
+    c[C_LEAD] = 1;
+  } else if (!(t >= c[C_TPREV] && t <= c[C_TLEAD])) {
+    return ST_BADARG; /* the lead does not cover the current time */
+  }
+  if (t_target > c[C_TLEAD]) {
+    double tl = c[C_TLEAD], h = fmin(c[C_HNEXT], opts[O_HMAX] > 0 ? opts[O_HMAX] : INFINITY);
+    long steps = 0;
+    memcpy(ws->fx, fl, sizeof(double) * NX);
+    c[C_LEAD] = 1;
+    st = adaptive_loop(ws, method, &tl, t_target, t_cap, xl, &h, opts, &steps, NULL, 1, t_fail);
+    if (st) return st;
+    memcpy(fl, ws->fx, sizeof(double) * NX);
+    c[C_LEAD] = tl > t_target ? 2 : 1;
+    c[C_TLEAD] = tl;
+    c[C_HNEXT] = h;
+  }
+  if (t_target == c[C_TLEAD]) memcpy(ws->yt, xl, sizeof(double) * NX);
+  else if (c[C_LEAD] == 2 && t_target >= c[C_TPREV]) dense_eval(ws, method, (t_target - c[C_TPREV]) / c[C_HDENSE], ws->yt);
+  else return ST_BADARG;
+  if (!all_finite(ws->yt, NX)) return ST_NONFINITE;
+  memcpy(x, ws->yt, sizeof(double) * NX);
+  return ST_OK;
+}
+
+/*
+ * The co-simulation step: x (the state at t, in place) becomes the state at t_target > t.
+ * DOPRI5 and RODAS4 continue from the lead point, the end of the last accepted step, which may lie
+ * past t; steps run past t_target when their size asks for it (up to t_stop; INFINITY: no limit) and
+ * x(t_target) comes from the dense output of the step that covers it. `restart` (something the
+ * right-hand side depends on changed at t) starts from (t, x) instead, keeping the proposed step
+ * size; the events the lead step found after t are dropped. The first call after miura_reset,
+ * miura_integrate or miura_simulate starts at (t, x). RK4 is fixed-step: it stops at t_target (as
+ * miura_integrate). A look-ahead step that fails past t_target is retried with the steps stopping
+ * at t_target. On failure the workspace is left as it was and x is untouched; ws->carry[C_LASTSTATUS]
+ * is the status. max_steps counts per call.
+ */
+API int miura_advance(ws_t *ws, int method, double t, double t_target, double t_stop, double *x, const double *p,
+                      const double *u, const double *opts, int restart) {
+  ws->p = p; ws->u = u;
+  if (!(t_target > t) || !isfinite(t) || !isfinite(t_target) || !(t_stop >= t_target) || !all_finite(x, NX))
+    return ws->carry[C_LASTSTATUS] = ST_BADARG;
+  memcpy(ws->carry_bak, ws->carry, sizeof(ws->carry));
+  int st;
+  if (method == M_RK4) {
+    double xt[NX];
+    memcpy(xt, x, sizeof(xt));
+    st = integrate(ws, method, t, t_target, xt, p, u, opts, NULL);
+    if (!st) { memcpy(x, xt, sizeof(xt)); return ST_OK; }
+  } else if (!(st = check_adaptive(method, opts))) {
+    double t_fail;
+    st = advance_once(ws, method, t, t_target, t_stop, t_stop, x, opts, restart, &t_fail);
+    if (st && t_stop > t_target && t_fail > t_target) { /* the look-ahead failed: step to the point instead */
+      memcpy(ws->carry, ws->carry_bak, sizeof(ws->carry));
+      st = advance_once(ws, method, t, t_target, t_target, t_stop, x, opts, restart, &t_fail);
+    }
+    if (!st) return ws->carry[C_LASTSTATUS] = ST_OK;
+  }
+  memcpy(ws->carry, ws->carry_bak, sizeof(ws->carry));
+  return ws->carry[C_LASTSTATUS] = st;
+}
+
+/*
+ * A co-simulation slave binds its arrays once and then calls the two entry points below with scalars
+ * only (each argument of a foreign call costs time per communication step): miura_cosim_step is
+ * miura_advance on the bound x, p, u, opts; miura_cosim_outputs is miura_outputs of the bound x into y.
+ */
+API int miura_cosim_bind(ws_t *ws, int method, double *x, const double *p, const double *u, const double *opts,
+                         double *y) {
+  ws->b_method = method; ws->b_x = x; ws->b_p = p; ws->b_u = u; ws->b_opts = opts; ws->b_y = y;
+  return ST_OK;
+}
+
+API int miura_cosim_step(ws_t *ws, double t, double t_target, double t_stop, int restart) {
+  if (!ws->b_x) return ST_BADARG;
+  return miura_advance(ws, ws->b_method, t, t_target, t_stop, ws->b_x, ws->b_p, ws->b_u, ws->b_opts, restart);
+}
+
+API int miura_cosim_outputs(ws_t *ws) {
+  if (!ws->b_x) return ST_BADARG;
+  return miura_outputs(ws, ws->b_x, ws->b_p, ws->b_u, ws->b_y);
 }
 
 API int miura_rhs(ws_t *ws, const double *x, const double *p, const double *u, double *xd) {
