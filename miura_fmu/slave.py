@@ -14,9 +14,14 @@ constant over each communication step; setting one re-evaluates the outputs that
 directly (``base_force_*``) before they are read.
 
 Value references follow the registration order below; the Real values live in one numpy array
-``_R`` indexed by value reference, so ``fmi2GetReal`` is one fancy-index. ``do_step`` is one
-``Instance.integrate`` call (compiled, error controlled, the step size carried in the C workspace)
-and one ``miura_outputs`` call writing straight into ``_R``.
+``_R`` indexed by value reference, so ``fmi2GetReal`` is one fancy-index (its index array is kept per
+list of value references). ``do_step`` is one ``miura_cosim_step`` call (`miura_advance` on arrays
+bound once): when nothing the right-hand side depends on changed since the last step (an input, a
+tunable parameter or a solver option set to a new value; setting the value it had is no change), the
+integrator goes on from its lead point, which may lie past the communication point, and the state
+there is interpolated; steps end at stopTime at the latest. At a change it restarts from the state at
+the communication point, and that step stops at its end. RK4 stops at every point. The outputs are
+evaluated (``miura_cosim_outputs``, then the derived ones) only when one is read.
 
 Errors (invalid parameter values, solver failures, anything raised) are caught, logged with status
 fmi2Error through the FMU's status shim (`fmu_shim.c`) so that hosts see them with debug logging
@@ -152,7 +157,12 @@ class MiuraTube(Fmi2Slave):
         u0 = cfg.get("inputs", {})
         self._u = np.zeros(max(m.n_input, 1))  # held constant over each communication step
         self._u[:m.n_input] = [float(u0.get(nm, 0.0)) for nm in self._inames]
-        self._dirty = False  # an input changed since the outputs were evaluated (feedthrough)
+        # what changed since the last step (an input, a tunable parameter, a solver option): the next
+        # doStep restarts the integrator there; and whether the value table lags the state
+        self._changed = False
+        self._stale = False    # the model outputs (miura_outputs) are not those of the current state
+        self._stale_d = False  # nor the derived ones (dx, dy, the energy accounts and balance)
+        self._t_stop = math.inf  # stopTime of fmi2SetupExperiment: the integrator's steps end there at the latest
         s = cfg["solver"]
         self.solver_method = int(METHODS[s["method"]])
         self.tolerance = float(s["rtol"])
@@ -175,6 +185,7 @@ class MiuraTube(Fmi2Slave):
         self._param_vr = {nm: n_out + j for j, nm in enumerate(self._pnames)}
         n_pu = n_out + len(self._pnames)
         self._input_vr = {nm: n_pu + j for j, nm in enumerate(self._inames)}
+        self._input_vr0 = n_pu
         n_pu += len(self._inames)
         self._solver_vr = {nm: n_pu + j for j, nm in enumerate(SOLVER_INFO)}
         self._R = np.zeros(n_pu + len(SOLVER_INFO))
@@ -193,23 +204,27 @@ class MiuraTube(Fmi2Slave):
         self._qsign = np.array([QUAD_INFO.get(q, ("", 1.0))[1] for q in self._quads])
         lib = m.lib
         self._c_outputs = lib.miura_outputs
+        self._c_bind, self._c_step, self._c_outs = lib.miura_cosim_bind, lib.miura_cosim_step, lib.miura_cosim_outputs
         dp = ctypes.POINTER(ctypes.c_double)
         self._x = np.zeros(m.n_state)
         self._px = self._x.ctypes.data_as(dp)
         self._pp = self._p.ctypes.data_as(dp)
         self._pu = self._u.ctypes.data_as(dp)
         self._py = self._y_view.ctypes.data_as(dp)
+        self._popts = self._opts.ctypes.data_as(dp)
         self._ws = self.inst._ws
-        self._x_backup = np.zeros(m.n_state)
-        self._carry_backup = np.zeros(m.n_carry)  # the C workspace's carried solver state
-        self._p_carry = self._carry_backup.ctypes.data_as(dp)
-        self._c_carry_get, self._c_carry_set = lib.miura_carry_get, lib.miura_carry_set
         self._t = 0.0
         self._E0 = 0.0
         self._x_start = np.zeros(n2)
         self._y_start = np.zeros(n2)
 
         self._register(n2)
+        # fmi2GetReal: value references -> (indexes into _R, what must be evaluated first); tip_x, tip_y and
+        # length read the model output they copy (x[2N], y[2N]), so reading them needs no derived outputs
+        self._alias = {self._idx["tip_x"]: 3 * n2 - 1, self._idx["tip_y"]: 4 * n2 - 1, self._idx["length"]: 3 * n2 - 1}
+        self._n_model_out = m.n_out
+        self._n_out = n_out
+        self._plans: dict = {}
         self._start()
 
     # -- variables -------------------------------------------------------------------------
@@ -259,6 +274,8 @@ class MiuraTube(Fmi2Slave):
         self._real_vr_max = len(R)
 
     def _fold_through(self) -> int:
+        if self._stale:
+            self._refresh(1)
         return int(np.count_nonzero(np.abs(self._R[:self.n2]) > HALF_PI))
 
     # -- errors --------------------------------------------------------------------------------
@@ -288,13 +305,16 @@ class MiuraTube(Fmi2Slave):
                          f"{max(abs(v) for v in new.theta_init)!r} rad must stay below `contact_angle` = "
                          f"{new.contact_angle!r} rad (the facets would start interpenetrated); value unchanged")
             return
+        vr = self._param_vr[name]
+        if self._mode == "stepping" and float(value) == self._R[vr]:
+            return  # the value it had: not a change
         self._params = new
         self._p[:] = new.values_for(self.model.param_names)
-        self._R[self._param_vr[name]] = float(value)
+        self._R[vr] = float(value)
         if self._mode != "stepping":
             self._start()
-        else:
-            self._dirty = True  # outputs that depend on parameters (V, base_force_*) are re-evaluated when read
+        else:  # the next step restarts here; outputs that depend on parameters (V, base_force_*) are re-evaluated
+            self._changed = self._stale = self._stale_d = True
 
     def _set_input(self, name: str, value) -> None:
         try:
@@ -305,17 +325,25 @@ class MiuraTube(Fmi2Slave):
             self._report(f"fmi2SetReal: input `{name}` = {value!r} is invalid: it must be a finite number "
                          f"({variable_info(name)[0] or '1'}); value unchanged (still {float(self._R[self._input_vr[name]])!r})")
             return
-        self._u[self._inames.index(name)] = v
-        self._R[self._input_vr[name]] = v
-        self._dirty = True  # outputs with direct feedthrough (base_force_*) are re-evaluated when read
+        vr = self._input_vr[name]
+        if v == self._R[vr]:
+            return  # the value it had: not a change
+        self._u[vr - self._input_vr0] = v
+        self._R[vr] = v
+        # the next step restarts here; outputs with direct feedthrough (base_force_*) are re-evaluated when read
+        self._changed = self._stale = self._stale_d = True
 
-    def _refresh(self) -> None:
-        """Re-evaluate the outputs at the current state with the current inputs."""
-        self._dirty = False
-        st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
-        if st:
-            self._report(f"the outputs at t = {self._t:.9g} s are not finite ({STATUS.get(st, st)})")
-        self._derived()
+    def _refresh(self, need: int = 2) -> None:
+        """Evaluate the outputs at the current state with the current inputs: the model's (need >= 1),
+        and the derived ones too (need = 2)."""
+        if self._stale:
+            self._stale = False
+            st = self._c_outs(self._ws)
+            if st:
+                self._report(f"the outputs at t = {self._t:.9g} s are not finite ({STATUS.get(st, st)})")
+        if need == 2 and self._stale_d:
+            self._stale_d = False
+            self._derived()
 
     def _set_opts(self) -> None:
         o = self._opts
@@ -334,6 +362,8 @@ class MiuraTube(Fmi2Slave):
                     "rk4_step": "a finite number of seconds > 0"}[name]
             self._report(f"fmi2SetReal: parameter `{name}` = {v!r} is invalid: it must be {rule}; value unchanged")
             return
+        if v != getattr(self, name) and self._mode == "stepping":
+            self._changed = True  # a new tolerance or step limit: the next step restarts here
         setattr(self, name, v)
         self._R[self._solver_vr[name]] = v
         self._set_opts()
@@ -377,7 +407,8 @@ class MiuraTube(Fmi2Slave):
             self._R[vr] = v[0] if isinstance(v, tuple) else v
         for nm, vr in self._solver_vr.items():
             self._R[vr] = getattr(self, nm)
-        self._dirty = False
+        self._changed = self._stale = self._stale_d = False
+        self._bind()
         st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
         if st:
             self._report(f"the initial state gives non-finite outputs ({STATUS.get(st, st)})")
@@ -385,6 +416,10 @@ class MiuraTube(Fmi2Slave):
         self._y_start[:] = self._R[self._sl_y]
         self._E0 = float(self._R[self._i_T] + self._R[self._i_V])
         self._derived()
+
+    def _bind(self) -> None:
+        """Bind the state, parameter, input, option and output arrays to the C workspace (once per method)."""
+        self._c_bind(self._ws, self.solver_method, self._px, self._pp, self._pu, self._popts, self._py)
 
     def _derived(self) -> None:
         R = self._R
@@ -428,8 +463,12 @@ class MiuraTube(Fmi2Slave):
                 self._report(f"fmi2SetupExperiment: startTime = {t0!r} is invalid: it must be a finite number of "
                              "seconds; nothing was done")
                 return
+            t_stop = math.inf if stop_time is None else float(stop_time)
+            if not t_stop > t0:  # NaN, or not after the start: no limit (the master's own business)
+                t_stop = math.inf
             self._t0 = t0
             self._t = self._t0
+            self._t_stop = t_stop
         except Exception as e:  # never let an exception become fmi2Fatal
             self._report(f"fmi2SetupExperiment failed: {type(e).__name__}: {e}\n" + traceback.format_exc(limit=4))
 
@@ -467,31 +506,30 @@ class MiuraTube(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            if not self._check_step(current_time, step_size):
+            t = self._t
+            if not (self._mode == "stepping" and 0.0 < step_size < math.inf
+                    and abs(current_time - t) <= 1e-9 * max(1.0, abs(t))):
+                self._check_step(current_time, step_size)  # reports what is wrong
                 return False
-            x = self._x
-            self._x_backup[:] = x
-            self._c_carry_get(self._ws, self._p_carry)
-            st = self.inst.integrate(current_time, current_time + step_size, x, self._p, self._u, self._opts,
-                                     self.solver_method)
-            if st == 0:
-                st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
+            t1 = current_time + step_size
+            if t < self._t_stop and abs(t1 - self._t_stop) <= 1e-9 * max(1.0, abs(t1)):
+                t1 = self._t_stop  # the last step ends at stopTime, whatever the master's rounding
+            restart = self._changed
+            # steps may run past t1 (the value there is interpolated), up to stopTime; after a change the
+            # step stops at t1, since a master that changed something may well change it again
+            cap = t1 if restart or not t1 < self._t_stop else self._t_stop
+            st = self._c_step(self._ws, t, t1, cap, restart)
             if st:
-                reached = self._t
-                x[:] = self._x_backup
-                self._c_carry_set(self._ws, self._p_carry)
-                self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
-                self._derived()
                 msg = {1: f"the maximum number of solver steps (max_steps = {self.max_steps}) was reached in this "
                           "communication step (raise `max_steps`, or use solver_method = 2 (rodas4) for stiff cases)",
                        3: f"{STATUS[3]} (check the parameters; the tube may have reached a singular configuration)",
                        }.get(st, STATUS.get(st, f"status {st}"))
                 self._report(f"fmi2DoStep from t = {current_time:.9g} s with h = {step_size:.6g} s failed: "
-                             f"{msg}; the state is left at t = {reached:.9g} s")
+                             f"{msg}; the state is left at t = {t:.9g} s")
                 return False
-            self._t = current_time + step_size
-            self._dirty = False
-            self._derived()
+            self._t = t1
+            self._changed = False
+            self._stale = self._stale_d = True  # the outputs are evaluated when read
             return True
         except Exception as e:  # never let an exception become fmi2Fatal
             self._report(f"fmi2DoStep at t = {current_time!r} s failed: {type(e).__name__}: {e}\n"
@@ -517,18 +555,34 @@ class MiuraTube(Fmi2Slave):
 
     def get_real(self, vrs):
         try:
-            if self._dirty:
-                self._refresh()
-            vrs = list(vrs)
-            if all(0 <= vr < self._real_vr_max for vr in vrs):
-                return self._R[vrs].tolist()
-            for vr in vrs:
-                if not 0 <= vr < self._real_vr_max:
-                    self._not_of_type("fmi2GetReal", "Real", vr)
-            return [float(self._R[vr]) if 0 <= vr < self._real_vr_max else float("nan") for vr in vrs]
+            key = tuple(vrs)
+            plan = self._plans.get(key)
+            if plan is None:
+                plan = self._plan(key)
+                if plan is None:  # an unknown value reference: report it
+                    for vr in key:
+                        if not 0 <= vr < self._real_vr_max:
+                            self._not_of_type("fmi2GetReal", "Real", vr)
+                    self._refresh()
+                    return [float(self._R[vr]) if 0 <= vr < self._real_vr_max else float("nan") for vr in key]
+            idx, need = plan
+            if need and (self._stale or (need == 2 and self._stale_d)):
+                self._refresh(need)
+            return self._R[idx].tolist()
         except Exception as e:
             self._report(f"fmi2GetReal failed: {type(e).__name__}: {e}")
             return [float("nan")] * len(vrs)
+
+    def _plan(self, key: tuple):
+        """(indexes into _R, 0 / 1 / 2: nothing, the model outputs, the derived outputs too must be current)
+        for the value references `key`, or None if one is not a Real; kept for the next call."""
+        if not all(isinstance(vr, int) and 0 <= vr < self._real_vr_max for vr in key):
+            return None
+        idx = np.array([self._alias.get(vr, vr) for vr in key], dtype=np.intp)
+        need = max([0] + [(1 if i < self._n_model_out else 2) for i in idx if i < self._n_out])
+        if len(self._plans) < 256:
+            self._plans[key] = (idx, need)
+        return idx, need
 
     def get_integer(self, vrs):
         out = []
@@ -592,8 +646,9 @@ class MiuraTube(Fmi2Slave):
 
     # -- FMU state: everything needed to continue exactly -------------------------------------
     def _get_fmu_state(self):
+        self._refresh()  # the value table saved is that of the state saved
         return {
-            "version": 2,
+            "version": 3,
             "t": self._t,
             "x": self._x.tolist(),
             "u": self._u.tolist(),
@@ -607,11 +662,13 @@ class MiuraTube(Fmi2Slave):
             "y_start": self._y_start.tolist(),
             "mode": self._mode,
             "t0": getattr(self, "_t0", 0.0),
+            "t_stop": self._t_stop,
+            "changed": self._changed,
         }
 
     def _set_fmu_state(self, state):
         try:
-            if state.get("version") != 2 or len(state["x"]) != self._x.size or len(state["R"]) != self._R.size:
+            if state.get("version") != 3 or len(state["x"]) != self._x.size or len(state["R"]) != self._R.size:
                 raise ValueError("the FMU state is not from this FMU (wrong version or sizes)")
             kw = {("lambda" if nm == "lambda" else nm): v for nm, v in state["params"].items()}
             self._params = self._params.replace(**kw)
@@ -619,10 +676,13 @@ class MiuraTube(Fmi2Slave):
             (self.solver_method, self.tolerance, self.abs_tolerance, self.max_step, self.rk4_step,
              self.max_steps) = state["solver"]
             self._set_opts()
+            self._bind()
             self._x[:] = state["x"]
             self._R[:] = state["R"]
             self._u[:] = state["u"]
-            self._dirty = False
+            self._stale = self._stale_d = False
+            self._changed = bool(state["changed"])
+            self._t_stop = float(state["t_stop"])
             self.inst.set_carry(np.array(state["carry"]))
             self._t = state["t"]
             self._t0 = state["t0"]

@@ -159,7 +159,9 @@ def constant_fmu(constant_scene, tmp_path_factory):
 def test_constant_inputs_agree_with_simulate(constant_scene, constant_fmu):
     v = names(read_model_description(str(constant_fmu)))
     assert {n: float(v[n].start) for n in INPUTS} == CONSTANT  # inputs start at the schedule's t = 0 value
-    ref = simulate(constant_scene, options=dataclasses.replace(constant_scene.solver, dense=False))
+    # the FMU steps across communication points with dense output, as simulate() does by default
+    assert constant_scene.solver.dense
+    ref = simulate(constant_scene)
     assert ref.success
     out = ["tip_x", "tip_y", "base_force_x", "momentum_y", "W_external", "E_contact", "energy_residual"]
     r = simulate_fmu(str(constant_fmu), stop_time=1.0, output_interval=1e-3, output=out)  # inputs left at start
@@ -405,7 +407,9 @@ def test_nan_input_is_an_error_with_a_visible_message(fmus):
 # -- (5) tuning gravity mid-run -------------------------------------------------------------------
 def test_tuning_gravity_mid_run_takes_effect(fmus):
     """From t = 0.1 s gravity_x = 0 (from -9.81): the next step differs, and the run equals the
-    compiled model integrated step by step with the parameter switched at 0.1 s."""
+    compiled model advanced the same way (continuous stepping, a restart at 0.1 s with the parameter
+    switched, the step after the change stopping at its communication point) bit for bit, and the
+    model integrated step by step (stopping at every 1 ms) with the switch at 0.1 s to 1e-9 m."""
     from casadi_model.codegen import build_library
     from miura_fmu.runtime import METHODS, CompiledModel
     from miura_fmu.simulate import initial_state
@@ -430,13 +434,24 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     sc = load_scene("ground-test")
     model = CompiledModel.load(build_library(sc.params.N, sc.effects))
     inst = model.instance()
+    u = np.zeros(1)
+    params = [np.array(P.values_for(model.param_names)) for P in (sc.params, sc.params.replace(gravity_x=0.0))]
+    # as the FMU: no stopTime was given, so the steps run freely except the one after the change
     x = initial_state(sc, model)
     opts = dataclasses.replace(sc.solver, dense=False).vector()
-    u = np.zeros(1)
     for k in range(n2):
-        P = sc.params if k < n1 else sc.params.replace(gravity_x=0.0)
-        p = np.array(P.values_for(model.param_names))
+        p = params[k >= n1]
+        cap = (k + 1) * h if k == n1 else math.inf
+        assert inst.advance(k * h, (k + 1) * h, x, p, u, opts, METHODS[sc.solver.method], t_stop=cap,
+                            restart=(k == n1)) == 0
+    continuous = inst.outputs(x, p)[3 * model.N * 2 - 1]  # x[2N]
+    # stopping at every communication point
+    inst.reset()
+    x = initial_state(sc, model)
+    for k in range(n2):
+        p = params[k >= n1]
         assert inst.integrate(k * h, (k + 1) * h, x, p, u, opts, METHODS[sc.solver.method]) == 0
-    ref = inst.outputs(x, p)[3 * model.N * 2 - 1]  # x[2N]
+    stopping = inst.outputs(x, p)[3 * model.N * 2 - 1]
     inst.close()
-    assert abs(tip - ref) < 1e-12
+    assert tip == continuous
+    assert abs(tip - stopping) < 1e-9  # m; observed 7.7e-12 m (the solver's error at rtol 1e-8)
