@@ -33,7 +33,7 @@ SOLVER_SOURCE = PACKAGE_DIR / "csrc" / "miura_solvers.c"
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 
-GENERATED = ("mass", "force", "power", "jacobian", "outputs", "vertices")
+GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices")
 
 
 def cache_root() -> Path:
@@ -91,6 +91,7 @@ def generate_c(model: SymbolicModel, folder: Path) -> dict:
         f"#define MIURA_NP {len(model.param_names)}",
         f"#define MIURA_NU {len(model.input_names)}",
         f"#define MIURA_NY {n_out}",
+        f"#define MIURA_NK {model.functions['kinematics'].size1_out(0)}",
         f"#define MIURA_NV {n_vert}",
         f'#include "{SOLVER_SOURCE.as_posix()}"',
         "",

@@ -231,6 +231,8 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
                     + [f"x[{i}]" for i in range(1, n2 + 1)] + [f"y[{i}]" for i in range(1, n2 + 1)]
                     + ["T", "V"] + [nm for nm, _ in extra])
     outputs = ca.densify(outputs)
+    # the leading outputs theta, omega, x[i], y[i] alone (no energies): what a co-simulation reads most
+    kinematics = ca.densify(ca.vertcat(*theta, *thd, *xs[1:], *ys[1:]))
     if ca.depends_on(outputs, ctx.qdd):
         # outputs that need the accelerations solve M qdd = f (a code-generated QR solve, only at outputs)
         out_sx = ca.Function("mz_outputs_sx", [q, qd, ctx.qdd, psym, usym], [outputs], CSE)
@@ -261,6 +263,7 @@ def build_model(N: int, effects=("transverse", "damping")) -> SymbolicModel:
         "jacobian": jac_fun,
         "jac_column": column,
         "outputs": outputs_fun,
+        "kinematics": ca.Function("mz_kinematics", [q, qd, psym], [kinematics], ["q", "qd", "p"], ["y"], CSE),
         "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"], CSE),
         "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"], CSE),
     }

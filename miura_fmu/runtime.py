@@ -7,7 +7,7 @@ This is what runs inside the FMU. A model library (built by `casadi_model.codege
     miura_advance(ws, method, t, t_target, t_stop, x, p, u, opts, restart)
                                                   x in place, continuing from the lead point
     miura_simulate(ws, method, t[], nt, p, u, opts, X, Y, &reached)
-    miura_rhs / miura_jac / miura_outputs / miura_vertices
+    miura_rhs / miura_jac / miura_outputs / miura_kinematics / miura_vertices
     miura_carry_get / miura_carry_set             solver state carried between calls
     miura_cosim_bind / miura_cosim_step / miura_cosim_outputs
                                                   miura_advance and miura_outputs on arrays bound once
@@ -141,6 +141,8 @@ class CompiledModel:
         L.miura_cosim_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                        ctypes.c_int]
         L.miura_cosim_outputs.argtypes = [ctypes.c_void_p]
+        L.miura_cosim_kinematics.argtypes = [ctypes.c_void_p]
+        L.miura_kinematics.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
         L.miura_simulate.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, ctypes.c_int, _dp, _dp, _dp, _dp, _dp,
                                      ctypes.POINTER(ctypes.c_int)]
         for name in ("miura_rhs", "miura_jac", "miura_outputs"):
@@ -148,9 +150,10 @@ class CompiledModel:
         L.miura_vertices.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
         L.miura_carry_get.argtypes = [ctypes.c_void_p, _dp]
         L.miura_carry_set.argtypes = [ctypes.c_void_p, _dp]
-        dims = (ctypes.c_int * 9)()
+        dims = (ctypes.c_int * 10)()
         L.miura_dims(dims)
-        self.n_dof, self.n_quad, self.n_param, self.n_input, self.n_out, self.n_vert, self.n_state, self.n_carry, self.n_mon = list(dims)
+        (self.n_dof, self.n_quad, self.n_param, self.n_input, self.n_out, self.n_vert, self.n_state, self.n_carry,
+         self.n_mon, self.n_kin) = list(dims)
         if self.n_dof != self.meta["n_dof"] or self.n_param != len(self.meta["param_names"]):
             raise RuntimeError(f"compiled model in {folder} does not match its meta.json")
         self.N = int(self.meta["N"])
@@ -244,6 +247,15 @@ class Instance:
     def outputs(self, x, p, u=()) -> np.ndarray:
         """theta, omega, x[i], y[i] of vertices (i,1), T, V (see meta 'output_names')."""
         return self._call("miura_outputs", self.model.n_out, x, p, u)
+
+    def kinematics(self, x, p) -> np.ndarray:
+        """The leading outputs theta, omega, x[i], y[i] alone (4 x 2N values, no energies)."""
+        m = self.model
+        x, p = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p")
+        out = np.empty(m.n_kin)
+        if m.lib.miura_kinematics(self._ws, _ptr(x), _ptr(p), _ptr(out)):
+            raise SolverError(3, "miura_kinematics")
+        return out
 
     def vertices(self, x, p) -> np.ndarray:
         """Vertices (i,j), j = 1..4, i = 0..2N: array (4, 2N+1, 3)."""

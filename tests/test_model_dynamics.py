@@ -96,6 +96,8 @@ def test_generated_c_agrees_with_symbolic_model(N, effects):
         assert np.max(np.abs(Jgot - Jref)) <= 1e-12 * np.max(np.abs(Jref))
         yref = np.array(model.functions["outputs"](x[:lib.n_dof], x[lib.n_dof:2 * lib.n_dof], p, [])).ravel()
         assert np.max(np.abs(inst.outputs(x, p) - yref)) <= 1e-12 * np.max(np.abs(yref))
+        # the kinematic outputs alone (what the FMU evaluates when only they are read): the same bits
+        assert np.array_equal(inst.kinematics(x, p), inst.outputs(x, p)[:lib.n_kin]) and lib.n_kin == 8 * N
 
 
 def test_code_cache_by_content_hash(tmp_path, monkeypatch):

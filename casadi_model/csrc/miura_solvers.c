@@ -12,8 +12,9 @@
  *             [ dP/dq        dP/dq'       0 ]
  *
  * This file is included by the generated glue, which defines MIURA_N (DOF), MIURA_NQ, MIURA_NP,
- * MIURA_NU, MIURA_NY, MIURA_NV and the generated functions mz_mass, mz_force, mz_power,
- * mz_jacobian, mz_outputs, mz_vertices (CasADi calling convention).
+ * MIURA_NU, MIURA_NY, MIURA_NK, MIURA_NV and the generated functions mz_mass, mz_force, mz_power,
+ * mz_jacobian, mz_outputs, mz_kinematics (the leading MIURA_NK outputs: theta, omega, x[i], y[i]),
+ * mz_vertices (CasADi calling convention).
  *
  * Dense output (miura_simulate with opts[O_DENSE] = 1, adaptive methods): the integration runs
  * continuously over the whole grid and the states at the output times are interpolated inside the
@@ -97,7 +98,7 @@ static int work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w,
 
 API int miura_dims(int *out) {
   out[0] = MIURA_N; out[1] = MIURA_NQ; out[2] = MIURA_NP; out[3] = MIURA_NU;
-  out[4] = MIURA_NY; out[5] = MIURA_NV; out[6] = NX; out[7] = CARRY_SIZE; out[8] = NMON;
+  out[4] = MIURA_NY; out[5] = MIURA_NV; out[6] = NX; out[7] = CARRY_SIZE; out[8] = NMON; out[9] = MIURA_NK;
   return 0;
 }
 
@@ -118,6 +119,7 @@ API ws_t *miura_new(void) {
   work_max(&a, &r, &i, &w, mz_power_work);
   work_max(&a, &r, &i, &w, mz_jacobian_work);
   work_max(&a, &r, &i, &w, mz_outputs_work);
+  work_max(&a, &r, &i, &w, mz_kinematics_work);
   work_max(&a, &r, &i, &w, mz_vertices_work);
   ws->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
   ws->res = (casadi_real **)calloc(r + 1, sizeof(void *));
@@ -710,6 +712,14 @@ API int miura_cosim_outputs(ws_t *ws) {
   return miura_outputs(ws, ws->b_x, ws->b_p, ws->b_u, ws->b_y);
 }
 
+API int miura_kinematics(ws_t *ws, const double *x, const double *p, double *y);
+
+/* the leading MIURA_NK outputs only (theta, omega, x[i], y[i]), into the bound y */
+API int miura_cosim_kinematics(ws_t *ws) {
+  if (!ws->b_x) return ST_BADARG;
+  return miura_kinematics(ws, ws->b_x, ws->b_p, ws->b_y);
+}
+
 API int miura_rhs(ws_t *ws, const double *x, const double *p, const double *u, double *xd) {
   ws->p = p; ws->u = u;
   return rhs(ws, x, xd);
@@ -729,6 +739,13 @@ API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *
   ws->arg[0] = x; ws->arg[1] = x + MIURA_N; ws->arg[2] = p; ws->arg[3] = u; ws->res[0] = y;
   if (mz_outputs(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
   return all_finite(y, MIURA_NY) ? ST_OK : ST_NONFINITE;
+}
+
+/* the leading MIURA_NK entries of miura_outputs (theta, omega, x[i], y[i]) without the energies */
+API int miura_kinematics(ws_t *ws, const double *x, const double *p, double *y) {
+  ws->arg[0] = x; ws->arg[1] = x + MIURA_N; ws->arg[2] = p; ws->res[0] = y;
+  if (mz_kinematics(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  return all_finite(y, MIURA_NK) ? ST_OK : ST_NONFINITE;
 }
 
 API int miura_vertices(ws_t *ws, const double *x, const double *p, double *v) {
