@@ -48,6 +48,7 @@ except ImportError:  # in the repository (tests, build-time checks)
     from miura_fmu.runtime import METHODS, N_OPTIONS, STATUS, CompiledModel
 
 HALF_PI = math.pi / 2
+_INF = math.inf
 CONFIG_NAME = "miura_fmu.json"
 
 #: FMU variability of the model's parameters: these are tunable (act from the next step); any other
@@ -160,9 +161,10 @@ class MiuraTube(Fmi2Slave):
         # what changed since the last step (an input, a tunable parameter, a solver option): the next
         # doStep restarts the integrator there; and whether the value table lags the state
         self._changed = False
-        self._stale = False    # the model outputs (miura_outputs) are not those of the current state
+        self._stale_k = False  # theta, omega, x[i], y[i] (miura_kinematics) are not those of the current state
+        self._stale = False    # nor all the model outputs (miura_outputs)
         self._stale_d = False  # nor the derived ones (dx, dy, the energy accounts and balance)
-        self._t_stop = math.inf  # stopTime of fmi2SetupExperiment: the integrator's steps end there at the latest
+        self._set_stop(math.inf)  # stopTime of fmi2SetupExperiment: the integrator's steps end there at the latest
         s = cfg["solver"]
         self.solver_method = int(METHODS[s["method"]])
         self.tolerance = float(s["rtol"])
@@ -205,6 +207,7 @@ class MiuraTube(Fmi2Slave):
         lib = m.lib
         self._c_outputs = lib.miura_outputs
         self._c_bind, self._c_step, self._c_outs = lib.miura_cosim_bind, lib.miura_cosim_step, lib.miura_cosim_outputs
+        self._c_kin = lib.miura_cosim_kinematics
         dp = ctypes.POINTER(ctypes.c_double)
         self._x = np.zeros(m.n_state)
         self._px = self._x.ctypes.data_as(dp)
@@ -213,7 +216,7 @@ class MiuraTube(Fmi2Slave):
         self._py = self._y_view.ctypes.data_as(dp)
         self._popts = self._opts.ctypes.data_as(dp)
         self._ws = self.inst._ws
-        self._t = 0.0
+        self._set_time(0.0)
         self._E0 = 0.0
         self._x_start = np.zeros(n2)
         self._y_start = np.zeros(n2)
@@ -222,6 +225,7 @@ class MiuraTube(Fmi2Slave):
         # fmi2GetReal: value references -> (indexes into _R, what must be evaluated first); tip_x, tip_y and
         # length read the model output they copy (x[2N], y[2N]), so reading them needs no derived outputs
         self._alias = {self._idx["tip_x"]: 3 * n2 - 1, self._idx["tip_y"]: 4 * n2 - 1, self._idx["length"]: 3 * n2 - 1}
+        self._n_kin = m.n_kin
         self._n_model_out = m.n_out
         self._n_out = n_out
         self._plans: dict = {}
@@ -274,8 +278,10 @@ class MiuraTube(Fmi2Slave):
         self._real_vr_max = len(R)
 
     def _fold_through(self) -> int:
-        if self._stale:
-            self._refresh(1)
+        if self._stale_k:
+            self._stale_k = False
+            if self._c_kin(self._ws):
+                self._refresh(2)  # evaluates all and reports
         return int(np.count_nonzero(np.abs(self._R[:self.n2]) > HALF_PI))
 
     # -- errors --------------------------------------------------------------------------------
@@ -314,7 +320,7 @@ class MiuraTube(Fmi2Slave):
         if self._mode != "stepping":
             self._start()
         else:  # the next step restarts here; outputs that depend on parameters (V, base_force_*) are re-evaluated
-            self._changed = self._stale = self._stale_d = True
+            self._changed = self._stale_k = self._stale = self._stale_d = True
 
     def _set_input(self, name: str, value) -> None:
         try:
@@ -331,17 +337,17 @@ class MiuraTube(Fmi2Slave):
         self._u[vr - self._input_vr0] = v
         self._R[vr] = v
         # the next step restarts here; outputs with direct feedthrough (base_force_*) are re-evaluated when read
-        self._changed = self._stale = self._stale_d = True
+        self._changed = self._stale_k = self._stale = self._stale_d = True
 
-    def _refresh(self, need: int = 2) -> None:
+    def _refresh(self, need: int = 3) -> None:
         """Evaluate the outputs at the current state with the current inputs: the model's (need >= 1),
-        and the derived ones too (need = 2)."""
+        and the derived ones too (need = 3)."""
         if self._stale:
-            self._stale = False
+            self._stale = self._stale_k = False
             st = self._c_outs(self._ws)
             if st:
                 self._report(f"the outputs at t = {self._t:.9g} s are not finite ({STATUS.get(st, st)})")
-        if need == 2 and self._stale_d:
+        if need == 3 and self._stale_d:
             self._stale_d = False
             self._derived()
 
@@ -400,14 +406,14 @@ class MiuraTube(Fmi2Slave):
             x[0], x[1] = th[0], thd[0]
         else:
             x[:n], x[n:2 * n] = th, thd
-        self._t = float(self._t0) if hasattr(self, "_t0") else 0.0
+        self._set_time(float(self._t0) if hasattr(self, "_t0") else 0.0)
         self.inst.reset()
         for nm, vr in self._param_vr.items():
             v = P.get(nm)
             self._R[vr] = v[0] if isinstance(v, tuple) else v
         for nm, vr in self._solver_vr.items():
             self._R[vr] = getattr(self, nm)
-        self._changed = self._stale = self._stale_d = False
+        self._changed = self._stale_k = self._stale = self._stale_d = False
         self._bind()
         st = self._c_outputs(self._ws, self._px, self._pp, self._pu, self._py)
         if st:
@@ -416,6 +422,27 @@ class MiuraTube(Fmi2Slave):
         self._y_start[:] = self._R[self._sl_y]
         self._E0 = float(self._R[self._i_T] + self._R[self._i_V])
         self._derived()
+
+    @property
+    def _mode(self) -> str:
+        """The FMI state: instantiated, initialization, stepping or terminated."""
+        return self._fmi_mode
+
+    @_mode.setter
+    def _mode(self, mode: str) -> None:
+        self._fmi_mode = mode
+        self._stepping = mode == "stepping"
+
+    def _set_time(self, t: float) -> None:
+        """The FMU's time, and the tolerance of fmi2DoStep's currentCommunicationPoint around it."""
+        self._t = t
+        self._t_tol = 1e-9 * max(1.0, abs(t))
+
+    def _set_stop(self, t_stop: float) -> None:
+        """stopTime (inf: none), and the window in which a step's end is taken to be stopTime."""
+        self._t_stop = t_stop
+        tol = 1e-9 * max(1.0, abs(t_stop)) if math.isfinite(t_stop) else 0.0
+        self._snap_lo, self._snap_hi = t_stop - tol, t_stop + tol
 
     def _bind(self) -> None:
         """Bind the state, parameter, input, option and output arrays to the C workspace (once per method)."""
@@ -467,8 +494,8 @@ class MiuraTube(Fmi2Slave):
             if not t_stop > t0:  # NaN, or not after the start: no limit (the master's own business)
                 t_stop = math.inf
             self._t0 = t0
-            self._t = self._t0
-            self._t_stop = t_stop
+            self._set_time(t0)
+            self._set_stop(t_stop)
         except Exception as e:  # never let an exception become fmi2Fatal
             self._report(f"fmi2SetupExperiment failed: {type(e).__name__}: {e}\n" + traceback.format_exc(limit=4))
 
@@ -507,18 +534,17 @@ class MiuraTube(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
             t = self._t
-            if not (self._mode == "stepping" and 0.0 < step_size < math.inf
-                    and abs(current_time - t) <= 1e-9 * max(1.0, abs(t))):
+            if not (self._stepping and 0.0 < step_size < _INF and -self._t_tol <= current_time - t <= self._t_tol):
                 self._check_step(current_time, step_size)  # reports what is wrong
                 return False
             t1 = current_time + step_size
-            if t < self._t_stop and abs(t1 - self._t_stop) <= 1e-9 * max(1.0, abs(t1)):
-                t1 = self._t_stop  # the last step ends at stopTime, whatever the master's rounding
+            t_stop = self._t_stop
+            if self._snap_lo <= t1 <= self._snap_hi and t < t_stop:
+                t1 = t_stop  # the last step ends at stopTime, whatever the master's rounding
             restart = self._changed
             # steps may run past t1 (the value there is interpolated), up to stopTime; after a change the
             # step stops at t1, since a master that changed something may well change it again
-            cap = t1 if restart or not t1 < self._t_stop else self._t_stop
-            st = self._c_step(self._ws, t, t1, cap, restart)
+            st = self._c_step(self._ws, t, t1, t1 if restart or t1 >= t_stop else t_stop, restart)
             if st:
                 msg = {1: f"the maximum number of solver steps (max_steps = {self.max_steps}) was reached in this "
                           "communication step (raise `max_steps`, or use solver_method = 2 (rodas4) for stiff cases)",
@@ -527,9 +553,9 @@ class MiuraTube(Fmi2Slave):
                 self._report(f"fmi2DoStep from t = {current_time:.9g} s with h = {step_size:.6g} s failed: "
                              f"{msg}; the state is left at t = {t:.9g} s")
                 return False
-            self._t = t1
+            self._set_time(t1)
             self._changed = False
-            self._stale = self._stale_d = True  # the outputs are evaluated when read
+            self._stale_k = self._stale = self._stale_d = True  # the outputs are evaluated when read
             return True
         except Exception as e:  # never let an exception become fmi2Fatal
             self._report(f"fmi2DoStep at t = {current_time!r} s failed: {type(e).__name__}: {e}\n"
@@ -566,7 +592,12 @@ class MiuraTube(Fmi2Slave):
                     self._refresh()
                     return [float(self._R[vr]) if 0 <= vr < self._real_vr_max else float("nan") for vr in key]
             idx, need = plan
-            if need and (self._stale or (need == 2 and self._stale_d)):
+            if need == 1:
+                if self._stale_k:
+                    self._stale_k = False
+                    if self._c_kin(self._ws):
+                        self._report(f"the outputs at t = {self._t:.9g} s are not finite ({STATUS[3]})")
+            elif need and (self._stale or (need == 3 and self._stale_d)):
                 self._refresh(need)
             return self._R[idx].tolist()
         except Exception as e:
@@ -574,12 +605,13 @@ class MiuraTube(Fmi2Slave):
             return [float("nan")] * len(vrs)
 
     def _plan(self, key: tuple):
-        """(indexes into _R, 0 / 1 / 2: nothing, the model outputs, the derived outputs too must be current)
-        for the value references `key`, or None if one is not a Real; kept for the next call."""
+        """(indexes into _R, what must be current: 0 nothing, 1 theta, omega, x[i], y[i], 2 all the model
+        outputs, 3 the derived ones too) for the value references `key`, or None if one is not a Real;
+        kept for the next call."""
         if not all(isinstance(vr, int) and 0 <= vr < self._real_vr_max for vr in key):
             return None
         idx = np.array([self._alias.get(vr, vr) for vr in key], dtype=np.intp)
-        need = max([0] + [(1 if i < self._n_model_out else 2) for i in idx if i < self._n_out])
+        need = max([0] + [(1 if i < self._n_kin else 2 if i < self._n_model_out else 3) for i in idx if i < self._n_out])
         if len(self._plans) < 256:
             self._plans[key] = (idx, need)
         return idx, need
@@ -680,11 +712,11 @@ class MiuraTube(Fmi2Slave):
             self._x[:] = state["x"]
             self._R[:] = state["R"]
             self._u[:] = state["u"]
-            self._stale = self._stale_d = False
+            self._stale_k = self._stale = self._stale_d = False
             self._changed = bool(state["changed"])
-            self._t_stop = float(state["t_stop"])
+            self._set_stop(float(state["t_stop"]))
             self.inst.set_carry(np.array(state["carry"]))
-            self._t = state["t"]
+            self._set_time(float(state["t"]))
             self._t0 = state["t0"]
             self._E0 = state["E0"]
             self._x_start[:] = state["x_start"]
