@@ -1,18 +1,37 @@
 #!/usr/bin/env python3
-"""FMU overhead: the default scene driven by FMPy at 1 ms communication steps against the same
-solver in process (`simulate` with dt_out = 1 ms), in one run; min over repeats.
+"""FMU overhead: the FMU driven by FMPy against the same method in process, in one run.
 
-    python benchmarks/fmu_overhead.py [--repeats 5] [--fmu MiuraTube.fmu] [--csv out.csv]
+    python benchmarks/fmu_overhead.py [--quick] [--repeats 5] [--fmu MiuraTube.fmu] [--csv out.csv]
 
-Prints a table (wall time, solver steps, rhs evaluations, ratio) and the per-step overhead:
-(FMU wall - in-process wall) / communication steps, and the cost of a bare fmi2DoStep + fmi2GetReal
-round trip (a zero-length step: no integration). Goal: ratio <= 2.
+Rows (paper-nominal, t_end 6 s, dopri5 rtol 1e-8; wall times are the minimum over the repeats):
+
+- in process, dense output (`simulate`, the default `SolverOptions(dense=True)`): the baseline, its
+  `SimulationResult.wall_time`;
+- in process, stopping at every 1 ms output (`dense=False`), what the FMU did before it stepped
+  across communication points;
+- the FMU at 1 ms and at 10 ms communication steps (FMPy `FMU2Slave`, stopTime given, tip_x and tip_y
+  read after every step, no inputs): the loop of fmi2DoStep + fmi2GetReal only;
+- the boom-on-spacecraft FMU at 1 ms with `base_acc_x` set to a new value before every step (so every
+  step restarts and stops at its point), against the same steps in process (`Instance.integrate` per
+  step, the same inputs): the FMU's time per communication step beyond the integration;
+- the round trip: one fmi2DoStep of 1 ms that needs only the interpolant, plus fmi2GetReal of tip_x
+  and tip_y (median of single timed pairs at t = 5..6 s, where the integrator's steps are about
+  10 ms), and the same for a trivial pythonfmu FMU (two outputs, do_step sets one): the floor of any
+  pythonfmu FMU.
+
+Work counts (solver steps, RHS evaluations) come from the FMU state's carry buffer and from
+`SimulationResult.stats`. Goals (issue 13): FMU at 1 ms <= 2x the dense baseline; round trip <= 8 us;
+boom with an input change every step <= 8 us per step beyond the integration. `--quick` (1 repeat,
+the boom over 0.2 s) is what CI runs.
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
+import math
+import statistics
 import sys
 import tempfile
 import time
@@ -22,84 +41,235 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
 
-from miura_fmu.fmu_build import build_fmu  # noqa: E402
-from miura_fmu.runtime import CARRY_FIELDS  # noqa: E402
-from miura_fmu.simulate import simulate  # noqa: E402
+from miura_fmu.fmu_build import build_fmu
+from miura_fmu.runtime import CARRY_FIELDS, METHODS, CompiledModel
+from miura_fmu.scenes import load_scene
+from miura_fmu.simulate import initial_state, model_library, simulate
+
+TRIVIAL = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 
-def fmu_run(unzipped: str, md, n: int, h: float, outputs: list[int]):
-    """One FMPy-driven run: n steps of h, reading `outputs` after every step; (wall, stats)."""
-    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName="bench")
-    s.instantiate()
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    t0 = time.perf_counter()
-    Y = np.empty((n, len(outputs)))
-    for k in range(n):
-        s.doStep(k * h, h)
-        Y[k] = s.getReal(outputs)
-    wall = time.perf_counter() - t0
+class Trivial(Fmi2Slave):
+    """Two outputs; do_step sets one."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.a = 0.0
+        self.b = 0.0
+        self.register_variable(Real("a", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
+        self.register_variable(Real("b", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
+
+    def do_step(self, current_time, step_size):
+        self.a = current_time + step_size
+        return True
+'''
+
+
+class Unpacked:
+    """An extracted FMU and its value references."""
+
+    def __init__(self, path: str | Path):
+        self.md = read_model_description(str(path))
+        self.dir = extract(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+
+    def open(self, name: str, stop: float | None) -> FMU2Slave:
+        s = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                      modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        s.instantiate()
+        s.setupExperiment(startTime=0.0, stopTime=stop)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        return s
+
+
+def work(s: FMU2Slave) -> dict:
+    """Solver steps and RHS evaluations so far, from the FMU state's carry buffer."""
     state = s.getFMUstate()
     carry = json.loads(bytes(s.serializeFMUstate(state)).decode())["carry"]
     s.freeFMUstate(state)
-    # bare round trip: zero-length steps (no integration) + one getReal
-    m = 2000
-    t1 = time.perf_counter()
-    for _ in range(m):
-        s.doStep(n * h, 0.0)
-        s.getReal(outputs)
-    bare = (time.perf_counter() - t1) / m
+    c = dict(zip(CARRY_FIELDS, carry))
+    return {"steps": int(c["steps"]), "rhs_evaluations": int(c["rhs_evaluations"])}
+
+
+def fmu_run(fmu: Unpacked, h: float, t_end: float, outputs: list[str], inputs=None) -> tuple[float, dict, np.ndarray]:
+    """n steps of h reading `outputs` after each; `inputs(k)` -> {name: value} set before step k.
+    Returns (wall time of the loop, work counts, outputs)."""
+    s = fmu.open("bench", stop=t_end)
+    vrs = [fmu.vr[o] for o in outputs]
+    n = round(t_end / h)
+    Y = np.empty((n, len(vrs)))
+    if inputs is None:
+        t0 = time.perf_counter()
+        for k in range(n):
+            s.doStep(k * h, h)
+            Y[k] = s.getReal(vrs)
+        wall = time.perf_counter() - t0
+    else:
+        names = list(inputs(0))
+        ivr = [fmu.vr[nm] for nm in names]
+        values = [[inputs(k)[nm] for nm in names] for k in range(n)]
+        t0 = time.perf_counter()
+        for k in range(n):
+            s.setReal(ivr, values[k])
+            s.doStep(k * h, h)
+            Y[k] = s.getReal(vrs)
+        wall = time.perf_counter() - t0
+    w = work(s)
     s.terminate()
     s.freeInstance()
-    stats = {k: carry[i] for i, k in enumerate(CARRY_FIELDS)}
-    return wall, stats, bare, Y
+    return wall, w, Y
+
+
+def round_trip(fmu: Unpacked, outputs: list[str], t_from: float, n: int, h: float = 1e-3) -> float:
+    """Median time (s) of one fmi2DoStep(h) + fmi2GetReal(outputs), timed pair by pair from t_from."""
+    s = fmu.open("round-trip", stop=None)
+    vrs = [fmu.vr[o] for o in outputs]
+    k0 = round(t_from / h)
+    for k in range(k0):
+        s.doStep(k * h, h)
+    times = []
+    clock = time.perf_counter
+    for k in range(k0, k0 + n):
+        t0 = clock()
+        s.doStep(k * h, h)
+        s.getReal(vrs)
+        times.append(clock() - t0)
+    s.terminate()
+    s.freeInstance()
+    return statistics.median(times)
+
+
+def in_process_restarts(scene, h: float, n: int, u_of_k) -> tuple[float, dict]:
+    """The boom stepped in process as the FMU steps it when an input changes every step: one
+    `Instance.integrate` per communication step (stopping there), the input of step k from u_of_k(k)."""
+    model = CompiledModel.load(model_library(scene.params.N, scene.effects))
+    inst = model.instance()
+    x = initial_state(scene, model)
+    p = np.array(scene.params.values_for(model.param_names))
+    names = model.input_names
+    U = [np.array([u_of_k(k).get(nm, 0.0) for nm in names]) for k in range(n)]
+    opts = dataclasses.replace(scene.solver, dense=False).vector()
+    method = METHODS[scene.solver.method]
+    integrate = inst.integrate
+    t0 = time.perf_counter()
+    for k in range(n):
+        st = integrate(k * h, k * h + h, x, p, U[k], opts, method)
+        if st:
+            raise RuntimeError(f"in-process boom step {k} failed with status {st}")
+    wall = time.perf_counter() - t0
+    stats = inst.stats()
+    inst.close()
+    return wall, {"steps": stats["steps"], "rhs_evaluations": stats["rhs_evaluations"]}
+
+
+def build_trivial(folder: Path) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    script = folder / "trivial_slave.py"
+    script.write_text(TRIVIAL)
+    saved = set(sys.modules)
+    try:
+        return Path(FmuBuilder.build_FMU(script, dest=folder))
+    finally:
+        for name in set(sys.modules) - saved:
+            if name == "trivial_slave":
+                del sys.modules[name]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="1 repeat, the boom over 0.2 s (CI)")
+    ap.add_argument("--repeats", type=int, default=None, help="repeats per row (default 5; --quick: 1)")
     ap.add_argument("--fmu", default=None, help="a built FMU of paper-nominal (default: build one)")
-    ap.add_argument("--csv", default=None, help="write the table as CSV")
+    ap.add_argument("--csv", default=None, help="write the rows as CSV")
     args = ap.parse_args(argv)
+    repeats = args.repeats or (1 if args.quick else 5)
+    t_end, t_boom = 6.0, (0.2 if args.quick else 1.0)
+    outputs = ["tip_x", "tip_y"]
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        fmu = args.fmu or str(build_fmu("paper-nominal", output=Path(tmp) / "MiuraTube.fmu"))
-        md = read_model_description(fmu)
-        unzipped = extract(fmu)
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        outputs = [vr["tip_x"], vr["tip_y"]]
-        h, t_end = 1e-3, 6.0
-        n = int(round(t_end / h))
-        walls_in, walls_fmu, bares = [], [], []
-        res = None
-        for _ in range(args.repeats):
-            res = simulate("paper-nominal")
-            walls_in.append(res.wall_time)
-            w, st, bare, Y = fmu_run(unzipped, md, n, h, outputs)
-            walls_fmu.append(w)
-            bares.append(bare)
-        err = float(np.max(np.abs(Y[:, 0] - res.tip_x[1:])))
-    w_in, w_fmu = min(walls_in), min(walls_fmu)
-    rows = [
-        {"run": "in-process simulate (dt_out 1 ms)", "wall_s": w_in, "steps": res.stats["steps"],
-         "rhs_evaluations": res.stats["rhs_evaluations"], "ratio": 1.0},
-        {"run": "FMU via FMPy FMU2Slave (1 ms steps)", "wall_s": w_fmu, "steps": int(st["steps"]),
-         "rhs_evaluations": int(st["rhs_evaluations"]), "ratio": w_fmu / w_in},
-    ]
-    print(f"paper-nominal, t_end = {t_end} s, {n} communication steps, dopri5 rtol {res.scene.solver.rtol:g}; "
-          f"min of {args.repeats} repeats")
-    print(f"{'run':40s} {'wall (s)':>9s} {'steps':>7s} {'rhs evals':>10s} {'rhs/step':>9s} {'ratio':>6s}")
+        tmp = Path(tmp)
+        nominal = Unpacked(args.fmu or build_fmu("paper-nominal", output=tmp / "MiuraTube.fmu"))
+        boom_scene = load_scene("boom-on-spacecraft")
+        boom = Unpacked(build_fmu("boom-on-spacecraft", {"t_end": t_boom}, tmp / "Boom.fmu"))
+        trivial = Unpacked(build_trivial(tmp))
+        sc = load_scene("paper-nominal")
+        best: dict[str, tuple] = {}
+
+        def keep(key, wall, w, extra=None):
+            if key not in best or wall < best[key][0]:
+                best[key] = (wall, w, extra)
+
+        amp, f = 0.3, 5.0  # m/s2, Hz: base_acc_x(t_k), a new value every step
+        u_boom = (lambda k: {"base_acc_x": amp * math.sin(2 * math.pi * f * k * 1e-3)})
+        n_boom = round(t_boom / 1e-3)
+        for _ in range(repeats):
+            dense = simulate(sc)
+            keep("dense", dense.wall_time, dense.stats, dense)
+            stop = simulate(sc, options=dataclasses.replace(sc.solver, dense=False))
+            keep("stopping", stop.wall_time, stop.stats)
+            for h in (1e-3, 1e-2):
+                wall, w, Y = fmu_run(nominal, h, t_end, outputs)
+                keep(f"fmu{h}", wall, w, Y)
+            wall, w, _ = fmu_run(boom, 1e-3, t_boom, outputs + ["base_force_x"], inputs=u_boom)
+            keep("boom_fmu", wall, w)
+            wall, w = in_process_restarts(dataclasses.replace(boom_scene, t_end=t_boom), 1e-3, n_boom, u_boom)
+            keep("boom_in", wall, w)
+            keep("rt", round_trip(nominal, outputs, 5.0, 1000), {})
+            keep("rt_trivial", round_trip(trivial, ["a", "b"], 0.0, 1000), {})
+
+    ref = best["dense"][2]
+    w_dense = best["dense"][0]
+    err = {h: float(np.max(np.abs(best[f"fmu{h}"][2][:, 0] - ref.tip_x[round(h / 1e-3)::round(h / 1e-3)])))
+           for h in (1e-3, 1e-2)}
+
+    def row(run, key, baseline=None, ratio_to=None, n_comm=None, note=""):
+        wall, w, _ = best[key]
+        r = {"run": run, "wall_s": wall, "steps": int(w.get("steps", 0)), "rhs_evaluations": int(w.get("rhs_evaluations", 0)),
+             "communication_steps": n_comm or "", "ratio": wall / ratio_to if ratio_to else "",
+             "baseline": baseline or "", "note": note}
+        rows.append(r)
+        return r
+
+    row("in process, dense output (baseline)", "dense", n_comm=None)
+    row("in process, stopping at every 1 ms output", "stopping", "dense", w_dense)
+    r1 = row("FMU via FMPy, 1 ms steps", "fmu0.001", "dense", w_dense, 6000,
+             f"max |tip_x - in process| = {err[1e-3]:.2g} m")
+    row("FMU via FMPy, 10 ms steps", "fmu0.01", "dense", w_dense, 600, f"max |tip_x - in process| = {err[1e-2]:.2g} m")
+    row("FMU via FMPy, 1 ms steps, against stopping", "fmu0.001", "stopping", best["stopping"][0], 6000)
+    per_step_boom = (best["boom_fmu"][0] - best["boom_in"][0]) / n_boom
+    row(f"boom in process, stopping at every 1 ms ({t_boom:g} s)", "boom_in", n_comm=n_boom)
+    row(f"boom FMU, base_acc_x new every 1 ms step ({t_boom:g} s)", "boom_fmu", "boom in process", best["boom_in"][0],
+        n_boom, f"{per_step_boom * 1e6:.1f} us per step beyond the integration")
+    rt, rt0 = best["rt"][0], best["rt_trivial"][0]
+    rows.append({"run": "round trip: doStep 1 ms (interpolant) + getReal tip_x, tip_y", "wall_s": rt, "steps": "",
+                 "rhs_evaluations": "", "communication_steps": "", "ratio": rt / rt0, "baseline": "trivial FMU",
+                 "note": ""})
+    rows.append({"run": "round trip of a trivial pythonfmu FMU (the floor)", "wall_s": rt0, "steps": "",
+                 "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "", "note": ""})
+
+    print(f"paper-nominal, t_end = {t_end} s, dopri5 rtol {sc.solver.rtol:g}; min of {repeats} repeat(s); "
+          "FMPy FMU2Slave, stopTime given, tip_x and tip_y read every step")
+    print(f"{'run':62s} {'wall (s)':>10s} {'steps':>6s} {'rhs evals':>9s} {'ratio':>6s}  vs")
     for r in rows:
-        print(f"{r['run']:40s} {r['wall_s']:9.4f} {r['steps']:7d} {r['rhs_evaluations']:10d} "
-              f"{r['rhs_evaluations'] / r['steps']:9.2f} {r['ratio']:6.2f}")
-    print(f"per communication step overhead: {(w_fmu - w_in) / n * 1e6:.1f} us "
-          f"(bare fmi2DoStep(h=0) + fmi2GetReal round trip: {min(bares) * 1e6:.1f} us)")
-    print(f"max |tip_x(FMU) - tip_x(in process)| = {err:.3g} m")
-    print("goal ratio <= 2:", "met" if rows[1]["ratio"] <= 2 else "NOT met")
+        wall = f"{r['wall_s'] * 1e6:8.2f} us" if r["run"].startswith("round trip") else f"{r['wall_s']:10.4f}"
+        ratio = f"{r['ratio']:6.2f}" if r["ratio"] != "" else ""
+        print(f"{r['run']:62s} {wall:>10s} {r['steps']!s:>6s} {r['rhs_evaluations']!s:>9s} {ratio:>6s}  "
+              f"{r['baseline']}{'; ' + r['note'] if r['note'] else ''}")
+    print(f"FMU 1 ms beyond the dense baseline: {(r1['wall_s'] - w_dense) / 6000 * 1e6:.1f} us per communication step")
+    goals = [("FMU at 1 ms <= 2x the dense baseline", r1["ratio"] <= 2.0),
+             ("round trip <= 8 us", rt <= 8e-6),
+             ("boom, input new every step: <= 8 us per step beyond the integration", per_step_boom <= 8e-6)]
+    for text, ok in goals:
+        print(f"goal {text}: {'met' if ok else 'NOT met'}")
+    if max(err.values()) > 1e-9:
+        print(f"FMU and in-process dense differ by {max(err.values()):.3g} m (> 1e-9 m)")
+        return 1
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
