@@ -134,7 +134,7 @@ def test_fmpy_agrees_with_in_process_simulation(fmpy_nominal, reference):
 
 COMM_STEPS = (1e-4, 1e-3, 1e-2, 0.1)
 #: bound on |tip(h1) - tip(h2)| over common times: the solver's global error at rtol 1e-8, atol 1e-10
-STEP_BOUND = 1e-9  # m: observed 3e-11 m (h = 1e-4 against 1e-3); the tube is 50-300 mm long
+STEP_BOUND = 1e-9  # m: observed 6e-17 m (the same integrator steps, interpolated); the tube is 50-300 mm long
 
 
 def test_communication_step_independence(fmu_path):
