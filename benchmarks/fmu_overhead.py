@@ -17,7 +17,9 @@ Rows (paper-nominal, t_end 6 s, dopri5 rtol 1e-8; wall times are the minimum ove
 - the round trip: one fmi2DoStep of 1 ms that needs only the interpolant, plus fmi2GetReal of tip_x
   and tip_y (median of single timed pairs at t = 5..6 s, where the integrator's steps are about
   10 ms), and the same for a trivial pythonfmu FMU (two outputs, do_step sets one): the floor of any
-  pythonfmu FMU.
+  pythonfmu FMU;
+- RSS growth per fmi2Instantiate / 5 steps / fmi2FreeInstance cycle, for both FMUs in this process
+  (after 20 warm-up cycles; /proc/self/statm).
 
 Work counts (solver steps, RHS evaluations) come from the FMU state's carry buffer and from
 `SimulationResult.stats`. Goals (issue 13): FMU at 1 ms <= 2x the dense baseline; round trip <= 8 us;
@@ -29,8 +31,10 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import gc
 import json
 import math
+import os
 import statistics
 import sys
 import tempfile
@@ -144,6 +148,30 @@ def round_trip(fmu: Unpacked, outputs: list[str], t_from: float, n: int, h: floa
     return statistics.median(times)
 
 
+def rss_bytes() -> int:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def rss_per_cycle(fmu: Unpacked, cycles: int, warm: int = 20) -> float:
+    """RSS growth (bytes) per instantiate / 5 steps of 1 ms / free cycle, after `warm` cycles."""
+    def cycle():
+        s = fmu.open("cycle", stop=None)
+        for k in range(5):
+            s.doStep(k * 1e-3, 1e-3)
+        s.terminate()
+        s.freeInstance()
+
+    for _ in range(warm):
+        cycle()
+    gc.collect()
+    r0 = rss_bytes()
+    for _ in range(cycles):
+        cycle()
+    gc.collect()
+    return (rss_bytes() - r0) / cycles
+
+
 def in_process_restarts(scene, h: float, n: int, u_of_k) -> tuple[float, dict]:
     """The boom stepped in process as the FMU steps it when an input changes every step: one
     `Instance.integrate` per communication step (stopping there), the input of step k from u_of_k(k)."""
@@ -222,6 +250,8 @@ def main(argv=None) -> int:
             keep("boom_in", wall, w)
             keep("rt", round_trip(nominal, outputs, 5.0, 1000), {})
             keep("rt_trivial", round_trip(trivial, ["a", "b"], 0.0, 1000), {})
+        cycles = 50 if args.quick else 200
+        rss = {"MiuraTube": rss_per_cycle(nominal, cycles), "trivial": rss_per_cycle(trivial, cycles)}
 
     ref = best["dense"][2]
     w_dense = best["dense"][0]
@@ -252,11 +282,18 @@ def main(argv=None) -> int:
                  "note": ""})
     rows.append({"run": "round trip of a trivial pythonfmu FMU (the floor)", "wall_s": rt0, "steps": "",
                  "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "", "note": ""})
+    for name, b in rss.items():
+        rows.append({"run": f"RSS per instantiate / 5 steps / free cycle, {name} ({cycles} cycles)", "wall_s": "",
+                     "steps": "", "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "",
+                     "note": f"{b / 1024:.1f} kB"})
 
     print(f"paper-nominal, t_end = {t_end} s, dopri5 rtol {sc.solver.rtol:g}; min of {repeats} repeat(s); "
           "FMPy FMU2Slave, stopTime given, tip_x and tip_y read every step")
     print(f"{'run':62s} {'wall (s)':>10s} {'steps':>6s} {'rhs evals':>9s} {'ratio':>6s}  vs")
     for r in rows:
+        if r["run"].startswith("RSS"):
+            print(f"{r['run']:62s} {r['note']:>10s}")
+            continue
         wall = f"{r['wall_s'] * 1e6:8.2f} us" if r["run"].startswith("round trip") else f"{r['wall_s']:10.4f}"
         ratio = f"{r['ratio']:6.2f}" if r["ratio"] != "" else ""
         print(f"{r['run']:62s} {wall:>10s} {r['steps']!s:>6s} {r['rhs_evaluations']!s:>9s} {ratio:>6s}  "

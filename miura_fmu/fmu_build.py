@@ -239,7 +239,9 @@ def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref
 half-cells), after Wu, Fang, Chen, Xu, <i>Transient Dynamics of a Miura-Origami Tube during Free Deployment</i>.
 The generalized coordinates are the fold angles theta_i of the half-cells; the equations of motion come from the
 Lagrangian (kinetic energy of the facets, crease energies) and are integrated in compiled code
-(method {html.escape(cfg['solver']['method'])}, error controlled) once per communication step.
+(method {html.escape(cfg['solver']['method'])}, error controlled). The integrator steps across communication
+points and interpolates (dense output) until an input, a tunable parameter or a solver option gets a new value;
+then it restarts there (rk4 stops at every communication point).
 Effects built in: {', '.join(cfg['effects']) or 'none'}. N and the effects are fixed at build time.</p>
 <img src="model.png" alt="the tube at the start and at the end of the scene" style="max-width:100%">
 <h2>Built from</h2>
@@ -257,7 +259,8 @@ unless the effect contact is built in).</p>
 {rows}</table>
 <h2>State</h2>
 <p>canGetAndSetFMUstate and canSerializeFMUstate: the state holds the time, the ODE state, all parameter
-values, the solver's carried step size and counters, the start energies and positions.</p>
+values, everything the integrator carries (its lead point, step size, dense-output coefficients, counters and
+event monitors), the start energies and positions.</p>
 <h2>Reference result</h2>
 <p><code>{MODEL_IDENTIFIER}_ref.csv</code> (columns time, {', '.join(ref_cols)}) and
 <code>{MODEL_IDENTIFIER}_ref.opt</code>: the in-process simulation of the scene with the same solver

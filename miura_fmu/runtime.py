@@ -76,7 +76,7 @@ class SolverOptions:
     `dense` (adaptive methods): True integrates continuously over the whole output grid and
     interpolates the outputs (DOPRI5's order-4 continuous extension, RODAS4's order-3 one), so the
     output grid does not limit the step size; False stops the integrator at every output time (what
-    an FMU does at its communication points). RK4 is fixed-step and always stops at output times.
+    the FMU does when its master changes an input at every communication point). RK4 is fixed-step and always stops at output times.
     `max_steps` counts per output interval with dense = False, per run with dense = True.
     """
 
