@@ -1,10 +1,13 @@
-"""The pythonfmu slave of the Miura tube FMU: a thin adapter over `miura_fmu.runtime`.
+"""The engine of the Miura tube FMU's pythonfmu slave: a thin adapter over `miura_fmu.runtime`.
 
 Runs inside the FMU with numpy only (no casadi, no compiler). `build_fmu.py` ships, in
-``resources/``: this file (as ``miura_tube_slave.py``), the package ``miura_fmu_rt`` (copies of
-``miura_fmu/runtime.py`` and ``casadi_model/params.py``), ``model/`` (``libmiura.so`` +
+``resources/``: the slave script (`miura_fmu/fmu_script.py` as ``miura_tube_slave.py``, a thin
+`Fmi2Slave` whose instances each own a `MiuraTubeEngine`), the package ``miura_fmu_rt`` (copies of
+this file, ``miura_fmu/runtime.py`` and ``casadi_model/params.py``), ``model/`` (``libmiura.so`` +
 ``meta.json`` from `casadi_model.codegen.build_library`) and ``miura_fmu.json`` (the scene the FMU
-was built from: N, effects, parameter start values, input start values, solver options).
+was built from: N, effects, parameter start values, input start values, solver options). This
+module is imported once per process; pythonfmu re-executes only the small script at each
+fmi2Instantiate.
 
 The variables follow the compiled model (``CompiledModel.param_names``, ``input_names``,
 ``quad_names``, ``output_names``): only the effects built in appear. Units and descriptions come
@@ -134,13 +137,33 @@ class _Shim:
                     self.lib = None
 
 
-class MiuraTube(Fmi2Slave):
-    author = "miura-fmu"
-    description = "Transient deployment dynamics of a Miura-origami tube (Wu, Fang, Chen, Xu)"
+AUTHOR = "miura-fmu"
+DESCRIPTION = "Transient deployment dynamics of a Miura-origami tube (Wu, Fang, Chen, Xu)"
+#: the callbacks pythonfmu makes on a slave instance: the script's thin class routes them to its engine
+FMI_METHODS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step", "terminate",
+               "get_real", "get_integer", "get_boolean", "get_string", "set_real", "set_integer", "set_boolean",
+               "set_string", "_get_fmu_state", "_set_fmu_state")
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        res = Path(self.resources) if self.resources else Path(__file__).resolve().parent
+
+def state_to_bytes(state) -> bytes:
+    """A saved FMU state as bytes (fmi2SerializeFMUstate): JSON, floats round-trip exactly."""
+    return json.dumps(state, allow_nan=True).encode("utf-8")
+
+
+def state_from_bytes(data: bytes):
+    return json.loads(data.decode("utf-8"))
+
+
+class MiuraTubeEngine:
+    """Everything of one FMU instance: variables, parameters, stepping, state. `slave` is the pythonfmu
+    `Fmi2Slave` of the FMU's script (it holds the variable registry and the log queue); `folder` holds
+    ``miura_fmu.json`` and ``model/`` when the slave has no resources (at build time)."""
+
+    def __init__(self, slave: Fmi2Slave, folder: str | Path | None = None):
+        self.slave = slave
+        self.vars = slave.vars
+        self.resources = slave.resources
+        res = Path(self.resources) if self.resources else Path(folder)
         self._shim = _Shim(self.resources)
         cfg = json.loads((res / CONFIG_NAME).read_text())
         self.config = cfg
@@ -237,39 +260,39 @@ class MiuraTube(Fmi2Slave):
         R = self._R
         for j, nm in enumerate(self._real_outputs):
             desc = variable_info(nm)[1].replace("(2N,1)", f"({n2},1)").replace("x[2N]", f"x[{n2}]")
-            self.register_variable(Real(nm, causality=out, variability=Fmi2Variability.continuous,
+            self.slave.register_variable(Real(nm, causality=out, variability=Fmi2Variability.continuous,
                                         description=desc, getter=(lambda j=j: R[j])), nested=False)
         for nm in self._pnames:
             var = Fmi2Variability.tunable if nm in TUNABLE else Fmi2Variability.fixed
             vr = self._param_vr[nm]
-            self.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=var,
+            self.slave.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=var,
                                         initial=Fmi2Initial.exact, description=variable_info(nm)[1],
                                         getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_param(nm, v))),
                                    nested=False)
         for nm, vr in self._input_vr.items():
             desc = variable_info(nm)[1].replace("(2N,1)", f"({n2},1)")
-            self.register_variable(Real(nm, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+            self.slave.register_variable(Real(nm, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                                         description=desc + " (held constant over each communication step)",
                                         getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_input(nm, v))),
                                    nested=False)
         for nm, vr in self._solver_vr.items():
-            self.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
+            self.slave.register_variable(Real(nm, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
                                         initial=Fmi2Initial.exact, description=SOLVER_INFO[nm][1],
                                         getter=(lambda vr=vr: R[vr]), setter=(lambda v, nm=nm: self._set_solver(nm, v))),
                                    nested=False)
         contact = "contact" in self.model.effects
-        self.register_variable(Integer("fold_through", causality=out, variability=Fmi2Variability.discrete,
+        self.slave.register_variable(Integer("fold_through", causality=out, variability=Fmi2Variability.discrete,
                                        description="number of half-cells with |theta| > pi/2 (folded through the "
                                                    "flat-folded state: facets pass through each other"
                                                    + ("; with contact on, 0 unless contact is too soft)" if contact
                                                       else ")"),
                                        getter=self._fold_through), nested=False)
-        self.register_variable(Integer("solver_method", causality=Fmi2Causality.parameter,
+        self.slave.register_variable(Integer("solver_method", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
                                        description="integrator: 0 rk4 (fixed step), 1 dopri5 (adaptive), 2 rodas4 (stiff)",
                                        getter=lambda: self.solver_method,
                                        setter=lambda v: self._set_int("solver_method", v)), nested=False)
-        self.register_variable(Integer("max_steps", causality=Fmi2Causality.parameter,
+        self.slave.register_variable(Integer("max_steps", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.tunable, initial=Fmi2Initial.exact,
                                        description="largest number of solver steps in one communication step",
                                        getter=lambda: self.max_steps,
@@ -293,7 +316,7 @@ class MiuraTube(Fmi2Slave):
             self._shim.lib.miura_shim_log(int(status), category.encode(), msg.encode())
             self._shim.lib.miura_shim_status(int(status))
         else:
-            self.log(msg, status, category)
+            self.slave.log(msg, status, category)
 
     # -- parameters ------------------------------------------------------------------------
     def _set_param(self, name: str, value) -> None:
@@ -725,13 +748,6 @@ class MiuraTube(Fmi2Slave):
         except Exception as e:
             self._report(f"fmi2SetFMUstate: {type(e).__name__}: {e}")
 
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return json.dumps(state, allow_nan=True).encode("utf-8")
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
-        return json.loads(data.decode("utf-8"))
 
 
-__all__ = ["MiuraTube"]
+__all__ = ["FMI_METHODS", "MiuraTubeEngine", "state_from_bytes", "state_to_bytes"]

@@ -243,30 +243,31 @@ def rss_mb() -> float:
 
 
 def _child_memory(paths: dict, cycles: int, warm: int) -> None:
+    """Instantiate / 5 steps / free cycles of each FMU in `paths` in turn (key: the output to read)."""
     import gc
 
-    path = paths["nominal"]
-    _, _, vr = _unpacked(path)
+    for output, path in paths.items():
+        _, _, vr = _unpacked(path)
 
-    def cycle(i):
-        s, _ = open_slave(path, f"cycle{i}")
-        for k in range(5):
-            s.doStep(k * 1e-3, 1e-3)
-        tip = s.getReal([vr["tip_x"]])[0]
-        close(s)
-        return tip
+        def cycle(i, path=path, vr=vr, output=output):
+            s, _ = open_slave(path, f"cycle{i}")
+            for k in range(5):
+                s.doStep(k * 1e-3, 1e-3)
+            tip = s.getReal([vr[output]])[0]
+            close(s)
+            return tip
 
-    tips = {cycle(i) for i in range(warm)}
-    gc.collect()
-    r0 = rss_mb()
-    tips |= {cycle(i) for i in range(cycles)}
-    gc.collect()
-    r1 = rss_mb()
-    alive = sum(1 for o in gc.get_objects() if type(o).__name__ == "MiuraTube")
-    workspaces = sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance" and getattr(o, "_ws", None))
-    classes = sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__name__ == "MiuraTube")
-    print(json.dumps({"rss_before": r0, "rss_after": r1, "tips": len(tips), "alive": alive,
-                      "workspaces": workspaces, "classes": classes, "sys_path": len(sys.path)}), flush=True)
+        tips = {cycle(i) for i in range(warm)}
+        gc.collect()
+        r0 = rss_mb()
+        tips |= {cycle(i) for i in range(cycles)}
+        gc.collect()
+        r1 = rss_mb()
+        alive = sum(1 for o in gc.get_objects() if type(o).__name__ in ("MiuraTube", "MiuraTubeEngine"))
+        workspaces = sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance" and getattr(o, "_ws", None))
+        classes = sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__name__ == "MiuraTube")
+        print(json.dumps({"fmu": output, "rss_before": r0, "rss_after": r1, "tips": len(tips), "alive": alive,
+                          "workspaces": workspaces, "classes": classes, "sys_path": len(sys.path)}), flush=True)
 
 
 def run_child(mode: str, paths: dict, *args, timeout: float = 300) -> list[dict]:
@@ -359,32 +360,60 @@ def test_state_restored_after_an_error_continues_exactly(fmus):
 
 # -- 2. life cycles -----------------------------------------------------------------------------------
 CYCLES = 500
-#: RSS growth over 500 cycles. pythonfmu 0.7.0 compiles and executes the slave script at every
+#: RSS growth per cycle. pythonfmu 0.7.0 compiles and executes the slave script at every
 #: fmi2Instantiate and never releases a reference to the class it finds, so every instance leaves its
-#: class and module namespace behind: measured 51 MB over 500 cycles (~100 kB per instance) with the
-#: slave's own objects and C workspaces all freed (a tiny stub script importing the slave from a package
-#: would avoid it, but pythonfmu then segfaults at the second fmi2Instantiate). The bound holds that
-#: leak with room; the slave-level checks (no MiuraTube object, no C workspace left) are exact.
-MEMORY_BOUND_MB = 80.0
+#: class and the script's namespace behind. The script is a thin class (`miura_fmu/fmu_script.py`);
+#: the engine, tables and logic are in a module imported once, so what stays is small: measured
+#: 9.7 kB per cycle, against 3.3 kB for a trivial pythonfmu FMU in the same process (before: 106 kB,
+#: the whole slave module per instance). The slave-level checks (no instance or engine object, no C
+#: workspace left) are exact.
+MEMORY_BOUND_KB = 20.0
+TRIVIAL = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class Trivial(Fmi2Slave):
+    """Two outputs; do_step sets one."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.a = 0.0
+        self.b = 0.0
+        self.register_variable(Real("a", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
+        self.register_variable(Real("b", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
+
+    def do_step(self, current_time, step_size):
+        self.a = current_time + step_size
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def trivial_fmu(tmp_path_factory) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    d = tmp_path_factory.mktemp("trivial")
+    script = d / "trivial_slave.py"
+    script.write_text(TRIVIAL)
+    saved = set(sys.modules)
+    try:
+        return Path(FmuBuilder.build_FMU(script, dest=d))
+    finally:
+        for name in set(sys.modules) - saved:
+            if name == "trivial_slave":
+                del sys.modules[name]
 
 
 @pytest.mark.slow
-def test_500_instantiate_free_cycles_do_not_grow_memory_beyond_the_known_pythonfmu_leak(fmus):
-    (r,) = run_child("memory", fmus, CYCLES, 50, timeout=300)
-    growth = r["rss_after"] - r["rss_before"]
-    print(f"RSS {r['rss_before']:.1f} -> {r['rss_after']:.1f} MB over {CYCLES} cycles: {growth:+.1f} MB "
-          f"({1024 * growth / CYCLES:.0f} kB per cycle); {r['classes']} MiuraTube classes alive")
+def test_500_instantiate_free_cycles_grow_memory_by_at_most_20_kb_each(fmus, trivial_fmu):
+    """Measured beside a trivial pythonfmu FMU in the same process (pythonfmu's own leak is the floor)."""
+    r, t = run_child("memory", {"tip_x": fmus["nominal"], "a": trivial_fmu}, CYCLES, 50, timeout=300)
+    per_cycle = {x["fmu"]: 1024 * (x["rss_after"] - x["rss_before"]) / CYCLES for x in (r, t)}
+    print(f"RSS growth per instantiate / 5 steps / free cycle over {CYCLES} cycles: MiuraTube "
+          f"{per_cycle['tip_x']:.1f} kB, trivial FMU {per_cycle['a']:.1f} kB; {r['classes']} MiuraTube classes alive")
     assert r["tips"] == 1  # every cycle computed the same
-    assert r["alive"] == 0 and r["workspaces"] == 0  # no slave object, no C workspace survives its instance
-    assert growth < MEMORY_BOUND_MB, f"RSS grew {growth:.1f} MB over {CYCLES} cycles"
-
-
-@pytest.mark.xfail(strict=True, reason="pythonfmu 0.7.0 keeps each instance's class and module namespace "
-                                       "alive (~100 kB per fmi2Instantiate): docs/hard-cases.md")
-@pytest.mark.slow
-def test_500_cycles_grow_memory_by_less_than_5_mb(fmus):
-    (r,) = run_child("memory", fmus, CYCLES, 50, timeout=300)
-    assert r["rss_after"] - r["rss_before"] < 5.0
+    assert r["alive"] == 0 and r["workspaces"] == 0  # no slave or engine object, no C workspace survives
+    assert per_cycle["tip_x"] <= MEMORY_BOUND_KB, per_cycle
 
 
 def _run(s, vr, t0, h, n, names):
@@ -573,3 +602,10 @@ if __name__ == "__main__":
         _child_memory(paths, int(sys.argv[3]), int(sys.argv[4]))
     else:
         raise SystemExit(f"unknown mode {mode}")
+    # Every result is printed: leave without the process's exit handlers. pythonfmu 0.7.0's library
+    # finalizer (finalizePythonInterpreter) reads its interpreter state after a static destructor has
+    # freed it (valgrind: invalid reads at exit, with this code as before it); with several FMUs loaded
+    # that can corrupt the heap and abort the process after the last case (docs/hard-cases.md). A crash
+    # during a case still kills the child before its result is printed, which fails the tests.
+    sys.stdout.flush()
+    os._exit(0)

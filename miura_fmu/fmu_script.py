@@ -1,0 +1,39 @@
+"""The script pythonfmu runs at every fmi2Instantiate of the Miura tube FMU: a thin `Fmi2Slave`.
+
+`build_fmu.py` ships it as ``resources/miura_tube_slave.py``. pythonfmu 0.7.0 compiles and executes
+this script anew for each instance and keeps the class it finds alive, with its namespace. So the
+script holds only this small class; the variables, tables and logic are `miura_fmu.slave` (shipped
+as ``miura_fmu_rt/slave.py``), a module imported once per process. Each instance owns one
+`MiuraTubeEngine`, and the engine's methods are set on the instance, so the host's calls reach
+them directly (``do_step`` below is what `Fmi2Slave` requires of a class).
+"""
+from pathlib import Path
+
+from pythonfmu import Fmi2Slave
+
+try:  # inside the FMU: the copies shipped in resources/
+    from miura_fmu_rt import slave as engine_module
+    from miura_fmu_rt.params import TubeParameters
+except ImportError:  # in the repository (build time)
+    from casadi_model.params import TubeParameters
+    from miura_fmu import slave as engine_module
+
+
+class MiuraTube(Fmi2Slave):
+    author = engine_module.AUTHOR
+    description = engine_module.DESCRIPTION
+    _fmu_state_to_bytes = staticmethod(engine_module.state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(engine_module.state_from_bytes)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        folder = None if self.resources else Path(__file__).resolve().parent
+        self._engine = engine = engine_module.MiuraTubeEngine(self, folder)
+        for name in engine_module.FMI_METHODS:
+            setattr(self, name, getattr(engine, name))
+
+    def do_step(self, current_time, step_size):
+        return self._engine.do_step(current_time, step_size)
+
+
+__all__ = ["MiuraTube", "TubeParameters"]
