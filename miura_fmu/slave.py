@@ -211,6 +211,7 @@ class MiuraTubeEngine:
         n_pu = n_out + len(self._pnames)
         self._input_vr = {nm: n_pu + j for j, nm in enumerate(self._inames)}
         self._input_vr0 = n_pu
+        self._input_names_by_vr = {vr: nm for nm, vr in self._input_vr.items()}
         n_pu += len(self._inames)
         self._solver_vr = {nm: n_pu + j for j, nm in enumerate(SOLVER_INFO)}
         self._R = np.zeros(n_pu + len(SOLVER_INFO))
@@ -360,7 +361,8 @@ class MiuraTubeEngine:
         self._u[vr - self._input_vr0] = v
         self._R[vr] = v
         # the next step restarts here; outputs with direct feedthrough (base_force_*) are re-evaluated when read
-        self._changed = self._stale_k = self._stale = self._stale_d = True
+        # (theta, omega, x[i], y[i] do not depend on the inputs)
+        self._changed = self._stale = self._stale_d = True
 
     def _refresh(self, need: int = 3) -> None:
         """Evaluate the outputs at the current state with the current inputs: the model's (need >= 1),
@@ -670,7 +672,18 @@ class MiuraTubeEngine:
 
     def set_real(self, vrs, values):
         try:
-            self._set_real(vrs, values)
+            R, u0, inputs = self._R, self._input_vr0, self._input_names_by_vr
+            for vr, v in zip(vrs, values):
+                if vr in inputs:  # an input (the common case in a coupled run): no variable object needed
+                    if v == R[vr]:
+                        continue  # the value it had: not a change
+                    if not (-_INF < v < _INF):
+                        self._set_input(inputs[vr], v)  # reports it
+                        continue
+                    self._u[vr - u0] = R[vr] = v
+                    self._changed = self._stale = self._stale_d = True
+                else:
+                    self._set_real((vr,), (v,))
         except Exception as e:
             self._report(f"fmi2SetReal failed: {type(e).__name__}: {e}\n" + traceback.format_exc(limit=4))
 
