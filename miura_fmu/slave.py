@@ -559,9 +559,9 @@ class MiuraTubeEngine:
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
             t = self._t
-            if not (self._stepping and 0.0 < step_size < _INF and -self._t_tol <= current_time - t <= self._t_tol):
-                if not self._check_step(current_time, step_size):  # reports what is wrong
-                    return False
+            fast_ok = self._stepping and 0.0 < step_size < _INF and -self._t_tol <= current_time - t <= self._t_tol
+            if not fast_ok and not self._check_step(current_time, step_size):  # reports what is wrong
+                return False
             t1 = current_time + step_size
             t_stop = self._t_stop
             if self._snap_lo <= t1 <= self._snap_hi and t < t_stop:
