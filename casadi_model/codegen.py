@@ -36,7 +36,7 @@ CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 UNIT_OPTIMIZATION = {"unit_jacobian.c": "-O1"}
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 
-GENERATED = ("mass", "force", "power", "jacobian", "outputs", "vertices")
+GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices")
 
 
 def cache_root() -> Path:
@@ -135,6 +135,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         f"#define MIURA_NP {len(model.param_names)}",
         f"#define MIURA_NU {len(model.input_names)}",
         f"#define MIURA_NY {n_out}",
+        f"#define MIURA_NK {model.functions['kinematics'].size1_out(0)}",
         f"#define MIURA_NV {n_vert}",
         *([] if jacobian else _jacobian_stub(model.functions["jacobian"])),
         f'#include "{SOLVER_SOURCE.as_posix()}"',

@@ -3,9 +3,9 @@
 `build_fmu(scene, overrides, output)`:
 
 1. compiles the model (`casadi_model.codegen.build_library(N, effects)`, cached) and stages, for
-   pythonfmu's ``resources/``: the slave (`miura_fmu/slave.py` as ``miura_tube_slave.py``), the
-   numpy-only runtime (``miura_fmu_rt/``: copies of `miura_fmu/runtime.py` and
-   `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
+   pythonfmu's ``resources/``: the slave script (`miura_fmu/fmu_script.py` as
+   ``miura_tube_slave.py``), the numpy-only runtime (``miura_fmu_rt/``: copies of
+   `miura_fmu/slave.py`, `miura_fmu/runtime.py` and `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
    scene: N, effects, parameter start values, input start values = the schedules at t = 0, the
    schedules themselves for the record, solver options);
 2. writes the documentation: ``index.html``, ``model.png`` (initial and final shapes) and the
@@ -143,10 +143,11 @@ def scene_config(scene: Scene) -> dict:
 
 def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     """Write the slave script and its project files into `folder`; return the project files."""
-    shutil.copy2(HERE / "slave.py", folder / f"{SLAVE_MODULE}.py")
+    shutil.copy2(HERE / "fmu_script.py", folder / f"{SLAVE_MODULE}.py")
     rt = folder / "miura_fmu_rt"
     rt.mkdir()
     (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
+    shutil.copy2(HERE / "slave.py", rt / "slave.py")
     shutil.copy2(HERE / "runtime.py", rt / "runtime.py")
     shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
     mdir = folder / "model"
@@ -239,7 +240,9 @@ def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref
 half-cells), after Wu, Fang, Chen, Xu, <i>Transient Dynamics of a Miura-Origami Tube during Free Deployment</i>.
 The generalized coordinates are the fold angles theta_i of the half-cells; the equations of motion come from the
 Lagrangian (kinetic energy of the facets, crease energies) and are integrated in compiled code
-(method {html.escape(cfg['solver']['method'])}, error controlled) once per communication step.
+(method {html.escape(cfg['solver']['method'])}, error controlled). The integrator steps across communication
+points and interpolates (dense output) until an input, a tunable parameter or a solver option gets a new value;
+then it restarts there (rk4 stops at every communication point).
 Effects built in: {', '.join(cfg['effects']) or 'none'}. N and the effects are fixed at build time.</p>
 <img src="model.png" alt="the tube at the start and at the end of the scene" style="max-width:100%">
 <h2>Built from</h2>
@@ -257,7 +260,8 @@ unless the effect contact is built in).</p>
 {rows}</table>
 <h2>State</h2>
 <p>canGetAndSetFMUstate and canSerializeFMUstate: the state holds the time, the ODE state, all parameter
-values, the solver's carried step size and counters, the start energies and positions.</p>
+values, everything the integrator carries (its lead point, step size, dense-output coefficients, counters and
+event monitors), the start energies and positions.</p>
 <h2>Reference result</h2>
 <p><code>{MODEL_IDENTIFIER}_ref.csv</code> (columns time, {', '.join(ref_cols)}) and
 <code>{MODEL_IDENTIFIER}_ref.opt</code>: the in-process simulation of the scene with the same solver

@@ -4,9 +4,13 @@ This is what runs inside the FMU. A model library (built by `casadi_model.codege
 
     miura_new / miura_free / miura_reset          one workspace per instance
     miura_integrate(ws, method, t0, t1, x, p, u, opts)      x in place
+    miura_advance(ws, method, t, t_target, t_stop, x, p, u, opts, restart)
+                                                  x in place, continuing from the lead point
     miura_simulate(ws, method, t[], nt, p, u, opts, X, Y, &reached)
-    miura_rhs / miura_jac / miura_outputs / miura_vertices
+    miura_rhs / miura_jac / miura_outputs / miura_kinematics / miura_vertices
     miura_carry_get / miura_carry_set             solver state carried between calls
+    miura_cosim_bind / miura_cosim_step / miura_cosim_outputs
+                                                  miura_advance and miura_outputs on arrays bound once
 
 State x = (q, q', E) as listed in ``meta.json`` ('state_names').
 """
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,10 +41,19 @@ STATUS = {
         "add the `contact` effect or reduce the load"),
 }
 CARRY_FIELDS = ("h_next", "rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps",
-                "accepted_steps", "rejected_steps", "last_status", "h_last")
+                "accepted_steps", "rejected_steps", "last_status", "h_last", "lead", "t_lead", "t_prev", "h_dense")
+#: carry fields that are counts (the others are times and step sizes)
+_COUNTS = frozenset({"rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps", "accepted_steps",
+                     "rejected_steps", "last_status", "lead"})
 MONITOR_FIELDS = ("fold_first_time", "fold_count", "max_abs_q", "max_abs_q_time", "zero_first_time", "zero_count")
 
 _dp = ctypes.POINTER(ctypes.c_double)
+
+
+def monitors_of(carry: np.ndarray, n_dof: int, n_mon: int) -> np.ndarray:
+    """The monitors in a carry buffer (see `Instance.monitors`)."""
+    k = len(CARRY_FIELDS)
+    return np.asarray(carry[k:k + n_dof * n_mon]).reshape(n_dof, n_mon)
 
 
 def _ptr(a: np.ndarray):
@@ -62,7 +76,7 @@ class SolverOptions:
     `dense` (adaptive methods): True integrates continuously over the whole output grid and
     interpolates the outputs (DOPRI5's order-4 continuous extension, RODAS4's order-3 one), so the
     output grid does not limit the step size; False stops the integrator at every output time (what
-    an FMU does at its communication points). RK4 is fixed-step and always stops at output times.
+    the FMU does when its master changes an input at every communication point). RK4 is fixed-step and always stops at output times.
     `max_steps` counts per output interval with dense = False, per run with dense = True.
     """
 
@@ -121,6 +135,14 @@ class CompiledModel:
         L.miura_free.argtypes = [ctypes.c_void_p]
         L.miura_reset.argtypes = [ctypes.c_void_p]
         L.miura_integrate.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, _dp, _dp, _dp, _dp]
+        L.miura_advance.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                    _dp, _dp, _dp, _dp, ctypes.c_int]
+        L.miura_cosim_bind.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, _dp, _dp, _dp, _dp]
+        L.miura_cosim_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                       ctypes.c_int]
+        L.miura_cosim_outputs.argtypes = [ctypes.c_void_p]
+        L.miura_cosim_kinematics.argtypes = [ctypes.c_void_p]
+        L.miura_kinematics.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
         L.miura_simulate.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, ctypes.c_int, _dp, _dp, _dp, _dp, _dp,
                                      ctypes.POINTER(ctypes.c_int)]
         for name in ("miura_rhs", "miura_jac", "miura_outputs"):
@@ -128,9 +150,10 @@ class CompiledModel:
         L.miura_vertices.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
         L.miura_carry_get.argtypes = [ctypes.c_void_p, _dp]
         L.miura_carry_set.argtypes = [ctypes.c_void_p, _dp]
-        dims = (ctypes.c_int * 9)()
+        dims = (ctypes.c_int * 10)()
         L.miura_dims(dims)
-        self.n_dof, self.n_quad, self.n_param, self.n_input, self.n_out, self.n_vert, self.n_state, self.n_carry, self.n_mon = list(dims)
+        (self.n_dof, self.n_quad, self.n_param, self.n_input, self.n_out, self.n_vert, self.n_state, self.n_carry,
+         self.n_mon, self.n_kin) = list(dims)
         if self.n_dof != self.meta["n_dof"] or self.n_param != len(self.meta["param_names"]):
             raise RuntimeError(f"compiled model in {folder} does not match its meta.json")
         self.N = int(self.meta["N"])
@@ -221,12 +244,11 @@ class Instance:
 
     def stats(self) -> dict:
         c = self.carry()
-        return {k: (float(c[i]) if k in ("h_next", "h_last") else int(c[i])) for i, k in enumerate(CARRY_FIELDS)}
+        return {k: (int(c[i]) if k in _COUNTS else float(c[i])) for i, k in enumerate(CARRY_FIELDS)}
 
     def monitors(self) -> np.ndarray:
         """Per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count."""
-        c = self.carry()
-        return c[len(CARRY_FIELDS):].reshape(self.model.n_dof, self.model.n_mon)
+        return monitors_of(self.carry(), self.model.n_dof, self.model.n_mon)
 
     # -- evaluation -------------------------------------------------------------------------
     def _vec(self, v, n, what):
@@ -259,6 +281,15 @@ class Instance:
         """theta, omega, x[i], y[i] of vertices (i,1), T, V (see meta 'output_names')."""
         return self._call("miura_outputs", self.model.n_out, x, p, u)
 
+    def kinematics(self, x, p) -> np.ndarray:
+        """The leading outputs theta, omega, x[i], y[i] alone (4 x 2N values, no energies)."""
+        m = self.model
+        x, p = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p")
+        out = np.empty(m.n_kin)
+        if m.lib.miura_kinematics(self._ws, _ptr(x), _ptr(p), _ptr(out)):
+            raise SolverError(3, "miura_kinematics")
+        return out
+
     def vertices(self, x, p) -> np.ndarray:
         """Vertices (i,j), j = 1..4, i = 0..2N: array (4, 2N+1, 3)."""
         m = self.model
@@ -274,6 +305,15 @@ class Instance:
         if method == METHODS["rodas4"]:
             self.model.ensure_jacobian()
         return self.model.lib.miura_integrate(self._ws, method, t0, t1, _ptr(x), _ptr(p), _ptr(u), _ptr(opts))
+
+    def advance(self, t: float, t_target: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
+                method: int, t_stop: float = math.inf, restart: bool = False) -> int:
+        """The state x at t (modified in place) becomes the state at t_target, continuing from the lead
+        point of the last call (see miura_advance); return the status. On failure nothing changes."""
+        if method == 2 and not self.model.jacobian_bound:  # rodas4 on a library built without its Jacobian
+            self.model.ensure_jacobian()
+        return self.model.lib.miura_advance(self._ws, method, t, t_target, t_stop, _ptr(x), _ptr(p), _ptr(u),
+                                            _ptr(opts), int(restart))
 
     def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
         """States and outputs at the grid t; returns (X, Y, status, reached index)."""
