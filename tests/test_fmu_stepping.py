@@ -28,13 +28,13 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from miura_fmu.fmu_build import build_fmu
-from miura_fmu.runtime import CARRY_FIELDS, SolverOptions, monitors_of
-from miura_fmu.scenes import load_scene
-from miura_fmu.simulate import simulate
+from miura_fmu.fmu_build import build_fmu  # noqa: E402
+from miura_fmu.runtime import CARRY_FIELDS, SolverOptions, monitors_of  # noqa: E402
+from miura_fmu.scenes import load_scene  # noqa: E402
+from miura_fmu.simulate import simulate  # noqa: E402
 
 T_END = 1.0  # s: the transient, with the fold-through of half-cell 1 at 0.017 s
 PUSH = -10.0  # N on the tip without contact: a half-cell folds over itself at about 0.106 s
