@@ -385,7 +385,7 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
     try:
         jobs = max(1, os.cpu_count() or 1)
         _progress(f"compiling the model's derivatives for CVODES ({_describe(N, effects, per_half_cell)}), once per "
-                  f"model: about {2.5 * _rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
+                  f"model: about {6.0 * _rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
         t0 = time.perf_counter()
         model = build_model(N, effects, per_half_cell)
         funcs = derivative_functions(model)
