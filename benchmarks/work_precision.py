@@ -201,6 +201,60 @@ def cvodes_row(scene_name, scene, ref, rtol, opts, variant, repeats):
 
 
 # ---- plain NumPy + SciPy -------------------------------------------------------------------------
+# ---- the strong baseline: the model as one SX expression graph, CasADi's CVODES (as a user writes it) ----
+def cvodes_sx_row(scene_name, scene, ref, rtol, opts, variant, repeats):
+    """CVODES with its default options (BDF) on the SX graph of x' = (q', M^-1 f, P): what a CasADi user
+    writes in ten lines (`ca.integrator("cvodes", {"x": x, "ode": expr})`), evaluated by CasADi's SX VM,
+    with the Jacobian CasADi derives from the same graph."""
+    import casadi as ca
+
+    from casadi_model.lagrangian import build_model
+
+    P = scene.params
+    m = build_model(P.N, scene.effects)
+    lib = CompiledModel.load(model_library(P.N, scene.effects))
+    inst = lib.instance()
+    p = np.array(P.values_for(m.param_names))
+    u = np.zeros(len(m.input_names))
+    n = m.n_dof
+    x = ca.SX.sym("x", m.n_state)
+    q, qd = x[:n], x[n:2 * n]
+    M = m.functions["mass"](q, p)
+    f = m.functions["force"](q, qd, p, u)
+    ode = ca.vertcat(qd, ca.solve(M, f), m.functions["power"](q, qd, p, u))
+    dae = {"x": x, "ode": ode}
+    nt = scene.grid_size
+    t = np.linspace(0.0, scene.dt_out * (nt - 1), nt)
+    x0 = initial_state(scene, lib)
+
+    def go():
+        I = ca.integrator("I", "cvodes", dae, 0.0, list(t[1:]),
+                          {"reltol": rtol, "abstol": rtol / 100, "max_num_steps": 100_000, **opts})
+        t0 = time.perf_counter()
+        try:
+            res = I(x0=x0)
+            Xo = np.array(res["xf"]).T
+            err = ""
+        except RuntimeError as exc:
+            Xo, err = None, str(exc).strip().splitlines()[-1][:200]
+        return time.perf_counter() - t0, (Xo, err, I.stats())
+
+    w, (X, err, st), n_rep = timed(go, repeats)
+    status, message, tx, ty = "success", "", None, None
+    if X is not None and np.all(np.isfinite(X)):
+        Y = np.array([inst.outputs(xi, p, u) for xi in np.vstack([x0, X])])
+        n2 = 2 * P.N
+        tx, ty = Y[:, 3 * n2 - 1], Y[:, 4 * n2 - 1]
+    else:
+        status, message = "failure", err or "non-finite state"
+    e = errors(t, tx, ty, ref)
+    return {"scene": scene_name, "family": "casadi-sx", "method": "cvodes", "variant": variant, "rtol": rtol,
+            "atol": rtol / 100, "h": "", "dense": "", "status": status, "message": message, "wall_s": w, "repeats": n_rep,
+            "rhs_evaluations": st.get("nfevals", ""), "jacobian_evaluations": st.get("n_call_jacF", ""),
+            "lu_decompositions": st.get("nlinsetups", ""), "steps": st.get("nsteps", ""),
+            "rejected_steps": st.get("netfails", ""), **e, "note": "SX expression graph (the strong baseline)"}
+
+
 def numpy_row(scene_name, scene, ref, method, rtol, repeats):
     from numpy_model import NumpyTube
     from scipy.integrate import solve_ivp
@@ -428,8 +482,12 @@ def summary(rows, scal, build_rows, refs, quick):
     best_c = cheapest(rows, nom, lambda r: r["family"] == "compiled", tol)
     best_np = cheapest(rows, nom, lambda r: r["family"] == "numpy-scipy", tol)
     best_cv = cheapest(rows, nom, lambda r: r["family"] == "casadi-vm", tol)
+    best_sx = cheapest(rows, nom, lambda r: r["family"] == "casadi-sx", tol)
     S["nominal_tip_tol_m"] = tol
-    for k, r in (("compiled", best_c), ("numpy_scipy", best_np), ("casadi_vm_cvodes", best_cv)):
+    if best_c and best_sx:
+        S["speedup_vs_casadi_sx_cvodes"] = best_sx["wall_s"] / best_c["wall_s"]
+    for k, r in (("compiled", best_c), ("numpy_scipy", best_np), ("casadi_vm_cvodes", best_cv),
+                 ("casadi_sx_cvodes", best_sx)):
         S[f"nominal_best_{k}"] = None if r is None else {x: r[x] for x in ("method", "variant", "rtol", "h", "dense",
                                                                            "wall_s", "tip_error_max", "rhs_evaluations")}
     if best_c and best_np:
@@ -495,6 +553,7 @@ def plan(quick: bool, sc: dict):
             runs += [(name, "dopri5", (rt, True)) for rt in (1e-6, 1e-8)] + [(name, "dopri5", (1e-8, False))]
             runs += [(name, "rodas4", (1e-6, True))]
             runs += [(name, "cvodes", (1e-8, "bdf"))]
+            runs += [(name, "cvodes-sx", (1e-6, "bdf"))]
             runs += [(name, "numpy", ("DOP853", 1e-7))]
             continue
         runs += [(name, "rk4", h) for h in (1e-3, 5e-4, 2.5e-4, 1e-4)]
@@ -513,6 +572,8 @@ def plan(quick: bool, sc: dict):
             runs += [(name, "rodas4", (rt, True)) for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)]
             if name in ("paper-nominal", "long tube (N 12)"):
                 runs += [(name, "cvodes", (rt, v)) for rt in (1e-4, 1e-5, 1e-6, 1e-8, 1e-10)
+                         for v in ("bdf", "adams functional")]
+                runs += [(name, "cvodes-sx", (rt, v)) for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10)
                          for v in ("bdf", "adams functional")]
             else:
                 runs += [(name, "cvodes", (1e-8, "bdf"))]
@@ -574,6 +635,38 @@ CVODES_VARIANTS = {
 }
 
 
+def strong_baseline(out: Path, repeats: int) -> int:
+    """The nominal scene against the strong baseline in one run: compiled dopri5 (dense) at rtol 1e-5,
+    1e-6, 1e-8 and CVODES on the SX graph (BDF rtol 1e-4 .. 1e-8, Adams 1e-6, 1e-8); prints the table
+    and the ratios at tip error <= 1e-6 m and <= 1e-8 m, and writes work_precision_sx.csv."""
+    sc = load_scene("paper-nominal")
+    ref = reference(sc, SolverOptions(method="dopri5", rtol=1e-11, atol=1e-13))
+    rows = [compiled_row("paper-nominal", sc, SolverOptions(method="dopri5", rtol=rt, atol=rt / 100), ref, repeats)
+            for rt in (1e-5, 1e-6, 1e-8)]
+    rows += [cvodes_sx_row("paper-nominal", sc, ref, rt, CVODES_VARIANTS["bdf"], "bdf", repeats)
+             for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)]
+    rows += [cvodes_sx_row("paper-nominal", sc, ref, rt, CVODES_VARIANTS["adams functional"], "adams functional", repeats)
+             for rt in (1e-6, 1e-8)]
+    out.mkdir(parents=True, exist_ok=True)
+    keys = list(rows[0])
+    with open(out / "work_precision_sx.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    print("| run | rtol | wall (ms) | tip error (m) | RHS evaluations | steps |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for r in rows:
+        name = "compiled dopri5, dense" if r["family"] == "compiled" else f"SX + CVODES ({r['variant']})"
+        print(f"| {name} | {r['rtol']:g} | {r['wall_s'] * 1e3:.1f} | {r['tip_error_max']:.2g} | {r['rhs_evaluations']} | {r['steps']} |")
+    for tol in (1e-6, 1e-8):
+        c = cheapest(rows, "paper-nominal", lambda r: r["family"] == "compiled", tol)
+        b = cheapest(rows, "paper-nominal", lambda r: r["family"] == "casadi-sx", tol)
+        if c and b:
+            print(f"tip error <= {tol:g} m: compiled {c['wall_s'] * 1e3:.1f} ms (rtol {c['rtol']:g}) against SX + CVODES "
+                  f"{b['wall_s'] * 1e3:.1f} ms ({b['variant']}, rtol {b['rtol']:g}): {b['wall_s'] / c['wall_s']:.1f}x")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="CI smoke test: nominal scene over 1 s, a few runs")
@@ -583,7 +676,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-fmu", action="store_true")
     ap.add_argument("--fmu-only", action="store_true",
                     help="rerun only the FMU rows and merge them into an existing full-run CSV")
+    ap.add_argument("--strong-baseline", action="store_true",
+                    help="only the nominal scene against CVODES on the SX graph (one run; a few seconds)")
     args = ap.parse_args(argv)
+    if args.strong_baseline:
+        return strong_baseline(Path(args.out_dir), args.repeats or 3)
     if args.fmu_only:
         return fmu_only(Path(args.out_dir), args.repeats or 3)
     quick = args.quick
@@ -633,6 +730,9 @@ def main(argv=None) -> int:
             elif kind == "cvodes":
                 rt, v = arg
                 rows.append(cvodes_row(name, scene, ref, rt, CVODES_VARIANTS[v], v, repeats))
+            elif kind == "cvodes-sx":
+                rt, v = arg
+                rows.append(cvodes_sx_row(name, scene, ref, rt, CVODES_VARIANTS[v], v, repeats))
             elif kind == "numpy":
                 m, rt = arg
                 rows.append(numpy_row(name, scene, ref, m, rt, repeats if rt > 1e-9 else 1))
