@@ -46,8 +46,10 @@ from .reference import BAND_X, BAND_Y
 #: further IPOPT options: the constraint (mm) is met to 1e-6 mm; a simulation-based J is noisy at the level of
 #: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-3 relative over 5 iterations
 #: (nominal, 12 dampers: the same J to 1e-5 as with 1e-4, in 44 iterations instead of 56)
+#: A limited-memory history of 20 pairs (IPOPT's default is 6): 12 dampers in 38 iterations instead of 44.
 IPOPT_OPTIONS: dict = {"constr_viol_tol": 1e-6, "acceptable_tol": 1.0, "acceptable_iter": 5,
-                        "acceptable_obj_change_tol": 1e-3, "acceptable_constr_viol_tol": 1e-4}
+                        "acceptable_obj_change_tol": 1e-3, "acceptable_constr_viol_tol": 1e-4,
+                        "limited_memory_max_history": 20}
 
 
 class _Cached(ca.Callback):

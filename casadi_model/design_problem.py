@@ -205,7 +205,7 @@ class DampingProblem:
     """The design problem of one tube and its initial state (see the module doc).
 
     ``p`` is the model parameter vector (``model.param_names``), ``x0`` = (q0, q0') the initial state.
-    Design variables are scaled by their start values: w = d / d_start.
+    Design variables are scaled: w = c0_i / 0.01 N s/rad, and k, mu, lambda by the scene's values.
     """
 
     def __init__(self, model: DesignModel, p, x0, settings: DesignSettings, q_final_guess=None):
@@ -223,10 +223,11 @@ class DampingProblem:
             raise ValueError("without the `transverse` effect all half-cells fold alike and only the sum of the "
                              "c0_i matters: a per-half-cell design is meaningless here; design one c0")
         self.others = [v for v in s.vary if v != "c0"]
-        self.other_index = [names.index(v) for v in self.others]
         for v in self.others:
             if v not in names:
-                raise ValueError(f"--vary {v}: the model has no parameter `{v}` (effects {list(model.effects)})")
+                raise ValueError(f"--vary {v}: the model has no parameter `{v}` (effects {list(model.effects)}; "
+                                 "lambda needs the `transverse` effect)")
+        self.other_index = [names.index(v) for v in self.others]
         self.scale = np.concatenate([np.full(self.n_c, 0.01), [abs(self.p[i]) for i in self.other_index]])
         self.n_w = self.scale.size
         w = ca.MX.sym("w", self.n_w)

@@ -261,6 +261,7 @@ def test_robust_design_over_three_scenarios(co_scene):
     (["--scenario", "N=2"], "cannot change `N`", 2),
     (["--vary", "k", "--scenario", "k=0.03"], "is a design variable", 2),
     (["--base-force-max", "-1"], "base_force_max", 2),
+    (["stiff-creases-rigid", "--vary", "lambda"], "needs the `transverse` effect", 2),
     (["--vary", "k", "--bounds", "k=0.07:0.08", "--base-force-max", "0.05"], "Infeasible", 1),
 ])
 def test_cli_codesign_bad_input_and_infeasible_limits(capsys, argv, needle, code):
