@@ -36,6 +36,9 @@ CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 UNIT_OPTIMIZATION = {"unit_jacobian.c": "-O1"}
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 
+#: CasADi's code generator settings for every generated file
+CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
+
 GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices")
 
 
@@ -97,7 +100,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
     `mz_jacobian` as a call through a pointer that `miura_set_jacobian` binds to the separate
     Jacobian library (`build_jacobian_library`), built on first use by a method that needs it.
     """
-    cg = ca.CodeGenerator("model.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"})
+    cg = ca.CodeGenerator("model.c", CODEGEN_OPTIONS)
     sizes = {}
     for key in GENERATED:
         f = model.functions[key]
@@ -112,16 +115,13 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         model.functions["jac_column"].n_instructions())
     cg.generate(str(folder) + os.sep)  # model.c: the whole model in one file (its size is reported)
     # one translation unit per function, compiled in parallel, and a header that declares them all
-    hg = ca.CodeGenerator("model_all.c", {"with_header": True, "casadi_real": "double", "casadi_int": "long long int"})
+    hg = ca.CodeGenerator("model_all.c", {**CODEGEN_OPTIONS, "with_header": True})
     for key in GENERATED:
         f = model.functions[key]
         hg.add(f)
         if key == "jacobian" and not jacobian:
             continue
-        ug = ca.CodeGenerator(f"unit_{key}.c", {"with_header": False, "casadi_real": "double",
-                                                 "casadi_int": "long long int"})
-        ug.add(f)
-        ug.generate(str(folder) + os.sep)
+        _write_unit(f, f"unit_{key}.c", folder)
     hg.generate(str(folder) + os.sep)
     (folder / "model_all.c").unlink()
     n_out = model.functions["outputs"].size1_out(0)
@@ -178,45 +178,25 @@ def build_jacobian_library(N: int, effects=("transverse", "damping"), *, per_hal
     (cached like the model); `miura_fmu.runtime.CompiledModel.bind_jacobian` plugs it in."""
     effects = normalize_effects(effects)
     key = jacobian_library_key(N, effects, per_half_cell)
-    root = cache_root()
-    entry = root / key
     lib = "libmiura_jacobian.so" if sys.platform != "win32" else "miura_jacobian.dll"
-    if not force and (entry / "meta.json").exists() and (entry / lib).exists():
-        return entry
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
-    try:
+
+    def build(tmp: Path) -> None:
         _progress(f"compiling the model's Jacobian for rodas4 ({_describe(N, effects, per_half_cell)}), once per "
                   f"model: about {_rough_seconds(N, effects) - _rough_seconds(N, effects, False):.0f} s ...")
         t0 = time.perf_counter()
         model = build_model(N, effects, per_half_cell)
-        ug = ca.CodeGenerator("unit_jacobian.c", {"with_header": False, "casadi_real": "double",
-                                                   "casadi_int": "long long int"})
-        ug.add(model.functions["jacobian"])
-        ug.generate(str(tmp) + os.sep)
+        unit = _write_unit(model.functions["jacobian"], "unit_jacobian.c", tmp)
         t1 = time.perf_counter()
-        flags = ["-fPIC", "-fno-fast-math", UNIT_OPTIMIZATION.get("unit_jacobian.c", "-O2")]
-        times = _compile_units(tmp, [tmp / "unit_jacobian.c"], lib, flags, 1)
-        for o in tmp.glob("*.o"):
-            o.unlink()
+        flags = ["-fPIC", "-fno-fast-math", UNIT_OPTIMIZATION.get(unit.name, "-O2")]
+        times = _compile_units(tmp, [unit], lib, flags, 1)
         t2 = time.perf_counter()
         (tmp / "meta.json").write_text(json.dumps({"key": key, "N": N, "effects": list(effects),
                                                    "per_half_cell": list(per_half_cell), "library": lib,
                                                    "time_codegen": t1 - t0, "time_compile": t2 - t1,
                                                    "compile_seconds": times}, indent=1))
-        if entry.exists():
-            shutil.rmtree(entry, ignore_errors=True)
-        try:
-            os.rename(tmp, entry)
-        except OSError:
-            if not (entry / "meta.json").exists():
-                raise
-            shutil.rmtree(tmp, ignore_errors=True)
         _progress(f"compiled the Jacobian {key} in {t2 - t0:.1f} s")
-        return entry
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    return _cached_build(key, lib, force, build)
 
 
 def compile_library(folder: Path) -> dict:
@@ -224,10 +204,7 @@ def compile_library(folder: Path) -> dict:
     the seconds each unit took."""
     units = sorted(folder.glob("unit_*.c"), key=lambda u: -u.stat().st_size) + [folder / "glue.c"]
     flags = [f for f in CFLAGS if f != "-shared"]
-    times = _compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION)
-    for o in folder.glob("*.o"):
-        o.unlink()
-    return times
+    return _compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION)
 
 
 def _rough_seconds(N: int, effects, jacobian: bool = True) -> float:
@@ -250,13 +227,8 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
     """
     effects = normalize_effects(effects)
     key = model_key(N, effects, per_half_cell, kind="model" if jacobian else "model:lazy-jacobian")
-    root = cache_root()
-    entry = root / key
-    if not force and (entry / "meta.json").exists() and (entry / LIBRARY_NAME).exists():
-        return entry
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
-    try:
+
+    def build(tmp: Path) -> None:
         _progress(f"compiling the model ({_describe(N, effects, per_half_cell)}), once per model: "
                   f"about {_rough_seconds(N, effects, jacobian):.0f} s ...")
         t0 = time.perf_counter()
@@ -279,8 +251,26 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
             "library": LIBRARY_NAME, **sizes,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-        complete = (entry / "meta.json").exists() and (entry / LIBRARY_NAME).exists()
-        if entry.exists() and (force or not complete):
+        _progress(f"compiled model {key} in {t3 - t0:.1f} s (cached in {cache_root()})")
+
+    return _cached_build(key, LIBRARY_NAME, force, build)
+
+
+def _cached_build(key: str, library: str, force: bool, build) -> Path:
+    """The cache entry ``key`` (its ``library`` and ``meta.json``): returned as it is when complete
+    (unless ``force``), else ``build(tmp)`` writes both into a fresh folder beside it, which then
+    replaces the entry by an atomic rename; if another process finished the same entry first, its
+    build wins. A failed build leaves nothing behind."""
+    root = cache_root()
+    entry = root / key
+    complete = lambda: (entry / "meta.json").exists() and (entry / library).exists()  # noqa: E731
+    if not force and complete():
+        return entry
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
+    try:
+        build(tmp)
+        if entry.exists() and (force or not complete()):
             shutil.rmtree(entry, ignore_errors=True)  # rebuilt on request, or a broken entry
         try:
             os.rename(tmp, entry)  # atomic; fails if another process finished the same entry first
@@ -288,12 +278,18 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
             if not (entry / "meta.json").exists():
                 raise
             shutil.rmtree(tmp, ignore_errors=True)  # the other build of the same content wins
-        _progress(f"compiled model {key} in {t3 - t0:.1f} s (cached in {root})")
         return entry
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
 
+
+def _write_unit(f: ca.Function, name: str, folder: Path) -> Path:
+    """Generate one function (with what it calls) into its own translation unit ``folder/name``."""
+    cg = ca.CodeGenerator(name, CODEGEN_OPTIONS)
+    cg.add(f)
+    cg.generate(str(folder) + os.sep)
+    return folder / name
 
 # ---------------------------------------------------------------------------------------------
 # the derivative library: exported functions with their generated derivatives (CasADi externals)
@@ -363,6 +359,8 @@ def _compile_units(folder: Path, units: list[Path], library: str, flags: list[st
     proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"linking the generated code failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+    for u in units:
+        u.with_suffix(".o").unlink(missing_ok=True)
     return times
 
 
@@ -376,13 +374,8 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
     """
     effects = normalize_effects(effects)
     key = model_key(N, effects, per_half_cell, kind="derivatives:" + ",".join(DERIVATIVE_TREE))
-    root = cache_root()
-    entry = root / key
-    if not force and (entry / "meta.json").exists() and (entry / DERIVATIVE_LIBRARY).exists():
-        return entry
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
-    try:
+
+    def build(tmp: Path) -> None:
         jobs = max(1, os.cpu_count() or 1)
         _progress(f"compiling the model's derivatives for CVODES ({_describe(N, effects, per_half_cell)}), once per "
                   f"model: about {6.0 * _rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
@@ -390,14 +383,8 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
         model = build_model(N, effects, per_half_cell)
         funcs = derivative_functions(model)
         t1 = time.perf_counter()
-        units, sizes = [], {}
-        for f in funcs:
-            cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False, "casadi_real": "double",
-                                                    "casadi_int": "long long int"})
-            cg.add(f)
-            cg.generate(str(tmp) + os.sep)
-            units.append(tmp / f"{f.name()}.c")
-            sizes[f.name()] = int(f.n_instructions())
+        units = [_write_unit(f, f"{f.name()}.c", tmp) for f in funcs]
+        sizes = {f.name(): int(f.n_instructions()) for f in funcs}
         t2 = time.perf_counter()
         # the largest units first: the last one to finish bounds the wall time
         units.sort(key=lambda u: -u.stat().st_size)
@@ -410,18 +397,6 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
                 "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,
                 "casadi_version": ca.__version__, "compiler": compiler(), "cflags": DERIVATIVE_CFLAGS}
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-        for f in tmp.glob("*.o"):
-            f.unlink()
-        if entry.exists():
-            shutil.rmtree(entry, ignore_errors=True)
-        try:
-            os.rename(tmp, entry)
-        except OSError:
-            if not (entry / "meta.json").exists():
-                raise
-            shutil.rmtree(tmp, ignore_errors=True)
         _progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
-        return entry
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    return _cached_build(key, DERIVATIVE_LIBRARY, force, build)
