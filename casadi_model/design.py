@@ -39,7 +39,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from .design_problem import DampingProblem, design_model, equilibrium, ks_max, problem_for_scene
+from .design_problem import DampingProblem, ScalarOutputs, design_model, equilibrium, ks_max, problem_for_scene
 from .design_settings import DEFAULT_BOUNDS, VARIABLES, DesignResult, DesignSettings
 from .reference import BAND_X, BAND_Y
 
@@ -52,29 +52,19 @@ IPOPT_OPTIONS: dict = {"constr_viol_tol": 1e-6, "acceptable_tol": 1.0, "acceptab
                         "limited_memory_max_history": 20}
 
 
-class _Cached(ca.Callback):
-    """The problem's scalar outputs (J_i, KS_i of every scenario) for IPOPT with a one-point cache:
-    IPOPT asks for f and g, and for grad f and jac g, at the same point; each pair then costs one
-    integration per scenario (a forward pass; a forward and an adjoint pass for the derivatives)."""
+class _Cached:
+    """The problem's scalar outputs (J_i and the limits of every scenario) for IPOPT with a one-point
+    cache: IPOPT asks for f and g, and for grad f and jac g, at the same point; each pair then costs
+    one integration per scenario (a forward pass; a forward and an adjoint pass for the derivatives).
+    Calling it with the MX variables gives those outputs as a CasADi function (`ScalarOutputs`)."""
 
     def __init__(self, name: str, fg: ca.Function, counts: dict):
-        ca.Callback.__init__(self)
         self.fg, self.jac, self.counts = fg, fg.jacobian(), counts
         self._x = self._y = self._jx = self._j = None
-        self._jacobian = None
-        self.construct(name, {"enable_fd": False})
+        self.function = ScalarOutputs(name, fg.size1_in(0), fg.n_out(), self.values, self.jacobian_at)
 
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return self.fg.n_out()
-
-    def get_sparsity_in(self, i):
-        return self.fg.sparsity_in(0)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(1, 1)
+    def __call__(self, w):
+        return self.function(w)
 
     def values(self, w):
         w = np.array(w).ravel()
@@ -94,38 +84,6 @@ class _Cached(ca.Callback):
             self.counts["gradients"] += 1
             self.counts["gradient_seconds"] += time.perf_counter() - t0
         return self._j
-
-    def eval(self, args):
-        return [ca.DM(v) for v in self.values(args[0])]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jacobian = _CachedJacobian(name, self)  # CasADi holds no Python reference: keep one
-        return self._jacobian
-
-
-class _CachedJacobian(ca.Callback):
-    def __init__(self, name: str, parent: _Cached):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self.construct(name, {"enable_fd": False})
-
-    def get_n_in(self):
-        return 1 + self.parent.fg.n_out()
-
-    def get_n_out(self):
-        return self.parent.fg.n_out()
-
-    def get_sparsity_in(self, i):
-        return self.parent.fg.sparsity_in(0) if i == 0 else ca.Sparsity.dense(1, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(1, self.parent.fg.size1_in(0))
-
-    def eval(self, args):
-        return [ca.DM(v) for v in self.parent.jacobian_at(args[0])]
 
 
 def scenario_scenes(scene, settings: DesignSettings) -> list:

@@ -115,23 +115,82 @@ def equilibrium(model: DesignModel, p, q_guess) -> np.ndarray:
     return q
 
 
-class LowestFrequency(ca.Callback):
+class ScalarOutputs(ca.Callback):
+    """A CasADi function of one vector w (n entries) with m scalar outputs computed in Python:
+    ``values(w)`` gives the m floats, ``gradients(w)`` their m gradients (n entries each), which
+    CasADi uses as the function's Jacobian (no finite differences of its own)."""
+
+    def __init__(self, name: str, n: int, m: int, values, gradients):
+        ca.Callback.__init__(self)
+        self.n, self.m, self._values, self._gradients = n, m, values, gradients
+        self._jacobian = None
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return self.m
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.n, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, 1)
+
+    def eval(self, args):
+        return [ca.DM(v) for v in self._values(np.array(args[0]).ravel())]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jacobian = _ScalarOutputsJacobian(name, self)  # CasADi holds no Python reference: keep one
+        return self._jacobian
+
+
+class _ScalarOutputsJacobian(ca.Callback):
+    def __init__(self, name: str, parent: ScalarOutputs):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1 + self.parent.m
+
+    def get_n_out(self):
+        return self.parent.m
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.parent.n, 1) if i == 0 else ca.Sparsity.dense(1, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, self.parent.n)
+
+    def eval(self, args):
+        n = self.parent.n
+        return [ca.DM(np.asarray(g, dtype=float).reshape(1, n)) for g in self.parent._gradients(np.array(args[0]).ravel())]
+
+
+class LowestFrequency:
     """f_1(p) (Hz): the lowest natural frequency of the tube linearised at its rest state,
     sqrt(lambda_min(K, M)) / (2 pi) with K = d2V/dq2 = -df/dq (q' = 0) and M the mass matrix at the
-    rest state q_f(p). Its gradient is by central differences over p (a few ms: each point is a
-    Newton solve and one eigenproblem of the compiled functions)."""
+    rest state q_f(p). Called with an MX parameter vector it is a CasADi function whose gradient is
+    by central differences over p (a few ms: each point is a Newton solve and one eigenproblem of
+    the compiled functions)."""
 
     def __init__(self, name: str, model: DesignModel, q_guess):
-        ca.Callback.__init__(self)
         n = model.n_dof
         qs, ps = ca.MX.sym("q", n), ca.MX.sym("p", len(model.param_names))
         f0 = model.functions["force"](qs, ca.DM.zeros(n), ps, ca.MX(0, 1))
         self._KM = ca.Function("stiffness_mass", [qs, ps], [-ca.jacobian(f0, qs), model.functions["mass"](qs, ps)])
         self._eq = equilibrium_function(model)
         self._q_guess = np.asarray(q_guess, dtype=float)
-        self._np = len(model.param_names)
-        self._jacobian = None
-        self.construct(name, {"enable_fd": False})
+        self.function = ScalarOutputs(name, len(model.param_names), 1, lambda p: [self.value(p)],
+                                      lambda p: [self.gradient(p)])
+
+    def __call__(self, p):
+        return self.function(p)
 
     def value(self, p) -> float:
         p = np.asarray(p, dtype=float).ravel()
@@ -142,57 +201,16 @@ class LowestFrequency(ca.Callback):
         lam = np.linalg.eigvalsh(Li @ (0.5 * (K + K.T)) @ Li.T)[0]
         return float(np.sqrt(max(lam, 0.0)) / (2 * np.pi))
 
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self._np, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(1, 1)
-
-    def eval(self, args):
-        return [ca.DM(self.value(args[0]))]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jacobian = _FrequencyJacobian(name, self)
-        return self._jacobian
-
-
-class _FrequencyJacobian(ca.Callback):
-    def __init__(self, name: str, parent: LowestFrequency):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self.construct(name, {"enable_fd": False})
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.parent._np, 1) if i == 0 else ca.Sparsity.dense(1, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(1, self.parent._np)
-
-    def eval(self, args):
-        p = np.array(args[0]).ravel()
+    def gradient(self, p) -> np.ndarray:
+        p = np.asarray(p, dtype=float).ravel()
         g = np.zeros(p.size)
         for i in range(p.size):
             h = 1e-6 * max(abs(p[i]), 1e-6)
             pp, pm = p.copy(), p.copy()
             pp[i] += h
             pm[i] -= h
-            g[i] = (self.parent.value(pp) - self.parent.value(pm)) / (2 * h)
-        return [ca.DM(g).T]
+            g[i] = (self.value(pp) - self.value(pm)) / (2 * h)
+        return g
 
 
 def ks_max(g, s: float):
@@ -350,5 +368,5 @@ def problem_for_scene(scene, settings: DesignSettings, q_final_guess=None) -> Da
     return DampingProblem(model, p, x0, settings, q_final_guess=q_final_guess)
 
 
-__all__ = ["DesignModel", "design_model", "equilibrium", "equilibrium_function", "DampingProblem",
+__all__ = ["ScalarOutputs", "DesignModel", "design_model", "equilibrium", "equilibrium_function", "DampingProblem",
            "problem_for_scene", "ks_max", "INTEGRATOR_OPTIONS"]
