@@ -153,59 +153,20 @@ def reference(scene, check_options):
 
 # ---- CasADi without code generation: CVODES on the MX function, evaluated by CasADi's VM ----------
 def cvodes_row(scene_name, scene, ref, rtol, opts, variant, repeats):
-    import casadi as ca
-
-    from casadi_model.lagrangian import build_model
-
-    P = scene.params
-    m = build_model(P.N, scene.effects)
-    F = m.ode()
-    lib = CompiledModel.load(model_library(P.N, scene.effects))
-    inst = lib.instance()
-    p = np.array(P.values_for(m.param_names))
-    u = np.zeros(len(m.input_names))
-    x = ca.MX.sym("x", m.n_state)
-    dae = {"x": x, "ode": F(x, p, u)}
-    nt = scene.grid_size
-    t = np.linspace(0.0, scene.dt_out * (nt - 1), nt)
-    x0 = initial_state(scene, lib)
-    status, message, X, st = "success", "", None, {}
-
-    def go():
-        I = ca.integrator("I", "cvodes", dae, 0.0, list(t[1:]),
-                          {"reltol": rtol, "abstol": rtol / 100, "max_num_steps": 100_000, **opts})
-        # (max_num_steps counts per output interval in CasADi's CVODES)
-        t0 = time.perf_counter()
-        try:
-            res = I(x0=x0)
-            Xo = np.array(res["xf"]).T
-            err = ""
-        except RuntimeError as exc:
-            Xo, err = None, str(exc).strip().splitlines()[-1][:200]
-        return time.perf_counter() - t0, (Xo, err, I.stats())
-
-    w, (X, err, st), n = timed(go, repeats)
-    tx = ty = None
-    if X is not None and np.all(np.isfinite(X)):
-        Y = np.array([inst.outputs(xi, p, u) for xi in np.vstack([x0, X])])
-        n2 = 2 * P.N
-        tx, ty = Y[:, 3 * n2 - 1], Y[:, 4 * n2 - 1]
-    else:
-        status, message = "failure", err or "non-finite state"
-    e = errors(t, tx, ty, ref)
-    return {"scene": scene_name, "family": "casadi-vm", "method": "cvodes", "variant": variant, "rtol": rtol,
-            "atol": rtol / 100, "h": "", "dense": "", "status": status, "message": message, "wall_s": w, "repeats": n,
-            "rhs_evaluations": st.get("nfevals", ""), "jacobian_evaluations": st.get("n_call_jacF", ""),
-            "lu_decompositions": st.get("nlinsetups", ""), "steps": st.get("nsteps", ""),
-            "rejected_steps": st.get("netfails", ""), **e, "note": "MX function, no code generation"}
+    return _cvodes_row(scene_name, scene, ref, rtol, opts, variant, repeats, "mx")
 
 
-# ---- plain NumPy + SciPy -------------------------------------------------------------------------
 # ---- the strong baseline: the model as one SX expression graph, CasADi's CVODES (as a user writes it) ----
 def cvodes_sx_row(scene_name, scene, ref, rtol, opts, variant, repeats):
     """CVODES with its default options (BDF) on the SX graph of x' = (q', M^-1 f, P): what a CasADi user
     writes in ten lines (`ca.integrator("cvodes", {"x": x, "ode": expr})`), evaluated by CasADi's SX VM,
     with the Jacobian CasADi derives from the same graph."""
+    return _cvodes_row(scene_name, scene, ref, rtol, opts, variant, repeats, "sx")
+
+
+def _cvodes_row(scene_name, scene, ref, rtol, opts, variant, repeats, graph: str):
+    """One CVODES run of the scene over the model as an MX function (``graph`` "mx": calls of the
+    generated functions on CasADi's VM) or as one SX expression graph ("sx")."""
     import casadi as ca
 
     from casadi_model.lagrangian import build_model
@@ -216,12 +177,15 @@ def cvodes_sx_row(scene_name, scene, ref, rtol, opts, variant, repeats):
     inst = lib.instance()
     p = np.array(P.values_for(m.param_names))
     u = np.zeros(len(m.input_names))
-    n = m.n_dof
-    x = ca.SX.sym("x", m.n_state)
-    q, qd = x[:n], x[n:2 * n]
-    M = m.functions["mass"](q, p)
-    f = m.functions["force"](q, qd, p, u)
-    ode = ca.vertcat(qd, ca.solve(M, f), m.functions["power"](q, qd, p, u))
+    if graph == "mx":
+        x = ca.MX.sym("x", m.n_state)
+        ode = m.ode()(x, p, u)
+    else:
+        n = m.n_dof
+        x = ca.SX.sym("x", m.n_state)
+        q, qd = x[:n], x[n:2 * n]
+        ode = ca.vertcat(qd, ca.solve(m.functions["mass"](q, p), m.functions["force"](q, qd, p, u)),
+                         m.functions["power"](q, qd, p, u))
     dae = {"x": x, "ode": ode}
     nt = scene.grid_size
     t = np.linspace(0.0, scene.dt_out * (nt - 1), nt)
@@ -230,6 +194,7 @@ def cvodes_sx_row(scene_name, scene, ref, rtol, opts, variant, repeats):
     def go():
         I = ca.integrator("I", "cvodes", dae, 0.0, list(t[1:]),
                           {"reltol": rtol, "abstol": rtol / 100, "max_num_steps": 100_000, **opts})
+        # (max_num_steps counts per output interval in CasADi's CVODES)
         t0 = time.perf_counter()
         try:
             res = I(x0=x0)
@@ -248,13 +213,16 @@ def cvodes_sx_row(scene_name, scene, ref, rtol, opts, variant, repeats):
     else:
         status, message = "failure", err or "non-finite state"
     e = errors(t, tx, ty, ref)
-    return {"scene": scene_name, "family": "casadi-sx", "method": "cvodes", "variant": variant, "rtol": rtol,
+    family, note = (("casadi-vm", "MX function, no code generation") if graph == "mx"
+                    else ("casadi-sx", "SX expression graph (the strong baseline)"))
+    return {"scene": scene_name, "family": family, "method": "cvodes", "variant": variant, "rtol": rtol,
             "atol": rtol / 100, "h": "", "dense": "", "status": status, "message": message, "wall_s": w, "repeats": n_rep,
             "rhs_evaluations": st.get("nfevals", ""), "jacobian_evaluations": st.get("n_call_jacF", ""),
             "lu_decompositions": st.get("nlinsetups", ""), "steps": st.get("nsteps", ""),
-            "rejected_steps": st.get("netfails", ""), **e, "note": "SX expression graph (the strong baseline)"}
+            "rejected_steps": st.get("netfails", ""), **e, "note": note}
 
 
+# ---- plain NumPy + SciPy -------------------------------------------------------------------------
 def numpy_row(scene_name, scene, ref, method, rtol, repeats):
     from numpy_model import NumpyTube
     from scipy.integrate import solve_ivp
