@@ -33,7 +33,7 @@ def main(argv=None) -> int:
                     help="override a scene value (repeatable)")
     ap.add_argument("-o", "--output", default=None, help="FMU file (default MiuraTube.fmu)")
     args = ap.parse_args(argv)
-    from miura_fmu.fmu_build import FmuBuildError, build_fmu
+    from miura_fmu.fmu.builder import FmuBuildError, build_fmu
     from miura_fmu.scenes import SceneError
 
     try:

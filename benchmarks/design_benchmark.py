@@ -33,7 +33,7 @@ from casadi_model.design import DesignSettings, design_model, optimize_damping, 
 from miura_fmu.overrides import jsonable  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import model_library, simulate  # noqa: E402
-from miura_fmu.sweep import sweep  # noqa: E402
+from miura_fmu.studies.sweep import sweep  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     if not args.skip_per_half_cell:
         r2, t2 = timed(optimize_damping, scene, DesignSettings(**base, per_half_cell=True))
         if not args.quick:
-            from miura_fmu.design_cli import plot_per_half_cell
+            from miura_fmu.studies.design_cli import plot_per_half_cell
 
             plot_per_half_cell(scene, r1, r2, ROOT / "docs" / "figures" / "damping-per-half-cell.png")
         rows["per_half_cell"] = {"seconds": t2, "status": r2.status, "iterations": r2.iterations, "c": list(r2.c),

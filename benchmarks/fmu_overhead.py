@@ -48,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from miura_fmu.fmu_build import build_fmu
+from miura_fmu.fmu.builder import build_fmu
 from miura_fmu.runtime import CARRY_FIELDS, METHODS, CompiledModel
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import initial_state, model_library, simulate

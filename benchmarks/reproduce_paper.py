@@ -22,7 +22,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from miura_fmu import studies  # noqa: E402
+from miura_fmu.studies import paper as studies  # noqa: E402
 
 
 def _old_rows(path: Path) -> list[dict]:

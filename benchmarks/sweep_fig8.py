@@ -29,7 +29,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from miura_fmu.sweep import parse_row, parse_set, read_results, sweep  # noqa: E402
+from miura_fmu.studies.sweep import parse_row, parse_set, read_results, sweep  # noqa: E402
 
 RESULTS = HERE / "results"
 K_RANGE = (0.005, 0.05)   # N/rad

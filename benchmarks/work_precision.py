@@ -253,7 +253,7 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from miura_fmu.fmu_build import build_fmu
+    from miura_fmu.fmu.builder import build_fmu
     from miura_fmu.runtime import CARRY_FIELDS
 
     rows = []

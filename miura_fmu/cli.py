@@ -86,7 +86,7 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import cli_sweep
+    from .studies.sweep import cli_sweep
 
     return cli_sweep(args)
 
@@ -158,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
-    from .design_cli import add_parser as add_optimize_damping  # miura optimize-damping
+    from .studies.design_cli import add_parser as add_optimize_damping  # miura optimize-damping
 
     add_optimize_damping(sub)
     return ap

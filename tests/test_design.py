@@ -16,7 +16,7 @@ from dataclasses import replace
 from casadi_model.design import DesignSettings, design_model, ks_max, optimize_damping, problem_for_scene
 from casadi_model.reference import BAND_X, BAND_Y
 from miura_fmu.cli import main
-from miura_fmu.design_cli import brute_force_sweep
+from miura_fmu.studies.design_cli import brute_force_sweep
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import simulate
 

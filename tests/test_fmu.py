@@ -23,7 +23,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from miura_fmu.fmu_build import MODEL_IDENTIFIER, build_fmu  # noqa: E402
+from miura_fmu.fmu.builder import MODEL_IDENTIFIER, build_fmu  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -22,7 +22,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.validation import validate_fmu  # noqa: E402
 
 import build_fmu as build_fmu_cli  # noqa: E402
-from miura_fmu.fmu_build import build_fmu  # noqa: E402
+from miura_fmu.fmu.builder import build_fmu  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402
 

@@ -287,7 +287,7 @@ def run_child(mode: str, paths: dict, *args, timeout: float = 300) -> list[dict]
 def fmus(tmp_path_factory) -> dict[str, Path]:
     import dataclasses
 
-    from miura_fmu.fmu_build import build_fmu
+    from miura_fmu.fmu.builder import build_fmu
     from miura_fmu.scenes import load_scene
 
     d = tmp_path_factory.mktemp("robust")
@@ -362,7 +362,7 @@ def test_state_restored_after_an_error_continues_exactly(fmus):
 CYCLES = 500
 #: RSS growth per cycle. pythonfmu 0.7.0 compiles and executes the slave script at every
 #: fmi2Instantiate and never releases a reference to the class it finds, so every instance leaves its
-#: class and the script's namespace behind. The script is a thin class (`miura_fmu/fmu_script.py`);
+#: class and the script's namespace behind. The script is a thin class (`miura_fmu/fmu/script.py`);
 #: the engine, tables and logic are in a module imported once, so what stays is small: measured
 #: 9.7 kB per cycle, against 3.3 kB for a trivial pythonfmu FMU in the same process (before: 106 kB,
 #: the whole slave module per instance). The slave-level checks (no instance or engine object, no C

@@ -31,7 +31,7 @@ fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from miura_fmu.fmu_build import build_fmu  # noqa: E402
+from miura_fmu.fmu.builder import build_fmu  # noqa: E402
 from miura_fmu.runtime import CARRY_FIELDS, SolverOptions, monitors_of  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402

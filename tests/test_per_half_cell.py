@@ -85,7 +85,7 @@ def test_fmu_with_per_half_cell_damping(tmp_path, small):
     from fmpy import read_model_description, simulate_fmu
     from fmpy.validation import validate_fmu
 
-    from miura_fmu.fmu_build import build_fmu
+    from miura_fmu.fmu.builder import build_fmu
 
     c = [0.003, 0.0075]
     fmu = build_fmu(small, {"c0": c}, output=tmp_path / "MiuraTube.fmu")
@@ -114,7 +114,8 @@ def test_the_same_set_text_gives_the_same_answer_everywhere(items):
     import importlib.util
     from pathlib import Path
 
-    from miura_fmu import cli, sweep
+    from miura_fmu import cli
+    from miura_fmu.studies import sweep
 
     spec = importlib.util.spec_from_file_location("build_fmu", Path(__file__).resolve().parent.parent / "build_fmu.py")
     build_fmu = importlib.util.module_from_spec(spec)

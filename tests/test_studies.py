@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from miura_fmu import studies
-from miura_fmu.studies import STUDY_COLUMNS, POINT_COLUMNS, read_csv
+from miura_fmu.studies import paper as studies
+from miura_fmu.studies.paper import STUDY_COLUMNS, POINT_COLUMNS, read_csv
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -1,4 +1,4 @@
-"""Parameter sweeps (miura_fmu.sweep, `miura sweep`): rows equal direct simulate() calls, failed
+"""Parameter sweeps (miura_fmu.studies.sweep, `miura sweep`): rows equal direct simulate() calls, failed
 points are recorded, resume computes only the missing points, a Dask cluster gives the same rows.
 
 Tolerance: none. Every point runs the same compiled library with the same inputs, so a sweep row
@@ -13,7 +13,7 @@ import pytest
 from miura_fmu import cli
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import simulate
-from miura_fmu.sweep import (INDEX_COLUMNS, SweepError, make_points, parse_grid, parse_row, parse_values,
+from miura_fmu.studies.sweep import (INDEX_COLUMNS, SweepError, make_points, parse_grid, parse_row, parse_values,
                              point_key, read_points_csv, read_results, sweep)
 
 C0 = [0.002, 0.005, 0.01, 0.02]

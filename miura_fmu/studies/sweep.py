@@ -42,7 +42,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .scenes import OVERRIDES, Scene, load_scene
+from ..scenes import OVERRIDES, Scene, load_scene
 
 #: the columns after the parameter columns, in order
 INDEX_COLUMNS = (
@@ -219,7 +219,7 @@ def _library(N: int, effects: tuple, hint: str | None, per_half_cell: tuple = ()
         if hint and (Path(hint) / "meta.json").exists():
             _LIBRARIES[key] = Path(hint)
         else:
-            from .simulate import model_library
+            from ..simulate import model_library
 
             _LIBRARIES[key] = model_library(N, effects, per_half_cell)
     return _LIBRARIES[key]
@@ -246,7 +246,7 @@ def run_point(scene: Scene, point: Mapping[str, Any], libraries: Mapping | None 
     """Simulate one point and reduce it to a row (parameters then INDEX_COLUMNS); never raises."""
     t0 = time.perf_counter()
     try:
-        from .simulate import simulate
+        from ..simulate import simulate
 
         sc = scene.with_overrides(dict(point))
         spec = (sc.params.N, tuple(sc.effects), sc.params.per_half_cell)
@@ -356,7 +356,7 @@ def _prepare_out(path: Path, columns: list[str], parameters: list[str]) -> set[t
 
 def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
     """Build each distinct compiled model once, in this process; {(N, effects): folder}, {(N, effects): error}."""
-    from .simulate import model_library
+    from ..simulate import model_library
 
     needed = set()
     for p in points:
@@ -543,7 +543,7 @@ def _run_dask(scene, todo, libs, scheduler, record, progress) -> int:
 
 def parse_set(items: Sequence[str]) -> dict:
     """``["t_end=2", "k=0.01"]`` -> {"t_end": 2.0, "k": 0.01}."""
-    from .overrides import parse_value, split_assignment
+    from ..overrides import parse_value, split_assignment
 
     out: dict[str, Any] = {}
     for item in items:

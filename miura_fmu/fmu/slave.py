@@ -1,7 +1,7 @@
 """The engine of the Miura tube FMU's pythonfmu slave: a thin adapter over `miura_fmu.runtime`.
 
 Runs inside the FMU with numpy only (no casadi, no compiler). `build_fmu.py` ships, in
-``resources/``: the slave script (`miura_fmu/fmu_script.py` as ``miura_tube_slave.py``, a thin
+``resources/``: the slave script (`miura_fmu/fmu/script.py` as ``miura_tube_slave.py``, a thin
 `Fmi2Slave` whose instances each own a `MiuraTubeEngine`), the package ``miura_fmu_rt`` (copies of
 this file, ``miura_fmu/runtime.py`` and ``casadi_model/params.py``), ``model/`` (``libmiura.so`` +
 ``meta.json`` from `casadi_model.codegen.build_library`) and ``miura_fmu.json`` (the scene the FMU
@@ -27,7 +27,7 @@ the communication point, and that step stops at its end. RK4 stops at every poin
 evaluated (``miura_cosim_outputs``, then the derived ones) only when one is read.
 
 Errors (invalid parameter values, solver failures, anything raised) are caught, logged with status
-fmi2Error through the FMU's status shim (`fmu_shim.c`) so that hosts see them with debug logging
+fmi2Error through the FMU's status shim (`miura_fmu/fmu/shim.c`) so that hosts see them with debug logging
 off, and returned as fmi2Error; the instance stays usable (a failed step leaves the state as it
 was before the step).
 """

@@ -1,6 +1,6 @@
 """The parameter studies of the paper's Section IV (Figs. 7-12): data and figures.
 
-Each ``study_*`` function computes one study with the sweep API (`miura_fmu.sweep.sweep`, local
+Each ``study_*`` function computes one study with the sweep API (`miura_fmu.studies.sweep.sweep`, local
 processes on all cores), writes its tidy CSV (SI units: m, s, rad, J) and its PNG (mm, deg, mN/rad
 and the paper's units for people), and returns a `StudyResult`::
 
@@ -30,11 +30,11 @@ import numpy as np
 
 from casadi_model.reference import R_POINTS_PAPER
 
-from .runtime import SolverOptions
-from .scenes import Scene, load_scene
+from ..runtime import SolverOptions
+from ..scenes import Scene, load_scene
 from .sweep import sweep
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "benchmarks" / "results"
 FIGURES = ROOT / "docs" / "figures"
 
@@ -125,7 +125,7 @@ def _scene(name: str = "paper-nominal", quick: bool = False) -> Scene:
 
 def simulate_point(scene: Scene, overrides: Mapping, *, study: str, point: str, solver: SolverOptions | None = None):
     """Simulate one named point; (SimulationResult, row of POINT_COLUMNS)."""
-    from .simulate import simulate
+    from ..simulate import simulate
 
     sc = scene.with_overrides(dict(overrides))
     if solver is not None:

@@ -2,7 +2,7 @@
 
 `build_fmu.py` ships it as ``resources/miura_tube_slave.py``. pythonfmu 0.7.0 compiles and executes
 this script anew for each instance and keeps the class it finds alive, with its namespace. So the
-script holds only this small class; the variables, tables and logic are `miura_fmu.slave` (shipped
+script holds only this small class; the variables, tables and logic are `miura_fmu.fmu.slave` (shipped
 as ``miura_fmu_rt/slave.py``), a module imported once per process. Each instance owns one
 `MiuraTubeEngine`, and the engine's methods are set on the instance, so the host's calls reach
 them directly (``do_step`` below is what `Fmi2Slave` requires of a class).
@@ -16,7 +16,7 @@ try:  # inside the FMU: the copies shipped in resources/
     from miura_fmu_rt.params import TubeParameters
 except ImportError:  # in the repository (build time)
     from casadi_model.params import TubeParameters
-    from miura_fmu import slave as engine_module
+    from miura_fmu.fmu import slave as engine_module
 
 
 class MiuraTube(Fmi2Slave):

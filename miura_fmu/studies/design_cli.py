@@ -94,7 +94,7 @@ def _bounds(items) -> dict:
 
 
 def _scenarios(items) -> tuple:
-    from .overrides import parse_set
+    from ..overrides import parse_set
 
     out = []
     for item in items:
@@ -115,7 +115,7 @@ def _scenarios(items) -> tuple:
 def settling(scene, c, values: dict | None = None) -> dict:
     """Indexes of ``scene`` with damping ``c`` (one value, or 2N: ``--set c0=[...]``) and other design
     values, over its t_end, by simulate()."""
-    from .simulate import simulate
+    from ..simulate import simulate
 
     c = np.atleast_1d(np.asarray(c, dtype=float))
     over = dict(values or {})
@@ -129,7 +129,7 @@ def settling(scene, c, values: dict | None = None) -> dict:
 
 
 def brute_force_sweep(scene, c0_values) -> list[dict]:
-    from .simulate import simulate
+    from ..simulate import simulate
 
     rows = []
     for c0 in c0_values:
@@ -142,7 +142,7 @@ def brute_force_sweep(scene, c0_values) -> list[dict]:
 def run(scene, settings, sweep=None) -> dict:
     """Optimize, verify by simulation, optionally sweep; everything the command prints."""
     from casadi_model.design import optimize_damping
-    from .simulate import simulate
+    from ..simulate import simulate
 
     first = simulate(scene)  # the settled state of the scene (the equilibrium search starts there)
     if not first.success:
@@ -162,8 +162,8 @@ def run(scene, settings, sweep=None) -> dict:
 
 def cli_optimize_damping(args) -> int:
     from casadi_model.design import DesignSettings
-    from .overrides import jsonable, parse_set
-    from .scenes import load_scene
+    from ..overrides import jsonable, parse_set
+    from ..scenes import load_scene
 
     settings = DesignSettings(horizon=args.horizon, intervals=args.intervals, per_half_cell=args.per_half_cell,
                               xhat_max=_xhat(args.xhat_max), c_min=args.c_min, c_max=args.c_max,
@@ -275,7 +275,7 @@ def plot_per_half_cell(scene, uniform, per_half_cell, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .simulate import simulate
+    from ..simulate import simulate
 
     n2 = 2 * scene.params.N
     i = np.arange(1, n2 + 1)

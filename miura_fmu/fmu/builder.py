@@ -3,9 +3,9 @@
 `build_fmu(scene, overrides, output)`:
 
 1. compiles the model (`casadi_model.codegen.build_library(N, effects)`, cached) and stages, for
-   pythonfmu's ``resources/``: the slave script (`miura_fmu/fmu_script.py` as
+   pythonfmu's ``resources/``: the slave script (`miura_fmu/fmu/script.py` as
    ``miura_tube_slave.py``), the numpy-only runtime (``miura_fmu_rt/``: copies of
-   `miura_fmu/slave.py`, `miura_fmu/runtime.py` and `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
+   `miura_fmu/fmu/slave.py`, `miura_fmu/runtime.py` and `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
    scene: N, effects, parameter start values, input start values = the schedules at t = 0, the
    schedules themselves for the record, solver options);
 2. writes the documentation: ``index.html``, ``model.png`` (initial and final shapes) and the
@@ -14,7 +14,7 @@
 3. runs pythonfmu's builder and post-processes the zip: a true ModelStructure (Outputs list the
    inputs they depend on directly, found by `output_feedthrough`, e.g. ``base_force_*``; every other
    output has ``dependencies=""``; InitialUnknowns with their parameters),
-   UnitDefinitions and units, DefaultExperiment, and the status shim (`fmu_shim.c`) as the FMU
+   UnitDefinitions and units, DefaultExperiment, and the status shim (`miura_fmu/fmu/shim.c`) as the FMU
    binary in front of pythonfmu's library (so errors are fmi2Error and visible without debug logging).
 
 At run time the FMU needs Python with numpy (and pythonfmu's library, which is inside the FMU):
@@ -35,12 +35,13 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from .scenes import Scene, load_scene
+from ..scenes import Scene, load_scene
 from .slave import QUAD_INFO
 
 MODEL_IDENTIFIER = "MiuraTube"
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
+PACKAGE = HERE.parent
+ROOT = PACKAGE.parent
 SLAVE_MODULE = "miura_tube_slave"
 
 #: unit name -> (base-unit exponents, [(displayUnit, factor, offset)])
@@ -73,7 +74,7 @@ def variable_unit(name: str) -> str | None:
 
     unit = variable_info(name)[0]
     if unit is not None and unit not in UNITS:
-        raise FmuBuildError(f"variable `{name}` has unit {unit!r}, which fmu_build.UNITS does not define: add it")
+        raise FmuBuildError(f"variable `{name}` has unit {unit!r}, which miura_fmu.fmu.builder.UNITS does not define: add it")
     return unit
 
 
@@ -90,7 +91,7 @@ def output_feedthrough(library: Path, scene: Scene, samples: int = 3) -> dict[st
     """Which model outputs depend directly on which inputs: {output: [inputs]}, found by evaluating
     the compiled outputs at a few random states with each input perturbed (an output that is a
     function of the state alone does not move)."""
-    from .runtime import CompiledModel
+    from ..runtime import CompiledModel
 
     model = CompiledModel.load(library)
     if not model.n_input:
@@ -143,12 +144,12 @@ def scene_config(scene: Scene) -> dict:
 
 def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     """Write the slave script and its project files into `folder`; return the project files."""
-    shutil.copy2(HERE / "fmu_script.py", folder / f"{SLAVE_MODULE}.py")
+    shutil.copy2(HERE / "script.py", folder / f"{SLAVE_MODULE}.py")
     rt = folder / "miura_fmu_rt"
     rt.mkdir()
     (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
     shutil.copy2(HERE / "slave.py", rt / "slave.py")
-    shutil.copy2(HERE / "runtime.py", rt / "runtime.py")
+    shutil.copy2(PACKAGE / "runtime.py", rt / "runtime.py")
     shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
     mdir = folder / "model"
     mdir.mkdir()
@@ -168,9 +169,9 @@ def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plots import draw_tube
-    from .runtime import CompiledModel
-    from .simulate import initial_state
+    from ..plots import draw_tube
+    from ..runtime import CompiledModel
+    from ..simulate import initial_state
 
     model = CompiledModel.load(library)
     inst = model.instance()
@@ -367,7 +368,7 @@ def fix_model_description(xml: bytes, cfg: dict, feedthrough: dict[str, list[str
 def compile_shim(out: Path) -> None:
     from casadi_model.codegen import compiler
 
-    cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-o", str(out), str(HERE / "fmu_shim.c"),
+    cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-o", str(out), str(HERE / "shim.c"),
            "-ldl"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -392,7 +393,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     from pythonfmu.builder import FmuBuilder
 
     from casadi_model.codegen import build_library
-    from .simulate import simulate
+    from ..simulate import simulate
 
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
@@ -417,8 +418,8 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         doc.mkdir()
         project = stage_resources(scene, library, stage)
         n = result.t.size
-        from .runtime import CompiledModel
-        from .simulate import initial_state
+        from ..runtime import CompiledModel
+        from ..simulate import initial_state
 
         model = CompiledModel.load(library)
         x_final = initial_state(scene, model)
