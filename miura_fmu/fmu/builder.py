@@ -36,7 +36,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from ..scenes import Scene, load_scene
-from .slave import QUAD_INFO
+from .variables import QUAD_INFO
 
 MODEL_IDENTIFIER = "MiuraTube"
 HERE = Path(__file__).resolve().parent
@@ -70,7 +70,7 @@ class FmuBuildError(RuntimeError):
 def variable_unit(name: str) -> str | None:
     """The SI unit of an FMU variable by name (None: dimensionless), from the slave's tables and
     `casadi_model.params.PARAMETER_INFO`."""
-    from .slave import variable_info
+    from .variables import variable_info
 
     unit = variable_info(name)[0]
     if unit is not None and unit not in UNITS:
@@ -149,6 +149,7 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     rt.mkdir()
     (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
     shutil.copy2(HERE / "slave.py", rt / "slave.py")
+    shutil.copy2(HERE / "variables.py", rt / "variables.py")
     shutil.copy2(PACKAGE / "runtime.py", rt / "runtime.py")
     shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
     mdir = folder / "model"
@@ -214,7 +215,7 @@ def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref
         f"<td>{html.escape(v.get('unit') or '1')}</td><td>{html.escape(str(v.get('start', '')))}</td>"
         f"<td>{html.escape(v.get('description') or '')}</td></tr>" for v in variables)
     s = result.summary()
-    from .slave import is_tunable
+    from .variables import is_tunable
 
     names = [v["name"] for v in variables]
     tunable = ", ".join(n for n in names if is_tunable(n))
