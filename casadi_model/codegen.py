@@ -25,7 +25,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .effects import normalize_effects
+from .effects import accounts, declarations, normalize_effects
 from .lagrangian import CSE, SymbolicModel, build_model
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -245,6 +245,10 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
             "n_state": model.n_state, "param_names": list(model.param_names),
             "input_names": list(model.input_names), "quad_names": list(model.quad_names),
             "output_names": list(model.output_names), "state_names": model.state_names(),
+            "outputs": model.output_layout(),
+            "declarations": [d.as_dict() for d in declarations(effects)],
+            "accounts": [{"name": a.name, "sign": a.sign, "description": a.description, "unit": a.unit}
+                         for a in accounts(effects) if a.name in model.quad_names],
             "casadi_version": ca.__version__, "compiler": compiler(), "cflags": CFLAGS,
             "time_symbolic": t1 - t0, "time_codegen": t2 - t1, "time_compile": t3 - t2,
             "compile_seconds": unit_seconds,

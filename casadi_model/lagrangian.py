@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .effects import BASE_PARAMETERS, EFFECTS, QUADRATURES, normalize_effects
+from .effects import BASE_PARAMETERS, EFFECTS, accounts, normalize_effects
 from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
 from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
 
@@ -94,6 +94,31 @@ class SymbolicModel:
             qn = [f"theta[{i}]" for i in range(1, self.n_dof + 1)]
         return qn + [f"d/dt({n})" for n in qn] + list(self.quad_names)
 
+    def output_layout(self) -> list[dict]:
+        """Every output of the generated ``outputs`` function: name, offset, size, unit, meaning and
+        what it depends on, from CasADi's structural sparsity: ``state`` (``q``/``qd``: through the
+        coordinates or the rates), ``parameters`` and ``inputs`` (direct feedthrough) by name."""
+        f = self.functions["outputs"]
+        sp = [f.jac_sparsity(0, i) for i in range(4)]  # d y / d (q, qd, p, u)
+        names = [self.param_names, self.input_names]
+        rows = [[set(s.get_triplet()[0]) for s in sp[:2]]] + [None]
+        deps_p = [[] for _ in self.output_names]
+        deps_u = [[] for _ in self.output_names]
+        for j, (spj, acc) in enumerate(((sp[2], deps_p), (sp[3], deps_u))):
+            r, c = spj.get_triplet()
+            for ri, ci in zip(r, c):
+                acc[ri].append(names[j][ci])
+        units = output_units(self.effects)
+        out = []
+        for k, name in enumerate(self.output_names):
+            unit, desc = units.get(name.partition("[")[0], ("1", ""))
+            index = name.partition("[")[2].rstrip("]")
+            out.append({"name": name, "offset": k, "size": 1, "unit": unit, "description": desc.replace("{i}", index),
+                        "state": [s for s, dep in zip(("q", "qd"), (k in rows[0][0], k in rows[0][1])) if dep],
+                        "parameters": sorted(set(deps_p[k]), key=self.param_names.index),
+                        "inputs": sorted(set(deps_u[k]), key=self.input_names.index)})
+        return out
+
     def ode(self) -> ca.Function:
         """x' = F(x, p, u) with the mass matrix solved symbolically (MX, for checks and CVODES)."""
         n = self.n_dof
@@ -106,6 +131,26 @@ class SymbolicModel:
         a = ca.solve(M, f, "qr")
         P = self.functions["power"](q, qd, p, u)
         return ca.Function("ode", [x, p, u], [ca.vertcat(qd, a, P)], ["x", "p", "u"], ["xdot"])
+
+
+#: the outputs every model has: base name -> (unit, meaning; {i} is the index)
+CORE_OUTPUTS = {
+    "theta": ("rad", "fold angle theta_A of half-cell {i}"),
+    "omega": ("rad/s", "fold rate d(theta_A)/dt of half-cell {i}"),
+    "x": ("m", "x position of vertex ({i},1)"),
+    "y": ("m", "y position of vertex ({i},1)"),
+    "T": ("J", "kinetic energy"),
+    "V": ("J", "potential energy (creases, and the potentials of the effects built in)"),
+}
+
+
+def output_units(effects) -> dict[str, tuple[str, str]]:
+    """(unit, meaning) of the outputs by base name: the core ones and those the effects declare."""
+    out = dict(CORE_OUTPUTS)
+    for e in normalize_effects(effects):
+        for o in EFFECTS[e].declaration.outputs:
+            out[o.name] = (o.unit, o.description)
+    return out
 
 
 def check_per_half_cell(N: int, effects, per_half_cell) -> tuple[str, ...]:
@@ -201,21 +246,26 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     theta, theta_dot = ctx.theta, ctx.theta_dot
     n2, n = 2 * N, ctx.q.numel()
 
-    # potential, dissipation and applied forces of the effects
+    # potential, dissipation and applied forces of the effects; each states the power it books
     V = crease_energy(cells, g, p["k"], p["mu"], p["theta0"])
     rayleigh: dict = {}
+    power: dict = {}
     Q_applied = ca.SX.zeros(n)
     for e in active:
         V = V + e.potential(ctx)
-        for account, Re in e.dissipation(ctx).items():
+        for account, (Re, Pe) in e.dissipation(ctx).items():
             rayleigh[account] = rayleigh.get(account, 0) + Re
+            power[account] = power.get(account, 0) + Pe
         ap = e.applied(ctx)
         if ap is not None:
-            Q_applied = Q_applied + ap[0]
+            for account, (Qe, Pe) in ap[0].items():
+                Q_applied = Q_applied + Qe
+                power[account] = power.get(account, 0) + Pe
             if ap[1] is not None:
                 ctx.external_forces.append(ap[1])
-        if hasattr(e, "external_force"):
-            ctx.external_forces.append(e.external_force(ctx))
+        ext = e.external_force(ctx)
+        if ext is not None:
+            ctx.external_forces.append(ext)
     V = ca.SX(V)
     R = ca.SX(sum(rayleigh.values())) if rayleigh else ca.SX(0)
     has_applied = any(EFFECTS[e].inputs for e in effects)
@@ -227,15 +277,8 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
         f = f - ca.gradient(R, qd)
     if has_applied:
         f = f + Q_applied
-    quad_names: list[str] = []
-    powers = []
-    for account in QUADRATURES:
-        if account in rayleigh:
-            quad_names.append(account)
-            powers.append(2 * rayleigh[account])
-        elif account == "W_external" and has_applied:
-            quad_names.append(account)
-            powers.append(ca.dot(Q_applied, qd))
+    quad_names = [a.name for a in accounts(effects) if a.name in power]
+    powers = [power[a] for a in quad_names]
     P = ca.vertcat(*powers) if powers else ca.SX(0, 1)
     f = ca.densify(f)
 

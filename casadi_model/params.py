@@ -25,6 +25,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
+try:  # inside the FMU: the copy shipped in resources/
+    from miura_fmu_rt.declaration import Parameter
+except ImportError:
+    from casadi_model.effects.declaration import Parameter
+
 #: parameters that may be given per half-cell (a 2N list) instead of one number
 PER_HALF_CELL = ("c0",)
 
@@ -33,8 +38,9 @@ LAMBDA_REFERENCE_LENGTH = 1e-3
 
 DEG = math.pi / 180.0
 
-#: the names a scene, the CLI (--set) and the FMU use, with their units and meaning
-PARAMETER_INFO: dict[str, tuple[str, str]] = {
+#: the parameters of every model: name -> (unit, meaning); `lambda` and `c0` (declared by the
+#: effects `transverse` and `damping`) sit between mu and rho
+_CORE_INFO: dict[str, tuple[str, str]] = {
     "N": ("1", "number of stacked Miura-ori cells (2N half-cells)"),
     "a_A": ("m", "crease length a of the bottom sheet A"),
     "b": ("m", "crease length b shared by both sheets"),
@@ -42,21 +48,53 @@ PARAMETER_INFO: dict[str, tuple[str, str]] = {
     "gamma_B": ("rad", "sector angle of sheet B"),
     "k": ("N/rad", "crease rotational stiffness per unit length"),
     "mu": ("1", "stiffness ratio of the shared creases of sheet B"),
-    "lambda": ("1", "ratio k*/k of the shared-crease deviation stiffness (k* = lambda k 1 mm)"),
-    "c0": ("N.s/rad", "crease viscous damping per unit length (one number, or 2N: c0[i] of half-cell i)"),
     "rho": ("kg/m2", "areal density of the facets"),
     "theta0": ("rad", "stress-free fold angle theta_A^0"),
     "theta_init": ("rad", "initial fold angle theta_A of the half-cells"),
     "theta_dot_init": ("rad/s", "initial fold rate of the half-cells"),
-    # effect `contact`
-    "contact_angle": ("rad", "fold angle |theta| at which facets of a half-cell start to touch (flat-folded at pi/2)"),
-    "contact_stiffness": ("N.m/rad3", "contact law k_c: moment k_c d^2 / (1 - d/d_max) at penetration d = |theta| - contact_angle, d_max = pi/2 - contact_angle"),
-    "contact_damping": ("N.m.s/rad3", "contact law d_c: damping moment d_c d^2 theta'"),
-    # effect `gravity`
-    "gravity_x": ("m/s2", "gravitational acceleration, x component"),
-    "gravity_y": ("m/s2", "gravitational acceleration, y component"),
-    "gravity_z": ("m/s2", "gravitational acceleration, z component"),
 }
+#: parameters of the paper's model that effects declare but TubeParameters validates itself
+PAPER_EFFECT_PARAMETERS = ("lambda", "c0")
+
+#: the parameters the effects declare (`casadi_model.effects`; inside the FMU from meta.json)
+EFFECT_PARAMETERS: dict[str, Parameter] = {}
+
+#: the names a scene, the CLI (--set) and the FMU use, with their units and meaning (core, then effects)
+PARAMETER_INFO: dict[str, tuple[str, str]] = {}
+
+
+def _rebuild_info() -> None:
+    PARAMETER_INFO.clear()
+    for name, info in _CORE_INFO.items():
+        PARAMETER_INFO[name] = info
+        if name == "mu":
+            for n in PAPER_EFFECT_PARAMETERS:
+                if n in EFFECT_PARAMETERS:
+                    PARAMETER_INFO[n] = (EFFECT_PARAMETERS[n].unit, EFFECT_PARAMETERS[n].description)
+    for n, d in EFFECT_PARAMETERS.items():
+        PARAMETER_INFO.setdefault(n, (d.unit, d.description))
+
+
+def declare_parameters(parameters: Sequence[Parameter]) -> None:
+    """Make effect parameters known (the FMU declares those of its meta.json; in process all effects'
+    are known from `casadi_model.effects`). Declaring a name again replaces its declaration."""
+    for d in parameters:
+        EFFECT_PARAMETERS[d.name] = d
+    _rebuild_info()
+
+
+def _generic() -> list[Parameter]:
+    return [d for n, d in EFFECT_PARAMETERS.items() if n not in PAPER_EFFECT_PARAMETERS]
+
+
+try:  # in process: every effect's declaration (casadi-free)
+    from casadi_model.effects import declarations as _declarations
+except ImportError:  # inside the FMU: declared from meta.json by the slave
+    _declarations = None
+if _declarations is not None:
+    declare_parameters([p for d in _declarations() for p in d.parameters])
+else:
+    _rebuild_info()
 
 
 def _fail(name: str, value: Any, rule: str) -> ValueError:
@@ -152,13 +190,37 @@ class TubeParameters:
     theta0: float = 60.0 * DEG
     theta_init: Any = 86.4 * DEG
     theta_dot_init: Any = 0.0
-    contact_angle: float = 88.0 * DEG
-    contact_stiffness: float = 1e4
-    contact_damping: float = 10.0
-    gravity_x: float = 0.0
-    gravity_y: float = 0.0
-    gravity_z: float = -9.81
     a_B: float = field(default=float("nan"), compare=False)
+    #: the values of the effects' further parameters (contact_*, gravity_*, ...): ((name, value), ...)
+    effect_values: tuple = ()
+
+    def __init__(self, N: int = 6, a_A: float = 38.1e-3, b: float = 38.1e-3, gamma_A: float = 60.0 * DEG,
+                 gamma_B: float = 75.0 * DEG, k: float = 0.02, mu: float = 10.0, lambda_: float = 2e4, c0: Any = 0.005,
+                 rho: float = 1.95, theta0: float = 60.0 * DEG, theta_init: Any = 86.4 * DEG, theta_dot_init: Any = 0.0,
+                 a_B: float = float("nan"), effect_values: Any = (), **effect_parameters: Any) -> None:
+        put = lambda n, v: object.__setattr__(self, n, v)  # noqa: E731 (frozen dataclass)
+        for n, v in (("N", N), ("a_A", a_A), ("b", b), ("gamma_A", gamma_A), ("gamma_B", gamma_B), ("k", k), ("mu", mu),
+                     ("lambda_", lambda_), ("c0", c0), ("rho", rho), ("theta0", theta0), ("theta_init", theta_init),
+                     ("theta_dot_init", theta_dot_init), ("a_B", a_B)):
+            put(n, v)
+        values = dict(effect_values)
+        for name, v in effect_parameters.items():
+            if name not in EFFECT_PARAMETERS or name in PAPER_EFFECT_PARAMETERS:
+                known = list(PARAMETER_INFO)
+                hint = difflib.get_close_matches(name, known, n=1)
+                extra = f" (did you mean `{hint[0]}`?)" if hint else ""
+                raise TypeError(f"unknown parameter `{name}`{extra}; known parameters: {', '.join(known)}")
+            values[name] = v
+        put("effect_values", tuple((d.name, values.get(d.name, d.default)) for d in _generic()))
+        self.__post_init__()
+
+    def __getattr__(self, name: str) -> Any:
+        # the effects' further parameters read as attributes (P.contact_angle)
+        if not name.startswith("_") and name != "effect_values":
+            for n, v in self.__dict__.get("effect_values", ()):
+                if n == name:
+                    return v
+        raise AttributeError(f"{type(self).__name__} has no parameter `{name}`")
 
     def __post_init__(self) -> None:
         put = lambda n, v: object.__setattr__(self, n, v)  # noqa: E731 (frozen dataclass)
@@ -213,20 +275,14 @@ class TubeParameters:
                 raise _fail(nm, v, "strictly inside (-pi/2, pi/2) rad, i.e. (-90, 90) deg")
         put("theta_init", ti)
         put("theta_dot_init", _angles("theta_dot_init", self.theta_dot_init, 2 * N))
-        ca_ = _real("contact_angle", self.contact_angle)
-        if not 0 < ca_ < math.pi / 2:
-            raise _fail("contact_angle", ca_, "inside (0, pi/2) rad, i.e. (0, 90) deg (the flat-folded state is 90 deg)")
-        put("contact_angle", ca_)
-        ks = _real("contact_stiffness", self.contact_stiffness)
-        if ks <= 0:
-            raise _fail("contact_stiffness", ks, "> 0")
-        put("contact_stiffness", ks)
-        kd = _real("contact_damping", self.contact_damping)
-        if kd < 0:
-            raise _fail("contact_damping", kd, ">= 0")
-        put("contact_damping", kd)
-        for name in ("gravity_x", "gravity_y", "gravity_z"):
-            put(name, _real(name, getattr(self, name)))
+        checked = []
+        for name, v in self.effect_values:
+            v = _real(name, v)
+            rule = EFFECT_PARAMETERS[name].check(v)
+            if rule is not None:
+                raise _fail(name, v, rule)
+            checked.append((name, v))
+        put("effect_values", tuple(checked))
 
     # -- construction from scene / CLI names ---------------------------------------------
     @classmethod

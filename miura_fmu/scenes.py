@@ -32,7 +32,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from casadi_model.params import TubeParameters
+from casadi_model.params import EFFECT_PARAMETERS as EFFECT_PARAMETER_DECLARATIONS
+from casadi_model.params import PAPER_EFFECT_PARAMETERS, PARAMETER_INFO, TubeParameters
 from .runtime import SolverOptions
 
 SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
@@ -48,21 +49,41 @@ _TABLES = {
 }
 _TOP = ("name", "description") + tuple(_TABLES)
 
-#: effect options that are model parameters: option -> parameter name
-EFFECT_PARAMETERS = {
-    "contact": {"angle": "contact_angle", "stiffness": "contact_stiffness", "damping": "contact_damping"},
-    "gravity": {"g": ("gravity_x", "gravity_y", "gravity_z")},
-}
-#: effect options that are inputs: option -> input name
-EFFECT_INPUTS = {
-    "tip_load": {"force_x": "tip_force_x", "force_y": "tip_force_y"},
-    "base_motion": {"acc_x": "base_acc_x", "acc_y": "base_acc_y"},
-}
+def _effect_options() -> tuple[dict, dict]:
+    """From the effects' declarations: {effect: {option: parameter name, or a tuple for a vector
+    option}} and {effect: {option: input name}}."""
+    from casadi_model.effects import declarations
 
-#: names accepted by `Scene.with_overrides` (the CLI's --set)
-OVERRIDES = ("N", "k", "mu", "lambda", "c0", "rho", "theta0", "theta_init", "theta_dot_init", "a_A", "b",
-             "gamma_A", "gamma_B", "t_end", "dt_out", "contact_angle", "contact_stiffness", "contact_damping",
-             "gravity_x", "gravity_y", "gravity_z")
+    params: dict[str, dict] = {}
+    inputs: dict[str, dict] = {}
+    for d in declarations():
+        opts: dict = {}
+        for prm in d.parameters:
+            if prm.option is None:
+                continue
+            if prm.option_index is None:
+                opts[prm.option] = prm.name
+            else:
+                vec = list(opts.get(prm.option, ()))
+                vec[prm.option_index:prm.option_index + 1] = [prm.name]
+                opts[prm.option] = tuple(vec)
+        if opts:
+            params[d.name] = opts
+        ins = {i.option: i.name for i in d.inputs if i.option}
+        if ins:
+            inputs[d.name] = ins
+    return params, inputs
+
+
+#: effect options that are model parameters: option -> parameter name (a tuple: a vector option)
+#: effect options that are inputs: option -> input name
+EFFECT_PARAMETERS, EFFECT_INPUTS = _effect_options()
+
+#: names accepted by `Scene.with_overrides` (the CLI's --set): the model's parameters, t_end and
+#: dt_out, then the parameters of the further effects
+OVERRIDES = (tuple(n for n in PARAMETER_INFO if n not in EFFECT_PARAMETER_DECLARATIONS or n in PAPER_EFFECT_PARAMETERS)
+             + ("t_end", "dt_out")
+             + tuple(n for n in PARAMETER_INFO if n in EFFECT_PARAMETER_DECLARATIONS and n not in PAPER_EFFECT_PARAMETERS))
 
 
 class SceneError(ValueError):

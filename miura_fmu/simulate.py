@@ -70,6 +70,8 @@ class SimulationResult:
     E_contact: np.ndarray | None = None   # J, dissipated by facet contact
     W_external: np.ndarray | None = None  # J, work of the inputs (tip load, base motion)
     outputs: dict = field(default_factory=dict)  # further outputs of the effects by name
+    #: the energy accounts of the model: name -> (E(t), sign in the balance T + V + sum(sign E) = const)
+    accounts: dict = field(default_factory=dict)
 
     def __post_init__(self):
         z = np.zeros_like(self.T)
@@ -92,15 +94,24 @@ class SimulationResult:
 
     @property
     def energy_residual(self) -> np.ndarray:
-        """(T + V + E_dissipated + E_contact - W_external)(t) - (T + V)(0), J."""
-        E = self.T + self.V + self.E_dissipated + self.E_contact - self.W_external
+        """(T + V + sum(sign E))(t) - (T + V)(0), J, over the model's energy accounts E with their
+        signs (E_dissipated, E_contact: +1; W_external: -1)."""
+        if self.accounts:
+            E = self.T + self.V + sum(sign * v for v, sign in self.accounts.values())
+        else:
+            E = self.T + self.V + self.E_dissipated + self.E_contact - self.W_external
         return E - E[0]
 
     @property
     def energy_scale(self) -> float:
         """The energy the balance is measured against (J): the largest of |T + V| at the start,
         the kinetic energy, the work of the inputs and the energy dissipated."""
-        parts = [np.abs(self.T[0] + self.V[0]), self.T, np.abs(self.W_external), self.E_dissipated + self.E_contact]
+        if self.accounts:
+            work = sum((np.abs(v) for v, sign in self.accounts.values() if sign < 0), np.zeros_like(self.T))
+            lost = sum((v for v, sign in self.accounts.values() if sign > 0), np.zeros_like(self.T))
+        else:
+            work, lost = np.abs(self.W_external), self.E_dissipated + self.E_contact
+        parts = [np.abs(self.T[0] + self.V[0]), self.T, work, lost]
         return float(max(np.nanmax(np.atleast_1d(v)) for v in parts))
 
     @property
@@ -127,6 +138,7 @@ class SimulationResult:
             "E_dissipated_final": float(self.E_dissipated[-1]),
             "E_contact_final": float(self.E_contact[-1]),
             "W_external_final": float(self.W_external[-1]),
+            **{f"{name}_final": float(v[-1]) for name, (v, _) in self.accounts.items()},
             "status": "success" if self.success else "failure",
             "status_code": self.status,
             "message": self.message,
@@ -251,15 +263,18 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     inst.close()
 
     n2 = 2 * model.N
-    theta, omega = Y[:, :n2], Y[:, n2:2 * n2]
-    xs = np.hstack([np.zeros((nt, 1)), Y[:, 2 * n2:3 * n2]])
-    ys = np.hstack([np.zeros((nt, 1)), Y[:, 3 * n2:4 * n2]])
-    Tk, Vp = Y[:, 4 * n2], Y[:, 4 * n2 + 1]
+    col = {nm: k for k, nm in enumerate(model.output_names)}
+    per_cell = lambda base: Y[:, [col[f"{base}[{i}]"] for i in range(1, n2 + 1)]]  # noqa: E731
+    theta, omega = per_cell("theta"), per_cell("omega")
+    xs = np.hstack([np.zeros((nt, 1)), per_cell("x")])
+    ys = np.hstack([np.zeros((nt, 1)), per_cell("y")])
+    Tk, Vp = Y[:, col["T"]], Y[:, col["V"]]
     qn = list(model.quad_names)
-    acc = {a: (X[:, 2 * model.n_dof + qn.index(a)] if a in qn else np.zeros(nt))
-           for a in ("E_dissipated", "E_contact", "W_external")}
-    names = list(model.output_names)
-    extra = {nm: Y[:, k] for k, nm in enumerate(names) if k >= 4 * n2 + 2}
+    accounts = {a["name"]: (X[:, 2 * model.n_dof + qn.index(a["name"])], float(a["sign"]))
+                for a in model.meta["accounts"]}
+    acc = {a: (accounts[a][0] if a in accounts else np.zeros(nt)) for a in ("E_dissipated", "E_contact", "W_external")}
+    core = ("theta", "omega", "x", "y", "T", "V")
+    extra = {nm: Y[:, k] for nm, k in col.items() if nm.partition("[")[0] not in core}
     message = STATUS.get(st, f"status {st}")
     if st:
         message = f"integration failed at t = {t[reached]:.6g} s: {message}"
@@ -279,7 +294,8 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     return SimulationResult(scene=scene, t=t, theta=theta, theta_dot=omega, x=xs, y=ys, T=Tk, V=Vp,
                             E_dissipated=acc["E_dissipated"], status=st, message=message, stats=stats,
                             wall_time=wall, indexes=idx, events=events, warnings=warnings,
-                            E_contact=acc["E_contact"], W_external=acc["W_external"], outputs=extra)
+                            E_contact=acc["E_contact"], W_external=acc["W_external"], outputs=extra,
+                            accounts=accounts)
 
 
 __all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "METHODS"]

@@ -12,7 +12,8 @@
    reference result ``MiuraTube_ref.csv`` / ``MiuraTube_ref.opt`` (cross-check format) from the
    in-process `miura_fmu.simulate.simulate`;
 3. runs pythonfmu's builder and post-processes the zip: a true ModelStructure (Outputs list the
-   inputs they depend on directly, found by `output_feedthrough`, e.g. ``base_force_*``; every other
+   inputs they depend on directly, from the structural sparsity of the generated outputs in the
+   model's meta.json (`output_dependencies`), e.g. ``base_force_*``; every other
    output has ``dependencies=""``; InitialUnknowns with their parameters),
    UnitDefinitions and units, DefaultExperiment, and the status shim (`miura_fmu/fmu/shim.c`) as the FMU
    binary in front of pythonfmu's library (so errors are fmi2Error and visible without debug logging).
@@ -24,7 +25,6 @@ from __future__ import annotations
 
 import html
 import json
-import math
 import shutil
 import subprocess
 import sys
@@ -36,7 +36,6 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from ..scenes import Scene, load_scene
-from .variables import QUAD_INFO
 
 MODEL_IDENTIFIER = "MiuraTube"
 HERE = Path(__file__).resolve().parent
@@ -44,37 +43,22 @@ PACKAGE = HERE.parent
 ROOT = PACKAGE.parent
 SLAVE_MODULE = "miura_tube_slave"
 
-#: unit name -> (base-unit exponents, [(displayUnit, factor, offset)])
-UNITS = {
-    "m": ({"m": 1}, [("mm", 1000.0, 0.0)]),
-    "rad": ({"rad": 1}, [("deg", 180.0 / math.pi, 0.0)]),
-    "rad/s": ({"rad": 1, "s": -1}, [("deg/s", 180.0 / math.pi, 0.0)]),
-    "J": ({"kg": 1, "m": 2, "s": -2}, [("mJ", 1000.0, 0.0)]),
-    "s": ({"s": 1}, [("ms", 1000.0, 0.0)]),
-    "N/rad": ({"kg": 1, "m": 1, "s": -2, "rad": -1}, [("mN/rad", 1000.0, 0.0)]),
-    "N.s/rad": ({"kg": 1, "m": 1, "s": -1, "rad": -1}, []),
-    "kg/m2": ({"kg": 1, "m": -2}, [("g/m2", 1000.0, 0.0)]),
-    "N": ({"kg": 1, "m": 1, "s": -2}, [("mN", 1000.0, 0.0)]),
-    "N.s": ({"kg": 1, "m": 1, "s": -1}, [("mN.s", 1000.0, 0.0)]),
-    "m/s2": ({"m": 1, "s": -2}, []),
-    "N.m/rad3": ({"kg": 1, "m": 2, "s": -2, "rad": -3}, []),
-    "N.m.s/rad3": ({"kg": 1, "m": 2, "s": -1, "rad": -3}, []),
-}
-DISPLAY = {"m": "mm", "rad": "deg", "rad/s": "deg/s"}
-
-
 class FmuBuildError(RuntimeError):
     """The FMU could not be built (the message says why and what to do)."""
 
 
 def variable_unit(name: str) -> str | None:
-    """The SI unit of an FMU variable by name (None: dimensionless), from the slave's tables and
-    `casadi_model.params.PARAMETER_INFO`."""
+    """The SI unit of an FMU variable by name (None: dimensionless), from the variable tables (the
+    model's and the effects' declarations); a unit string that does not parse is an error."""
+    from .units import base_exponents
     from .variables import variable_info
 
     unit = variable_info(name)[0]
-    if unit is not None and unit not in UNITS:
-        raise FmuBuildError(f"variable `{name}` has unit {unit!r}, which miura_fmu.fmu.builder.UNITS does not define: add it")
+    if unit is not None:
+        try:
+            base_exponents(unit)
+        except ValueError as e:
+            raise FmuBuildError(f"variable `{name}`: {e}") from None
     return unit
 
 
@@ -87,45 +71,19 @@ def schedule_value(schedule, t: float) -> float:
     return v
 
 
-def output_feedthrough(library: Path, scene: Scene, samples: int = 3) -> dict[str, list[str]]:
-    """Which model outputs depend directly on which inputs: {output: [inputs]}, found by evaluating
-    the compiled outputs at a few random states with each input perturbed (an output that is a
-    function of the state alone does not move)."""
-    from ..runtime import CompiledModel
-
-    model = CompiledModel.load(library)
-    if not model.n_input:
-        return {}
-    inst = model.instance()
-    p = np.array(scene.params.values_for(model.param_names))
-    rng = np.random.default_rng(20240611)
-    deps: dict[str, set] = {}
-    try:
-        for _ in range(samples):
-            x = np.zeros(model.n_state)
-            x[:model.n_dof] = rng.uniform(0.5, 1.4, model.n_dof)
-            x[model.n_dof:2 * model.n_dof] = rng.uniform(-5.0, 5.0, model.n_dof)
-            u = rng.uniform(-1.0, 1.0, model.n_input)
-            y0 = inst.outputs(x, p, u)
-            for j, name in enumerate(model.input_names):
-                du = u.copy()
-                du[j] += 1.0
-                y1 = inst.outputs(x, p, du)
-                for k in np.nonzero(np.abs(y1 - y0) > 1e-12 * (1.0 + np.abs(y0)))[0]:
-                    deps.setdefault(model.output_names[k], set()).add(name)
-    finally:
-        inst.close()
-    return {o: [n for n in model.input_names if n in d] for o, d in deps.items()}
-
-
 # -- staging -----------------------------------------------------------------------------------
 def scene_config(scene: Scene) -> dict:
     P = scene.params
     if len(set(P.theta_init)) != 1:
         raise FmuBuildError("the FMU has one parameter `theta_init` for all half-cells, but the scene gives "
                             f"per-half-cell values {list(P.theta_init)}: use a uniform theta_init")
-    params = {k: v for k, v in P.as_dict().items() if k not in ("a_B", "theta_dot_init")}
     from casadi_model.effects import EFFECTS
+    from casadi_model.params import EFFECT_PARAMETERS
+
+    # the model's parameters and those of the effects built in (the FMU knows only their declarations)
+    built = {n for e in scene.effects for n in EFFECTS[e].parameters}
+    params = {k: v for k, v in P.as_dict().items()
+              if k not in ("a_B", "theta_dot_init") and (k not in EFFECT_PARAMETERS or k in built)}
 
     inputs = [n for e in scene.effects for n in EFFECTS[e].inputs]
     s = scene.solver
@@ -150,6 +108,7 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
     shutil.copy2(HERE / "slave.py", rt / "slave.py")
     shutil.copy2(HERE / "variables.py", rt / "variables.py")
+    shutil.copy2(ROOT / "casadi_model" / "effects" / "declaration.py", rt / "declaration.py")
     shutil.copy2(PACKAGE / "runtime.py", rt / "runtime.py")
     shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
     mdir = folder / "model"
@@ -279,43 +238,50 @@ libpython). Everything else is inside the FMU: pythonfmu's library, the compiled
 
 
 # -- modelDescription post-processing ----------------------------------------------------------
-def _initial_dependencies(name: str, index_of: dict, params: list[str], inputs: list[str]) -> str | None:
-    """The knowns an output depends on at the start (indexes), or None: all of them (an unknown output)."""
-    geom = ["a_A", "b", "gamma_A", "gamma_B", "theta_init"]
-    base = name.split("[")[0]
-    if base in ("theta", "fold_through"):
-        deps = ["theta_init"]
-    elif base == "contact_penetration":
-        deps = ["theta_init", "contact_angle"]
-    elif base in ("x", "y", "tip_x", "tip_y", "length"):
-        deps = geom
-    elif base in ("T", "momentum_x", "momentum_y"):  # theta_dot_init (the scene's) is no variable
-        deps = geom + ["rho"]
-    elif base == "V":  # creases, contact and gravity potentials
-        deps = geom + [n for n in params if n.partition("[")[0] not in ("c0", "contact_damping")]
-    elif base.startswith("base_force_"):  # through the accelerations: everything, and the inputs
-        deps = geom + params + inputs
-    elif base in ("omega", "dx", "dy", "energy_residual") or base in QUAD_INFO:
-        deps = []  # theta_dot_init is fixed in the scene; the rest are 0 at the start
-    else:
-        return None
-    return " ".join(str(index_of[d]) for d in dict.fromkeys(deps) if d in index_of)
+def output_dependencies(meta: dict) -> dict[str, dict]:
+    """What each FMU output depends on, from the generated outputs' structural sparsity in the
+    model's ``meta.json``: {output: {"inputs": [...] (direct feedthrough), "initial": [...] (the
+    parameters and inputs its start value depends on; ``theta_init`` if it depends on the
+    coordinates), or None for all}}. The outputs the slave derives take their sources' dependencies:
+    tip_x, tip_y and length are x[2N], y[2N]; displacements, energy accounts and the energy
+    residual are 0 at the start and functions of the state."""
+    out: dict[str, dict] = {}
+    for o in meta["outputs"]:
+        initial = list(o["parameters"]) + list(o["inputs"]) + (["theta_init"] if "q" in o["state"] else [])
+        out[o["name"]] = {"inputs": list(o["inputs"]), "initial": initial}
+    n2 = 2 * int(meta["N"])
+    for derived, source in (("tip_x", f"x[{n2}]"), ("tip_y", f"y[{n2}]"), ("length", f"x[{n2}]")):
+        out[derived] = out[source]
+    thetas = [out[f"theta[{i}]"] for i in range(1, n2 + 1)]
+    out["fold_through"] = {"inputs": [], "initial": sorted({d for t in thetas for d in t["initial"]})}
+    zero = {"inputs": [], "initial": []}
+    for i in range(1, n2 + 1):
+        out[f"dx[{i}]"] = out[f"dy[{i}]"] = zero
+    for q in [*meta.get("quad_names", ()), "energy_residual"]:
+        out[q] = zero
+    return out
 
 
-def fix_model_description(xml: bytes, cfg: dict, feedthrough: dict[str, list[str]] | None = None
+def fix_model_description(xml: bytes, cfg: dict, dependencies: dict[str, dict] | None = None
                           ) -> tuple[bytes, list[dict]]:
-    """Units, UnitDefinitions, DefaultExperiment and a true ModelStructure: an output lists the inputs
-    it depends on directly (`feedthrough`, from `output_feedthrough`), every other output has
-    ``dependencies=""`` (a function of the state only: no direct dependence on the inputs)."""
-    feedthrough = feedthrough or {}
+    """Units, UnitDefinitions, DefaultExperiment and a true ModelStructure from `dependencies`
+    (`output_dependencies`): an output lists the inputs it depends on directly (``dependencies=""``:
+    a function of the state only), and its InitialUnknown the parameters and inputs its start value
+    depends on (an output not in `dependencies` depends on all knowns)."""
+    from .units import DEFAULT_DISPLAY, unit_definitions
+    from .variables import DISPLAY_UNITS
+
+    dependencies = dependencies or {}
     root = ET.fromstring(xml)
     root.set("description", f"Miura-origami tube, N = {cfg['N']}, effects {', '.join(cfg['effects'])}, "
                             f"built from scene {cfg['scene']}")
     cs = root.find("CoSimulation")
     children = list(root)
     # UnitDefinitions right after CoSimulation
+    used = [variable_unit(sv.get("name")) for sv in root.find("ModelVariables").findall("ScalarVariable")
+            if next(iter(sv)).tag == "Real"]
     ud = ET.Element("UnitDefinitions")
-    for name, (base, displays) in UNITS.items():
+    for name, (base, displays) in unit_definitions(used, DISPLAY_UNITS).items():
         u = ET.SubElement(ud, "Unit", name=name)
         ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
         for dn, factor, offset in displays:
@@ -339,28 +305,30 @@ def fix_model_description(xml: bytes, cfg: dict, feedthrough: dict[str, list[str
         unit = variable_unit(name) if typ.tag == "Real" else None
         if unit:
             typ.set("unit", unit)
-            if unit in DISPLAY:
-                typ.set("displayUnit", DISPLAY[unit])
+            if unit in DEFAULT_DISPLAY:
+                typ.set("displayUnit", DEFAULT_DISPLAY[unit])
         variables.append({"name": name, "index": i, "causality": sv.get("causality"),
                           "variability": sv.get("variability"), "unit": unit, "start": typ.get("start"),
                           "description": sv.get("description")})
     inputs = [v["name"] for v in variables if v["causality"] == "input"]
-    params = [v["name"] for v in variables if v["causality"] == "parameter"
-              and v["name"] not in ("tolerance", "abs_tolerance", "max_step", "rk4_step", "solver_method", "max_steps")]
     for old in root.findall("ModelStructure"):
         root.remove(old)
     ms = ET.SubElement(root, "ModelStructure")
     outs = [v for v in variables if v["causality"] == "output"]
     o = ET.SubElement(ms, "Outputs")
     for v in outs:
-        deps = [index_of[n] for n in feedthrough.get(v["name"], [])]
-        if any(n not in inputs for n in feedthrough.get(v["name"], [])):
-            raise FmuBuildError(f"output `{v['name']}` is said to depend on {feedthrough[v['name']]}, not all inputs")
-        ET.SubElement(o, "Unknown", index=str(v["index"]), dependencies=" ".join(map(str, deps)))
+        dep = dependencies.get(v["name"])
+        names = dep["inputs"] if dep else inputs
+        if any(n not in inputs for n in names):
+            raise FmuBuildError(f"output `{v['name']}` is said to depend on {names}, not all inputs")
+        ET.SubElement(o, "Unknown", index=str(v["index"]), dependencies=" ".join(str(index_of[n]) for n in names))
     iu = ET.SubElement(ms, "InitialUnknowns")
     for v in outs:
-        deps = _initial_dependencies(v["name"], index_of, params, inputs)
-        ET.SubElement(iu, "Unknown", index=str(v["index"]), **({} if deps is None else {"dependencies": deps}))
+        dep = dependencies.get(v["name"])
+        attrs = {}
+        if dep is not None:
+            attrs["dependencies"] = " ".join(str(index_of[n]) for n in dict.fromkeys(dep["initial"]) if n in index_of)
+        ET.SubElement(iu, "Unknown", index=str(v["index"]), **attrs)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True), variables
 
@@ -407,7 +375,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     # Jacobian is linked into its library
     library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell, jacobian=True)
     cfg = scene_config(scene)
-    feedthrough = output_feedthrough(library, scene)
+    dependencies = output_dependencies(json.loads((library / "meta.json").read_text()))
     result = simulate(scene, library=library)
     if not result.success:
         raise FmuBuildError(f"the reference simulation of scene {scene.name} failed: {result.message}")
@@ -443,8 +411,8 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         shim = tmp / f"{MODEL_IDENTIFIER}.so"
         compile_shim(shim)
         with zipfile.ZipFile(raw) as zin:
-            xml, variables = fix_model_description(zin.read("modelDescription.xml"), cfg, feedthrough)
-            write_index_html(doc, cfg, variables, result, ref_cols, feedthrough)
+            xml, variables = fix_model_description(zin.read("modelDescription.xml"), cfg, dependencies)
+            write_index_html(doc, cfg, variables, result, ref_cols, {o: d['inputs'] for o, d in dependencies.items() if d['inputs']})
             output.parent.mkdir(parents=True, exist_ok=True)
             part = output.with_suffix(".fmu.part")
             with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:

@@ -46,11 +46,11 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 try:  # inside the FMU: the copies shipped in resources/
     from miura_fmu_rt.params import TubeParameters
     from miura_fmu_rt.runtime import METHODS, N_OPTIONS, STATUS, CompiledModel
-    from miura_fmu_rt.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS,
+    from miura_fmu_rt.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare,
                                         is_tunable, variable_info)
 except ImportError:  # in the repository (tests, build-time checks)
     from casadi_model.params import TubeParameters
-    from miura_fmu.fmu.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS,
+    from miura_fmu.fmu.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare,
                                          is_tunable, variable_info)
     from miura_fmu.runtime import METHODS, N_OPTIONS, STATUS, CompiledModel
 
@@ -108,6 +108,7 @@ class MiuraTubeEngine:
         cfg = json.loads((res / CONFIG_NAME).read_text())
         self.config = cfg
         self.model = CompiledModel.load(res / "model")
+        declare(self.model.meta.get("declarations", ()))  # the effects' variables, units and tunability
         self.inst = self.model.instance()
         m = self.model
         self.n2 = n2 = 2 * m.N

@@ -1,0 +1,48 @@
+"""Effect ``base_motion``: the fixed end rides on a body with acceleration a_b = (base_acc_x, base_acc_y).
+
+In the base frame every mass feels -m_c a_b::
+
+    Q = -sum_c m_c (d r_c/dq)^T a_b,   power Q . q' booked in W_external
+
+Outputs: the force the tube exerts on the base, F = F_ext - m (a_b + r_cm'') with F_ext the
+external forces of the other effects (tip load, gravity), and the tube's momentum relative to the
+base, m r_cm'.
+"""
+from .declaration import EffectDeclaration, Input, Output
+from .tip_load import W_EXTERNAL
+
+DECLARATION = EffectDeclaration(
+    name="base_motion", order=60, description="fixed end on an accelerating body; reaction force on it",
+    inputs=(Input("base_acc_x", "m/s2", "acceleration of the body the fixed end rides on (base frame origin), x component",
+                  option="acc_x"),
+            Input("base_acc_y", "m/s2", "acceleration of the body the fixed end rides on (base frame origin), y component",
+                  option="acc_y")),
+    outputs=tuple(Output(f"base_force_{c}", "N", f"force the tube exerts on the base body, {c} component "
+                         "(depends directly on the inputs)") for c in "xyz")
+    + tuple(Output(f"momentum_{c}", "N.s", f"linear momentum of the tube relative to the base frame, m r_cm', {c} component")
+            for c in "xy"),
+    accounts=(W_EXTERNAL,),
+)
+
+
+def applied(m):
+    import casadi as ca
+
+    a = ca.vertcat(m.u["base_acc_x"], m.u["base_acc_y"], 0)
+    J = ca.jacobian(m.r_cm, m.q)
+    Q = -m.total_mass * ca.mtimes(J.T, a)
+    return {"W_external": (Q, ca.dot(Q, m.qd))}, None
+
+
+def outputs(m) -> list:
+    import casadi as ca
+
+    rdot = ca.jtimes(m.r_cm, m.q, m.qd)
+    rddot = ca.jtimes(rdot, ca.vertcat(m.q, m.qd), ca.vertcat(m.qd, m.qdd))
+    a = (m.u["base_acc_x"], m.u["base_acc_y"], 0)
+    F = []
+    for c in range(3):
+        ext = sum(f[c] for f in m.external_forces)
+        F.append(ext - m.total_mass * (a[c] + rddot[c]))
+    return [("base_force_x", F[0]), ("base_force_y", F[1]), ("base_force_z", F[2]),
+            ("momentum_x", m.total_mass * rdot[0]), ("momentum_y", m.total_mass * rdot[1])]
