@@ -41,7 +41,10 @@ def _print_summary(r) -> None:
           f"   y^- = {s['overshoot_y_minus'] * 1e3:.3f} mm")
     print(f"  final tip       x = {s['x_tip_final'] * 1e3:.3f} mm   y = {s['y_tip_final'] * 1e3:.4f} mm")
     print(f"  theta range     {math.degrees(s['min_theta']):.2f} .. {math.degrees(s['max_theta']):.2f} deg")
-    print(f"  energy balance  max |T + V + E_diss - E0| / E0 = {s['energy_residual_relative']:.2e}")
+    terms = " ".join(f"{'+' if sign > 0 else '-'} {name}" for name, (_, sign) in r.accounts.items())
+    print(f"  energy balance  max |T + V {terms + ' ' if terms else ''}- E0| / E0 = {s['energy_residual_relative']:.2e}")
+    if r.accounts:
+        print("  energy accounts " + "   ".join(f"{name} = {v[-1] * 1e3:.4g} mJ" for name, (v, _) in r.accounts.items()))
     print(f"  work            {s['steps']} steps ({s['rejected_steps']} rejected), {s['rhs_evaluations']} RHS, "
           f"{s['jacobian_evaluations']} Jacobians, {s['wall_time'] * 1e3:.1f} ms integrating")
     for w in s["warnings"]:
