@@ -1,6 +1,6 @@
 """An independent plain-NumPy implementation of the tube model, for the work-precision baseline.
 
-Written from the paper (Eq. 1-17, S1-S5) and ../shared/MODEL-NOTES.md only: it imports nothing of
+Written from the paper (Eq. 1-17, S1-S5) and the conventions of docs/model.md only: it imports nothing of
 `casadi_model`'s symbolic code (only the validated `TubeParameters`), so it is both the baseline a
 researcher would write by hand (NumPy + `scipy.integrate.solve_ivp`) and an independent check of the
 compiled model.
@@ -16,7 +16,7 @@ D = dd/dtheta (5 x 1 per half-cell) and the convective rates c = d''(theta) thet
     M(theta) = D^T K D,    M theta'' = -dV/dtheta - C(theta) theta_dot - D^T K c
 
 (Lagrange's equations of a quadratic form in the rates of coordinates d(theta)). V (Eq. 13-17) and
-the damping coefficient C_ii (S5, MODEL-NOTES form) are sums of per-half-cell angle functions
+the damping coefficient C_ii (S5, the form of docs/model.md) are sums of per-half-cell angle functions
 (phi_k1, phi_k2, phi_C, xi_A, xi_B) and their neighbours' averages. All first and second
 derivatives with respect to theta_i come from a small second-order Taylor ("jet") arithmetic below,
 exactly (no finite differences). State x = (theta (2N), theta_dot (2N), E_dissipated), SI units.

@@ -596,7 +596,7 @@ def fmu_only(out: Path, repeats: int) -> int:
 CVODES_VARIANTS = {
     "bdf": {},
     "bdf maxord 2": {"max_order": 2},
-    # the default BDF (orders up to 5, not A-stable) needs ~340k steps on the stiff scene (MODEL-NOTES):
+    # the default BDF (orders up to 5, not A-stable) needs ~340k steps on the stiff scene (docs/hard-cases.md):
     # held to 10 steps per 1 ms output interval it fails early instead of running for minutes
     "bdf capped": {"max_num_steps": 10},
     "adams functional": {"linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"},

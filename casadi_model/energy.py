@@ -1,4 +1,4 @@
-"""Kinetic and potential energy of the tube (Eq. 8-17 with the signed offsets of MODEL-NOTES).
+"""Kinetic and potential energy of the tube (Eq. 8-17 with signed offsets, docs/model.md).
 
 Kinetic energy, per half-cell i and sheet k, with m_k = rho a_k b sin(gamma_k), m = m_A + m_B,
 u_i = (-1)^(i-1) S_i and X = xdot_{i-1}, Y = ydot_{i-1} the velocity of vertex (i-1,1)::

@@ -1,12 +1,12 @@
 """Rigid-folding kinematics of one half-cell and the vertex positions of the tube (Eq. 1-5, S8).
 
-Per half-cell i with fold angle theta = theta_{i,A} (smooth forms of MODEL-NOTES)::
+Per half-cell i with fold angle theta = theta_{i,A} (the smooth forms of docs/model.md)::
 
     a_B     = a_A cos(gamma_A) / cos(gamma_B)                                   (1)
     c       = cos(theta_A) tan(gamma_A) / tan(gamma_B),
     theta_B = atan2(sqrt(1 - c^2), c)          (>= 0, even in theta_A)          (2)
     phi_k2  = pi - 2 atan2(sin(theta_k) cos(gamma_k), cos(theta_k)),  phi_k4 = 2 pi - phi_k2
-              (= 2 atan2(cos, sin cos) of MODEL-NOTES on (-90, 90) deg; continuous through -90 deg)
+              (= 2 atan2(cos, sin cos) on (-90, 90) deg, Eq. 3's branch rule; continuous through -90 deg)
     phi_k1  = phi_k3 = pi - 2 theta_k                                           (3)
     phi_C   = theta_B - theta_A                                                 (4)
     D       = sqrt(1 - sin^2(theta_A) sin^2(gamma_A))
@@ -94,7 +94,7 @@ def theta_B_of(theta_A, g: Geometry):
 def phi2_of(theta_k, gamma_k):
     """Eq. (3) in its smooth form: phi_k2 in (0, pi) for theta_k > 0, in (pi, 2 pi) for theta_k < 0.
 
-    pi - 2 atan2(sin(theta) cos(gamma), cos(theta)) equals MODEL-NOTES' 2 atan2(cos(theta),
+    pi - 2 atan2(sin(theta) cos(gamma), cos(theta)) equals 2 atan2(cos(theta),
     sin(theta) cos(gamma)) wherever the latter is continuous, in particular on
     the whole range (-pi/2, pi/2) of the paper; unlike it, it stays continuous when a half-cell folds
     through the bulged-out flat state theta = -pi/2 (the other form meets atan2's branch cut there

@@ -5,7 +5,7 @@ Geometry (Table 1 of Wu, Fang, Chen, Xu; SI units)::
     a_A = 38.1 mm, b = 38.1 mm, gamma_A = 60 deg, gamma_B = 75 deg,
     a_B = a_A cos(gamma_A) / cos(gamma_B) = 73.6 mm            (Eq. 1, derived)
 
-Physical parameters (Table 2, in SI; see MODEL-NOTES)::
+Physical parameters (Table 2, in SI; docs/model.md)::
 
     k      = 0.02 N/rad        crease stiffness per unit crease length
     mu     = 10                stiffness ratio of the top-sheet shared creases

@@ -126,7 +126,7 @@ def test_fmpy_agrees_with_in_process_simulation(fmpy_nominal, reference):
     assert np.max(np.abs(r["tip_x"] - reference.tip_x)) < 1e-9
     assert np.max(np.abs(r["tip_y"] - reference.tip_y)) < 1e-9
     assert np.array_equal(r["length"], r["tip_x"])
-    # fold-through of half-cell 1 near t = 0.09 s is reported (MODEL-NOTES), and the energy balances
+    # fold-through of half-cell 1 near t = 0.09 s is reported (docs/model.md), and the energy balances
     assert r["fold_through"].max() == 1 and r["fold_through"][r["time"] < 0.01].max() == 0
     assert np.max(np.abs(r["energy_residual"])) < 1e-6 * abs(reference.T[0] + reference.V[0]) + 1e-9
 
