@@ -357,14 +357,7 @@ def problem_for_scene(scene, settings: DesignSettings, q_final_guess=None) -> Da
     model = design_model(P.N, scene.effects)
     Pd = P if P.per_half_cell or "transverse" not in scene.effects else P.replace(c0=[P.c0] * (2 * P.N))
     p = np.array(Pd.values_for(model.param_names))
-    n = model.n_dof
-    th, thd = np.array(P.theta_init), np.array(P.theta_dot_init)
-    if n == 1:
-        if np.ptp(th) > 0 or np.ptp(thd) > 0:
-            raise ValueError("without the `transverse` effect `theta_init` and `theta_dot_init` must be uniform")
-        x0 = np.array([th[0], thd[0]])
-    else:
-        x0 = np.concatenate([th, thd])
+    x0 = np.array(P.start_state(model.n_dof))
     return DampingProblem(model, p, x0, settings, q_final_guess=q_final_guess)
 
 

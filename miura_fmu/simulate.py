@@ -33,20 +33,8 @@ def model_library(N: int, effects, per_half_cell=()) -> Path:
 
 
 def initial_state(scene: Scene, model: CompiledModel) -> np.ndarray:
-    P = scene.params
-    n = model.n_dof
-    x0 = np.zeros(model.n_state)
-    th, thd = np.array(P.theta_init), np.array(P.theta_dot_init)
-    if n == 1:
-        if np.ptp(th) > 0 or np.ptp(thd) > 0:
-            raise ValueError(
-                "without the `transverse` effect all half-cells fold alike: `theta_init` and "
-                "`theta_dot_init` must be uniform (one number), got per-half-cell values"
-            )
-        x0[0], x0[1] = th[0], thd[0]
-    else:
-        x0[:n], x0[n:2 * n] = th, thd
-    return x0
+    """x(0) of the scene for this compiled model (`TubeParameters.start_state`)."""
+    return np.array(scene.params.start_state(model.n_dof, model.n_state - 2 * model.n_dof))
 
 
 @dataclass
