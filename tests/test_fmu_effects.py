@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +21,14 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.validation import validate_fmu  # noqa: E402
 
 import build_fmu as build_fmu_cli  # noqa: E402
+from coupling import (BUS_SIGNALS, M_BUS, T_COUPLED, THRUST, TUBE_SIGNALS, closure_bound,  # noqa: E402
+                      momentum_error, run_libcosim, tube_mass)
 from miura_fmu.fmu.builder import build_fmu  # noqa: E402
+from miura_fmu.fmu.ssp import build_bus_fmu  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402
 
 INPUTS = ("tip_force_x", "tip_force_y", "base_acc_x", "base_acc_y")
-M_BUS = 0.5  # kg: the bus, comparable to the tube's 0.186 kg so that the coupling matters
 
 
 @pytest.fixture(scope="module")
@@ -188,106 +189,12 @@ def test_setting_an_input_reevaluates_the_feedthrough_outputs(constant_fmu):
 
 
 # -- (3) the boom on a spacecraft bus in libcosim ----------------------------------------------
-BUS = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-from pythonfmu.enums import Fmi2Initial
-
-
-class BusBody(Fmi2Slave):
-    """A rigid bus of mass M_b in the plane: M_b v' = force + thrust, force and thrust held over a step.
-
-    Thrust (thrust_x, thrust_y) acts in the steps that start in [thrust_t0, thrust_t1); impulse_* is
-    its time integral. acc_* = (force + thrust) / M_b is the acceleration of the last step.
-    """
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.M_b = 0.5
-        self.thrust_x = self.thrust_y = self.thrust_t0 = self.thrust_t1 = 0.0
-        self.force_x = self.force_y = 0.0
-        self.v_x = self.v_y = self.acc_x = self.acc_y = self.impulse_x = self.impulse_y = 0.0
-        for n in ("M_b", "thrust_x", "thrust_y", "thrust_t0", "thrust_t1"):
-            self.register_variable(Real(n, causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
-                                        initial=Fmi2Initial.exact))
-        for n in ("force_x", "force_y"):
-            self.register_variable(Real(n, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous))
-        for n in ("v_x", "v_y", "acc_x", "acc_y", "impulse_x", "impulse_y"):
-            self.register_variable(Real(n, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
-
-    def do_step(self, current_time, step_size):
-        on = self.thrust_t0 <= current_time + 1e-12 < self.thrust_t1
-        tx, ty = (self.thrust_x, self.thrust_y) if on else (0.0, 0.0)
-        self.acc_x = (self.force_x + tx) / self.M_b
-        self.acc_y = (self.force_y + ty) / self.M_b
-        self.v_x += step_size * self.acc_x
-        self.v_y += step_size * self.acc_y
-        self.impulse_x += step_size * tx
-        self.impulse_y += step_size * ty
-        return True
-'''
-THRUST = {"thrust_x": 0.05, "thrust_y": -0.02, "thrust_t0": 0.2, "thrust_t1": 0.4}  # N, N, s, s
-T_COUPLED = 1.0  # s: the deployment (contact impacts, the largest forces) and the thrust pulse
-TUBE_SIGNALS = ("momentum_x", "momentum_y", "base_force_x", "base_force_y", "tip_x", "base_acc_x")
-BUS_SIGNALS = ("v_x", "v_y", "acc_x", "acc_y", "impulse_x", "impulse_y")
-
-
 @pytest.fixture(scope="module")
 def bus_fmu(tmp_path_factory) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
-    d = tmp_path_factory.mktemp("bus")
-    script = d / "bus_body.py"
-    script.write_text(BUS)
-    saved = set(sys.modules)
-    try:
-        return Path(FmuBuilder.build_FMU(script, dest=d / "BusBody.fmu"))
-    finally:
-        for name in set(sys.modules) - saved:
-            if name == "bus_body":
-                del sys.modules[name]
-
-
-def tube_mass(P) -> float:
-    """m = sum over half-cells and sheets of 2 rho a_k b sin(gamma_k) (kg)."""
-    return 2 * P.N * sum(2 * P.rho * a * P.b * math.sin(g) for a, g in ((P.a_A, P.gamma_A), (P.a_B, P.gamma_B)))
-
-
-def run_libcosim(tube: Path, bus: Path, h: float, thrust: dict | None = None) -> dict:
-    cosim = pytest.importorskip("libcosimpy.CosimExecution")
-    from libcosimpy import CosimConstants
-    from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    log_output_level(CosimLogLevel.WARNING)
-    h_ns, n = int(round(h * 1e9)), int(round(T_COUPLED / h))
-    ex = cosim.CosimExecution.from_step_size(step_size=h_ns)
-    it = ex.add_local_slave(CosimLocalSlave(fmu_path=str(tube), instance_name="tube"))
-    ib = ex.add_local_slave(CosimLocalSlave(fmu_path=str(bus), instance_name="bus"))
-    key = (lambda d, k: d[k.encode()] if k.encode() in d else d[k])
-    tv = {v.name: v.reference for v in ex.slave_variables(it)}
-    bv = {v.name: v.reference for v in ex.slave_variables(ib)}
-    for c in "xy":
-        assert ex.connect_real_variables(it, key(tv, f"base_force_{c}"), ib, key(bv, f"force_{c}")) == CosimConstants.success
-        assert ex.connect_real_variables(ib, key(bv, f"acc_{c}"), it, key(tv, f"base_acc_{c}")) == CosimConstants.success
-    for nm, val in (thrust or {}).items():
-        assert ex.real_initial_value(ib, key(bv, nm), val)
-    obs = CosimObserver.create_time_series(buffer_size=n + 10)
-    ex.add_observer(obs)
-    for i, sig in ((it, TUBE_SIGNALS), (ib, BUS_SIGNALS)):
-        for nm in sig:
-            obs.start_time_series(i, key(tv if i == it else bv, nm), CosimVariableType.REAL)
-    # the time-series observer returns the samples before the last step: one step more gives t_0 .. t_n
-    assert ex.simulate_until(target_time=(n + 1) * h_ns)
-    out = {}
-    for i, sig in ((it, TUBE_SIGNALS), (ib, BUS_SIGNALS)):
-        for nm in sig:
-            t_ns, _, vals = obs.time_series_real_samples(i, key(tv if i == it else bv, nm), from_step=0,
-                                                         sample_count=n + 2)
-            out[nm] = np.array(vals)[:n + 1]
-    out["t"] = np.array(t_ns)[:n + 1] * 1e-9
-    return out
+    """The bus FMU of the SSP (miura_fmu/fmu/bus.py: M_b v' = force + thrust, inputs held over a step)."""
+    path = build_bus_fmu(tmp_path_factory.mktemp("bus") / "BusBody.fmu")
+    assert validate_fmu(str(path)) == []
+    return path
 
 
 def run_by_hand(tube: Path, bus: Path, h: float, thrust: dict | None = None) -> dict:
@@ -318,28 +225,9 @@ def run_by_hand(tube: Path, bus: Path, h: float, thrust: dict | None = None) -> 
     return out
 
 
-def momentum_error(r: dict, m: float) -> tuple[np.ndarray, np.ndarray]:
-    """P(t) - P(0) - impulse(t), x and y, with P = (M_b + m) v_bus + m r_cm' (N.s)."""
-    errs = []
-    for c in "xy":
-        P = (M_BUS + m) * r[f"v_{c}"] + r[f"momentum_{c}"]
-        errs.append(P - P[0] - (r[f"impulse_{c}"] - r[f"impulse_{c}"][0]))
-    return errs[0], errs[1]
-
-
-def closure_bound(r: dict, h: float, m: float, c: str) -> float:
-    """The O(h) bound of the one-step delay. With F_k the tube's force read at t_k and a_k the bus's
-    acceleration over step k: the bus integrates h sum F_k instead of the integral of F (difference
-    -h/2 (F_n - F_0) + the feedthrough term h m_e (a_{n-1} - a_{-1}), m_e <= m), and the tube
-    rides on a_{k-1} while the bus moves with a_k (difference m h (a_{n-1} - a_{-1})). The sums
-    telescope, so the error does not grow with time: |err| <= h (|F - F_0| / 2 + 2 m |a|); the bound
-    doubles the force term for the O(h^2) remainder at contact impacts."""
-    F = r[f"base_force_{c}"]
-    return h * (float(np.max(np.abs(F - F[0]))) + 2 * m * float(np.max(np.abs(r[f"acc_{c}"]))))
-
-
 @pytest.fixture(scope="module")
 def coupled(fmus, bus_fmu):
+    pytest.importorskip("libcosimpy")
     tube = fmus["boom-on-spacecraft"]
     return {
         (1e-3, False): run_libcosim(tube, bus_fmu, 1e-3),
