@@ -357,18 +357,18 @@ def test_ecos_on_its_own_thread_equals_the_run_stepped_from_python(ssp, ecos, tm
         with ecospy.EcosSimulation(structure=ss, step_size=H) as sim:
             assert sim.init()
             runner = EcosSimulationRunner(sim)
-            runner.set_real_time_factor(-1)  # as fast as it goes
+            runner.set_real_time_factor(1.0)  # paced at real time: stopping it overshoots 0.2 s by what the poll lags
             runner.start()
             t0 = time.monotonic()
-            while sim.get_time() < 0.3 and time.monotonic() - t0 < 120:
-                time.sleep(0.01)
+            while sim.get_time() < 0.2 and time.monotonic() - t0 < 120:
+                time.sleep(0.005)
             runner.stop()
             runner.free()
             k = int(round(sim.get_time() / H))
             got = {nm: sim.get_real(f"{'bus' if nm in BUS_SIGNALS else 'tube'}::{nm}") for nm in STATES}
             steps, off_main = sim.get_integer("probe::steps"), sim.get_integer("probe::off_main")
             sim.terminate()
-    assert 0.3 <= k * H <= T_COUPLED, k
+    assert 0.2 <= k * H <= T_COUPLED, k
     assert steps == off_main == k  # no step on the main thread
     ref = ecos["plain"]
     for nm, v in got.items():
