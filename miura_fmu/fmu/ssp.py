@@ -32,7 +32,8 @@ from types import ModuleType
 from xml.etree import ElementTree as ET
 
 from ..scenes import Scene, load_scene
-from .builder import UNITS, FmuBuildError, build_fmu, compile_shim, pythonfmu_library
+from .builder import FmuBuildError, build_fmu, compile_shim, pythonfmu_library
+from .units import unit_definitions
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -52,18 +53,11 @@ OSP_TYPE = "com.opensimulationplatform"
 #: (start element, start connector, end element, end connector)
 CONNECTIONS = tuple((TUBE, f"base_force_{c}", BUS, f"force_{c}") for c in "xy") + \
     tuple((BUS, f"acc_{c}", TUBE, f"base_acc_{c}") for c in "xy")
-#: the units the bus adds to builder.UNITS: name -> (base-unit exponents, display units)
-BUS_UNITS = {"kg": ({"kg": 1}, []), "m/s": ({"m": 1, "s": -1}, [])}
 BUS_SCRIPT = "miura_bus_body"
 
 
 def _q(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
-
-
-def _unit_table(names) -> dict:
-    table = {**UNITS, **BUS_UNITS}
-    return {n: table[n] for n in sorted(set(names) - {None})}
 
 
 # -- the bus FMU ---------------------------------------------------------------------------------
@@ -78,7 +72,7 @@ def bus_model_description(xml: bytes) -> bytes:
     root = ET.fromstring(xml)
     root.set("description", "Rigid spacecraft bus in the plane: M_b v' = force + thrust, inputs held over a step")
     ud = ET.Element("UnitDefinitions")
-    for name, (base, displays) in _unit_table(units.values()).items():
+    for name, (base, displays) in unit_definitions(sorted(set(units.values()) - {None})).items():
         u = ET.SubElement(ud, "Unit", name=name)
         ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
         for dn, factor, offset in displays:
@@ -163,7 +157,7 @@ def connectors(element: str, variables: list[dict]) -> list[dict]:
 
 
 def _units_element(parent: ET.Element, prefix: str, names) -> None:
-    table = _unit_table(names)
+    table = unit_definitions(sorted(set(names) - {None}))
     if not table:
         return
     units = ET.SubElement(parent, _q(prefix, "Units"))
