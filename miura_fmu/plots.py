@@ -9,11 +9,18 @@ import numpy as np
 from .indexes import BAND_X, BAND_Y
 
 
-def plot_tip(result, path: str | Path) -> Path:
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no screen): the one plotting set-up."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_tip(result, path: str | Path) -> Path:
+    plt = pyplot()
 
     t = result.t
     idx = result.indexes

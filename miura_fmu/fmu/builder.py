@@ -23,7 +23,6 @@ no casadi, no compiler. Linux x86-64 only (the model library is compiled for the
 """
 from __future__ import annotations
 
-import html
 import json
 import shutil
 import subprocess
@@ -33,11 +32,10 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-import numpy as np
 
 from ..scenes import Scene, load_scene
+from .documentation import MODEL_IDENTIFIER, draw_model_png, write_index_html, write_reference
 
-MODEL_IDENTIFIER = "MiuraTube"
 HERE = Path(__file__).resolve().parent
 PACKAGE = HERE.parent
 ROOT = PACKAGE.parent
@@ -119,122 +117,6 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     cfg = folder / "miura_fmu.json"
     cfg.write_text(json.dumps(scene_config(scene), indent=1))
     return [rt, mdir, cfg]
-
-
-# -- documentation -----------------------------------------------------------------------------
-def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path) -> None:
-    """The tube at the start and at the end of the scene (vertices from Instance.vertices)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..plots import draw_tube
-    from ..runtime import CompiledModel
-    from ..simulate import initial_state
-
-    model = CompiledModel.load(library)
-    inst = model.instance()
-    p = np.array(scene.params.values_for(model.param_names))
-    x0 = initial_state(scene, model)
-    fig = plt.figure(figsize=(8, 4.2), dpi=110)
-    for k, (x, title) in enumerate(((x0, "initial, t = 0"), (x_final, f"final, t = {scene.t_end:g} s"))):
-        V = inst.vertices(x, p) * 1e3  # (4, 2N+1, 3) in mm
-        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        draw_tube(ax, V)  # sheet A blue, sheet B orange and see-through (A nests inside it)
-        ax.set_title(f"{title}\nlength {V[0, -1, 0]:.1f} mm (blue: sheet A, orange: sheet B)", fontsize=9)
-    fig.suptitle(f"Miura-ori tube, N = {scene.params.N} ({scene.name})")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    inst.close()
-
-
-def write_reference(result, folder: Path) -> list[str]:
-    """<model>_ref.csv / _ref.opt in the FMI cross-check form; returns the columns."""
-    n2 = result.theta.shape[1]
-    cols = ["tip_x", "tip_y", "theta[1]", f"theta[{n2}]", "T", "V", "E_dissipated"]
-    data = [result.tip_x, result.tip_y, result.theta[:, 0], result.theta[:, -1], result.T, result.V,
-            result.E_dissipated]
-    with open(folder / f"{MODEL_IDENTIFIER}_ref.csv", "w", newline="") as fh:
-        fh.write(",".join(f'"{c}"' for c in ["time"] + cols) + "\n")
-        for k in range(result.t.size):
-            fh.write(",".join(f"{v:.12g}" for v in [result.t[k]] + [d[k] for d in data]) + "\n")
-    sc = result.scene
-    (folder / f"{MODEL_IDENTIFIER}_ref.opt").write_text(
-        f"StartTime, 0.0\nStopTime, {sc.t_end!r}\nStepSize, {sc.dt_out!r}\nRelTol, {sc.solver.rtol!r}\n")
-    return cols
-
-
-def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref_cols: list[str],
-                     feedthrough: dict | None = None) -> None:
-    feedthrough = feedthrough or {}
-    rows = "\n".join(
-        f"<tr><td><code>{html.escape(v['name'])}</code></td><td>{v['causality']}</td><td>{v['variability']}</td>"
-        f"<td>{html.escape(v.get('unit') or '1')}</td><td>{html.escape(str(v.get('start', '')))}</td>"
-        f"<td>{html.escape(v.get('description') or '')}</td></tr>" for v in variables)
-    s = result.summary()
-    from .variables import is_tunable
-
-    names = [v["name"] for v in variables]
-    tunable = ", ".join(n for n in names if is_tunable(n))
-    fixed_extra = "".join(f", {n}" for n in names if n.startswith("contact_angle"))
-    ins = [v["name"] for v in variables if v["causality"] == "input"]
-    if ins:
-        sched = "; ".join(f"<code>{html.escape(n)}</code>: {html.escape(str(cfg['input_schedules'].get(n)))}"
-                          for n in ins)
-        inputs_text = (f"Inputs {', '.join(ins)} start at the scene schedule's value at t = 0 and are held constant "
-                       "over each communication step; the master drives them afterwards (the scene's schedules, "
-                       f"which the reference result follows, are: {sched}). "
-                       + ("<code>" + ", ".join(sorted(feedthrough)) + "</code> depend directly on the inputs "
-                          "(ModelStructure dependencies); all other outputs depend on the state only."
-                          if feedthrough else "No output depends directly on an input."))
-    else:
-        inputs_text = "There are no inputs, so no output depends on an input."
-    pars = "".join(f"<li><code>{html.escape(k)}</code> = {v!r}</li>" for k, v in cfg["parameters"].items())
-    doc = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{MODEL_IDENTIFIER}: Miura-origami tube</title>
-<style>body{{font-family:sans-serif;max-width:60em;margin:auto}} td,th{{padding:2px 8px;border-bottom:1px solid #ddd}}</style>
-</head><body>
-<h1>{MODEL_IDENTIFIER}: transient deployment of a Miura-origami tube</h1>
-<p>FMI 2.0 co-simulation FMU of the free deployment of a Miura-ori tube of N = {cfg['N']} cells (2N = {2 * cfg['N']}
-half-cells), after Wu, Fang, Chen, Xu, <i>Transient Dynamics of a Miura-Origami Tube during Free Deployment</i>.
-The generalized coordinates are the fold angles theta_i of the half-cells; the equations of motion come from the
-Lagrangian (kinetic energy of the facets, crease energies) and are integrated in compiled code
-(method {html.escape(cfg['solver']['method'])}, error controlled). The integrator steps across communication
-points and interpolates (dense output) until an input, a tunable parameter or a solver option gets a new value;
-then it restarts there (rk4 stops at every communication point).
-Effects built in: {', '.join(cfg['effects']) or 'none'}. N and the effects are fixed at build time.</p>
-<img src="model.png" alt="the tube at the start and at the end of the scene" style="max-width:100%">
-<h2>Built from</h2>
-<p>Scene <code>{html.escape(cfg['scene'])}</code>: {html.escape(cfg['description'])}.
-t_end = {cfg['t_end']} s (the default stop time), dt_out = {cfg['dt_out']} s (the default step size).</p>
-<ul>{pars}</ul>
-<h2>Variables (SI units; display units mm, deg)</h2>
-<p>Physical coefficients ({html.escape(tunable)}) and the solver settings are tunable (a value set between
-steps acts from the next step); geometry, rho, theta0, theta_init{html.escape(fixed_extra)} and solver_method are fixed
-(set them before fmi2ExitInitializationMode). Invalid values are refused with fmi2Error and a message naming the
-variable, the value and the valid range. {inputs_text} <code>fold_through</code> counts
-the half-cells past |theta| = 90 deg (the flat-folded state beyond which the facets pass through each other
-unless the effect contact is built in).</p>
-<table><tr><th>name</th><th>causality</th><th>variability</th><th>unit</th><th>start</th><th>description</th></tr>
-{rows}</table>
-<h2>State</h2>
-<p>canGetAndSetFMUstate and canSerializeFMUstate: the state holds the time, the ODE state, all parameter
-values, everything the integrator carries (its lead point, step size, dense-output coefficients, counters and
-event monitors), the start energies and positions.</p>
-<h2>Reference result</h2>
-<p><code>{MODEL_IDENTIFIER}_ref.csv</code> (columns time, {', '.join(ref_cols)}) and
-<code>{MODEL_IDENTIFIER}_ref.opt</code>: the in-process simulation of the scene with the same solver
-(final tip x = {s['x_tip_final']:.6f} m, settling times {s['settling_time_x']:.4f} s in x and
-{s['settling_time_y']:.4f} s in y, {s['steps']} solver steps).</p>
-<h2>Runtime dependencies</h2>
-<p>Linux x86-64, Python 3 with numpy (found as pythonfmu finds Python: the interpreter the host runs in, or
-libpython). Everything else is inside the FMU: pythonfmu's library, the compiled model
-<code>resources/model/libmiura.so</code> and its numpy/ctypes loader. No casadi, no compiler.</p>
-</body></html>
-"""
-    (folder / "index.html").write_text(doc)
 
 
 # -- modelDescription post-processing ----------------------------------------------------------
