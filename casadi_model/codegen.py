@@ -26,7 +26,7 @@ from pathlib import Path
 import casadi as ca
 
 from .effects import accounts, declarations, normalize_effects
-from .lagrangian import CSE, SymbolicModel, build_model
+from .lagrangian import SymbolicModel, build_model
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SOLVER_SOURCE = PACKAGE_DIR / "csrc" / "miura_solvers.c"
@@ -66,7 +66,7 @@ def _sources_digest() -> str:
     return h.hexdigest()
 
 
-def model_key(N: int, effects, per_half_cell=(), kind: str = "model") -> str:
+def model_key(N: int, effects, per_half_cell=(), kind: str = "model", cflags=None) -> str:
     """The hash that names a cache entry."""
     effects = normalize_effects(effects)
     spec = {
@@ -78,8 +78,8 @@ def model_key(N: int, effects, per_half_cell=(), kind: str = "model") -> str:
         spec["per_half_cell"] = list(per_half_cell)
     if kind != "model":
         spec["kind"] = kind
-    if kind.startswith("derivatives"):
-        spec["cflags"] = DERIVATIVE_CFLAGS
+    if cflags is not None:
+        spec["cflags"] = list(cflags)
     blob = json.dumps(spec, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
@@ -295,44 +295,6 @@ def _write_unit(f: ca.Function, name: str, folder: Path) -> Path:
     cg.generate(str(folder) + os.sep)
     return folder / name
 
-# ---------------------------------------------------------------------------------------------
-# the derivative library: exported functions with their generated derivatives (CasADi externals)
-# ---------------------------------------------------------------------------------------------
-#: compiler flags of the derivative library: its symbols are exported (CasADi's `external` loads
-#: them by name), and -O1 compiles its large second-derivative functions in a fraction of -O2's time
-DERIVATIVE_CFLAGS = ["-O1", "-fPIC", "-fno-fast-math"]
-DERIVATIVE_LIBRARY = "libmiura_derivatives.so" if sys.platform != "win32" else "miura_derivatives.dll"
-#: the model functions the design integrates (CVODES over externals), with what CVODES's forward and
-#: adjoint sensitivities ask of them: the Jacobian, a forward derivative, and its forward derivative
-DERIVATIVE_FUNCTIONS = ("mass", "force", "tip", "base_force")
-#: the derivatives generated of each ("fwd.fwd": the forward derivative of the forward derivative)
-DERIVATIVE_TREE = ("jac", "fwd", "fwd.fwd")
-
-
-def derivative_functions(model: SymbolicModel) -> list:
-    """``f``, ``jac_f``, ``fwd1_f`` and ``fwd1_fwd1_f`` for every function of DERIVATIVE_FUNCTIONS."""
-    e = model.expr
-    q, qd, p = e["q"], e["qd"], e["p"]
-    tip = ca.Function("mz_tip", [q, p], [e["tip"]], ["q", "p"], ["tip"], CSE)
-    # the force on the base (fixed end): applied forces less m r_cm'' (as the base_motion output, at rest base)
-    qdd = ca.SX.sym("qdd", q.numel())
-    rdot = ca.jtimes(e["r_cm"], q, qd)
-    rddot = ca.jtimes(rdot, ca.vertcat(q, qd), ca.vertcat(qd, qdd))
-    F = ca.densify(ca.substitute(e["F_ext"], e["u"], ca.DM.zeros(e["u"].numel())) - e["total_mass"] * rddot)
-    base_force = ca.Function("mz_base_force", [q, qd, qdd, p], [F], ["q", "qd", "qdd", "p"], ["F"], CSE)
-    base = {"mass": model.functions["mass"], "force": model.functions["force"], "tip": tip, "base_force": base_force}
-    out = []
-    for key in DERIVATIVE_FUNCTIONS:
-        f = base[key]
-        out.append(f)
-        for spec in DERIVATIVE_TREE:
-            g = f
-            for step in spec.split("."):
-                g = {"jac": lambda h: h.jacobian(), "fwd": lambda h: h.forward(1), "adj": lambda h: h.reverse(1)}[step](g)
-            out.append(g)
-    return out
-
-
 def _compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int,
                    levels: dict | None = None) -> dict:
     """Compile translation units in parallel (``jobs`` at a time), then link; return seconds per unit.
@@ -366,41 +328,3 @@ def _compile_units(folder: Path, units: list[Path], library: str, flags: list[st
     for u in units:
         u.with_suffix(".o").unlink(missing_ok=True)
     return times
-
-
-def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(),
-                             force: bool = False) -> Path:
-    """The model's mass, force and tip functions with their generated derivatives, compiled with
-    exported symbols for ``casadi.external`` (what CVODES's sensitivities call); cached like the model.
-
-    One translation unit per function, compiled in parallel on the available cores. ``meta.json``
-    holds the function names, their instruction counts and compile times, and the parameter names.
-    """
-    effects = normalize_effects(effects)
-    key = model_key(N, effects, per_half_cell, kind="derivatives:" + ",".join(DERIVATIVE_TREE))
-
-    def build(tmp: Path) -> None:
-        jobs = max(1, os.cpu_count() or 1)
-        _progress(f"compiling the model's derivatives for CVODES ({_describe(N, effects, per_half_cell)}), once per "
-                  f"model: about {6.0 * _rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
-        t0 = time.perf_counter()
-        model = build_model(N, effects, per_half_cell)
-        funcs = derivative_functions(model)
-        t1 = time.perf_counter()
-        units = [_write_unit(f, f"{f.name()}.c", tmp) for f in funcs]
-        sizes = {f.name(): int(f.n_instructions()) for f in funcs}
-        t2 = time.perf_counter()
-        # the largest units first: the last one to finish bounds the wall time
-        units.sort(key=lambda u: -u.stat().st_size)
-        times = _compile_units(tmp, units, DERIVATIVE_LIBRARY, DERIVATIVE_CFLAGS + ["-fPIC"], jobs)
-        t3 = time.perf_counter()
-        meta = {"key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
-                "n_dof": model.n_dof, "param_names": list(model.param_names), "input_names": list(model.input_names),
-                "functions": {k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS},
-                "instructions": sizes, "compile_seconds": times, "time_symbolic": t1 - t0, "time_codegen": t2 - t1,
-                "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,
-                "casadi_version": ca.__version__, "compiler": compiler(), "cflags": DERIVATIVE_CFLAGS}
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-        _progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
-
-    return _cached_build(key, DERIVATIVE_LIBRARY, force, build)

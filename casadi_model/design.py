@@ -25,7 +25,7 @@ defaults), and one constraint row instead of K, whatever the number of design va
 
 Transcription: single shooting. CVODES (BDF) integrates the model's equations of motion, whose
 mass matrix, force and tip position are generated C with their derivatives, compiled into one
-library with exported symbols (`codegen.build_derivative_library`) and called as CasADi
+library with exported symbols (`derivative_library.build_derivative_library`) and called as CasADi
 externals; J is a CVODES quadrature. IPOPT gets gradients by CVODES adjoint sensitivities: one
 backward pass for J and KS together, whose cost hardly grows with the number of design variables
 (forward sensitivities cost one direction per variable). The Hessian is IPOPT's limited-memory

@@ -1,7 +1,7 @@
 """The compiled design problem: CVODES over the model's generated, compiled functions.
 
 `design_model(N, effects)` loads the model's mass matrix, force and tip position, with their
-generated Jacobians and forward derivatives, from `codegen.build_derivative_library` as CasADi
+generated Jacobians and forward derivatives, from `derivative_library.build_derivative_library` as CasADi
 externals. `DampingProblem` integrates the equations of motion from the scene's initial state
 with CVODES (BDF), J as a quadrature and the tip on the overshoot grid, and aggregates the grid
 by a KS function; its `fg(w)` gives (J, KS) of the scaled design variables w, and its
@@ -48,7 +48,7 @@ class DesignModel:
 
     ``mass(q, p)``, ``force(q, qd, p)`` and ``tip(q, p)`` are the model's functions (parameter vector
     in the order of ``param_names``, with ``c0[1]`` .. ``c0[2N]``), each with its generated Jacobian
-    and forward derivatives, loaded from `codegen.build_derivative_library`.
+    and forward derivatives, loaded from `derivative_library.build_derivative_library`.
     """
 
     N: int
@@ -73,7 +73,7 @@ class DesignModel:
 
 def design_model(N: int, effects=("transverse", "damping")) -> DesignModel:
     """Load (building on first use) the compiled design model of an N-cell tube with these effects."""
-    from .codegen import build_derivative_library
+    from .derivative_library import build_derivative_library
 
     if isinstance(N, bool) or not isinstance(N, int) or N < 1:
         raise ValueError(f"`N` = {N!r} is invalid: it must be a whole number >= 1")

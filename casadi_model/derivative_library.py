@@ -1,0 +1,96 @@
+"""The derivative library: the model functions the damping design integrates, with their generated
+derivatives, compiled with exported symbols so that CasADi loads them as `external` functions.
+
+For each of mass(q, p), force(q, qd, p, u), tip(q, p) and base_force(q, qd, qdd, p) it holds the
+function, its Jacobian (``jac_``), a forward derivative (``fwd1_``) and that one's forward
+derivative (``fwd1_fwd1_``): what CVODES's forward and adjoint sensitivities ask of them. One
+translation unit per function, compiled in parallel at -O1 and cached by a hash like the model
+library (`codegen`).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+
+from .codegen import _cached_build, _compile_units, _describe, _progress, _rough_seconds, _write_unit, compiler, model_key
+from .effects import normalize_effects
+from .lagrangian import CSE, SymbolicModel, build_model
+
+#: compiler flags of the derivative library: its symbols are exported (CasADi's `external` loads
+#: them by name), and -O1 compiles its large second-derivative functions in a fraction of -O2's time
+DERIVATIVE_CFLAGS = ["-O1", "-fPIC", "-fno-fast-math"]
+DERIVATIVE_LIBRARY = "libmiura_derivatives.so" if sys.platform != "win32" else "miura_derivatives.dll"
+#: the model functions the design integrates (CVODES over externals), with what CVODES's forward and
+#: adjoint sensitivities ask of them: the Jacobian, a forward derivative, and its forward derivative
+DERIVATIVE_FUNCTIONS = ("mass", "force", "tip", "base_force")
+#: the derivatives generated of each ("fwd.fwd": the forward derivative of the forward derivative)
+DERIVATIVE_TREE = ("jac", "fwd", "fwd.fwd")
+
+
+def derivative_functions(model: SymbolicModel) -> list:
+    """``f``, ``jac_f``, ``fwd1_f`` and ``fwd1_fwd1_f`` for every function of DERIVATIVE_FUNCTIONS."""
+    e = model.expr
+    q, qd, p = e["q"], e["qd"], e["p"]
+    tip = ca.Function("mz_tip", [q, p], [e["tip"]], ["q", "p"], ["tip"], CSE)
+    # the force on the base (fixed end): applied forces less m r_cm'' (as the base_motion output, at rest base)
+    qdd = ca.SX.sym("qdd", q.numel())
+    rdot = ca.jtimes(e["r_cm"], q, qd)
+    rddot = ca.jtimes(rdot, ca.vertcat(q, qd), ca.vertcat(qd, qdd))
+    F = ca.densify(ca.substitute(e["F_ext"], e["u"], ca.DM.zeros(e["u"].numel())) - e["total_mass"] * rddot)
+    base_force = ca.Function("mz_base_force", [q, qd, qdd, p], [F], ["q", "qd", "qdd", "p"], ["F"], CSE)
+    base = {"mass": model.functions["mass"], "force": model.functions["force"], "tip": tip, "base_force": base_force}
+    out = []
+    for key in DERIVATIVE_FUNCTIONS:
+        f = base[key]
+        out.append(f)
+        for spec in DERIVATIVE_TREE:
+            g = f
+            for step in spec.split("."):
+                g = {"jac": lambda h: h.jacobian(), "fwd": lambda h: h.forward(1), "adj": lambda h: h.reverse(1)}[step](g)
+            out.append(g)
+    return out
+
+
+
+def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(),
+                             force: bool = False) -> Path:
+    """The model's mass, force and tip functions with their generated derivatives, compiled with
+    exported symbols for ``casadi.external`` (what CVODES's sensitivities call); cached like the model.
+
+    One translation unit per function, compiled in parallel on the available cores. ``meta.json``
+    holds the function names, their instruction counts and compile times, and the parameter names.
+    """
+    effects = normalize_effects(effects)
+    key = model_key(N, effects, per_half_cell, kind="derivatives:" + ",".join(DERIVATIVE_TREE),
+                    cflags=DERIVATIVE_CFLAGS)
+
+    def build(tmp: Path) -> None:
+        jobs = max(1, os.cpu_count() or 1)
+        _progress(f"compiling the model's derivatives for CVODES ({_describe(N, effects, per_half_cell)}), once per "
+                  f"model: about {6.0 * _rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
+        t0 = time.perf_counter()
+        model = build_model(N, effects, per_half_cell)
+        funcs = derivative_functions(model)
+        t1 = time.perf_counter()
+        units = [_write_unit(f, f"{f.name()}.c", tmp) for f in funcs]
+        sizes = {f.name(): int(f.n_instructions()) for f in funcs}
+        t2 = time.perf_counter()
+        # the largest units first: the last one to finish bounds the wall time
+        units.sort(key=lambda u: -u.stat().st_size)
+        times = _compile_units(tmp, units, DERIVATIVE_LIBRARY, DERIVATIVE_CFLAGS + ["-fPIC"], jobs)
+        t3 = time.perf_counter()
+        meta = {"key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
+                "n_dof": model.n_dof, "param_names": list(model.param_names), "input_names": list(model.input_names),
+                "functions": {k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS},
+                "instructions": sizes, "compile_seconds": times, "time_symbolic": t1 - t0, "time_codegen": t2 - t1,
+                "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,
+                "casadi_version": ca.__version__, "compiler": compiler(), "cflags": DERIVATIVE_CFLAGS}
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
+        _progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
+
+    return _cached_build(key, DERIVATIVE_LIBRARY, force, build)
