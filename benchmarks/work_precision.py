@@ -384,11 +384,9 @@ def fit_exponent(rows, nmin=1):
 
 # ---- plots ----------------------------------------------------------------------------------------
 def plot(rows, path_time, path_rhs, refs):
-    import matplotlib
+    from miura_fmu.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     names = [s for s in dict.fromkeys(r["scene"] for r in rows)]
     styles = {}
     palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]

@@ -128,12 +128,9 @@ class _Renderer:
     marker at the current time, and the time and tip displacement as text."""
 
     def __init__(self, fr: TubeFrames, size=(8.0, 5.0), dpi=100):
-        import matplotlib
+        from .plots import draw_tube, pyplot
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        from .plots import draw_tube
+        plt = pyplot()
 
         self.plt, self.fr = plt, fr
         self.fig = fig = plt.figure(figsize=size, dpi=dpi)
@@ -203,12 +200,9 @@ def _write_mp4(images, path: Path, fps: float) -> None:
 def frame_strip(fr: TubeFrames, path: str | Path, picks=None, *, columns: int | None = None, dpi=110) -> Path:
     """The tube at a few frames (one 3-D panel each, all on the same fixed axes), in a grid of
     `columns` (default 2 for more than 3 frames), as a PNG."""
-    import matplotlib
+    from .plots import draw_tube, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .plots import draw_tube
+    plt = pyplot()
 
     picks = list(range(len(fr.t))) if picks is None else list(picks)
     n = len(picks)

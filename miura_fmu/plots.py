@@ -1,5 +1,6 @@
-"""Figures: the tip histories with error bands, settling times and overshoots (as the paper's Fig. 6(c)-(d)),
-and the 3-D tube drawn from its vertices (`draw_tube`, shared by the FMU's model.png and `miura animate`)."""
+"""Figures: the one matplotlib set-up of the package (`pyplot`), the tip histories with error bands,
+settling times and overshoots (as the paper's Fig. 6(c)-(d)), and the 3-D tube drawn from its vertices
+(`draw_tube`, shared by the FMU's model.png and `miura animate`)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,12 +10,20 @@ import numpy as np
 from .indexes import BAND_X, BAND_Y
 
 
-def plot_tip(result, path: str | Path) -> Path:
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend: every figure of the package is written to
+    a file, with no display needed (matplotlib is imported on first use only)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def plot_tip(result, path: str | Path) -> Path:
+    """The tip's x and y histories with their bands, settling times and overshoots, as a PNG."""
+    plt = pyplot()
     t = result.t
     idx = result.indexes
     fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)

@@ -7,7 +7,6 @@ solver's status and work counts, and warnings such as fold-through (a half-cell 
 """
 from __future__ import annotations
 
-import csv
 import math
 import time
 from dataclasses import dataclass, field
@@ -15,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import tables
 from .indexes import transient_indexes
 from .runtime import METHODS, STATUS, CompiledModel, SolverOptions
 from .scenes import Scene, load_scene
@@ -145,12 +145,8 @@ class SimulationResult:
 
     def write_csv(self, path: str | Path) -> None:
         n2 = self.theta.shape[1]
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["time", "tip_x", "tip_y"] + [f"theta[{i}]" for i in range(1, n2 + 1)])
-            for k in range(self.t.size):
-                w.writerow([repr(float(self.t[k])), repr(float(self.tip_x[k])), repr(float(self.tip_y[k]))]
-                           + [repr(float(v)) for v in self.theta[k]])
+        columns = ["time", "tip_x", "tip_y"] + [f"theta[{i}]" for i in range(1, n2 + 1)]
+        tables.write_csv(path, np.column_stack([self.t, self.tip_x, self.tip_y, self.theta]), columns)
 
 
 def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarray):

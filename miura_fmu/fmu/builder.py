@@ -165,15 +165,11 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
 # -- documentation -----------------------------------------------------------------------------
 def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path) -> None:
     """The tube at the start and at the end of the scene (vertices from Instance.vertices)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..plots import draw_tube
+    from ..plots import draw_tube, pyplot
     from ..runtime import CompiledModel
     from ..simulate import initial_state
 
+    plt = pyplot()
     model = CompiledModel.load(library)
     inst = model.instance()
     p = np.array(scene.params.values_for(model.param_names))
