@@ -14,7 +14,6 @@ Fig. 11 N = 1..8.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -23,13 +22,11 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from miura_fmu.studies import paper as studies  # noqa: E402
+from miura_fmu.tables import read_csv, write_csv  # noqa: E402
 
 
 def _old_rows(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    return read_csv(path, parse=False) if path.exists() else []
 
 
 def main(argv=None) -> int:
@@ -64,14 +61,15 @@ def main(argv=None) -> int:
     # with --only, the rows of the studies not rerun are kept from the previous files
     kept_pts = [r for r in _old_rows(points_csv) if r["study"] not in names] if a.only else []
     kept_tim = [r for r in _old_rows(timing_csv) if r["study"] not in names and r["study"] != "total"] if a.only else []
-    studies.write_csv(points_csv, kept_pts + [p for r in out for p in r.points], studies.POINT_COLUMNS)
+    write_csv(points_csv, kept_pts + [p for r in out for p in r.points], studies.POINT_COLUMNS,
+              digits=studies.STUDY_DIGITS)
     timing = sorted(kept_tim + timing, key=lambda r: list(studies.STUDIES).index(r["study"]))
     timing.append({"study": "total", "points": sum(int(float(t["points"])) for t in timing),
                    "failed": sum(int(float(t["failed"])) for t in timing),
                    "named_points": sum(int(float(t["named_points"])) for t in timing),
                    "wall_time": sum(float(t["wall_time"]) for t in timing), "quick": a.quick})
-    studies.write_csv(a.results / f"paper_timing{suffix}.csv", timing,
-                      ("study", "points", "failed", "named_points", "wall_time", "quick"))
+    write_csv(timing_csv, timing, ("study", "points", "failed", "named_points", "wall_time", "quick"),
+              digits=studies.STUDY_DIGITS)
     print(f"total {time.perf_counter() - t_all:.1f} s this run; the sum over all studies in {timing_csv.name}: "
           f"{timing[-1]['wall_time']:.1f} s", flush=True)
     return 0

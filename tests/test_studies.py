@@ -6,8 +6,10 @@ import math
 
 import pytest
 
+from casadi_model.reference import MU_CRIT_PAPER
 from miura_fmu.studies import paper as studies
-from miura_fmu.studies.paper import STUDY_COLUMNS, POINT_COLUMNS, read_csv
+from miura_fmu.studies.paper import STUDY_COLUMNS, POINT_COLUMNS
+from miura_fmu.tables import read_csv
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -97,7 +99,7 @@ def test_stability_map_k_mu(quick):
         by_mu = {r["mu"]: r for r in rows if r["k"] == k}
         assert by_mu[5.0]["bistable"] is False and math.isnan(by_mu[5.0]["energy_barrier"])
         assert by_mu[20.0]["bistable"] is True and by_mu[20.0]["energy_barrier"] > 0
-    assert quick["fig8"].extra["mu_crit"] == pytest.approx(11.14, abs=0.01)
+    assert quick["fig8"].extra["mu_crit"] == pytest.approx(MU_CRIT_PAPER, abs=0.01)
     # the barrier scales with k: the direct computation equals the scaled one
     for k, mu, direct, scaled in quick["fig8"].extra["checks"]:
         assert direct == pytest.approx(scaled, rel=1e-9)
