@@ -17,7 +17,6 @@ work counts, speed-up) and fig8_<grid>.png (the index maps). Every run starts fr
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import sys
@@ -29,15 +28,16 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from miura_fmu.studies.sweep import parse_row, parse_set, read_results, sweep  # noqa: E402
+from casadi_model.reference import K_RANGE_PAPER, MU_RANGE_PAPER  # noqa: E402
+from miura_fmu.plots import pyplot  # noqa: E402
+from miura_fmu.studies.sweep import parse_set, sweep  # noqa: E402
+from miura_fmu.tables import read_csv, write_csv  # noqa: E402
 
 RESULTS = HERE / "results"
-K_RANGE = (0.005, 0.05)   # N/rad
-MU_RANGE = (1.0, 50.0)
 
 
 def fig8_grid(n_k: int, n_mu: int) -> dict:
-    return {"k": np.linspace(*K_RANGE, n_k).tolist(), "mu": np.linspace(*MU_RANGE, n_mu).tolist()}
+    return {"k": np.linspace(*K_RANGE_PAPER, n_k).tolist(), "mu": np.linspace(*MU_RANGE_PAPER, n_mu).tolist()}
 
 
 def _shape(text: str) -> tuple[int, int]:
@@ -55,7 +55,7 @@ def _fresh(path: Path) -> Path:
 
 
 def _row(run: str, executor: str, res, csv_path: Path) -> dict:
-    rows = [parse_row(r) for r in read_results(csv_path)]
+    rows = read_csv(csv_path)
     return {
         "run": run, "executor": executor, "workers": res.workers, "points": res.computed, "failed": res.failed,
         "wall_time_s": res.wall_time, "ms_per_point": 1e3 * res.wall_time / max(res.computed, 1),
@@ -92,12 +92,8 @@ def run_dask(shape, n_workers_list, progress) -> list[dict]:
 
 
 def plot(csv_path: Path, png: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = [parse_row(r) for r in read_results(csv_path)]
+    plt = pyplot()
+    rows = read_csv(csv_path)
     ks, mus = sorted({r["k"] for r in rows}), sorted({r["mu"] for r in rows})
     panels = [("settling_time_x", "$T_{s,x}$ (s)", 1), ("settling_time_y", "$T_{s,y}$ (s)", 1),
               ("overshoot_x", r"$\hat x$ (mm)", 1e3), ("overshoot_y_plus", r"$\hat y^+$ (mm)", 1e3)]
@@ -161,10 +157,7 @@ def main(argv=None) -> int:
         print(f"dask: {dshape[0]} x {dshape[1]} = {dshape[0] * dshape[1]} points on {counts} workers", file=sys.stderr)
         rows += run_dask(dshape, counts, not a.no_progress)
     table = RESULTS / f"sweep_fig8_timing{suffix}.csv"
-    with open(table, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(table, rows, list(rows[0]))
     print(f"machine: {os.cpu_count()} cores; total benchmark time {time.perf_counter() - t0:.1f} s")
     print_table(rows)
     print(f"wrote {table}")

@@ -86,7 +86,7 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .studies.sweep import cli_sweep
+    from .studies.sweep_cli import cli_sweep
 
     return cli_sweep(args)
 

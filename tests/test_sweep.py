@@ -13,8 +13,9 @@ import pytest
 from miura_fmu import cli
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import simulate
-from miura_fmu.studies.sweep import (INDEX_COLUMNS, SweepError, make_points, parse_grid, parse_row, parse_values,
-                             point_key, read_points_csv, read_results, sweep)
+from miura_fmu.studies.sweep import (INDEX_COLUMNS, SweepError, make_points, parse_grid, parse_values, point_key,
+                                     read_points_csv, sweep)
+from miura_fmu.tables import read_csv
 
 C0 = [0.002, 0.005, 0.01, 0.02]
 FIXED = {"t_end": 1.0}
@@ -59,7 +60,7 @@ def test_local_sweep_rows_equal_direct_simulate(local_csv, direct):
     with open(local_csv, newline="") as fh:
         header = next(csv.reader(fh))
     assert header == ["c0", "t_end", *INDEX_COLUMNS]
-    rows = [parse_row(r) for r in read_results(local_csv)]
+    rows = read_csv(local_csv)
     assert sorted(r["c0"] for r in rows) == C0
     for r in rows:
         s = direct[r["c0"]]
@@ -77,7 +78,7 @@ def test_failed_point_is_recorded_and_others_complete(tmp_path, scene, direct):
     res = sweep(scene, points=[{"c0": 0.005, "k": 0.02}, {"c0": 0.005, "k": -1.0}, {"c0": 0.01, "k": 0.02}],
                 fixed=FIXED, out=out, workers=2, progress=False)
     assert (res.computed, res.failed) == (3, 1)
-    rows = {(r["k"], r["c0"]): r for r in map(parse_row, read_results(out))}
+    rows = {(r["k"], r["c0"]): r for r in read_csv(out)}
     bad = rows[(-1.0, 0.005)]
     assert bad["status"] == "error" and bad["status_code"] == -1
     assert "`k`" in bad["message"] and "-1" in bad["message"] and "> 0" in bad["message"]
@@ -95,7 +96,7 @@ def test_cli_exit_code_is_1_when_a_point_fails(tmp_path, capsys):
     text = capsys.readouterr().out
     assert rc == 1
     assert "done 2 (1 failed)" in text and "parameter `k` = -1.0" in text
-    assert len(read_results(out)) == 2
+    assert len(read_csv(out, parse=False)) == 2
 
 
 def test_resume_computes_only_missing_points(tmp_path, scene):
@@ -105,7 +106,7 @@ def test_resume_computes_only_missing_points(tmp_path, scene):
     first = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False)
     assert (first.total, first.computed, first.skipped) == (6, 6, 0)
     names = ["c0", "mu", "t_end"]
-    full = _by_key(read_results(out), names)
+    full = _by_key(read_csv(out, parse=False), names)
 
     # delete two rows and tear the last one as if the run had been killed while writing it
     lines = out.read_text().splitlines(keepends=True)
@@ -119,7 +120,7 @@ def test_resume_computes_only_missing_points(tmp_path, scene):
     assert (second.total, second.computed, second.skipped) == (6, 3, 3)
     assert {point_key(r, names) for r in second.rows} == missing
 
-    final = _by_key(read_results(out), names)  # _by_key asserts each point once
+    final = _by_key(read_csv(out, parse=False), names)  # _by_key asserts each point once
     assert set(final) == set(full)
     for k, r in final.items():
         for c in FLOATS + ("steps", "rhs_evaluations", "status"):
@@ -127,7 +128,7 @@ def test_resume_computes_only_missing_points(tmp_path, scene):
 
     third = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False)
     assert (third.computed, third.skipped) == (0, 6)
-    assert len(read_results(out)) == 6
+    assert len(read_csv(out, parse=False)) == 6
 
 
 def test_resume_refuses_a_file_of_another_sweep(tmp_path, scene, local_csv):
@@ -217,7 +218,7 @@ def test_dask_cluster_gives_the_same_rows_as_local(tmp_path, local_csv, capsys):
     assert "done 4 (0 failed)" in text and "2 Dask workers" in text
     assert out.read_text().splitlines()[0] == local_csv.read_text().splitlines()[0]
     names = ["c0", "t_end"]
-    remote, local = _by_key(read_results(out), names), _by_key(read_results(local_csv), names)
+    remote, local = _by_key(read_csv(out, parse=False), names), _by_key(read_csv(local_csv, parse=False), names)
     assert set(remote) == set(local)
     for k in local:
         for c in local[k]:
