@@ -33,6 +33,7 @@ from casadi_model.design import DesignSettings, design_model, optimize_damping, 
 from miura_fmu.overrides import jsonable  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import model_library, simulate  # noqa: E402
+from miura_fmu.studies.design_cli import XHAT_MAX_DEFAULT, plot_per_half_cell  # noqa: E402
 from miura_fmu.studies.sweep import sweep  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -53,10 +54,10 @@ def main(argv=None) -> int:
     scene = load_scene("paper-nominal")
     if args.quick:
         scene = scene.with_overrides({"N": 1, "t_end": 2.0})
-        base = dict(horizon=1.0, intervals=100, xhat_max=1e-4)
+        base = dict(horizon=1.0, intervals=100, xhat_max=XHAT_MAX_DEFAULT)
         grid = np.linspace(0.0005, 0.005, 11)
     else:
-        base = dict(xhat_max=1e-4)
+        base = dict(xhat_max=XHAT_MAX_DEFAULT)
         grid = np.linspace(0.005, 0.05, 91)
     N = scene.params.N
     rows: dict = {"machine": f"{platform.machine()}, {platform.python_version()}", "N": N, "quick": args.quick}
@@ -97,8 +98,6 @@ def main(argv=None) -> int:
     if not args.skip_per_half_cell:
         r2, t2 = timed(optimize_damping, scene, DesignSettings(**base, per_half_cell=True))
         if not args.quick:
-            from miura_fmu.studies.design_cli import plot_per_half_cell
-
             plot_per_half_cell(scene, r1, r2, ROOT / "docs" / "figures" / "damping-per-half-cell.png")
         rows["per_half_cell"] = {"seconds": t2, "status": r2.status, "iterations": r2.iterations, "c": list(r2.c),
                                  "objective": r2.objective, "active": r2.active,

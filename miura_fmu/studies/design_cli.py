@@ -18,9 +18,21 @@ import json
 
 import numpy as np
 
-from casadi_model.reference import CRITICAL_DAMPING_PAPER
+from casadi_model.design_settings import DesignSettings
+from casadi_model.reference import BAND_X, CRITICAL_DAMPING_PAPER
 
 EXIT_OK, EXIT_FAILED = 0, 1
+#: the command's overshoot limit unless --xhat-max says otherwise (m): 0.1 mm
+XHAT_MAX_DEFAULT = 1e-4
+#: the settings the command leaves at DesignSettings' defaults unless told
+DEFAULTS = DesignSettings()
+MM = 1e3          # m -> mm
+PAPER_C0 = 1e3    # N s/rad -> the paper's kg mm/s (= 1e-3 N s/rad)
+#: figures: where the optima's names stand (axes fraction, just above the plot), their colours,
+#: and the time window of the tip histories (s)
+OPTIMUM_LABEL_Y = 1.02
+OPTIMA_COLORS = ("C3", "C2", "C4", "C5")
+HISTORY_WINDOW = 2.0
 
 
 def add_parser(sub) -> None:
@@ -43,17 +55,23 @@ def add_parser(sub) -> None:
                    help="with --scenario: minimise the worst-case (default) or the mean objective")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a scene parameter (SI units, angles in rad); repeatable")
-    p.add_argument("--xhat-max", default="1e-4", metavar="M|none",
-                   help="overshoot limit x_tip(t_k) - x_f <= M (m) at the grid times; `none` for no limit (default 1e-4)")
-    p.add_argument("--horizon", type=float, default=3.0, metavar="T", help="horizon of the objective (s, default 3)")
-    p.add_argument("--intervals", type=int, default=300, metavar="K", help="grid of the overshoot limit (default 300)")
-    p.add_argument("--c-min", type=float, default=1e-4, metavar="C", help="lower bound of every c0 (N s/rad)")
-    p.add_argument("--c-max", type=float, default=0.1, metavar="C", help="upper bound of every c0 (N s/rad)")
+    p.add_argument("--xhat-max", default=f"{XHAT_MAX_DEFAULT:g}", metavar="M|none",
+                   help="overshoot limit x_tip(t_k) - x_f <= M (m) at the grid times; `none` for no limit "
+                        f"(default {XHAT_MAX_DEFAULT:g})")
+    p.add_argument("--horizon", type=float, default=DEFAULTS.horizon, metavar="T",
+                   help=f"horizon of the objective (s, default {DEFAULTS.horizon:g})")
+    p.add_argument("--intervals", type=int, default=DEFAULTS.intervals, metavar="K",
+                   help=f"grid of the overshoot limit (default {DEFAULTS.intervals})")
+    p.add_argument("--c-min", type=float, default=DEFAULTS.c_min, metavar="C",
+                   help=f"lower bound of every c0 (N s/rad, default {DEFAULTS.c_min:g})")
+    p.add_argument("--c-max", type=float, default=DEFAULTS.c_max, metavar="C",
+                   help=f"upper bound of every c0 (N s/rad, default {DEFAULTS.c_max:g})")
     p.add_argument("--budget", type=float, metavar="C", help="with --per-half-cell: sum_i c0_i <= 2N C (N s/rad)")
     p.add_argument("--c0-start", type=float, metavar="C", help="start value (default: the best of a coarse sweep of J)")
     p.add_argument("--sweep", metavar="a:b:n", help="also simulate n uniform c0 in [a, b] and report the Ts,x minimum")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--ipopt-print", type=int, default=0, metavar="L", help="IPOPT print_level (default 0)")
+    p.add_argument("--ipopt-print", type=int, default=DEFAULTS.print_level, metavar="L",
+                   help=f"IPOPT print_level (default {DEFAULTS.print_level})")
     p.set_defaults(func=cli_optimize_damping)
 
 
@@ -147,8 +165,7 @@ def run(scene, settings, sweep=None) -> dict:
     first = simulate(scene)  # the settled state of the scene (the equilibrium search starts there)
     if not first.success:
         raise RuntimeError(f"the scene's own simulation failed: {first.message}")
-    res = optimize_damping(scene, settings, q_final_guess=first.theta[-1] if first.theta.shape[1] > 1
-                           else first.theta[-1, :1])
+    res = optimize_damping(scene, settings, q_final_guess=first.theta[-1])
     out = {"result": res, "before": settling(scene, res.c_start), "after": settling(scene, res.c, res.values),
            "scene_c0": scene.params.c0, "sweep": None}
     if sweep is not None:
@@ -161,7 +178,7 @@ def run(scene, settings, sweep=None) -> dict:
 
 
 def cli_optimize_damping(args) -> int:
-    from casadi_model.design import DesignSettings
+    """The `miura optimize-damping` handler: 0 solved, 1 IPOPT did not succeed (bad input: exit 2 in cli.main)."""
     from ..overrides import jsonable, parse_set
     from ..scenes import load_scene
 
@@ -185,7 +202,7 @@ def cli_optimize_damping(args) -> int:
         print(json.dumps(jsonable(doc), indent=1))
     else:
         s = res.settings
-        lim = "none" if s.xhat_max is None else f"{s.xhat_max * 1e3:g} mm"
+        lim = "none" if s.xhat_max is None else f"{s.xhat_max * MM:g} mm"
         print(f"scene {scene.name}: N = {scene.params.N}, horizon {s.horizon:g} s, overshoot limit {lim}, "
               f"{'one c0 per half-cell' if s.per_half_cell else 'uniform c0'}"
               + (f", budget mean {s.budget:g} N s/rad" if s.budget is not None else ""))
@@ -204,16 +221,16 @@ def cli_optimize_damping(args) -> int:
         own = "".join(f"--set {x} " for x in args.set if x.partition("=")[0].strip() not in res.overrides())
         print(f"  run it: miura simulate {scene.name} {own}{sets}")
         lim = res.stats.get("limits", {})
-        print(f"  at the optimum: overshoot (KS) {lim.get('overshoot', float('nan')) * 1e3:.4f} mm"
+        print(f"  at the optimum: overshoot (KS) {lim.get('overshoot', float('nan')) * MM:.4f} mm"
               + (f", peak base force {lim['base force']:.4g} N (KS)" if "base force" in lim else "")
               + (f", first natural frequency {lim['frequency']:.4g} Hz" if "frequency" in lim else ""))
         print(f"  active at the optimum: {', '.join(res.active) or 'nothing (an interior optimum)'}")
         b, a = out["before"], out["after"]
         c0s = float(np.mean(res.c_start))
         print(f"  start  c0 = {c0s:.6g} N s/rad: Ts,x = {b['settling_time_x']:.4f} s, Ts,y = {b['settling_time_y']:.4f} s, "
-              f"x^ = {b['overshoot_x'] * 1e3:.3f} mm")
+              f"x^ = {b['overshoot_x'] * MM:.3f} mm")
         print(f"  optimum: Ts,x = {a['settling_time_x']:.4f} s, Ts,y = {a['settling_time_y']:.4f} s, "
-              f"x^ = {a['overshoot_x'] * 1e3:.3f} mm  ({a['how']}, t_end = {scene.t_end:g} s)")
+              f"x^ = {a['overshoot_x'] * MM:.3f} mm  ({a['how']}, t_end = {scene.t_end:g} s)")
         if out["sweep"] is not None and out["sweep"]["best"] is not None:
             bst = out["sweep"]["best"]
             print(f"  brute-force sweep ({len(out['sweep']['rows'])} points, spacing {out['sweep']['spacing']:.4g}): "
@@ -225,23 +242,20 @@ def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, 
     """Ts,x and Ts,y over uniform c0 (brute-force simulations), the objective J and the overshoot
     x^ (the NLP's discretization) below, with the optima marked ({label: c0}); c0 shown in paper
     units (1e-3 N s/rad)."""
-    import matplotlib
+    from ..plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    c = np.array([r["c0"] for r in rows]) * 1e3
+    plt = pyplot()
+    c = np.array([r["c0"] for r in rows]) * PAPER_C0
     fig, axes = plt.subplots(2 if curve else 1, 1, figsize=(7.5, 7 if curve else 4), sharex=True, squeeze=False)
     ax = axes[0, 0]
     ax.plot(c, [r["settling_time_x"] for r in rows], "o-", ms=3, label="Ts,x (simulated)")
     ax.plot(c, [r["settling_time_y"] for r in rows], "s-", ms=2.5, alpha=0.6, label="Ts,y (simulated)")
-    colors = ["C3", "C2", "C4", "C5"]
-    for (label, v), col in zip(optima.items(), colors):
+    for (label, v), col in zip(optima.items(), OPTIMA_COLORS):
         for a in axes[:, 0]:
-            a.axvline(v * 1e3, color=col, ls="--", lw=1.2)
-        ax.text(v * 1e3, 1.02, f" {label}", color=col, rotation=90, va="bottom",
+            a.axvline(v * PAPER_C0, color=col, ls="--", lw=1.2)
+        ax.text(v * PAPER_C0, OPTIMUM_LABEL_Y, f" {label}", color=col, rotation=90, va="bottom",
                 ha="right", transform=ax.get_xaxis_transform(), fontsize=8)
-    crit = CRITICAL_DAMPING_PAPER * 1e3
+    crit = CRITICAL_DAMPING_PAPER * PAPER_C0
     ax.axvline(crit, color="0.5", ls=":", lw=1)
     ax.text(crit, 0.02, f" critical, paper ({crit:g})", color="0.4", rotation=90, va="bottom", fontsize=8,
             transform=ax.get_xaxis_transform())
@@ -250,14 +264,14 @@ def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, 
     ax.grid(alpha=0.3)
     if curve:
         ax2 = axes[1, 0]
-        cc = np.array([r["c0"] for r in curve]) * 1e3
+        cc = np.array([r["c0"] for r in curve]) * PAPER_C0
         ax2.plot(cc, [r["objective"] for r in curve], "k-", label="J (s$^2$)")
         ax2.set_ylabel("objective J (s$^2$)")
         ax2.grid(alpha=0.3)
         ax3 = ax2.twinx()
-        ax3.plot(cc, [r["overshoot_x"] * 1e3 for r in curve], "C1-", label="x^ on the grid (mm)")
+        ax3.plot(cc, [r["overshoot_x"] * MM for r in curve], "C1-", label="x^ on the grid (mm)")
         if xhat_max is not None:
-            ax3.axhline(xhat_max * 1e3, color="C1", ls=":", lw=1)
+            ax3.axhline(xhat_max * MM, color="C1", ls=":", lw=1)
         ax3.set_ylabel("overshoot x^ (mm)", color="C1")
         ax2.legend(loc="upper left", fontsize=8)
         ax3.legend(loc="upper right", fontsize=8)
@@ -270,18 +284,15 @@ def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, 
 def plot_per_half_cell(scene, uniform, per_half_cell, path) -> None:
     """The per-half-cell optimum as bars along the tube beside the uniform one (c0 in paper units,
     1e-3 N s/rad), and the two tip histories x_tip(t) - x_f simulated by simulate()."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    from ..plots import pyplot
     from ..simulate import simulate
 
+    plt = pyplot()
     n2 = 2 * scene.params.N
     i = np.arange(1, n2 + 1)
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(7.5, 7))
-    ax.bar(i - 0.2, np.full(n2, uniform.c0) * 1e3, 0.4, label=f"uniform optimum (J = {uniform.objective:.3g} s$^2$)")
-    ax.bar(i + 0.2, per_half_cell.c * 1e3, 0.4, label=f"per-half-cell optimum (J = {per_half_cell.objective:.3g} s$^2$)")
+    ax.bar(i - 0.2, np.full(n2, uniform.c0) * PAPER_C0, 0.4, label=f"uniform optimum (J = {uniform.objective:.3g} s$^2$)")
+    ax.bar(i + 0.2, per_half_cell.c * PAPER_C0, 0.4, label=f"per-half-cell optimum (J = {per_half_cell.objective:.3g} s$^2$)")
     ax.set_xticks(i)
     ax.set_xlabel("half-cell i (1: fixed end, 2N: free end)")
     ax.set_ylabel("c0_i (paper units, 1e-3 N s/rad)")
@@ -291,9 +302,9 @@ def plot_per_half_cell(scene, uniform, per_half_cell, path) -> None:
                              ("per half-cell", per_half_cell, {"c0": [float(v) for v in per_half_cell.c]})):
         r = simulate(scene.with_overrides(over))
         ts = r.indexes["settling_time_x"]
-        bx.plot(r.t, (r.tip_x - res.x_final) * 1e3, label=f"{label}: Ts,x = {ts:.3f} s")
-    bx.axhspan(-2.5, 2.5, color="0.9", zorder=0, label="x band (2.5 mm)")
-    bx.set_xlim(0, min(scene.t_end, 2.0))
+        bx.plot(r.t, (r.tip_x - res.x_final) * MM, label=f"{label}: Ts,x = {ts:.3f} s")
+    bx.axhspan(-BAND_X * MM, BAND_X * MM, color="0.9", zorder=0, label=f"x band ({BAND_X * MM:g} mm)")
+    bx.set_xlim(0, min(scene.t_end, HISTORY_WINDOW))
     bx.set_xlabel("t (s)")
     bx.set_ylabel("x_tip - x_f (mm)")
     bx.legend(fontsize=8)
