@@ -171,6 +171,8 @@ def test_grid_and_list_specifications(tmp_path):
     (lambda: parse_grid(["mu=a,b"]), ["`mu`", "'a'", "not a number"]),
     (lambda: parse_grid(["mu=1,,2"]), ["empty value", "'1,,2'"]),
     (lambda: parse_grid(["mu=inf"]), ["`mu`", "'inf'", "finite"]),
+    (lambda: parse_grid(["N=2,6.0"]), ["`N`", "'6.0'", "whole number"]),
+    (lambda: parse_grid(["k=[0.01, 0.02]"]), ["`k`", "not a list"]),
     (lambda: parse_grid(["mu=1", "mu=2"]), ["`mu`", "twice"]),
     (lambda: parse_grid(["mu"]), ["NAME=VALUES", "'mu'"]),
     (lambda: make_points({"mu": []}), ["`mu`", "empty grid"]),

@@ -18,6 +18,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ..overrides import parse_value, split_assignment
 from ..scenes import OVERRIDES
 from ..tables import read_records
 
@@ -39,15 +40,18 @@ def _check_name(name: str, where: str) -> str:
 
 
 def _number(name: str, value: Any, where: str) -> float | int:
-    """A finite number (int for N when whole); strings are parsed."""
-    v = value
-    if isinstance(v, str):
-        s = v.strip()
+    """A finite number (int for N when whole). Text is read by the one override parser
+    (`miura_fmu.overrides.parse_value`: N takes an integer literal), as one number, not a list."""
+    if isinstance(value, str):
         try:
-            v = float(s)
-        except ValueError:
-            raise SweepError(f"{where}: `{name}` = {value!r} is not a number") from None
-    elif isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            v = parse_value(name, value, where)
+        except ValueError as e:
+            raise SweepError(str(e)) from None
+        if isinstance(v, list):
+            raise SweepError(f"{where}: `{name}` = {value!r}: a point takes one number here, not a list")
+        return v
+    v = value
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise SweepError(f"{where}: `{name}` = {value!r} is not a number (got {type(value).__name__})")
     v = float(v)
     if not math.isfinite(v):
@@ -175,8 +179,6 @@ def point_key(point: Mapping[str, Any], names: Sequence[str]) -> tuple:
 
 def parse_set(items: Sequence[str]) -> dict:
     """``["t_end=2", "k=0.01"]`` -> {"t_end": 2.0, "k": 0.01}."""
-    from ..overrides import parse_value, split_assignment
-
     out: dict[str, Any] = {}
     for item in items:
         try:
