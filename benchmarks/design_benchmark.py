@@ -11,6 +11,10 @@ Measures on paper-nominal (N = 6; ``--quick``: N = 1 and a 1 s horizon, the smok
   simulate() of the horizon (compiled DOPRI5, dense output) and one CVODES evaluation of J;
 - a 3-scenario robust per-half-cell design (lambda in {2e3, 2e4, 2e5}, worst case) if asked (--robust).
 
+Without ``--quick`` it also redraws the figures of docs/damping-design.md: damping-sweep.png (the
+brute-force sweep beside J and x-hat on the NLP's grid, with the optima under three overshoot
+limits) and damping-per-half-cell.png.
+
 The model caches are warmed first; their build times are reported apart. Times are wall seconds on
 this machine; work counts (integrations, adjoint gradients, IPOPT iterations, RHS evaluations) are
 printed beside them. Results: benchmarks/results/design_benchmark[_quick].json and .md.
@@ -29,20 +33,34 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from casadi_model.design import DesignSettings, design_model, optimize_damping, problem_for_scene  # noqa: E402
+from casadi_model.design import (DesignSettings, design_model, objective_curve, optimize_damping,  # noqa: E402
+                                 problem_for_scene)
 from miura_fmu.overrides import jsonable  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import model_library, simulate  # noqa: E402
-from miura_fmu.studies.design_cli import XHAT_MAX_DEFAULT, plot_per_half_cell  # noqa: E402
+from miura_fmu.studies.design_cli import XHAT_MAX_DEFAULT, plot_design_sweep, plot_per_half_cell  # noqa: E402
 from miura_fmu.studies.sweep import sweep  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
+FIGURES = ROOT / "docs" / "figures"
+#: the overshoot limits (m) of the optima marked on damping-sweep.png: the default, one just below the
+#: x-hat where Ts,x is fastest (2.34 mm at c0 = 21 paper units), none
+SWEEP_FIGURE_LIMITS = {"x^ <= 0.1 mm": XHAT_MAX_DEFAULT, "x^ <= 2.4 mm": 2.4e-3, "no limit": None}
 
 
 def timed(f, *a, **kw):
     t0 = time.perf_counter()
     out = f(*a, **kw)
     return out, time.perf_counter() - t0
+
+
+def sweep_figure(scene, rows: list[dict], grid, base: dict, path: Path) -> None:
+    """damping-sweep.png: the brute-force `rows` over `grid`, J and x-hat of the NLP over the same
+    grid, and the uniform optima under SWEEP_FIGURE_LIMITS."""
+    optima = {label: optimize_damping(scene, DesignSettings(**{**base, "xhat_max": lim})).c0
+              for label, lim in SWEEP_FIGURE_LIMITS.items()}
+    curve = objective_curve(scene, grid, DesignSettings(**base))
+    plot_design_sweep(sorted(rows, key=lambda r: r["c0"]), curve, optima, path, xhat_max=base.get("xhat_max"))
 
 
 def main(argv=None) -> int:
@@ -98,7 +116,7 @@ def main(argv=None) -> int:
     if not args.skip_per_half_cell:
         r2, t2 = timed(optimize_damping, scene, DesignSettings(**base, per_half_cell=True))
         if not args.quick:
-            plot_per_half_cell(scene, r1, r2, ROOT / "docs" / "figures" / "damping-per-half-cell.png")
+            plot_per_half_cell(scene, r1, r2, FIGURES / "damping-per-half-cell.png")
         rows["per_half_cell"] = {"seconds": t2, "status": r2.status, "iterations": r2.iterations, "c": list(r2.c),
                                  "objective": r2.objective, "active": r2.active,
                                  **{k: r2.stats[k] for k in ("integrations", "gradients", "integration_seconds",
@@ -110,6 +128,8 @@ def main(argv=None) -> int:
                           "objective": r3.objective, "scenario_objectives": r3.stats["scenario_objectives"],
                           **{k: r3.stats[k] for k in ("integrations", "gradients", "integration_seconds",
                                                       "gradient_seconds")}}
+    if not args.quick:  # after the measurements: the figures of docs/damping-design.md
+        sweep_figure(scene, res.rows, grid, base, FIGURES / "damping-sweep.png")
     # -- ratios -----------------------------------------------------------------------------------
     sw = rows["sweep"]["seconds"]
     ratios = {"uniform / sweep": t1 / sw,
