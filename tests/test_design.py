@@ -184,6 +184,7 @@ def test_cli_per_half_cell_json(capsys):
     (["--vary", "k", "--bounds", "k=0.05:0.01"], "lo < hi"),
     (["--bounds", "mu=2:20"], "add --vary mu"),
     (["--bounds", "k=abc"], "NAME=LO:HI"),
+    (["--vary", "k", "--bounds", "k=0.01:0.05", "--bounds", "k=0.02:0.04"], "`k` is given twice"),
 ])
 def test_cli_bad_input_exits_2(capsys, argv, needle):
     rc = main(["optimize-damping", *argv])

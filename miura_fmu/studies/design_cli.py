@@ -96,18 +96,20 @@ def _sweep_spec(text: str) -> np.ndarray:
 
 
 def _bounds(items) -> dict:
+    """``["k=0.01:0.05"]`` -> {"k": (0.01, 0.05)}; a name given twice is an error."""
     out = {}
     for item in items:
         name, sep, spec = item.partition("=")
+        name = name.strip()
         lo, sep2, hi = spec.partition(":")
+        if name in out:
+            raise ValueError(f"--bounds {item}: `{name}` is given twice")
         try:
             if not (sep and sep2):
                 raise ValueError
-            out[name.strip()] = (float(lo), float(hi))
+            out[name] = (float(lo), float(hi))
         except ValueError:
             raise ValueError(f"--bounds expects NAME=LO:HI (SI units), e.g. --bounds k=0.01:0.05, got {item!r}") from None
-        if name.strip() in list(out)[:-1]:
-            raise ValueError(f"--bounds {item}: `{name.strip()}` is given twice")
     return out
 
 
