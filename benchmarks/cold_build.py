@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""What a first run costs: cold builds (empty model cache) and a cold `miura simulate`.
+
+    python3 benchmarks/cold_build.py            # N = 6, 12, 32 and a cold `miura simulate` (a few minutes)
+    python3 benchmarks/cold_build.py --quick    # N = 1 only (CI)
+
+Each build runs in a fresh cache folder ($MIURA_CACHE_DIR of a temporary directory), in a child
+process, so nothing is reused: the model library as a run without rodas4 builds it (no expanded
+Jacobian), the Jacobian library rodas4 adds on first use, and the model the FMU links (with the
+Jacobian). The stages (symbolic model, code generation, compilation) come from each entry's
+meta.json; the wall time is the child's. The rows replace those of the same item and N in
+benchmarks/results/work_precision_build.csv (the other rows of that file come from work_precision.py).
+Time it with nothing else running.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "benchmarks" / "results" / "work_precision_build.csv"
+
+BUILD = """
+import json, sys, time
+from casadi_model.codegen import build_jacobian_library, build_library
+N, what = int(sys.argv[1]), sys.argv[2]
+t0 = time.perf_counter()
+if what == "model":
+    folder = build_library(N, ("transverse", "damping"))
+elif what == "jacobian":
+    build_library(N, ("transverse", "damping"))
+    t0 = time.perf_counter()
+    folder = build_jacobian_library(N, ("transverse", "damping"))
+else:
+    folder = build_library(N, ("transverse", "damping"), jacobian=True)
+wall = time.perf_counter() - t0
+meta = json.loads((folder / "meta.json").read_text())
+print(json.dumps({"wall": wall, **{k: meta.get(k) for k in ("time_symbolic", "time_codegen", "time_compile", "compile_seconds")}}))
+"""
+
+
+def child(args: list[str], cache: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MIURA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.run(args, env=env, capture_output=True, text=True, cwd=ROOT, timeout=1800)
+
+
+def cold(N: int, what: str) -> dict:
+    with tempfile.TemporaryDirectory(prefix="miura-cold-") as cache:
+        proc = child([sys.executable, "-c", BUILD, str(N), what], cache)
+    if proc.returncode:
+        raise RuntimeError(f"cold build N = {N} ({what}) failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def cold_simulate(scene: str) -> tuple[float, float]:
+    """Wall seconds of `miura simulate SCENE` with an empty cache, then with the cache warm."""
+    with tempfile.TemporaryDirectory(prefix="miura-cold-") as cache:
+        out = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            proc = child([sys.executable, "-m", "miura_fmu.cli", "simulate", scene], cache)
+            out.append(time.perf_counter() - t0)
+            if proc.returncode:
+                raise RuntimeError(f"miura simulate {scene} failed:\n{proc.stderr[-2000:]}")
+    return out[0], out[1]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="N = 1 only, no cold simulate (CI)")
+    ap.add_argument("--out", type=Path, default=OUT)
+    a = ap.parse_args(argv)
+    Ns = (1,) if a.quick else (6, 12, 32)
+    rows = []
+    for N in Ns:
+        for what, item in (("model", "cold build: model library, no Jacobian (in process)"),
+                           ("jacobian", "cold build: the Jacobian library (rodas4, first use)"),
+                           ("fmu", "cold build: model library with the Jacobian (the FMU's)")):
+            r = cold(N, what)
+            slowest = max((r.get("compile_seconds") or {}).items(), key=lambda kv: kv[1], default=("", 0.0))
+            print(f"N = {N:2d} {what:8s}: {r['wall']:6.1f} s wall (symbolic {r['time_symbolic'] or 0:.1f} s, codegen "
+                  f"{r['time_codegen'] or 0:.1f} s, compile {r['time_compile'] or 0:.1f} s; slowest unit {slowest[0]} "
+                  f"{slowest[1]:.1f} s)", flush=True)
+            rows.append({"item": item, "N": N, "seconds": round(r["wall"], 3)})
+    if not a.quick:
+        c, w = cold_simulate("paper-nominal")
+        print(f"miura simulate paper-nominal: {c:.2f} s with an empty cache, {w:.2f} s warm")
+        rows += [{"item": "cold `miura simulate` (empty cache, wall)", "N": 6, "seconds": round(c, 3)},
+                 {"item": "warm `miura simulate` (wall)", "N": 6, "seconds": round(w, 3)}]
+    if a.quick:
+        return 0
+    old = list(csv.DictReader(open(a.out))) if a.out.exists() else []
+    keys = {(r["item"], str(r["N"])) for r in rows}
+    kept = [r for r in old if (r["item"], str(r["N"])) not in keys]
+    with open(a.out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["item", "N", "seconds"])
+        w.writeheader()
+        w.writerows(kept + rows)
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
