@@ -49,7 +49,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from miura_fmu.fmu.builder import build_fmu
-from miura_fmu.runtime import CARRY_FIELDS, METHODS, CompiledModel
+from miura_fmu.runtime import CompiledModel
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import initial_state, model_library, simulate
 
@@ -96,7 +96,8 @@ def work(s: FMU2Slave) -> dict:
     state = s.getFMUstate()
     carry = json.loads(bytes(s.serializeFMUstate(state)).decode())["carry"]
     s.freeFMUstate(state)
-    c = dict(zip(CARRY_FIELDS, carry))
+    sc = load_scene("paper-nominal")  # the compiled solver's carry fields (one layout for every model)
+    c = dict(zip(CompiledModel.load(model_library(sc.params.N, sc.effects)).layout.carry, carry))
     return {"steps": int(c["steps"]), "rhs_evaluations": int(c["rhs_evaluations"])}
 
 
@@ -182,7 +183,7 @@ def in_process_restarts(scene, h: float, n: int, u_of_k) -> tuple[float, dict]:
     names = model.input_names
     U = [np.array([u_of_k(k).get(nm, 0.0) for nm in names]) for k in range(n)]
     opts = dataclasses.replace(scene.solver, dense=False).vector()
-    method = METHODS[scene.solver.method]
+    method = model.methods[scene.solver.method]
     integrate = inst.integrate
     t0 = time.perf_counter()
     for k in range(n):

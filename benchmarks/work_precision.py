@@ -254,7 +254,8 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
     from fmpy.fmi2 import FMU2Slave
 
     from miura_fmu.fmu.builder import build_fmu
-    from miura_fmu.runtime import CARRY_FIELDS
+    from miura_fmu.runtime import CompiledModel
+    from miura_fmu.simulate import model_library
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -297,7 +298,8 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
                 if w < best:
                     best, res = w, (Y, ok, msg, carry)
             Y, ok, msg, carry = res
-            st = {k: carry[i] for i, k in enumerate(CARRY_FIELDS)}
+            layout = CompiledModel.load(model_library(scene.params.N, scene.effects)).layout  # the carry's fields
+            st = {k: carry[i] for i, k in enumerate(layout.carry)}
             tt = np.arange(n + 1) * h
             if ok:
                 # the reference on the communication grid (it is on the 1 ms grid: sample or interpolate)

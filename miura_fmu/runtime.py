@@ -11,49 +11,44 @@ This is what runs inside the FMU. A model library (built by `casadi_model.codege
     miura_carry_get / miura_carry_set             solver state carried between calls
     miura_cosim_bind / miura_cosim_step / miura_cosim_outputs
                                                   miura_advance and miura_outputs on arrays bound once
+    miura_dims / miura_layout                     sizes; the names of the enums (statuses, methods,
+                                                  options, carry fields, monitors) in code order
 
 State x = (q, q', E) as listed in ``meta.json`` ('state_names').
 """
 from __future__ import annotations
 
 import ctypes
+import functools
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
-METHODS = {"rk4": 0, "dopri5": 1, "rodas4": 2}
+#: the integration methods (what `SolverOptions.method` accepts; their codes come from the library)
 METHOD_INFO = {
     "rk4": "classical fixed-step Runge-Kutta 4 (the paper's method; step `h`)",
     "dopri5": "adaptive explicit Dormand-Prince 5(4) (non-stiff)",
     "rodas4": "adaptive L-stable Rosenbrock RODAS4 with the exact Jacobian (stiff)",
 }
-STATUS = {
-    0: "success",
-    1: "the maximum number of steps was reached (raise `max_steps`, or use method 'rodas4' for stiff cases)",
-    2: "the step size fell below its floor (the solution may be singular here)",
-    3: "a non-finite value (NaN or Inf) appeared in the model",
-    4: "a singular matrix (mass matrix not positive definite, or singular iteration matrix)",
-    5: "a bad argument reached the solver",
-    6: ("a half-cell folded over itself (|theta| reached 180 deg), where the fold-angle model ends; "
-        "add the `contact` effect or reduce the load"),
+#: what each solver status means, by the library's name of it (its code comes from the library)
+STATUS_INFO = {
+    "ok": "success",
+    "max_steps": "the maximum number of steps was reached (raise `max_steps`, or use method 'rodas4' for stiff cases)",
+    "step_underflow": "the step size fell below its floor (the solution may be singular here)",
+    "non_finite": "a non-finite value (NaN or Inf) appeared in the model",
+    "singular": "a singular matrix (mass matrix not positive definite, or singular iteration matrix)",
+    "bad_argument": "a bad argument reached the solver",
+    "domain": ("a half-cell folded over itself (|theta| reached 180 deg), where the fold-angle model ends; "
+               "add the `contact` effect or reduce the load"),
 }
-CARRY_FIELDS = ("h_next", "rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps",
-                "accepted_steps", "rejected_steps", "last_status", "h_last", "lead", "t_lead", "t_prev", "h_dense")
 #: carry fields that are counts (the others are times and step sizes)
 _COUNTS = frozenset({"rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps", "accepted_steps",
                      "rejected_steps", "last_status", "lead"})
-MONITOR_FIELDS = ("fold_first_time", "fold_count", "max_abs_q", "max_abs_q_time", "zero_first_time", "zero_count")
 
 _dp = ctypes.POINTER(ctypes.c_double)
-
-
-def monitors_of(carry: np.ndarray, n_dof: int, n_mon: int) -> np.ndarray:
-    """The monitors in a carry buffer (see `Instance.monitors`)."""
-    k = len(CARRY_FIELDS)
-    return np.asarray(carry[k:k + n_dof * n_mon]).reshape(n_dof, n_mon)
 
 
 def _ptr(a: np.ndarray):
@@ -63,10 +58,45 @@ def _ptr(a: np.ndarray):
 class SolverError(RuntimeError):
     """The integrator stopped with a failure status (see `status`, `message`)."""
 
-    def __init__(self, status: int, where: str):
+    def __init__(self, status: int, where: str, message: str):
         self.status = status
-        self.message = STATUS.get(status, f"unknown status {status}")
-        super().__init__(f"{where}: {self.message}")
+        self.message = message
+        super().__init__(f"{where}: {message}")
+
+
+class SolverOptionError(ValueError):
+    """A solver option out of its range: `name` (the `SolverOptions` field), `value`, `rule` (what is valid)."""
+
+    def __init__(self, name: str, value, rule: str):
+        self.name, self.value, self.rule = name, value, rule
+        super().__init__(f"solver option `{name}` = {value!r} is invalid: it must be {rule}")
+
+
+#: what each solver option must be: the one set of rules, for every caller (scenes, the CLI, the FMU)
+OPTION_RULES = {
+    "method": "one of " + ", ".join(METHOD_INFO),
+    "rtol": "a finite number in [1e-14, inf): > 0, and >= 1e-14 (double precision)",
+    "atol": "a finite number > 0",
+    "h": "a finite number of seconds > 0",
+    "h_max": "a finite number of seconds >= 0 (0: no limit)",
+    "max_steps": "a whole number >= 1",
+    "h_init": "a finite number of seconds >= 0 (0: automatic)",
+    "dense": "True or False",
+}
+
+
+def _option_ok(name: str, v) -> bool:
+    if name == "method":
+        return isinstance(v, str) and v in METHOD_INFO
+    if name == "dense":
+        return isinstance(v, (bool, np.bool_))
+    if isinstance(v, bool):
+        return False
+    if name == "max_steps":
+        return isinstance(v, (int, np.integer)) and v >= 1
+    if not isinstance(v, (int, float)) or not math.isfinite(v):
+        return False
+    return v >= 1e-14 if name == "rtol" else v >= 0 if name in ("h_max", "h_init") else v > 0
 
 
 @dataclass(frozen=True)
@@ -78,6 +108,8 @@ class SolverOptions:
     output grid does not limit the step size; False stops the integrator at every output time (what
     the FMU does when its master changes an input at every communication point). RK4 is fixed-step and always stops at output times.
     `max_steps` counts per output interval with dense = False, per run with dense = True.
+    The fields are the names of the library's options vector (`SolverLayout.options`); `OPTION_RULES`
+    says what each must be.
     """
 
     method: str = "dopri5"
@@ -90,31 +122,55 @@ class SolverOptions:
     dense: bool = True
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise ValueError(f"solver `method` = {self.method!r} is invalid: choose one of {', '.join(METHODS)}")
-        for name in ("rtol", "atol", "h"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
-                raise ValueError(f"solver option `{name}` = {v!r} is invalid: it must be a finite number > 0")
-        if self.rtol < 1e-14:
-            raise ValueError(f"solver option `rtol` = {self.rtol!r} is invalid: it must be >= 1e-14 (double precision)")
-        for name in ("h_max", "h_init"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                raise ValueError(f"solver option `{name}` = {v!r} is invalid: it must be a finite number >= 0 (0: automatic)")
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ValueError(f"solver option `max_steps` = {self.max_steps!r} is invalid: it must be a whole number >= 1")
-        if not isinstance(self.dense, (bool, np.bool_)):
-            raise TypeError(f"solver option `dense` = {self.dense!r} is invalid: it must be True or False")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not _option_ok(f.name, v):
+                if f.name == "dense":
+                    raise TypeError(f"solver option `dense` = {v!r} is invalid: it must be {OPTION_RULES['dense']}")
+                raise SolverOptionError(f.name, v, OPTION_RULES[f.name])
 
     def vector(self) -> np.ndarray:
-        """The C options vector, laid out as O_RTOL..O_DENSE in csrc/miura_solvers.c."""
-        return np.array([self.rtol, self.atol, self.h_max, self.h, float(self.max_steps), self.h_init,
-                         1.0 if self.dense else 0.0])
+        """The C options vector: the fields in order (each loaded library's `SolverLayout.options` is
+        checked to be these names in this order)."""
+        return np.array([float(getattr(self, f.name)) for f in fields(self) if f.name != "method"])
 
 
-#: length of the C options vector (O_NOPT in csrc/miura_solvers.c)
-N_OPTIONS = 7
+@dataclass(frozen=True)
+class SolverLayout:
+    """The enums of a model library (``miura_layout()``): status, method, option, carry and monitor
+    names in code order."""
+
+    statuses: tuple[str, ...]
+    methods: tuple[str, ...]
+    options: tuple[str, ...]
+    carry: tuple[str, ...]
+    monitors: tuple[str, ...]
+
+    @classmethod
+    def read(cls, lib, where, n_mon: int) -> "SolverLayout":
+        lib.miura_layout.restype = ctypes.c_char_p
+        lists = dict(line.split(":", 1) for line in lib.miura_layout().decode().splitlines() if line)
+        layout = cls(*(tuple(n for n in lists[k].split(",") if n) for k in ("status", "method", "option", "carry",
+                                                                              "monitor")))
+        expect = tuple(f.name for f in fields(SolverOptions) if f.name != "method")
+        if (layout.options != expect or set(layout.methods) != set(METHOD_INFO)
+                or not set(layout.statuses) <= set(STATUS_INFO) or len(layout.monitors) != n_mon):
+            raise RuntimeError(f"the compiled model in {where} has solver layout {layout}, which this runtime does "
+                               f"not know (options {expect}, methods {tuple(METHOD_INFO)}): rebuild the model")
+        return layout
+
+    def status_message(self, status: int) -> str:
+        """What a status code means."""
+        return STATUS_INFO[self.statuses[status]] if 0 <= status < len(self.statuses) else f"unknown status {status}"
+
+    def stats(self, carry: np.ndarray) -> dict:
+        """The carry buffer's leading fields by name (counts as int)."""
+        return {k: (int(carry[i]) if k in _COUNTS else float(carry[i])) for i, k in enumerate(self.carry)}
+
+    def monitors_of(self, carry: np.ndarray, n_dof: int) -> np.ndarray:
+        """The monitors in a carry buffer: one row per DOF, `monitors` columns."""
+        k, n = len(self.carry), len(self.monitors)
+        return np.asarray(carry[k:k + n_dof * n]).reshape(n_dof, n)
 
 
 class CompiledModel:
@@ -132,30 +188,30 @@ class CompiledModel:
         self.lib = ctypes.CDLL(str(folder / self.meta["library"]))
         L = self.lib
         L.miura_new.restype = ctypes.c_void_p
-        L.miura_free.argtypes = [ctypes.c_void_p]
-        L.miura_reset.argtypes = [ctypes.c_void_p]
+        L.miura_free.argtypes = L.miura_reset.argtypes = [ctypes.c_void_p]
         L.miura_integrate.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, _dp, _dp, _dp, _dp]
         L.miura_advance.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                     _dp, _dp, _dp, _dp, ctypes.c_int]
         L.miura_cosim_bind.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, _dp, _dp, _dp, _dp]
         L.miura_cosim_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                        ctypes.c_int]
-        L.miura_cosim_outputs.argtypes = [ctypes.c_void_p]
-        L.miura_cosim_kinematics.argtypes = [ctypes.c_void_p]
+        L.miura_cosim_outputs.argtypes = L.miura_cosim_kinematics.argtypes = [ctypes.c_void_p]
         L.miura_kinematics.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
         L.miura_simulate.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, ctypes.c_int, _dp, _dp, _dp, _dp, _dp,
                                      ctypes.POINTER(ctypes.c_int)]
         for name in ("miura_rhs", "miura_jac", "miura_outputs"):
             getattr(L, name).argtypes = [ctypes.c_void_p, _dp, _dp, _dp, _dp]
         L.miura_vertices.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
-        L.miura_carry_get.argtypes = [ctypes.c_void_p, _dp]
-        L.miura_carry_set.argtypes = [ctypes.c_void_p, _dp]
+        L.miura_carry_get.argtypes = L.miura_carry_set.argtypes = [ctypes.c_void_p, _dp]
         dims = (ctypes.c_int * 10)()
         L.miura_dims(dims)
         (self.n_dof, self.n_quad, self.n_param, self.n_input, self.n_out, self.n_vert, self.n_state, self.n_carry,
          self.n_mon, self.n_kin) = list(dims)
         if self.n_dof != self.meta["n_dof"] or self.n_param != len(self.meta["param_names"]):
             raise RuntimeError(f"compiled model in {folder} does not match its meta.json")
+        self.layout = SolverLayout.read(L, folder, self.n_mon)
+        #: method name -> the library's code for it
+        self.methods = {name: code for code, name in enumerate(self.layout.methods)}
         self.N = int(self.meta["N"])
         self.effects = tuple(self.meta["effects"])
         self.param_names = tuple(self.meta["param_names"])
@@ -243,12 +299,16 @@ class Instance:
         self.model.lib.miura_carry_set(self._ws, _ptr(buf))
 
     def stats(self) -> dict:
-        c = self.carry()
-        return {k: (int(c[i]) if k in _COUNTS else float(c[i])) for i, k in enumerate(CARRY_FIELDS)}
+        return self.model.layout.stats(self.carry())
 
     def monitors(self) -> np.ndarray:
         """Per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count."""
-        return monitors_of(self.carry(), self.model.n_dof, self.model.n_mon)
+        return self.model.layout.monitors_of(self.carry(), self.model.n_dof)
+
+    def entry(self, name: str):
+        """The library function `name` with this workspace bound as its first argument: one foreign call
+        and no Python frame per use (for per-step paths). Valid until `close`."""
+        return functools.partial(getattr(self.model.lib, name), self._ws)
 
     # -- evaluation -------------------------------------------------------------------------
     def _vec(self, v, n, what):
@@ -264,7 +324,7 @@ class Instance:
         out = np.empty(size)
         st = getattr(m.lib, fname)(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
         if st:
-            raise SolverError(st, fname)
+            raise SolverError(st, fname, m.layout.status_message(st))
         return out
 
     def rhs(self, x, p, u=()) -> np.ndarray:
@@ -286,8 +346,9 @@ class Instance:
         m = self.model
         x, p = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p")
         out = np.empty(m.n_kin)
-        if m.lib.miura_kinematics(self._ws, _ptr(x), _ptr(p), _ptr(out)):
-            raise SolverError(3, "miura_kinematics")
+        st = m.lib.miura_kinematics(self._ws, _ptr(x), _ptr(p), _ptr(out))
+        if st:
+            raise SolverError(st, "miura_kinematics", m.layout.status_message(st))
         return out
 
     def vertices(self, x, p) -> np.ndarray:
@@ -302,7 +363,7 @@ class Instance:
     def integrate(self, t0: float, t1: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
                   method: int) -> int:
         """Advance x (float64, contiguous, modified in place) from t0 to t1; return the status."""
-        if method == METHODS["rodas4"]:
+        if method == self.model.methods["rodas4"]:
             self.model.ensure_jacobian()
         return self.model.lib.miura_integrate(self._ws, method, t0, t1, _ptr(x), _ptr(p), _ptr(u), _ptr(opts))
 
@@ -310,7 +371,7 @@ class Instance:
                 method: int, t_stop: float = math.inf, restart: bool = False) -> int:
         """The state x at t (modified in place) becomes the state at t_target, continuing from the lead
         point of the last call (see miura_advance); return the status. On failure nothing changes."""
-        if method == 2 and not self.model.jacobian_bound:  # rodas4 on a library built without its Jacobian
+        if method == self.model.methods["rodas4"] and not self.model.jacobian_bound:
             self.model.ensure_jacobian()
         return self.model.lib.miura_advance(self._ws, method, t, t_target, t_stop, _ptr(x), _ptr(p), _ptr(u),
                                             _ptr(opts), int(restart))
@@ -327,7 +388,7 @@ class Instance:
         X[0] = self._vec(x0, m.n_state, "x0")
         Y = np.full((t.size, m.n_out), np.nan)
         reached = ctypes.c_int(0)
-        st = m.lib.miura_simulate(self._ws, METHODS[options.method], _ptr(t), int(t.size), _ptr(p), _ptr(u),
+        st = m.lib.miura_simulate(self._ws, m.methods[options.method], _ptr(t), int(t.size), _ptr(p), _ptr(u),
                                   _ptr(options.vector()), _ptr(X), _ptr(Y), ctypes.byref(reached))
         r = reached.value
         if r + 1 < t.size:

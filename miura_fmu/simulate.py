@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .indexes import transient_indexes
-from .runtime import METHODS, STATUS, CompiledModel, SolverOptions
+from .runtime import CompiledModel, SolverOptions
 from .scenes import Scene, load_scene
 
 HALF_PI = math.pi / 2
@@ -260,7 +260,7 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
            for a in ("E_dissipated", "E_contact", "W_external")}
     names = list(model.output_names)
     extra = {nm: Y[:, k] for k, nm in enumerate(names) if k >= 4 * n2 + 2}
-    message = STATUS.get(st, f"status {st}")
+    message = model.layout.status_message(st)
     if st:
         message = f"integration failed at t = {t[reached]:.6g} s: {message}"
     ok = slice(0, reached + 1)
@@ -282,4 +282,4 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
                             E_contact=acc["E_contact"], W_external=acc["W_external"], outputs=extra)
 
 
-__all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "METHODS"]
+__all__ = ["simulate", "SimulationResult", "model_library", "initial_state"]

@@ -411,7 +411,7 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     switched, the step after the change stopping at its communication point) bit for bit, and the
     model integrated step by step (stopping at every 1 ms) with the switch at 0.1 s to 1e-9 m."""
     from casadi_model.codegen import build_library
-    from miura_fmu.runtime import METHODS, CompiledModel
+    from miura_fmu.runtime import CompiledModel
     from miura_fmu.simulate import initial_state
 
     path = fmus["ground-test"]
@@ -442,7 +442,7 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     for k in range(n2):
         p = params[k >= n1]
         cap = (k + 1) * h if k == n1 else math.inf
-        assert inst.advance(k * h, (k + 1) * h, x, p, u, opts, METHODS[sc.solver.method], t_stop=cap,
+        assert inst.advance(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.solver.method], t_stop=cap,
                             restart=(k == n1)) == 0
     continuous = inst.outputs(x, p)[3 * model.N * 2 - 1]  # x[2N]
     # stopping at every communication point
@@ -450,7 +450,7 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     x = initial_state(sc, model)
     for k in range(n2):
         p = params[k >= n1]
-        assert inst.integrate(k * h, (k + 1) * h, x, p, u, opts, METHODS[sc.solver.method]) == 0
+        assert inst.integrate(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.solver.method]) == 0
     stopping = inst.outputs(x, p)[3 * model.N * 2 - 1]
     inst.close()
     assert tip == continuous

@@ -32,9 +32,9 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from miura_fmu.fmu.builder import build_fmu  # noqa: E402
-from miura_fmu.runtime import CARRY_FIELDS, SolverOptions, monitors_of  # noqa: E402
+from miura_fmu.runtime import CompiledModel, SolverOptions  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
-from miura_fmu.simulate import simulate  # noqa: E402
+from miura_fmu.simulate import model_library, simulate  # noqa: E402
 
 T_END = 1.0  # s: the transient, with the fold-through of half-cell 1 at 0.017 s
 PUSH = -10.0  # N on the tip without contact: a half-cell folds over itself at about 0.106 s
@@ -90,11 +90,13 @@ def solver_state(s) -> dict:
     data = json.loads(bytes(s.serializeFMUstate(st)).decode())
     s.freeFMUstate(st)
     c = np.array(data["carry"])
-    out = {k: c[i] for i, k in enumerate(CARRY_FIELDS)}
+    P = load_scene("paper-nominal").params  # the compiled solver's names of the carry fields and monitors
+    layout = CompiledModel.load(model_library(P.N, ("transverse", "damping"))).layout
+    out = {k: c[i] for i, k in enumerate(layout.carry)}
     # carry: the fields, the monitors and those before the lead step (6 per DOF each), then 7 state vectors
-    n_mon = 6
-    n_dof = (c.size - len(CARRY_FIELDS) - 7 * len(data["x"])) // (2 * n_mon)
-    out["monitors"] = monitors_of(c, n_dof, n_mon)
+    n_mon = len(layout.monitors)
+    n_dof = (c.size - len(layout.carry) - 7 * len(data["x"])) // (2 * n_mon)
+    out["monitors"] = layout.monitors_of(c, n_dof)
     out["t"] = data["t"]
     return out
 

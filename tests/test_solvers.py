@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from miura_fmu.runtime import METHODS, CompiledModel, SolverOptions
+from miura_fmu.runtime import CompiledModel, SolverOptions
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import initial_state, model_library, simulate
 
@@ -103,7 +103,7 @@ def test_compiled_solver_rejects_a_bad_dense_flag(nominal_scene):
     x = initial_state(nominal_scene, model)
     opts = SolverOptions().vector()
     opts[-1] = 0.5
-    assert inst.integrate(0.0, 1e-3, x, p, np.zeros(1), opts, METHODS["dopri5"]) == 5  # bad argument
+    assert inst.integrate(0.0, 1e-3, x, p, np.zeros(1), opts, model.methods["dopri5"]) == 5  # bad argument
     X, Y, st, reached = inst.simulate(np.array([0.0, 1e-3]), x, p, np.zeros(1), SolverOptions())
     assert st == 0 and reached == 1
     # a non-increasing grid is a bad argument in dense mode, not a silent wrong answer

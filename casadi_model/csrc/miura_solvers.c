@@ -42,12 +42,17 @@
 #define API __attribute__((visibility("default")))
 
 #define NX (2 * MIURA_N + MIURA_NQ)
-#define NMON 6 /* per DOF: fold first time, fold count, max |q|, time of max, zero first time, zero count */
-
-enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5, ST_DOMAIN = 6 };
-enum { M_RK4 = 0, M_DOPRI5 = 1, M_RODAS4 = 2 };
-/* solver options (doubles): */
-enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_DENSE, O_NOPT };
+/*
+ * The enums are defined from the lists below (X macros): each entry is (C name, the name the loader
+ * uses), in code order. miura_layout() reports the same lists, so the Python runtime reads the codes,
+ * the option and carry layouts and their sizes from the library instead of mirroring them.
+ */
+#define MIURA_STATUSES(X) X(ST_OK, "ok") X(ST_MAXSTEPS, "max_steps") X(ST_HMIN, "step_underflow") \
+  X(ST_NONFINITE, "non_finite") X(ST_SINGULAR, "singular") X(ST_BADARG, "bad_argument") X(ST_DOMAIN, "domain")
+#define MIURA_METHODS(X) X(M_RK4, "rk4") X(M_DOPRI5, "dopri5") X(M_RODAS4, "rodas4")
+/* solver options (doubles): the numeric fields of miura_fmu.runtime.SolverOptions, by name and in its order */
+#define MIURA_OPTIONS(X) X(O_RTOL, "rtol") X(O_ATOL, "atol") X(O_HFIXED, "h") X(O_HMAX, "h_max") \
+  X(O_MAXSTEPS, "max_steps") X(O_HINIT, "h_init") X(O_DENSE, "dense")
 /*
  * carry state (doubles), saved with the FMU state: the work counters, the proposed step size, and the
  * lead point of miura_advance: C_LEAD = 0 none, 1 the lead (C_TLEAD, x_lead, F(x_lead)), 2 the lead and
@@ -55,8 +60,21 @@ enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_DENSE, O_NOPT };
  * Then the monitors (NMON per DOF), the monitors before the lead step, x_lead, F(x_lead), and the five
  * coefficient vectors of dense_prepare.
  */
-enum { C_HNEXT, C_NFEV, C_NJEV, C_NLU, C_NSTEPS, C_NACC, C_NREJ, C_LASTSTATUS, C_HLAST, C_LEAD, C_TLEAD, C_TPREV,
-       C_HDENSE, C_NCARRY };
+#define MIURA_CARRY(X) X(C_HNEXT, "h_next") X(C_NFEV, "rhs_evaluations") X(C_NJEV, "jacobian_evaluations") \
+  X(C_NLU, "lu_decompositions") X(C_NSTEPS, "steps") X(C_NACC, "accepted_steps") X(C_NREJ, "rejected_steps") \
+  X(C_LASTSTATUS, "last_status") X(C_HLAST, "h_last") X(C_LEAD, "lead") X(C_TLEAD, "t_lead") X(C_TPREV, "t_prev") \
+  X(C_HDENSE, "h_dense")
+/* monitors per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count */
+#define MIURA_MONITORS(X) X(MON_FOLD_T, "fold_first_time") X(MON_FOLD_N, "fold_count") X(MON_QMAX, "max_abs_q") \
+  X(MON_QMAX_T, "max_abs_q_time") X(MON_ZERO_T, "zero_first_time") X(MON_ZERO_N, "zero_count")
+#define MIURA_ENUM_ID(id, name) id,
+#define MIURA_ENUM_NAME(id, name) name ","
+
+enum { MIURA_STATUSES(MIURA_ENUM_ID) ST_COUNT };
+enum { MIURA_METHODS(MIURA_ENUM_ID) M_COUNT };
+enum { MIURA_OPTIONS(MIURA_ENUM_ID) O_NOPT };
+enum { MIURA_CARRY(MIURA_ENUM_ID) C_NCARRY };
+enum { MIURA_MONITORS(MIURA_ENUM_ID) NMON };
 #define OFF_MON C_NCARRY
 #define OFF_MON0 (OFF_MON + NMON * MIURA_N)
 #define OFF_XL (OFF_MON0 + NMON * MIURA_N)
@@ -102,11 +120,21 @@ API int miura_dims(int *out) {
   return 0;
 }
 
+/* the names of the enums above in code order, one list a line ("status:ok,max_steps,...,"): what the
+   loader reads instead of mirroring them (their sizes are the lengths of the lists) */
+API const char *miura_layout(void) {
+  return "status:" MIURA_STATUSES(MIURA_ENUM_NAME) "\n"
+         "method:" MIURA_METHODS(MIURA_ENUM_NAME) "\n"
+         "option:" MIURA_OPTIONS(MIURA_ENUM_NAME) "\n"
+         "carry:" MIURA_CARRY(MIURA_ENUM_NAME) "\n"
+         "monitor:" MIURA_MONITORS(MIURA_ENUM_NAME) "\n";
+}
+
 API void miura_reset(ws_t *ws) {
   memset(ws->carry, 0, sizeof(ws->carry));
   for (int i = 0; i < MIURA_N; ++i) {
     double *m = ws->carry + OFF_MON + NMON * i;
-    m[0] = -1.0; m[4] = -1.0;
+    m[MON_FOLD_T] = -1.0; m[MON_ZERO_T] = -1.0;
   }
 }
 
@@ -561,7 +589,7 @@ static double first_step(ws_t *ws, int method, const double *x, const double *op
 }
 
 /*
- * Integrate x from t0 to t1 in place. opts: rtol, atol, h_max (<= 0: none), h_fixed (RK4),
+ * Integrate x from t0 to t1 in place. opts: rtol, atol, h_fixed (RK4), h_max (<= 0: none),
  * max_steps (per call), h_init (<= 0: automatic). The proposed step size is carried across calls;
  * the lead point of miura_advance is dropped.
  */

@@ -3,9 +3,9 @@
 `build_fmu(scene, overrides, output)`:
 
 1. compiles the model (`casadi_model.codegen.build_library(N, effects)`, cached) and stages, for
-   pythonfmu's ``resources/``: the slave script (`miura_fmu/fmu/script.py` as
-   ``miura_tube_slave.py``), the numpy-only runtime (``miura_fmu_rt/``: copies of
-   `miura_fmu/fmu/slave.py`, `miura_fmu/runtime.py` and `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
+   pythonfmu's ``resources/``: the slave script (`miura_fmu/fmu/script.py` as ``miura_tube_slave.py``), the
+   numpy-only runtime (``miura_fmu_rt/``: copies of `miura_fmu/fmu/` slave.py, fmi2.py, fmi2_values.py, variables.py,
+   `miura_fmu/` stepper.py, runtime.py and `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
    scene: N, effects, parameter start values, input start values = the schedules at t = 0, the
    schedules themselves for the record, solver options);
 2. writes the documentation: ``index.html``, ``model.png`` (initial and final shapes) and the
@@ -148,9 +148,9 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     rt = folder / "miura_fmu_rt"
     rt.mkdir()
     (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
-    shutil.copy2(HERE / "slave.py", rt / "slave.py")
-    shutil.copy2(HERE / "variables.py", rt / "variables.py")
-    shutil.copy2(PACKAGE / "runtime.py", rt / "runtime.py")
+    for src in (HERE / "slave.py", HERE / "fmi2.py", HERE / "fmi2_values.py", HERE / "variables.py",
+                PACKAGE / "stepper.py", PACKAGE / "runtime.py"):
+        shutil.copy2(src, rt / src.name)
     shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
     mdir = folder / "model"
     mdir.mkdir()
