@@ -18,10 +18,9 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: E402
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
+from fmu_helpers import LogCapture, build_script_fmu, open_slave  # noqa: E402
 
 from miura_fmu.fmu.builder import MODEL_IDENTIFIER, build_fmu  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402
@@ -48,32 +47,6 @@ def reference():
 def fmpy_nominal(fmu_path):
     return simulate_fmu(str(fmu_path), stop_time=6.0, output_interval=1e-3,
                         output=["tip_x", "tip_y", "fold_through", "energy_residual", "length", "theta[1]"])
-
-
-class LogCapture:
-    """FMI callbacks that record (status, message) of every logged message."""
-
-    def __init__(self):
-        self.messages: list[tuple[int, str]] = []
-
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-
-
-def open_slave(fmu_path, md, name="miura", capture: LogCapture | None = None) -> FMU2Slave:
-    d = extract(str(fmu_path))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=name)
-    s.instantiate(loggingOn=False, callbacks=capture.callbacks if capture else None)
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    return s
 
 
 def vrs(md) -> dict[str, int]:
@@ -157,7 +130,7 @@ def test_communication_step_independence(fmu_path):
 
 # -- FMU state -----------------------------------------------------------------------------------
 def test_get_set_serialize_state_reproduces_outputs(fmu_path, md):
-    s = open_slave(fmu_path, md)
+    s, _ = open_slave(fmu_path, "miura")
     real_outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     int_outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Integer"]
     h = 1e-3
@@ -190,7 +163,7 @@ def test_get_set_serialize_state_reproduces_outputs(fmu_path, md):
 
 def test_tuning_takes_effect_in_the_next_step(fmu_path, md):
     v = vrs(md)
-    a, b = open_slave(fmu_path, md, "a"), open_slave(fmu_path, md, "b")
+    (a, _), (b, _) = open_slave(fmu_path, "a"), open_slave(fmu_path, "b")
     h = 1e-3
     for k in range(100):
         a.doStep(k * h, h)
@@ -233,18 +206,8 @@ class TipProbe(Fmi2Slave):
 
 @pytest.fixture(scope="session")
 def probe_path(tmp_path_factory) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
     d = tmp_path_factory.mktemp("probe")
-    script = d / "tip_probe.py"
-    script.write_text(PROBE)
-    saved = set(sys.modules)
-    try:
-        return FmuBuilder.build_FMU(script, dest=d / "TipProbe.fmu")
-    finally:
-        for name in set(sys.modules) - saved:
-            if name == "tip_probe":
-                del sys.modules[name]
+    return build_script_fmu(d, "tip_probe", PROBE, dest=d / "TipProbe.fmu")
 
 
 def test_libcosim_coupling_agrees_with_fmpy(fmu_path, probe_path, fmpy_nominal):
@@ -296,10 +259,7 @@ def test_libcosim_coupling_agrees_with_fmpy(fmu_path, probe_path, fmpy_nominal):
 def test_invalid_set_real_is_an_error_with_a_visible_message(fmu_path, md, name, value, expect):
     v = vrs(md)
     log = LogCapture()
-    d = extract(str(fmu_path))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=MODEL_IDENTIFIER, instanceName="bad")
-    s.instantiate(loggingOn=False, callbacks=log.callbacks)
-    s.setupExperiment(startTime=0.0)
+    s, _ = open_slave(fmu_path, "bad", log, init=False)
     s.enterInitializationMode()
     before = s.getReal([v[name]])
     with pytest.raises(Exception, match=r"fmi2SetReal failed with status 3 \(error\)"):
@@ -317,7 +277,7 @@ def test_invalid_set_real_is_an_error_with_a_visible_message(fmu_path, md, name,
 def test_failed_step_is_an_error_with_a_visible_message(fmu_path, md):
     v = vrs(md)
     log = LogCapture()
-    s = open_slave(fmu_path, md, "fail", capture=log)
+    s, _ = open_slave(fmu_path, "fail", log)
     s.doStep(0.0, 1e-3)
     x_before = s.getReal([v["tip_x"]])
     s.setInteger([v["max_steps"]], [2])
@@ -339,7 +299,7 @@ def test_failed_step_leaves_the_solver_state_untouched(fmu_path, md):
     outs = [v["tip_x"], v["tip_y"], v["theta[1]"]]
     runs = []
     for fail in (False, True):
-        s = open_slave(fmu_path, md, f"carry{int(fail)}", capture=LogCapture())
+        s, _ = open_slave(fmu_path, f"carry{int(fail)}", LogCapture())
         s.doStep(0.0, 1e-3)
         if fail:
             s.setInteger([v["max_steps"]], [2])

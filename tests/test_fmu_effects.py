@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: E402
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
+from fmu_helpers import LogCapture, build_script_fmu, close, open_slave  # noqa: E402
 
 import build_fmu as build_fmu_cli  # noqa: E402
 from miura_fmu.fmu.builder import build_fmu  # noqa: E402
@@ -49,40 +47,6 @@ def mds(fmus):
 
 def names(md) -> dict:
     return {v.name: v for v in md.modelVariables}
-
-
-class LogCapture:
-    def __init__(self):
-        self.messages: list[tuple[int, str]] = []
-
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-
-
-def open_slave(path, name, capture=None, init=True, set_before=None):
-    md = read_model_description(str(path))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=name)
-    s.instantiate(loggingOn=False, callbacks=capture.callbacks if capture else None)
-    s.setupExperiment(startTime=0.0)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    if set_before:
-        s.setReal([vr[k] for k in set_before], list(set_before.values()))
-    if init:
-        s.enterInitializationMode()
-        s.exitInitializationMode()
-    return s, vr
-
-
-def close(*slaves):
-    for s in slaves:
-        s.terminate()
-        s.freeInstance()
 
 
 # -- (1) the model descriptions ---------------------------------------------------------------
@@ -233,18 +197,8 @@ BUS_SIGNALS = ("v_x", "v_y", "acc_x", "acc_y", "impulse_x", "impulse_y")
 
 @pytest.fixture(scope="module")
 def bus_fmu(tmp_path_factory) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
     d = tmp_path_factory.mktemp("bus")
-    script = d / "bus_body.py"
-    script.write_text(BUS)
-    saved = set(sys.modules)
-    try:
-        return Path(FmuBuilder.build_FMU(script, dest=d / "BusBody.fmu"))
-    finally:
-        for name in set(sys.modules) - saved:
-            if name == "bus_body":
-                del sys.modules[name]
+    return build_script_fmu(d, "bus_body", BUS, dest=d / "BusBody.fmu")
 
 
 def tube_mass(P) -> float:
@@ -295,7 +249,7 @@ def run_by_hand(tube: Path, bus: Path, h: float, thrust: dict | None = None) -> 
     (Jacobi: set inputs, step both, read outputs), as libcosim's fixed-step algorithm does."""
     n = int(round(T_COUPLED / h))
     ts, tv = open_slave(tube, "tube", init=False)
-    bs, bv = open_slave(bus, "bus", init=False, set_before=thrust)
+    bs, bv = open_slave(bus, "bus", init=False, before_init=thrust)
     for s in (ts, bs):
         s.enterInitializationMode()
         s.exitInitializationMode()
@@ -392,7 +346,7 @@ def test_libcosim_equals_the_hand_written_fmpy_master(coupled):
 # -- (4) an invalid input ----------------------------------------------------------------------
 def test_nan_input_is_an_error_with_a_visible_message(fmus):
     log = LogCapture()
-    s, vr = open_slave(fmus["boom-on-spacecraft"], "bad", capture=log)
+    s, vr = open_slave(fmus["boom-on-spacecraft"], "bad", log)
     s.setReal([vr["base_acc_x"]], [0.25])
     with pytest.raises(Exception, match=r"fmi2SetReal failed with status 3 \(error\)"):
         s.setReal([vr["base_acc_x"]], [float("nan")])

@@ -34,65 +34,13 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: E402
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+# the FMU test helpers (a module beside this file: the child processes import it too)
+from fmu_helpers import LogCapture, close, open_slave, unpacked  # noqa: E402
 
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
 DEG = math.pi / 180
 ERROR = r"failed with status 3 \(error\)"
-
-
-# -- helpers (also used by the child process) ------------------------------------------------------
-class LogCapture:
-    def __init__(self):
-        self.messages: list[tuple[int, str]] = []
-
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-
-    def errors(self) -> list[str]:
-        return [m for st, m in self.messages if st == 3]
-
-
-_EXTRACTED: dict[str, tuple] = {}
-
-
-def _unpacked(path):
-    key = str(path)
-    if key not in _EXTRACTED:
-        md = read_model_description(key)
-        _EXTRACTED[key] = (md, extract(key), {v.name: v.valueReference for v in md.modelVariables})
-    return _EXTRACTED[key]
-
-
-def open_slave(path, name="robust", log: LogCapture | None = None, init=True, real=None, integer=None):
-    """Instantiate (debug logging off), set `real`/`integer` start values in Initialization Mode."""
-    md, d, vr = _unpacked(path)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=name)
-    s.instantiate(loggingOn=False, callbacks=log.callbacks if log else None)
-    if init:
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        if integer:
-            s.setInteger([vr[k] for k in integer], list(integer.values()))
-        if real:
-            s.setReal([vr[k] for k in real], list(real.values()))
-        s.exitInitializationMode()
-    return s, vr
-
-
-def close(*slaves):
-    for s in slaves:
-        s.terminate()
-        s.freeInstance()
 
 
 # -- 1. bad input ------------------------------------------------------------------------------------
@@ -164,7 +112,7 @@ def run_bad_input_case(paths: dict, name: str) -> None:
     instance goes on (steps) and is freed; after fmi2Reset it runs again."""
     key, phase, call, expect = BAD_INPUT[name]
     log = LogCapture()
-    s, vr = open_slave(paths[key], "bad", log, init=False)
+    s, vr = open_slave(paths[key], "bad", log, setup=False, init=False)
     t, h = 0.0, 1e-3
     if phase != "instantiated":
         s.setupExperiment(startTime=0.0)
@@ -247,7 +195,7 @@ def _child_memory(paths: dict, cycles: int, warm: int) -> None:
     import gc
 
     for output, path in paths.items():
-        _, _, vr = _unpacked(path)
+        _, _, vr = unpacked(path)
 
         def cycle(i, path=path, vr=vr, output=output):
             s, _ = open_slave(path, f"cycle{i}")
@@ -323,7 +271,7 @@ def test_bad_input_is_a_clear_error(bad_input_results, name):
 def test_setup_experiment_twice_is_allowed_and_the_last_one_counts(fmus):
     """FMI 2.0 allows fmi2SetupExperiment in Instantiated without a once-only rule."""
     log = LogCapture()
-    s, vr = open_slave(fmus["nominal"], "twice", log, init=False)
+    s, vr = open_slave(fmus["nominal"], "twice", log, setup=False, init=False)
     s.setupExperiment(startTime=0.0)
     s.setupExperiment(startTime=0.25)
     s.enterInitializationMode()
@@ -338,7 +286,7 @@ def test_setup_experiment_twice_is_allowed_and_the_last_one_counts(fmus):
 def test_state_restored_after_an_error_continues_exactly(fmus):
     """After fmi2Error a master may restore a state saved before: the run is the same as one without
     the error."""
-    v = _unpacked(fmus["nominal"])[2]
+    v = unpacked(fmus["nominal"])[2]
     runs = []
     for fail in (False, True):
         s, _ = open_slave(fmus["nominal"], f"restore{fail}", LogCapture())
@@ -367,42 +315,8 @@ CYCLES = 500
 #: the engine, tables and logic are in a module imported once, so what stays is small: measured
 #: 9.7 kB per cycle, against 3.3 kB for a trivial pythonfmu FMU in the same process (before: 106 kB,
 #: the whole slave module per instance). The slave-level checks (no instance or engine object, no C
-#: workspace left) are exact.
+#: workspace left) are exact. The trivial FMU is tests/conftest.py's `trivial_fmu`.
 MEMORY_BOUND_KB = 20.0
-TRIVIAL = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
-
-class Trivial(Fmi2Slave):
-    """Two outputs; do_step sets one."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.a = 0.0
-        self.b = 0.0
-        self.register_variable(Real("a", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
-        self.register_variable(Real("b", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
-
-    def do_step(self, current_time, step_size):
-        self.a = current_time + step_size
-        return True
-'''
-
-
-@pytest.fixture(scope="module")
-def trivial_fmu(tmp_path_factory) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
-    d = tmp_path_factory.mktemp("trivial")
-    script = d / "trivial_slave.py"
-    script.write_text(TRIVIAL)
-    saved = set(sys.modules)
-    try:
-        return Path(FmuBuilder.build_FMU(script, dest=d))
-    finally:
-        for name in set(sys.modules) - saved:
-            if name == "trivial_slave":
-                del sys.modules[name]
 
 
 @pytest.mark.slow
@@ -462,7 +376,7 @@ def test_two_instances_with_different_parameters_do_not_interfere(fmus):
 
 
 def test_reset_returns_to_the_initial_state_exactly(fmus):
-    md, _, vr = _unpacked(fmus["boom"])
+    md, _, vr = unpacked(fmus["boom"])
     real_outs = [v.valueReference for v in md.modelVariables if v.type == "Real"]
     int_vars = [v.valueReference for v in md.modelVariables if v.type == "Integer"]
     fresh, _ = open_slave(fmus["boom"], "fresh")

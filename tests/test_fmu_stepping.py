@@ -28,13 +28,13 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
+from fmpy import read_model_description  # noqa: E402
+from fmu_helpers import carry_layout, close, open_slave  # noqa: E402
 
 from miura_fmu.fmu.builder import build_fmu  # noqa: E402
-from miura_fmu.runtime import CompiledModel, SolverOptions  # noqa: E402
+from miura_fmu.runtime import SolverOptions  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
-from miura_fmu.simulate import model_library, simulate  # noqa: E402
+from miura_fmu.simulate import simulate  # noqa: E402
 
 T_END = 1.0  # s: the transient, with the fold-through of half-cell 1 at 0.017 s
 PUSH = -10.0  # N on the tip without contact: a half-cell folds over itself at about 0.106 s
@@ -56,42 +56,13 @@ def fmus(tmp_path_factory):
     }
 
 
-_UNPACKED: dict = {}
-
-
-def open_slave(path, name="step", stop=None, real=None, integer=None):
-    key = str(path)
-    if key not in _UNPACKED:
-        md = read_model_description(key)
-        _UNPACKED[key] = (md, extract(key), {v.name: v.valueReference for v in md.modelVariables})
-    md, d, vr = _UNPACKED[key]
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=name)
-    s.instantiate(loggingOn=False)
-    s.setupExperiment(startTime=0.0, stopTime=stop)
-    s.enterInitializationMode()
-    if integer:
-        s.setInteger([vr[k] for k in integer], list(integer.values()))
-    if real:
-        s.setReal([vr[k] for k in real], list(real.values()))
-    s.exitInitializationMode()
-    return s, vr
-
-
-def close(*slaves):
-    for s in slaves:
-        s.terminate()
-        s.freeInstance()
-
-
 def solver_state(s) -> dict:
     """The FMU state as serialized: the integrator's carry (work counts, lead point, monitors)."""
     st = s.getFMUstate()
     data = json.loads(bytes(s.serializeFMUstate(st)).decode())
     s.freeFMUstate(st)
     c = np.array(data["carry"])
-    P = load_scene("paper-nominal").params  # the compiled solver's names of the carry fields and monitors
-    layout = CompiledModel.load(model_library(P.N, ("transverse", "damping"))).layout
+    layout = carry_layout()  # the compiled solver's names of the carry fields and monitors
     out = {k: c[i] for i, k in enumerate(layout.carry)}
     # carry: the fields, the monitors and those before the lead step (6 per DOF each), then 7 state vectors
     n_mon = len(layout.monitors)

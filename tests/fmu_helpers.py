@@ -1,0 +1,125 @@
+"""Helpers of the FMU tests: log capture, opening and closing FMPy slaves, small pythonfmu FMUs, the
+integrator's carry layout.
+
+A plain module (not conftest.py) so that the child processes of tests/test_fmu_robustness.py,
+which run that file as a script, import it too; tests/conftest.py builds its fixtures on it.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import fmpy
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+#: a trivial pythonfmu FMU (two outputs; do_step sets one): the floor of any pythonfmu FMU
+TRIVIAL = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class Trivial(Fmi2Slave):
+    """Two outputs; do_step sets one."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.a = 0.0
+        self.b = 0.0
+        self.register_variable(Real("a", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
+        self.register_variable(Real("b", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
+
+    def do_step(self, current_time, step_size):
+        self.a = current_time + step_size
+        return True
+'''
+
+
+class LogCapture:
+    """FMI callbacks that record (status, message) of every logged message."""
+
+    def __init__(self):
+        self.messages: list[tuple[int, str]] = []
+
+        def logger(env, instance, status, category, message):
+            self.messages.append((status, message.decode("utf-8", "replace")))
+
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+
+    def errors(self) -> list[str]:
+        """The messages logged with status fmi2Error."""
+        return [m for st, m in self.messages if st == 3]
+
+
+_UNPACKED: dict[str, tuple] = {}
+
+
+def unpacked(path) -> tuple:
+    """(model description, extracted folder, {name: value reference}) of an FMU, extracted once."""
+    key = str(path)
+    if key not in _UNPACKED:
+        md = read_model_description(key)
+        _UNPACKED[key] = (md, extract(key), {v.name: v.valueReference for v in md.modelVariables})
+    return _UNPACKED[key]
+
+
+def open_slave(path, name: str = "slave", log: LogCapture | None = None, *, setup: bool = True, init: bool = True,
+               stop: float | None = None, before_init: dict | None = None, real: dict | None = None,
+               integer: dict | None = None) -> tuple[FMU2Slave, dict]:
+    """Instantiate (debug logging off; `log` records the messages) and return (slave, value references).
+
+    `setup`: fmi2SetupExperiment from t = 0 (to `stop`, None: no stopTime); `before_init`: Real values
+    set then, in Instantiated; `init`: enter Initialization Mode, set the `integer` and then the `real`
+    start values, and exit it."""
+    md, d, vr = unpacked(path)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
+    s.instantiate(loggingOn=False, callbacks=log.callbacks if log else None)
+    if setup:
+        s.setupExperiment(startTime=0.0, stopTime=stop)
+    if before_init:
+        s.setReal([vr[k] for k in before_init], list(before_init.values()))
+    if init:
+        s.enterInitializationMode()
+        if integer:
+            s.setInteger([vr[k] for k in integer], list(integer.values()))
+        if real:
+            s.setReal([vr[k] for k in real], list(real.values()))
+        s.exitInitializationMode()
+    return s, vr
+
+
+def close(*slaves: FMU2Slave) -> None:
+    for s in slaves:
+        s.terminate()
+        s.freeInstance()
+
+
+def build_script_fmu(folder: Path, script_name: str, source: str, dest: Path | None = None) -> Path:
+    """Build a pythonfmu FMU from the slave script `source` (as ``folder/script_name.py``); pythonfmu's
+    builder imports the script, which is forgotten afterwards."""
+    from pythonfmu.builder import FmuBuilder
+
+    script = Path(folder) / f"{script_name}.py"
+    script.write_text(source)
+    saved = set(sys.modules)
+    try:
+        return Path(FmuBuilder.build_FMU(script, dest=dest or Path(folder)))
+    finally:
+        for name in set(sys.modules) - saved:
+            if name == script_name:
+                del sys.modules[name]
+
+
+def carry_layout():
+    """The compiled solver's layout (`miura_fmu.runtime.SolverLayout`: carry fields, monitors, codes),
+    read from the paper-nominal model library (compiled on first use)."""
+    from miura_fmu.runtime import CompiledModel
+    from miura_fmu.scenes import load_scene
+    from miura_fmu.simulate import model_library
+
+    P = load_scene("paper-nominal").params
+    return CompiledModel.load(model_library(P.N, ("transverse", "damping"))).layout
