@@ -16,7 +16,7 @@ import numpy as np
 
 from . import tables
 from .indexes import transient_indexes
-from .runtime import METHODS, STATUS, CompiledModel, SolverOptions
+from .runtime import CompiledModel, SolverOptions
 from .scenes import Scene, load_scene
 
 HALF_PI = math.pi / 2
@@ -259,7 +259,7 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     acc = {a: (accounts[a][0] if a in accounts else np.zeros(nt)) for a in ("E_dissipated", "E_contact", "W_external")}
     core = ("theta", "omega", "x", "y", "T", "V")
     extra = {nm: Y[:, k] for nm, k in col.items() if nm.partition("[")[0] not in core}
-    message = STATUS.get(st, f"status {st}")
+    message = model.layout.status_message(st)
     if st:
         message = f"integration failed at t = {t[reached]:.6g} s: {message}"
     ok = slice(0, reached + 1)
@@ -282,4 +282,4 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
                             accounts=accounts)
 
 
-__all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "METHODS"]
+__all__ = ["simulate", "SimulationResult", "model_library", "initial_state"]

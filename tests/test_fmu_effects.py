@@ -15,10 +15,9 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: E402
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
+from fmu_helpers import LogCapture, close, open_slave  # noqa: E402
 
 import build_fmu as build_fmu_cli  # noqa: E402
 from coupling import (BUS_SIGNALS, M_BUS, T_COUPLED, THRUST, TUBE_SIGNALS, closure_bound,  # noqa: E402
@@ -50,40 +49,6 @@ def mds(fmus):
 
 def names(md) -> dict:
     return {v.name: v for v in md.modelVariables}
-
-
-class LogCapture:
-    def __init__(self):
-        self.messages: list[tuple[int, str]] = []
-
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-
-
-def open_slave(path, name, capture=None, init=True, set_before=None):
-    md = read_model_description(str(path))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=name)
-    s.instantiate(loggingOn=False, callbacks=capture.callbacks if capture else None)
-    s.setupExperiment(startTime=0.0)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    if set_before:
-        s.setReal([vr[k] for k in set_before], list(set_before.values()))
-    if init:
-        s.enterInitializationMode()
-        s.exitInitializationMode()
-    return s, vr
-
-
-def close(*slaves):
-    for s in slaves:
-        s.terminate()
-        s.freeInstance()
 
 
 # -- (1) the model descriptions ---------------------------------------------------------------
@@ -202,7 +167,7 @@ def run_by_hand(tube: Path, bus: Path, h: float, thrust: dict | None = None) -> 
     (Jacobi: set inputs, step both, read outputs), as libcosim's fixed-step algorithm does."""
     n = int(round(T_COUPLED / h))
     ts, tv = open_slave(tube, "tube", init=False)
-    bs, bv = open_slave(bus, "bus", init=False, set_before=thrust)
+    bs, bv = open_slave(bus, "bus", init=False, before_init=thrust)
     for s in (ts, bs):
         s.enterInitializationMode()
         s.exitInitializationMode()
@@ -280,7 +245,7 @@ def test_libcosim_equals_the_hand_written_fmpy_master(coupled):
 # -- (4) an invalid input ----------------------------------------------------------------------
 def test_nan_input_is_an_error_with_a_visible_message(fmus):
     log = LogCapture()
-    s, vr = open_slave(fmus["boom-on-spacecraft"], "bad", capture=log)
+    s, vr = open_slave(fmus["boom-on-spacecraft"], "bad", log)
     s.setReal([vr["base_acc_x"]], [0.25])
     with pytest.raises(Exception, match=r"fmi2SetReal failed with status 3 \(error\)"):
         s.setReal([vr["base_acc_x"]], [float("nan")])
@@ -299,7 +264,7 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     switched, the step after the change stopping at its communication point) bit for bit, and the
     model integrated step by step (stopping at every 1 ms) with the switch at 0.1 s to 1e-9 m."""
     from casadi_model.codegen import build_library
-    from miura_fmu.runtime import METHODS, CompiledModel
+    from miura_fmu.runtime import CompiledModel
     from miura_fmu.simulate import initial_state
 
     path = fmus["ground-test"]
@@ -330,7 +295,7 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     for k in range(n2):
         p = params[k >= n1]
         cap = (k + 1) * h if k == n1 else math.inf
-        assert inst.advance(k * h, (k + 1) * h, x, p, u, opts, METHODS[sc.solver.method], t_stop=cap,
+        assert inst.advance(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.solver.method], t_stop=cap,
                             restart=(k == n1)) == 0
     continuous = inst.outputs(x, p)[3 * model.N * 2 - 1]  # x[2N]
     # stopping at every communication point
@@ -338,7 +303,7 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     x = initial_state(sc, model)
     for k in range(n2):
         p = params[k >= n1]
-        assert inst.integrate(k * h, (k + 1) * h, x, p, u, opts, METHODS[sc.solver.method]) == 0
+        assert inst.integrate(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.solver.method]) == 0
     stopping = inst.outputs(x, p)[3 * model.N * 2 - 1]
     inst.close()
     assert tip == continuous
