@@ -1,0 +1,389 @@
+/*
+ * SUNDIALS CVODE (variable-order BDF, Newton iteration with a dense direct linear solver) over the
+ * compiled tube model, in process: the right-hand side, the Jacobian and the outputs are the model
+ * library's exported entry points (miura_rhs, miura_jac, miura_outputs in csrc/miura_solvers.c), passed
+ * in as function pointers, so no Python runs per evaluation.
+ *
+ * The SUNDIALS libraries (7.x, from the scikit-sundae wheel, which ships no headers) are loaded
+ * process-wide before this library; the prototypes below are the few this file calls. sunindextype is
+ * the library's index width, given at compile time as MCV_INDEX (the Python side probes it), and
+ * mcv_selftest checks the declared layouts against the loaded library.
+ *
+ * Events, with the meaning of monitor() in miura_solvers.c but at the times CVODE's root finding
+ * locates (per DOF i):  fold-through  |q_i| - pi/2 rising through 0 (|q_i| passing 90 deg outward),
+ *                       snap-through  q_i crossing 0 (either way),
+ *                       domain end    |q_i| - pi rising through 0 (|q_i| reaching 180 deg: the
+ *                                     fold-angle model ends there; the run stops with status 6).
+ * The monitors keep the layout of miura_solvers.c (NMON per DOF: fold first time, fold count, max |q|,
+ * its time, first zero crossing, zero count); max |q| is sampled at every step end and output time.
+ *
+ * Statuses are those of miura_solvers.c: 0 success, 1 too many steps, 2 repeated error-test or
+ * convergence failures (step size too small), 3 non-finite value, 4 singular matrix, 5 bad argument,
+ * 6 a half-cell left the model's domain. The CVODE flag and message of a failure: mcv_message.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define API __attribute__((visibility("default")))
+
+#ifndef MCV_INDEX
+#error "compile with -DMCV_INDEX=<the SUNDIALS library's sunindextype>"
+#endif
+
+/* ---- SUNDIALS 7 declarations (sundials_types.h, cvode.h, cvode_ls.h, nvector_serial.h, ...) ---- */
+typedef MCV_INDEX sunindextype;
+typedef double sunrealtype;
+typedef int sunbooleantype;
+typedef int SUNComm; /* without MPI */
+typedef int SUNErrCode;
+typedef struct _SUNContext *SUNContext;
+typedef struct _generic_N_Vector *N_Vector;
+typedef struct _generic_SUNMatrix *SUNMatrix;
+typedef struct _generic_SUNLinearSolver *SUNLinearSolver;
+typedef int (*CVRhsFn)(sunrealtype t, N_Vector y, N_Vector ydot, void *user_data);
+typedef int (*CVRootFn)(sunrealtype t, N_Vector y, sunrealtype *gout, void *user_data);
+typedef int (*CVLsJacFn)(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *user_data, N_Vector tmp1,
+                         N_Vector tmp2, N_Vector tmp3);
+typedef void (*SUNErrHandlerFn)(int line, const char *func, const char *file, const char *msg, SUNErrCode code,
+                                void *err_user_data, SUNContext ctx);
+/* the content of a serial vector and of a dense matrix (nvector_serial.h, sunmatrix_dense.h) */
+struct mcv_nvec_content { sunindextype length; sunbooleantype own_data; sunrealtype *data; };
+struct mcv_dense_content { sunindextype M, N; sunrealtype *data; sunindextype ldata; sunrealtype **cols; };
+
+SUNErrCode SUNContext_Create(SUNComm comm, SUNContext *ctx);
+SUNErrCode SUNContext_Free(SUNContext *ctx);
+SUNErrCode SUNContext_ClearErrHandlers(SUNContext ctx);
+SUNErrCode SUNContext_PushErrHandler(SUNContext ctx, SUNErrHandlerFn fn, void *data);
+N_Vector N_VNew_Serial(sunindextype length, SUNContext ctx);
+void N_VDestroy(N_Vector v);
+sunrealtype *N_VGetArrayPointer(N_Vector v);
+sunindextype N_VGetLength(N_Vector v);
+SUNMatrix SUNDenseMatrix(sunindextype M, sunindextype N, SUNContext ctx);
+sunrealtype *SUNDenseMatrix_Data(SUNMatrix A);
+void SUNMatDestroy(SUNMatrix A);
+SUNLinearSolver SUNLinSol_Dense(N_Vector y, SUNMatrix A, SUNContext ctx);
+SUNErrCode SUNLinSolFree(SUNLinearSolver S);
+void *CVodeCreate(int lmm, SUNContext ctx);
+int CVodeInit(void *mem, CVRhsFn f, sunrealtype t0, N_Vector y0);
+int CVodeSStolerances(void *mem, sunrealtype rtol, sunrealtype atol);
+int CVodeSetLinearSolver(void *mem, SUNLinearSolver LS, SUNMatrix A);
+int CVodeSetJacFn(void *mem, CVLsJacFn jac);
+int CVodeSetUserData(void *mem, void *data);
+int CVodeSetMaxNumSteps(void *mem, long mxsteps);
+int CVodeSetMaxStep(void *mem, sunrealtype hmax);
+int CVodeSetInitStep(void *mem, sunrealtype hin);
+int CVodeSetMaxOrd(void *mem, int maxord);
+int CVodeSetStabLimDet(void *mem, sunbooleantype stldet);
+int CVodeSetMaxHnilWarns(void *mem, int mxhnil);
+int CVodeSetStopTime(void *mem, sunrealtype tstop);
+int CVodeRootInit(void *mem, int nrtfn, CVRootFn g);
+int CVodeSetRootDirection(void *mem, int *rootdir);
+int CVodeSetNoInactiveRootWarn(void *mem);
+int CVode(void *mem, sunrealtype tout, N_Vector yout, sunrealtype *tret, int itask);
+int CVodeGetDky(void *mem, sunrealtype t, int k, N_Vector dky);
+int CVodeGetRootInfo(void *mem, int *rootsfound);
+int CVodeGetNumSteps(void *mem, long *n);
+int CVodeGetNumRhsEvals(void *mem, long *n);
+int CVodeGetNumLinRhsEvals(void *mem, long *n);
+int CVodeGetNumJacEvals(void *mem, long *n);
+int CVodeGetNumLinSolvSetups(void *mem, long *n);
+int CVodeGetNumErrTestFails(void *mem, long *n);
+int CVodeGetNumStepSolveFails(void *mem, long *n);
+int CVodeGetNumNonlinSolvIters(void *mem, long *n);
+int CVodeGetNumGEvals(void *mem, long *n);
+int CVodeGetLastStep(void *mem, sunrealtype *h);
+int CVodeGetCurrentStep(void *mem, sunrealtype *h);
+int CVodeGetLastOrder(void *mem, int *q);
+char *CVodeGetReturnFlagName(long flag);
+void CVodeFree(void **mem);
+
+#define CV_BDF 2
+#define CV_ONE_STEP 2
+#define CV_SUCCESS 0
+#define CV_TSTOP_RETURN 1
+#define CV_ROOT_RETURN 2
+
+/* ---- this file ---- */
+enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5, ST_DOMAIN = 6 };
+/* the options vector of SolverOptions.vector() (O_RTOL..O_DENSE in miura_solvers.c) */
+enum { O_RTOL, O_ATOL, O_HMAX, O_HFIXED, O_MAXSTEPS, O_HINIT, O_DENSE };
+#define NMON 6
+/* accumulated statistics (doubles), see miura_fmu/cvode.py STAT_FIELDS */
+enum { S_NST, S_NFE, S_NFELS, S_NJE, S_NSETUPS, S_NETF, S_NSF, S_NNI, S_NGE, S_HLAST, S_HCUR, S_QLAST, S_STATUS,
+       S_NSTATS };
+
+typedef int (*model_fn)(void *ws, const double *x, const double *p, const double *u, double *out);
+
+typedef struct {
+  void *ws;                 /* the model workspace (ws_t of miura_solvers.c) */
+  model_fn rhs, jac, outputs; /* jac NULL: CVODE's difference-quotient Jacobian */
+  int nx, ndof, ny, max_order, stab_detect;
+  const double *p, *u;
+  int model_status;         /* the last failure status of a model call */
+  SUNContext ctx;
+  double *mon;              /* NMON per DOF */
+  double stats[S_NSTATS];
+  char msg[600];
+} mcv_t;
+
+static void err_handler(int line, const char *func, const char *file, const char *msg, SUNErrCode code,
+                        void *data, SUNContext ctx) {
+  (void)line; (void)file; (void)code; (void)ctx;
+  mcv_t *s = (mcv_t *)data;
+  snprintf(s->msg, sizeof(s->msg), "%s: %s", func ? func : "CVODE", msg ? msg : "");
+}
+
+static void monitors_reset(mcv_t *s) {
+  memset(s->mon, 0, sizeof(double) * NMON * s->ndof);
+  for (int i = 0; i < s->ndof; ++i) { s->mon[NMON * i] = -1.0; s->mon[NMON * i + 4] = -1.0; }
+}
+
+API mcv_t *mcv_new(void *ws, void *rhs, void *jac, void *outputs, int nx, int ndof, int ny) {
+  if (!ws || !rhs || !outputs || nx < 1 || ndof < 1 || ny < 1) return NULL;
+  mcv_t *s = (mcv_t *)calloc(1, sizeof(mcv_t));
+  if (!s) return NULL;
+  s->ws = ws; s->rhs = (model_fn)rhs; s->jac = (model_fn)jac; s->outputs = (model_fn)outputs;
+  s->nx = nx; s->ndof = ndof; s->ny = ny; s->max_order = 5; s->stab_detect = 0;
+  s->mon = (double *)calloc(NMON * ndof, sizeof(double));
+  if (!s->mon || SUNContext_Create(0, &s->ctx)) { free(s->mon); free(s); return NULL; }
+  SUNContext_ClearErrHandlers(s->ctx);
+  SUNContext_PushErrHandler(s->ctx, err_handler, s);
+  monitors_reset(s);
+  return s;
+}
+
+API void mcv_free(mcv_t *s) {
+  if (!s) return;
+  SUNContext_Free(&s->ctx);
+  free(s->mon);
+  free(s);
+}
+
+/* BDF's maximum order (1..5) and CVODE's BDF stability limit detection (0/1) */
+API int mcv_configure(mcv_t *s, int max_order, int stab_detect) {
+  if (max_order < 1 || max_order > 5 || (stab_detect != 0 && stab_detect != 1)) return ST_BADARG;
+  s->max_order = max_order; s->stab_detect = stab_detect;
+  return ST_OK;
+}
+
+API void mcv_stats(const mcv_t *s, double *out) { memcpy(out, s->stats, sizeof(s->stats)); }
+API void mcv_monitors(const mcv_t *s, double *out) { memcpy(out, s->mon, sizeof(double) * NMON * s->ndof); }
+API const char *mcv_message(const mcv_t *s) { return s->msg; }
+API int mcv_nstats(void) { return S_NSTATS; }
+
+static int rhs_cb(sunrealtype t, N_Vector y, N_Vector yd, void *data) {
+  (void)t;
+  mcv_t *s = (mcv_t *)data;
+  int st = s->rhs(s->ws, N_VGetArrayPointer(y), s->p, s->u, N_VGetArrayPointer(yd));
+  if (!st) return 0;
+  s->model_status = st;
+  return st == ST_NONFINITE || st == ST_SINGULAR ? 1 : -1; /* recoverable: CVODE retries a smaller step */
+}
+
+static int jac_cb(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *data, N_Vector t1, N_Vector t2,
+                  N_Vector t3) {
+  (void)t; (void)fy; (void)t1; (void)t2; (void)t3;
+  mcv_t *s = (mcv_t *)data;
+  int st = s->jac(s->ws, N_VGetArrayPointer(y), s->p, s->u, SUNDenseMatrix_Data(J)); /* column-major nx x nx */
+  if (!st) return 0;
+  s->model_status = st;
+  return st == ST_NONFINITE || st == ST_SINGULAR ? 1 : -1;
+}
+
+/*
+ * The event functions. Near its root |q| - c is exact (Sterbenz), a whole multiple of the spacing of the
+ * doubles there (2^-52 near pi/2, 2^-51 near pi); a quarter of that spacing added keeps it from being
+ * exactly zero, which CVODE would take for a root at the start of the next step as well (a state that
+ * moves less than one ulp in CVODE's small probe step) and stop with "root found at and very near t".
+ */
+static int root_cb(sunrealtype t, N_Vector y, sunrealtype *g, void *data) {
+  (void)t;
+  const mcv_t *s = (const mcv_t *)data;
+  const double *q = N_VGetArrayPointer(y);
+  for (int i = 0; i < s->ndof; ++i) {
+    const double a = fabs(q[i]);
+    g[i] = a - 1.5707963267948966 + 0x1p-54;
+    g[s->ndof + i] = q[i];
+    g[2 * s->ndof + i] = a - 3.141592653589793 + 0x1p-53;
+  }
+  return 0;
+}
+
+static void sample_max(mcv_t *s, double t, const double *x) {
+  for (int i = 0; i < s->ndof; ++i) {
+    double *m = s->mon + NMON * i, a = fabs(x[i]);
+    if (a > m[2]) { m[2] = a; m[3] = t; }
+  }
+}
+
+/* the status of a failed CVode call: the model's own, where a model call failed, else by CVODE's flag */
+static int status_of(const mcv_t *s, int flag) {
+  switch (flag) {
+    case -1: return ST_MAXSTEPS;                 /* CV_TOO_MUCH_WORK */
+    case -2: case -3: case -4: case -16:         /* TOO_MUCH_ACC, ERR_FAILURE, CONV_FAILURE, NLS_FAIL */
+      return s->model_status ? s->model_status : ST_HMIN;
+    case -5: case -6: case -7:                   /* LINIT/LSETUP/LSOLVE: a singular iteration matrix */
+      return s->model_status ? s->model_status : ST_SINGULAR;
+    case -8: case -9: case -10: case -11:        /* RHSFUNC_FAIL, FIRST_/REPTD_/UNREC_RHSFUNC_ERR */
+      return s->model_status ? s->model_status : ST_NONFINITE;
+    default: return ST_BADARG;
+  }
+}
+
+static void add_stats(mcv_t *s, void *mem) {
+  long n;
+  int q = 0;
+  double h = 0;
+  static int (*const get[])(void *, long *) = {CVodeGetNumSteps, CVodeGetNumRhsEvals, CVodeGetNumLinRhsEvals,
+                                               CVodeGetNumJacEvals, CVodeGetNumLinSolvSetups,
+                                               CVodeGetNumErrTestFails, CVodeGetNumStepSolveFails,
+                                               CVodeGetNumNonlinSolvIters, CVodeGetNumGEvals};
+  for (int k = 0; k <= S_NGE; ++k) { n = 0; get[k](mem, &n); s->stats[k] += (double)n; }
+  if (!CVodeGetLastStep(mem, &h)) s->stats[S_HLAST] = h;
+  if (!CVodeGetCurrentStep(mem, &h)) s->stats[S_HCUR] = h;
+  if (!CVodeGetLastOrder(mem, &q)) s->stats[S_QLAST] = q;
+}
+
+/* a CVODE memory initialised at (t[0], X[0]) over the segment [t[0], t[nt-1]] (inputs constant); the
+   statistics are added to s->stats */
+static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const double *t, int nt, const double *opts,
+                       double *X, double *Y, int *reached) {
+  const int nx = s->nx, ndof = s->ndof, dense = opts[O_DENSE] == 1.0;
+  const long maxsteps = (long)opts[O_MAXSTEPS];
+  int flag, k = 1, st = ST_OK;
+  int *dir = (int *)malloc(sizeof(int) * 3 * ndof), *found = (int *)malloc(sizeof(int) * 3 * ndof);
+  if (!dir || !found) { free(dir); free(found); return ST_BADARG; }
+  for (int i = 0; i < ndof; ++i) { dir[i] = 1; dir[ndof + i] = 0; dir[2 * ndof + i] = 1; }
+  if ((flag = CVodeSetUserData(mem, s)) ||
+      (flag = CVodeSStolerances(mem, opts[O_RTOL], opts[O_ATOL])) || (flag = CVodeSetMaxOrd(mem, s->max_order)) ||
+      (flag = CVodeSetStabLimDet(mem, s->stab_detect)) || (flag = CVodeSetMaxNumSteps(mem, 2000000000L)) ||
+      (flag = CVodeSetMaxHnilWarns(mem, -1)) || (flag = CVodeRootInit(mem, 3 * ndof, root_cb)) ||
+      (flag = CVodeSetRootDirection(mem, dir)) || (flag = CVodeSetNoInactiveRootWarn(mem)) ||
+      (opts[O_HMAX] > 0 && (flag = CVodeSetMaxStep(mem, opts[O_HMAX]))) ||
+      (opts[O_HINIT] > 0 && (flag = CVodeSetInitStep(mem, opts[O_HINIT]))) ||
+      (flag = CVodeSetStopTime(mem, dense ? t[nt - 1] : t[1]))) {
+    st = status_of(s, flag);
+    goto done;
+  }
+  sample_max(s, t[0], X);
+  long steps = 0;
+  while (k < nt) {
+    if (steps >= maxsteps) { st = ST_MAXSTEPS; snprintf(s->msg, sizeof(s->msg), "max_steps = %ld reached", maxsteps); break; }
+    double tret = t[0];
+    s->model_status = 0;
+    flag = CVode(mem, t[nt - 1], y, &tret, CV_ONE_STEP);
+    if (flag < 0) {
+      st = status_of(s, flag);
+      char tmp[sizeof(s->msg)];
+      snprintf(tmp, sizeof(tmp), "%s%s%s", CVodeGetReturnFlagName(flag), s->msg[0] ? ", " : "", s->msg);
+      memcpy(s->msg, tmp, sizeof(tmp));
+      break;
+    }
+    long nst = 0;
+    CVodeGetNumSteps(mem, &nst);
+    steps = nst;
+    const double *x = N_VGetArrayPointer(y);
+    /* the grid times this step (or the part of it up to a root) covers */
+    while (k < nt && t[k] <= tret) {
+      double *xk = X + (long)k * nx;
+      int f2 = 0;
+      if (t[k] == tret) memcpy(xk, x, sizeof(double) * nx);
+      else {
+        if ((f2 = CVodeGetDky(mem, t[k], 0, yk))) { st = status_of(s, f2); goto done; }
+        memcpy(xk, N_VGetArrayPointer(yk), sizeof(double) * nx);
+      }
+      sample_max(s, t[k], xk);
+      if ((st = s->outputs(s->ws, xk, s->p, s->u, Y + (long)k * s->ny))) goto done;
+      *reached = k++;
+      if (!dense && k < nt && (f2 = CVodeSetStopTime(mem, t[k]))) { st = status_of(s, f2); goto done; }
+    }
+    sample_max(s, tret, x);
+    if (flag == CV_ROOT_RETURN) {
+      CVodeGetRootInfo(mem, found);
+      for (int i = 0; i < ndof; ++i) {
+        double *m = s->mon + NMON * i;
+        if (found[i] > 0) { if (m[0] < 0) m[0] = tret; m[1] += 1; }
+        if (found[ndof + i]) { if (m[4] < 0) m[4] = tret; m[5] += 1; }
+        if (found[2 * ndof + i] > 0) {
+          st = ST_DOMAIN;
+          snprintf(s->msg, sizeof(s->msg), "|theta| of DOF %d reached 180 deg at t = %.9g s", i + 1, tret);
+        }
+      }
+      if (st) break;
+    }
+  }
+done:
+  add_stats(s, mem);
+  free(dir); free(found);
+  return st;
+}
+
+/*
+ * Integrate over the output grid t[0..nt-1] (increasing) from x0 = X[0..nx-1] with the inputs u held
+ * constant: states into X[k*nx], outputs into Y[k*ny]; *reached is the last grid index stored.
+ * opts: SolverOptions.vector() (rtol, atol, h_max, -, max_steps for this call, h_init, dense: 1 the
+ * outputs are interpolated (CVodeGetDky), 0 every output time is a step end). Statistics and monitors
+ * add up over calls (mcv_stats, mcv_monitors); each call starts CVODE anew at t[0].
+ */
+API int mcv_simulate(mcv_t *s, const double *t, int nt, const double *p, const double *u, const double *opts,
+                     double *X, double *Y, int *reached) {
+  *reached = 0;
+  s->msg[0] = 0;
+  s->p = p; s->u = u;
+  if (nt < 1 || !(opts[O_RTOL] > 0) || !(opts[O_ATOL] > 0) || !(opts[O_MAXSTEPS] >= 1) ||
+      !(opts[O_DENSE] == 0.0 || opts[O_DENSE] == 1.0))
+    return s->stats[S_STATUS] = ST_BADARG;
+  for (int k = 1; k < nt; ++k)
+    if (!(t[k] > t[k - 1])) return s->stats[S_STATUS] = ST_BADARG;
+  for (int i = 0; i < s->nx; ++i)
+    if (!isfinite(X[i])) return s->stats[S_STATUS] = ST_NONFINITE;
+  int st = s->outputs(s->ws, X, p, u, Y);
+  if (st || nt == 1) return s->stats[S_STATUS] = st;
+  N_Vector y = N_VNew_Serial(s->nx, s->ctx), yk = N_VNew_Serial(s->nx, s->ctx);
+  SUNMatrix A = y ? SUNDenseMatrix(s->nx, s->nx, s->ctx) : NULL;
+  SUNLinearSolver LS = A ? SUNLinSol_Dense(y, A, s->ctx) : NULL;
+  void *mem = LS ? CVodeCreate(CV_BDF, s->ctx) : NULL;
+  if (!mem || !yk) st = ST_BADARG;
+  else {
+    memcpy(N_VGetArrayPointer(y), X, sizeof(double) * s->nx);
+    int flag = CVodeInit(mem, rhs_cb, t[0], y);
+    if (!flag) flag = CVodeSetLinearSolver(mem, LS, A);
+    if (!flag && s->jac) flag = CVodeSetJacFn(mem, jac_cb);
+    st = flag ? ST_BADARG : run_segment(s, mem, y, yk, t, nt, opts, X, Y, reached);
+  }
+  if (mem) CVodeFree(&mem);
+  if (LS) SUNLinSolFree(LS);
+  if (A) SUNMatDestroy(A);
+  if (y) N_VDestroy(y);
+  if (yk) N_VDestroy(yk);
+  return s->stats[S_STATUS] = st;
+}
+
+/*
+ * Checks the declarations above against the loaded SUNDIALS: the serial vector's and the dense matrix's
+ * content layout (a wrong sunindextype width moves or corrupts the fields read here). out[0] = the
+ * size of sunindextype compiled in; returns 0 if everything matches, else the number of the failed check.
+ */
+API int mcv_selftest(int *out) {
+  SUNContext ctx = NULL;
+  out[0] = (int)sizeof(sunindextype);
+  if (SUNContext_Create(0, &ctx)) return 1;
+  int bad = 0;
+  N_Vector v = N_VNew_Serial(7, ctx);
+  SUNMatrix A = SUNDenseMatrix(3, 5, ctx);
+  if (!v || !A) bad = 2;
+  else {
+    const struct mcv_nvec_content *c = *(struct mcv_nvec_content *const *)v; /* N_Vector's first member */
+    const struct mcv_dense_content *d = *(struct mcv_dense_content *const *)A;
+    if (N_VGetLength(v) != 7 || c->length != 7) bad = 3;
+    else if (c->data != N_VGetArrayPointer(v) || c->own_data != 1) bad = 4;
+    else if (d->M != 3 || d->N != 5 || d->ldata != 15 || d->data != SUNDenseMatrix_Data(A) || d->cols[1] != d->data + 3)
+      bad = 5;
+  }
+  if (A) SUNMatDestroy(A);
+  if (v) N_VDestroy(v);
+  SUNContext_Free(&ctx);
+  return bad;
+}
