@@ -128,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     s.add_argument("--csv", metavar="FILE", help="write time, tip_x, tip_y, theta[1..2N] at every output time")
     s.add_argument("--plot", metavar="FILE.png", help="draw the tip histories with bands, settling times and overshoots")
-    s.add_argument("--method", choices=["rk4", "dopri5", "rodas4"], help="integration method")
+    s.add_argument("--method", choices=["rk4", "dopri5", "rodas4", "cvode"], help="integration method")
     s.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods)")
     s.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods)")
     s.add_argument("--h", type=float, help="step size of rk4 (s)")

@@ -30,6 +30,8 @@ METHOD_INFO = {
     "dopri5": "adaptive explicit Dormand-Prince 5(4) (non-stiff)",
     "rodas4": "adaptive L-stable Rosenbrock RODAS4 with the exact Jacobian (stiff)",
 }
+#: methods that run in process only, beside those of the compiled library (METHODS); never in the FMU
+IN_PROCESS_METHODS = {"cvode": "SUNDIALS CVODE, variable-order BDF over the compiled model (miura_fmu.cvode)"}
 STATUS = {
     0: "success",
     1: "the maximum number of steps was reached (raise `max_steps`, or use method 'rodas4' for stiff cases)",
@@ -90,8 +92,9 @@ class SolverOptions:
     dense: bool = True
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise ValueError(f"solver `method` = {self.method!r} is invalid: choose one of {', '.join(METHODS)}")
+        if self.method not in METHODS and self.method not in IN_PROCESS_METHODS:
+            raise ValueError(f"solver `method` = {self.method!r} is invalid: choose one of "
+                             f"{', '.join([*METHODS, *IN_PROCESS_METHODS])}")
         for name in ("rtol", "atol", "h"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:

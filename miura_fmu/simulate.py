@@ -235,7 +235,12 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     if model.N != scene.params.N or tuple(model.effects) != tuple(scene.effects):
         raise ValueError(f"the model library in {folder} is for N={model.N}, effects={model.effects}, "
                          f"not the scene's N={scene.params.N}, effects={scene.effects}")
-    inst = model.instance()
+    if opts.method == "cvode":
+        from .cvode import CvodeInstance  # SUNDIALS over the compiled model, in process only
+
+        inst = CvodeInstance(model)
+    else:
+        inst = model.instance()
     p = np.array(scene.params.values_for(model.param_names))
     x0 = initial_state(scene, model)
     nt = scene.grid_size
@@ -277,7 +282,8 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     extra = {nm: Y[:, k] for nm, k in col.items() if nm.partition("[")[0] not in core}
     message = STATUS.get(st, f"status {st}")
     if st:
-        message = f"integration failed at t = {t[reached]:.6g} s: {message}"
+        detail = getattr(inst, "detail", "")
+        message = f"integration failed at t = {t[reached]:.6g} s: {message}" + (f" ({detail})" if detail else "")
     ok = slice(0, reached + 1)
     idx = transient_indexes(t[ok], xs[ok, -1], ys[ok, -1]) if reached >= 1 else {
         k: float("nan") for k in ("settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus",

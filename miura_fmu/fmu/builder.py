@@ -371,6 +371,11 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     output = Path(output) if output else Path.cwd() / f"{MODEL_IDENTIFIER}.fmu"
     if output.suffix != ".fmu":
         raise FmuBuildError(f"output file {output} must end in .fmu")
+    from ..runtime import METHODS
+
+    if scene.solver.method not in METHODS:
+        raise FmuBuildError(f"solver method {scene.solver.method!r} of scene {scene.name} runs in process only; "
+                            f"the FMU runs {', '.join(METHODS)} (set the scene's `solver.method` to one of them)")
     # the FMU cannot compile at run time and its solver_method can change at instantiation: the
     # Jacobian is linked into its library
     library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell, jacobian=True)
