@@ -4,7 +4,7 @@ threshold, long and short tubes, near-flat / near-zero / bulged-out / non-unifor
 of the paper's geometry, snap-through and fold-through with contact off and on, large tip loads and
 base accelerations.
 
-Every case runs with DOPRI5 (rtol 1e-8) and RODAS4 (rtol 1e-6) and must give:
+Every case runs with DOPRI5 (rtol 1e-8), RODAS4 (rtol 1e-6) and CVODE's BDF (rtol 1e-7) and must give:
 - no NaN or Inf anywhere in what it returns as valid;
 - a status that is success, or the expected, clearly reported failure;
 - an energy-balance residual within 50 rtol (relative to the run's energy scale: the global error
@@ -27,7 +27,8 @@ from miura_fmu.simulate import simulate
 
 DEG = math.pi / 180
 METHODS = {"dopri5": SolverOptions("dopri5", rtol=1e-8, atol=1e-10, max_steps=3_000_000),
-           "rodas4": SolverOptions("rodas4", rtol=1e-6, atol=1e-9, max_steps=3_000_000)}
+           "rodas4": SolverOptions("rodas4", rtol=1e-6, atol=1e-9, max_steps=3_000_000),
+           "cvode": SolverOptions("cvode", rtol=1e-7, atol=1e-10, max_steps=3_000_000)}
 C = ("transverse", "damping", "contact")
 
 
