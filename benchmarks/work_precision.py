@@ -3,6 +3,8 @@
 
     python3 benchmarks/work_precision.py            # full run (about 10 min on 2 cores)
     python3 benchmarks/work_precision.py --quick    # CI smoke test (< 1 min): nominal scene, 1 s
+    python3 benchmarks/work_precision.py --strong-baseline   # nominal: dopri5 and cvode against SX + CVODES
+    python3 benchmarks/work_precision.py --shipped-scenes    # every scenes/*.toml: dopri5, rodas4, cvode ladders
     options: --repeats R (timings are the minimum of R runs), --out-dir DIR, --no-scaling, --no-fmu
 
 Conventions (SciMLBenchmarks / DiffEqDevTools, Hairer's test set):
@@ -136,6 +138,25 @@ def compiled_row(scene_name, scene, options, ref, repeats, family="compiled", va
             "rhs_evaluations": s["rhs_evaluations"], "jacobian_evaluations": s["jacobian_evaluations"],
             "lu_decompositions": s["lu_decompositions"], "steps": s["steps"], "rejected_steps": s["rejected_steps"],
             **e, "note": note}
+
+
+# ---- SUNDIALS CVODE (BDF) over the compiled model, in process (miura_fmu.cvode) --------------------------
+#: the CVODE settings of each variant (miura_fmu.cvode.settings); "bdf" is what method "cvode" runs
+CVODE_SETTINGS = {
+    "bdf": {},
+    "bdf dq-jacobian": {"jacobian": "dq"},
+    "bdf no-stald": {"stability_detection": False},
+    "bdf maxord 2": {"max_order": 2},
+}
+
+
+def cvode_row(scene_name, scene, rtol, variant, ref, repeats):
+    from miura_fmu.cvode import settings
+
+    with settings(**CVODE_SETTINGS[variant]):
+        return compiled_row(scene_name, scene, SolverOptions(method="cvode", rtol=rtol, atol=rtol / 100,
+                                                             max_steps=3_000_000), ref, repeats,
+                            family="cvode", variant=variant, note="SUNDIALS CVODE over the compiled model")
 
 
 def reference(scene, check_options):
@@ -451,10 +472,14 @@ def summary(rows, scal, build_rows, refs, quick):
     best_np = cheapest(rows, nom, lambda r: r["family"] == "numpy-scipy", tol)
     best_cv = cheapest(rows, nom, lambda r: r["family"] == "casadi-vm", tol)
     best_sx = cheapest(rows, nom, lambda r: r["family"] == "casadi-sx", tol)
+    best_cvode = cheapest(rows, nom, lambda r: r["family"] == "cvode", tol)
     S["nominal_tip_tol_m"] = tol
     if best_c and best_sx:
         S["speedup_vs_casadi_sx_cvodes"] = best_sx["wall_s"] / best_c["wall_s"]
-    for k, r in (("compiled", best_c), ("numpy_scipy", best_np), ("casadi_vm_cvodes", best_cv),
+    if best_cvode and best_sx:
+        S["speedup_cvode_vs_casadi_sx_cvodes"] = best_sx["wall_s"] / best_cvode["wall_s"]
+        S["rhs_ratio_casadi_sx_cvodes_to_cvode"] = best_sx["rhs_evaluations"] / best_cvode["rhs_evaluations"]
+    for k, r in (("compiled", best_c), ("cvode", best_cvode), ("numpy_scipy", best_np), ("casadi_vm_cvodes", best_cv),
                  ("casadi_sx_cvodes", best_sx)):
         S[f"nominal_best_{k}"] = None if r is None else {x: r[x] for x in ("method", "variant", "rtol", "h", "dense",
                                                                            "wall_s", "tip_error_max", "rhs_evaluations")}
@@ -522,6 +547,7 @@ def plan(quick: bool, sc: dict):
             runs += [(name, "rodas4", (1e-6, True))]
             runs += [(name, "cvodes", (1e-8, "bdf"))]
             runs += [(name, "cvodes-sx", (1e-6, "bdf"))]
+            runs += [(name, "cvode", (1e-6, "bdf"))]
             runs += [(name, "numpy", ("DOP853", 1e-7))]
             continue
         runs += [(name, "rk4", h) for h in (1e-3, 5e-4, 2.5e-4, 1e-4)]
@@ -531,6 +557,9 @@ def plan(quick: bool, sc: dict):
             runs += [(name, "rodas4", (1e-4, False))]
             runs += [(name, "cvodes", (rt, "bdf maxord 2")) for rt in (1e-4, 1e-5, 1e-6)]
             runs += [(name, "cvodes", (1e-4, "bdf capped"))]
+            # orders 3..5 of BDF are not stable for the lightly damped kHz mode (~4e5 steps): one row shows it
+            runs += [(name, "cvode", (1e-4, "bdf"))]
+            runs += [(name, "cvode", (rt, "bdf maxord 2")) for rt in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)]
             runs += [(name, "rigid", rt) for rt in (1e-6, 1e-8)]
         else:
             rts = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10) if name == "paper-nominal" else (1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
@@ -538,6 +567,9 @@ def plan(quick: bool, sc: dict):
             stop = rts if name == "paper-nominal" else (1e-6, 1e-8)
             runs += [(name, "dopri5", (rt, False)) for rt in stop]
             runs += [(name, "rodas4", (rt, True)) for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)]
+            runs += [(name, "cvode", (rt, "bdf")) for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)]
+            if name == "paper-nominal":
+                runs += [(name, "cvode", (rt, v)) for rt in (1e-5, 1e-6, 1e-8) for v in ("bdf dq-jacobian", "bdf no-stald")]
             if name in ("paper-nominal", "long tube (N 12)"):
                 runs += [(name, "cvodes", (rt, v)) for rt in (1e-4, 1e-5, 1e-6, 1e-8, 1e-10)
                          for v in ("bdf", "adams functional")]
@@ -605,12 +637,14 @@ CVODES_VARIANTS = {
 
 def strong_baseline(out: Path, repeats: int) -> int:
     """The nominal scene against the strong baseline in one run: compiled dopri5 (dense) at rtol 1e-5,
-    1e-6, 1e-8 and CVODES on the SX graph (BDF rtol 1e-4 .. 1e-8, Adams 1e-6, 1e-8); prints the table
-    and the ratios at tip error <= 1e-6 m and <= 1e-8 m, and writes work_precision_sx.csv."""
+    1e-6, 1e-8, method cvode (CVODE's BDF over the compiled model) at rtol 1e-4 .. 1e-9, and CVODES on
+    the SX graph (BDF rtol 1e-4 .. 1e-8, Adams 1e-6, 1e-8); prints the table and the ratios at tip
+    error <= 1e-6 m and <= 1e-8 m, and writes work_precision_sx.csv."""
     sc = load_scene("paper-nominal")
     ref = reference(sc, SolverOptions(method="dopri5", rtol=1e-11, atol=1e-13))
     rows = [compiled_row("paper-nominal", sc, SolverOptions(method="dopri5", rtol=rt, atol=rt / 100), ref, repeats)
             for rt in (1e-5, 1e-6, 1e-8)]
+    rows += [cvode_row("paper-nominal", sc, rt, "bdf", ref, repeats) for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)]
     rows += [cvodes_sx_row("paper-nominal", sc, ref, rt, CVODES_VARIANTS["bdf"], "bdf", repeats)
              for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)]
     rows += [cvodes_sx_row("paper-nominal", sc, ref, rt, CVODES_VARIANTS["adams functional"], "adams functional", repeats)
@@ -623,15 +657,78 @@ def strong_baseline(out: Path, repeats: int) -> int:
         w.writerows(rows)
     print("| run | rtol | wall (ms) | tip error (m) | RHS evaluations | steps |")
     print("|---|---:|---:|---:|---:|---:|")
+    label = {"compiled": "compiled dopri5, dense", "cvode": "cvode (CVODE BDF, compiled model)"}
     for r in rows:
-        name = "compiled dopri5, dense" if r["family"] == "compiled" else f"SX + CVODES ({r['variant']})"
+        name = label.get(r["family"], f"SX + CVODES ({r['variant']})")
         print(f"| {name} | {r['rtol']:g} | {r['wall_s'] * 1e3:.1f} | {r['tip_error_max']:.2g} | {r['rhs_evaluations']} | {r['steps']} |")
     for tol in (1e-6, 1e-8):
-        c = cheapest(rows, "paper-nominal", lambda r: r["family"] == "compiled", tol)
         b = cheapest(rows, "paper-nominal", lambda r: r["family"] == "casadi-sx", tol)
-        if c and b:
-            print(f"tip error <= {tol:g} m: compiled {c['wall_s'] * 1e3:.1f} ms (rtol {c['rtol']:g}) against SX + CVODES "
-                  f"{b['wall_s'] * 1e3:.1f} ms ({b['variant']}, rtol {b['rtol']:g}): {b['wall_s'] / c['wall_s']:.1f}x")
+        for fam in ("compiled", "cvode"):
+            c = cheapest(rows, "paper-nominal", lambda r, fam=fam: r["family"] == fam, tol)
+            if c and b:
+                print(f"tip error <= {tol:g} m: {label[fam]} {c['wall_s'] * 1e3:.1f} ms (rtol {c['rtol']:g}, "
+                      f"{c['rhs_evaluations']} RHS) against SX + CVODES {b['wall_s'] * 1e3:.1f} ms ({b['variant']}, "
+                      f"rtol {b['rtol']:g}, {b['rhs_evaluations']} RHS): {b['wall_s'] / c['wall_s']:.1f}x")
+    return 0
+
+
+#: the ladders of --shipped-scenes: method -> [(rtol, cvode variant or None)]
+SHIPPED_LADDERS = {
+    "dopri5": [(rt, None) for rt in (1e-5, 1e-6, 1e-7, 1e-8, 1e-9)],
+    "rodas4": [(rt, None) for rt in (1e-4, 1e-5, 1e-6, 1e-7)],
+    "cvode": [(rt, "bdf") for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)],
+}
+#: a stiff scene's extra rungs: A-stable BDF2 (the default orders up to 5 take ~4e5 steps there: one rung)
+STIFF_CVODE = [(1e-4, "bdf")] + [(rt, "bdf maxord 2") for rt in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)]
+
+
+def shipped_scenes(out: Path, repeats: int, tol: float = 1e-6) -> int:
+    """Every shipped scene (scenes/*.toml) with the ladders of dopri5, rodas4 and cvode against a tight
+    reference (RK4 at 20 us, checked by dopri5 at rtol 1e-11; RODAS4 at 1e-9 for a stiff scene); writes
+    work_precision_scenes.csv and prints, per scene, the cheapest run of each method at tip error <= tol."""
+    from miura_fmu.scenes import list_scenes
+
+    rows = []
+    names = list_scenes()
+    for name in tqdm(names, desc="shipped scenes", unit="scene", file=sys.stderr):
+        sc = load_scene(name)
+        stiff = sc.solver.method == "rodas4"
+        check = (SolverOptions(method="rodas4", rtol=1e-9, atol=1e-11, max_steps=10_000_000) if stiff
+                 else SolverOptions(method="dopri5", rtol=1e-11, atol=1e-13, max_steps=10_000_000))
+        ref = reference(sc, check)
+        for method, ladder in SHIPPED_LADDERS.items():
+            if method == "cvode" and stiff:
+                ladder = STIFF_CVODE
+            for rt, variant in ladder:
+                if method == "cvode":
+                    r = cvode_row(name, sc, rt, variant, ref, repeats)
+                else:
+                    if method == "dopri5" and stiff and rt < 1e-6:
+                        continue  # dopri5 is stability-bound there (10 s a run): its cheapest rungs show it
+                    r = compiled_row(name, sc, SolverOptions(method=method, rtol=rt, atol=rt / 100, max_steps=3_000_000),
+                                     ref, repeats)
+                r["note"] = f"reference floor {ref['floor']:.2g} m ({ref['check']})"
+                rows.append(r)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "work_precision_scenes.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    print(f"cheapest run of each method at tip error <= {tol:g} m (wall: rough unless the machine is idle)")
+    print("| scene | shipped method | method | rtol | variant | RHS evaluations | steps | Jacobians | LU | wall (ms) | tip error (m) |")
+    print("|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|")
+    for name in names:
+        shipped = load_scene(name).solver.method
+        for method in SHIPPED_LADDERS:
+            c = [r for r in rows if r["scene"] == name and r["method"] == method and r["status"] == "success"
+                 and np.isfinite(r["tip_error_max"]) and r["tip_error_max"] <= tol]
+            if not c:
+                print(f"| {name} | {shipped} | {method} | - | - | none reached {tol:g} m | | | | | |")
+                continue
+            b = min(c, key=lambda r: r["rhs_evaluations"])
+            print(f"| {name} | {shipped} | {method} | {b['rtol']:g} | {b['variant']} | {b['rhs_evaluations']} | {b['steps']} | "
+                  f"{b['jacobian_evaluations']} | {b['lu_decompositions']} | {b['wall_s'] * 1e3:.1f} | {b['tip_error_max']:.2g} |")
     return 0
 
 
@@ -646,7 +743,11 @@ def main(argv=None) -> int:
                     help="rerun only the FMU rows and merge them into an existing full-run CSV")
     ap.add_argument("--strong-baseline", action="store_true",
                     help="only the nominal scene against CVODES on the SX graph (one run; a few seconds)")
+    ap.add_argument("--shipped-scenes", action="store_true",
+                    help="only the shipped scenes (scenes/*.toml) with dopri5, rodas4 and cvode ladders (about 10 min)")
     args = ap.parse_args(argv)
+    if args.shipped_scenes:
+        return shipped_scenes(Path(args.out_dir), args.repeats or 3)
     if args.strong_baseline:
         return strong_baseline(Path(args.out_dir), args.repeats or 3)
     if args.fmu_only:
@@ -695,6 +796,9 @@ def main(argv=None) -> int:
                 rows.append(compiled_row(name, rs, SolverOptions(method="dopri5", rtol=arg, atol=arg / 100), ref,
                                          repeats, family="rigid-folding", variant="1 DOF (no transverse)",
                                          note="a different model: errors are model + solver"))
+            elif kind == "cvode":
+                rt, v = arg
+                rows.append(cvode_row(name, scene, rt, v, ref, repeats))
             elif kind == "cvodes":
                 rt, v = arg
                 rows.append(cvodes_row(name, scene, ref, rt, CVODES_VARIANTS[v], v, repeats))
