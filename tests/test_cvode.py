@@ -148,6 +148,10 @@ def test_stopping_at_every_output():
     assert d.success and s.success
     assert s.stats["accepted_steps"] >= sc.grid_size - 1 > d.stats["accepted_steps"]
     assert np.max(np.abs(d.tip_x - s.tip_x)) < 100 * 1e-7 * TIP
+    # max_steps counts per output interval there (as for the other methods), per run with dense output
+    short = replace(sc, t_end=0.5)
+    assert simulate(short, options=SolverOptions("cvode", rtol=1e-7, atol=1e-9, dense=False, max_steps=50)).success
+    assert simulate(short, options=SolverOptions("cvode", rtol=1e-7, atol=1e-9, max_steps=50)).status == 1
 
 
 def test_failures_are_reported():

@@ -268,9 +268,9 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
     goto done;
   }
   sample_max(s, t[0], X);
-  long steps = 0;
+  long steps = 0, base = 0; /* steps taken, and at the last output time (dense = 0 counts per interval) */
   while (k < nt) {
-    if (steps >= maxsteps) { st = ST_MAXSTEPS; snprintf(s->msg, sizeof(s->msg), "max_steps = %ld reached", maxsteps); break; }
+    if (steps - base >= maxsteps) { st = ST_MAXSTEPS; snprintf(s->msg, sizeof(s->msg), "max_steps = %ld reached", maxsteps); break; }
     double tret = t[0];
     s->model_status = 0;
     flag = CVode(mem, t[nt - 1], y, &tret, CV_ONE_STEP);
@@ -297,6 +297,7 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
       sample_max(s, t[k], xk);
       if ((st = s->outputs(s->ws, xk, s->p, s->u, Y + (long)k * s->ny))) goto done;
       *reached = k++;
+      if (!dense) base = steps;
       if (!dense && k < nt && (f2 = CVodeSetStopTime(mem, t[k]))) { st = status_of(s, f2); goto done; }
     }
     sample_max(s, tret, x);
@@ -323,8 +324,9 @@ done:
 /*
  * Integrate over the output grid t[0..nt-1] (increasing) from x0 = X[0..nx-1] with the inputs u held
  * constant: states into X[k*nx], outputs into Y[k*ny]; *reached is the last grid index stored.
- * opts: SolverOptions.vector() (rtol, atol, h_max, -, max_steps for this call, h_init, dense: 1 the
- * outputs are interpolated (CVodeGetDky), 0 every output time is a step end). Statistics and monitors
+ * opts: SolverOptions.vector() (rtol, atol, h_max, -, max_steps, h_init, dense: 1 the outputs are
+ * interpolated (CVodeGetDky) and max_steps counts for this call, 0 every output time is a step end and
+ * max_steps counts per output interval, as in miura_simulate). Statistics and monitors
  * add up over calls (mcv_stats, mcv_monitors); each call starts CVODE anew at t[0].
  */
 API int mcv_simulate(mcv_t *s, const double *t, int nt, const double *p, const double *u, const double *opts,
