@@ -33,6 +33,8 @@ METHOD_INFO = {
     "dopri5": "adaptive explicit Dormand-Prince 5(4) (non-stiff)",
     "rodas4": "adaptive L-stable Rosenbrock RODAS4 with the exact Jacobian (stiff)",
 }
+#: methods that run in process only, beside those of the compiled library (METHOD_INFO); never in the FMU
+IN_PROCESS_METHODS = {"cvode": "SUNDIALS CVODE, variable-order BDF over the compiled model (miura_fmu.cvode)"}
 #: what each solver status means, by the library's name of it (its code comes from the library)
 STATUS_INFO = {
     "ok": "success",
@@ -74,7 +76,7 @@ class SolverOptionError(ValueError):
 
 #: what each solver option must be: the one set of rules, for every caller (scenes, the CLI, the FMU)
 OPTION_RULES = {
-    "method": "one of " + ", ".join(METHOD_INFO),
+    "method": "one of " + ", ".join([*METHOD_INFO, *IN_PROCESS_METHODS]),
     "rtol": "a finite number in [1e-14, inf): > 0, and >= 1e-14 (double precision)",
     "atol": "a finite number > 0",
     "h": "a finite number of seconds > 0",
@@ -87,7 +89,7 @@ OPTION_RULES = {
 
 def _option_ok(name: str, v) -> bool:
     if name == "method":
-        return isinstance(v, str) and v in METHOD_INFO
+        return isinstance(v, str) and (v in METHOD_INFO or v in IN_PROCESS_METHODS)
     if name == "dense":
         return isinstance(v, (bool, np.bool_))
     if isinstance(v, bool):
