@@ -182,8 +182,8 @@ def in_process_restarts(scene, h: float, n: int, u_of_k) -> tuple[float, dict]:
     p = np.array(scene.params.values_for(model.param_names))
     names = model.input_names
     U = [np.array([u_of_k(k).get(nm, 0.0) for nm in names]) for k in range(n)]
-    opts = dataclasses.replace(scene.solver, dense=False).vector()
-    method = model.methods[scene.solver.method]
+    opts = dataclasses.replace(scene.fmu_solver, dense=False).vector()
+    method = model.methods[scene.fmu_solver.method]
     integrate = inst.integrate
     t0 = time.perf_counter()
     for k in range(n):
@@ -238,9 +238,9 @@ def main(argv=None) -> int:
         u_boom = (lambda k: {"base_acc_x": amp * math.sin(2 * math.pi * f * k * 1e-3)})
         n_boom = round(t_boom / 1e-3)
         for _ in range(repeats):
-            dense = simulate(sc)
+            dense = simulate(sc, options=sc.fmu_solver)  # the FMU's own method, in process
             keep("dense", dense.wall_time, dense.stats, dense)
-            stop = simulate(sc, options=dataclasses.replace(sc.solver, dense=False))
+            stop = simulate(sc, options=dataclasses.replace(sc.fmu_solver, dense=False))
             keep("stopping", stop.wall_time, stop.stats)
             for h in (1e-3, 1e-2):
                 wall, w, Y = fmu_run(nominal, h, t_end, outputs)
@@ -288,7 +288,7 @@ def main(argv=None) -> int:
                      "steps": "", "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "",
                      "note": f"{b / 1024:.1f} kB"})
 
-    print(f"paper-nominal, t_end = {t_end} s, dopri5 rtol {sc.solver.rtol:g}; min of {repeats} repeat(s); "
+    print(f"paper-nominal, t_end = {t_end} s, {sc.fmu_solver.method} rtol {sc.fmu_solver.rtol:g}; min of {repeats} repeat(s); "
           "FMPy FMU2Slave, stopTime given, tip_x and tip_y read every step")
     print(f"{'run':62s} {'wall (s)':>10s} {'steps':>6s} {'rhs evals':>9s} {'ratio':>6s}  vs")
     for r in rows:

@@ -35,7 +35,7 @@ STAT_FIELDS = ("accepted_steps", "rhs_evaluations_cvode", "rhs_evaluations_jacob
                "root_function_evaluations", "h_last", "h_next", "order_last", "last_status")
 JACOBIANS = ("analytic", "dq")
 #: the settings `simulate` runs CVODE with (see CvodeInstance; `settings` changes them for a block)
-SETTINGS = {"jacobian": "analytic", "max_order": 5, "stability_detection": True}
+SETTINGS = {"jacobian": "dq", "max_order": 5, "stability_detection": True}
 
 _dp = ctypes.POINTER(ctypes.c_double)
 _glue: ctypes.CDLL | None = None

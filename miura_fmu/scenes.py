@@ -8,7 +8,9 @@ A scene has the tables (all optional but `name`; SI units, angles in rad)::
     [initial]     theta, theta_dot      (a number for all half-cells, or a list of 2N)
     [effects]     <effect> = true/false, or [effects.<effect>] with its options (below)
     [simulation]  t_end, dt_out
-    [solver]      method, rtol, atol, h, h_max, max_steps, dense (true: interpolate the outputs)
+    [solver]      method, rtol, atol, h, h_max, max_steps, dense (true: interpolate the outputs),
+                  fmu_method (the method of the FMU built from the scene, when `method` runs in process
+                  only, as cvode does; default: `method`)
 
 Effect options (``enabled`` = true/false in every table; SI units)::
 
@@ -34,7 +36,7 @@ from typing import Any
 
 from casadi_model.params import EFFECT_PARAMETERS as EFFECT_PARAMETER_DECLARATIONS
 from casadi_model.params import PAPER_EFFECT_PARAMETERS, PARAMETER_INFO, TubeParameters
-from .runtime import SolverOptions
+from .runtime import METHOD_INFO, SolverOptions
 
 SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
 DEFAULT_SCENE = "paper-nominal"
@@ -45,7 +47,7 @@ _TABLES = {
     "initial": ("theta", "theta_dot"),
     "effects": None,  # validated against casadi_model.effects
     "simulation": ("t_end", "dt_out"),
-    "solver": ("method", "rtol", "atol", "h", "h_max", "max_steps", "dense"),
+    "solver": ("method", "rtol", "atol", "h", "h_max", "max_steps", "dense", "fmu_method"),
 }
 _TOP = ("name", "description") + tuple(_TABLES)
 
@@ -108,9 +110,20 @@ class Scene:
     path: Path | None = None
     #: input name -> piecewise-constant schedule ((t0, v0), (t1, v1), ...)
     inputs: dict = field(default_factory=dict)
+    #: the method the FMU of this scene runs (None: `solver.method`); the FMU runs the library's methods only
+    fmu_method: str | None = None
+
+    @property
+    def fmu_solver(self) -> SolverOptions:
+        """The solver options of the FMU built from this scene: `solver` with `fmu_method`."""
+        return replace(self.solver, method=self.fmu_method) if self.fmu_method else self.solver
 
     def __post_init__(self):
         from casadi_model.effects import EFFECTS, normalize_effects  # validation only
+
+        if self.fmu_method is not None and self.fmu_method not in METHOD_INFO:
+            raise SceneError(f"`solver.fmu_method` = {self.fmu_method!r} is invalid: the FMU runs "
+                             f"{', '.join(METHOD_INFO)}")
 
         object.__setattr__(self, "effects", normalize_effects(self.effects))
         known = {n for e in self.effects for n in EFFECTS[e].inputs}
@@ -302,6 +315,9 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
     sim = data.get("simulation", {})
     skw = {k: _number(path, f"simulation.{k}", v) for k, v in sim.items()}
     solver_kw = dict(data.get("solver", {}))
+    fmu_method = solver_kw.pop("fmu_method", None)
+    if fmu_method is not None and not isinstance(fmu_method, str):
+        raise SceneError(f"{path}: `solver.fmu_method` = {fmu_method!r} must be a string")
     for k, v in solver_kw.items():
         if k == "method":
             if not isinstance(v, str):
@@ -316,7 +332,7 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
             _number(path, f"solver.{k}", v)
     try:
         solver = SolverOptions(**solver_kw)
-        return Scene(name=name, params=params, effects=tuple(effects), solver=solver,
+        return Scene(name=name, params=params, effects=tuple(effects), solver=solver, fmu_method=fmu_method,
                      description=str(data.get("description", "")), path=Path(path), inputs=inputs, **skw)
     except SceneError as e:
         raise SceneError(f"{path}: {e}") from None

@@ -28,7 +28,7 @@ import dataclasses
 
 import numpy as np
 
-from .runtime import CompiledModel, SolverOptions
+from .runtime import CompiledModel, SolverOptionError, SolverOptions
 
 _DP = ctypes.POINTER(ctypes.c_double)
 
@@ -66,6 +66,10 @@ class Stepper:
     # -- options ---------------------------------------------------------------------------
     def _use(self, options: SolverOptions) -> None:
         """Write `options` into the bound options vector (in the library's order) and bind."""
+        if options.method not in self.model.methods:
+            raise SolverOptionError("method", options.method, "one of the compiled library's methods, "
+                                    f"{', '.join(self.model.methods)} ('{options.method}' runs in process only, "
+                                    "through simulate())")
         if options.method == "rodas4":
             self.model.ensure_jacobian()
         self._opts[:] = [float(getattr(options, name)) for name in self.model.layout.options]

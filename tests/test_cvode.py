@@ -58,7 +58,8 @@ def test_nominal_agrees_with_a_tight_dopri5_reference(nominal_ref):
 
 def test_work_counts_are_present_and_consistent(nominal_ref):
     opts = SolverOptions("cvode", rtol=1e-6, atol=1e-8)
-    r = simulate("paper-nominal", options=opts)
+    with cvode.settings(jacobian="analytic"):
+        r = simulate("paper-nominal", options=opts)
     s = r.stats
     for k in ("rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps", "accepted_steps",
               "rejected_steps", "error_test_failures", "convergence_failures", "nonlinear_iterations"):
@@ -179,7 +180,7 @@ def test_bad_options_give_clear_errors():
             pass
     with pytest.raises(ValueError, match="`jacobian` = 'exact'.*analytic, dq"):
         cvode.CvodeInstance(CompiledModel.load(model_library(6, ("transverse", "damping"))), jacobian="exact")
-    assert cvode.SETTINGS == {"jacobian": "analytic", "max_order": 5, "stability_detection": True}
+    assert cvode.SETTINGS == {"jacobian": "dq", "max_order": 5, "stability_detection": True}
     with pytest.raises(ValueError, match="runs method 'cvode' only"):
         m = CompiledModel.load(model_library(6, ("transverse", "damping")))
         cvode.CvodeInstance(m, jacobian="dq").simulate(np.array([0.0, 1e-3]), np.zeros(m.n_state),
@@ -189,6 +190,6 @@ def test_bad_options_give_clear_errors():
 def test_the_fmu_refuses_an_in_process_method(tmp_path):
     from miura_fmu.fmu.builder import FmuBuildError, build_fmu
 
-    sc = replace(load_scene("paper-nominal"), solver=SolverOptions("cvode"))
+    sc = replace(load_scene("paper-nominal"), solver=SolverOptions("cvode"), fmu_method=None)
     with pytest.raises(FmuBuildError, match="'cvode'.*in process only.*rk4, dopri5, rodas4"):
         build_fmu(sc, output=tmp_path / "x.fmu")

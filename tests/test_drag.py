@@ -102,7 +102,8 @@ def test_the_fmu_shows_the_drag_parameters_and_account(tmp_path):
     assert str(index["drag_coefficient"]) not in initial[index["tip_x"]].split()  # drag acts on rates, not the shape
     # the FMU books the same drag energy as in-process simulate
     res = simulate_fmu(str(path), stop_time=0.3, output_interval=1e-3, output=["E_drag", "tip_x"])
-    ref = simulate(load_scene("ground-test-in-air").with_overrides({"t_end": 0.3}))
+    sc = load_scene("ground-test-in-air").with_overrides({"t_end": 0.3})
+    ref = simulate(sc, options=sc.fmu_solver)  # the FMU's method
     assert res["E_drag"][-1] > 0
     assert np.max(np.abs(res["tip_x"] - ref.tip_x)) < 1e-9
     assert abs(res["E_drag"][-1] - ref.accounts["E_drag"][0][-1]) < 1e-9 * max(1.0, ref.accounts["E_drag"][0][-1])

@@ -40,7 +40,10 @@ def md(fmu_path):
 
 @pytest.fixture(scope="session")
 def reference():
-    return simulate("paper-nominal")
+    from miura_fmu.scenes import load_scene
+
+    sc = load_scene("paper-nominal")
+    return simulate(sc, options=sc.fmu_solver)  # the FMU's own method, in process
 
 
 @pytest.fixture(scope="session")

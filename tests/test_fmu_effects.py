@@ -127,7 +127,7 @@ def test_constant_inputs_agree_with_simulate(constant_scene, constant_fmu):
     assert {n: float(v[n].start) for n in INPUTS} == CONSTANT  # inputs start at the schedule's t = 0 value
     # the FMU steps across communication points with dense output, as simulate() does by default
     assert constant_scene.solver.dense
-    ref = simulate(constant_scene)
+    ref = simulate(constant_scene, options=constant_scene.fmu_solver)
     assert ref.success
     out = ["tip_x", "tip_y", "base_force_x", "momentum_y", "W_external", "E_contact", "energy_residual"]
     r = simulate_fmu(str(constant_fmu), stop_time=1.0, output_interval=1e-3, output=out)  # inputs left at start
@@ -291,11 +291,11 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     params = [np.array(P.values_for(model.param_names)) for P in (sc.params, sc.params.replace(gravity_x=0.0))]
     # as the FMU: no stopTime was given, so the steps run freely except the one after the change
     x = initial_state(sc, model)
-    opts = dataclasses.replace(sc.solver, dense=False).vector()
+    opts = dataclasses.replace(sc.fmu_solver, dense=False).vector()
     for k in range(n2):
         p = params[k >= n1]
         cap = (k + 1) * h if k == n1 else math.inf
-        assert inst.advance(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.solver.method], t_stop=cap,
+        assert inst.advance(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.fmu_solver.method], t_stop=cap,
                             restart=(k == n1)) == 0
     continuous = inst.outputs(x, p)[3 * model.N * 2 - 1]  # x[2N]
     # stopping at every communication point
@@ -303,7 +303,7 @@ def test_tuning_gravity_mid_run_takes_effect(fmus):
     x = initial_state(sc, model)
     for k in range(n2):
         p = params[k >= n1]
-        assert inst.integrate(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.solver.method]) == 0
+        assert inst.integrate(k * h, (k + 1) * h, x, p, u, opts, model.methods[sc.fmu_solver.method]) == 0
     stopping = inst.outputs(x, p)[3 * model.N * 2 - 1]
     inst.close()
     assert tip == continuous

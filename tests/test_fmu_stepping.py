@@ -255,7 +255,7 @@ def test_failed_look_ahead_falls_back_to_stepping_to_the_point(fmus):
 # -- events ----------------------------------------------------------------------------------------
 def test_fold_through_keeps_its_true_time(fmus):
     sc = dataclasses.replace(load_scene("paper-nominal"), t_end=T_END)
-    ref = simulate(sc)
+    ref = simulate(sc, options=sc.fmu_solver)
     t_fold = next(e["time"] for e in ref.events if e["kind"] == "fold_through" and e["half_cell"] == 1)
     for h in (1e-3, 1e-2, 0.05):
         s, vr = open_slave(fmus["nominal"], "fold", stop=T_END)

@@ -65,7 +65,8 @@ def m() -> float:
 @pytest.fixture(scope="module")
 def F0() -> tuple[float, float]:
     """The tube's force on the base at t = 0 (at rest, the base not accelerating), in process."""
-    r = simulate(load_scene(SCENE).with_overrides({"t_end": 0.01}))
+    sc = load_scene(SCENE).with_overrides({"t_end": 0.01})
+    r = simulate(sc, options=sc.fmu_solver)
     return float(r.outputs["base_force_x"][0]), float(r.outputs["base_force_y"][0])
 
 
@@ -431,13 +432,13 @@ def test_fmpy_applies_only_the_parameter_set_it_is_given(fmpy_runs, F0, m):
 
 
 # -- ecos and the nominal FMU ----------------------------------------------------------------------
-def test_ecos_runs_the_nominal_fmu_as_simulate(tmp_path, nominal_result):
+def test_ecos_runs_the_nominal_fmu_as_simulate(tmp_path, nominal_scene):
     """ecos's fixed 1 ms steps: the FMU steps continuously (dense output), so its tip at every
     communication point is in-process simulate()'s (the same solver steps, interpolated)."""
     fmu = build_fmu("paper-nominal", output=tmp_path / "MiuraTube.fmu")
     ecospy = import_ecospy()
     ecospy.EcosLib.set_log_level("warn")
-    ref = nominal_result
+    ref = simulate(nominal_scene, options=nominal_scene.fmu_solver)  # the FMU's own method, in process
     n = ref.t.size - 1
     with ecospy.EcosSimulationStructure() as ss:
         ss.add_model("tube", str(fmu))

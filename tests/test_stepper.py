@@ -22,7 +22,7 @@ def setup(nominal_scene):
 
 
 def new_stepper(sc, model) -> Stepper:
-    st = Stepper(model, sc.solver)
+    st = Stepper(model, sc.fmu_solver)
     st.x[:] = initial_state(sc, model)
     st.p[:] = sc.params.values_for(model.param_names)
     return st
@@ -40,7 +40,7 @@ def run(st: Stepper, k0: int, n: int, h: float, t_end: float) -> np.ndarray:
 def test_stepping_equals_the_dense_run_and_restores_bit_for_bit(setup):
     sc, model = setup
     h, n = 1e-3, round(sc.t_end / 1e-3)
-    ref = simulate(sc)
+    ref = simulate(sc, options=sc.fmu_solver)
     st = new_stepper(sc, model)
     first = run(st, 0, 100, h, sc.t_end)
     saved = st.save()
@@ -61,8 +61,8 @@ def test_options_are_validated_and_a_new_method_starts_over(setup):
     with pytest.raises(SolverOptionError) as e:
         st.set_options(rtol=0.0)
     assert (e.value.name, e.value.value) == ("rtol", 0.0) and "[1e-14, inf)" in e.value.rule
-    assert st.options == sc.solver
-    assert st.set_options(rtol=sc.solver.rtol) is False  # the value it had
+    assert st.options == sc.fmu_solver
+    assert st.set_options(rtol=sc.fmu_solver.rtol) is False  # the value it had
     assert st.carry()[list(model.layout.carry).index("lead")] > 0
     assert st.set_options(method="rodas4", rtol=1e-6) is True and st.method_code == model.methods["rodas4"]
     assert st.carry()[list(model.layout.carry).index("lead")] == 0  # the integrator starts over

@@ -114,6 +114,9 @@ def test_stability_geometry(quick):
 
 
 def test_lambda_stiff_points_use_rodas4(quick):
+    from miura_fmu.scenes import load_scene
+
+    default = load_scene("paper-nominal").solver.method
     rows = read_csv(quick["fig7"].csv)
     for r in rows:
-        assert r["method"] == ("rodas4" if r["lambda"] >= studies.STIFF_LAMBDA else "dopri5")
+        assert r["method"] == ("rodas4" if r["lambda"] >= studies.STIFF_LAMBDA else default)

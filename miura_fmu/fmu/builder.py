@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -255,9 +256,11 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         raise FmuBuildError(f"output file {output} must end in .fmu")
     from ..runtime import METHOD_INFO
 
-    if scene.solver.method not in METHOD_INFO:
+    if scene.fmu_solver.method not in METHOD_INFO:
         raise FmuBuildError(f"solver method {scene.solver.method!r} of scene {scene.name} runs in process only; "
-                            f"the FMU runs {', '.join(METHOD_INFO)} (set the scene's `solver.method` to one of them)")
+                            f"the FMU runs {', '.join(METHOD_INFO)} (set the scene's `solver.fmu_method` to one of them)")
+    # the FMU runs its own method (`solver.fmu_method`); its reference result and config follow it
+    scene = replace(scene, solver=scene.fmu_solver, fmu_method=None)
     # the FMU cannot compile at run time and its solver_method can change at instantiation: the
     # Jacobian is linked into its library
     library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell, jacobian=True)
