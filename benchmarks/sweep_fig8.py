@@ -1,8 +1,8 @@
 """Benchmark: the paper's Fig. 8 parameter grid as a sweep, locally and on a Dask cluster.
 
 Fig. 8 maps the transient indexes over the crease stiffness k = 0.005 .. 0.05 N/rad and the
-stiffness ratio mu = 1 .. 50 (paper-nominal scene otherwise: N = 6, t_end = 6 s, dopri5 at
-rtol 1e-8). The full grid is 46 x 50 = 2300 points (k in steps of 1 mN/rad, mu in steps of 1).
+stiffness ratio mu = 1 .. 50 (paper-nominal scene otherwise: N = 6, t_end = 6 s, its default
+solver: cvode at rtol 1e-8). The full grid is 46 x 50 = 2300 points (k in steps of 1 mN/rad, mu in steps of 1).
 
     python3 benchmarks/sweep_fig8.py            # full grid on all cores, then 1 vs 2 Dask workers
     python3 benchmarks/sweep_fig8.py --quick    # 5 x 5 grid, and 1 vs 2 Dask workers on 4 x 4
