@@ -265,7 +265,11 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     # Jacobian is linked into its library
     library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell, jacobian=True)
     cfg = scene_config(scene)
-    dependencies = output_dependencies(json.loads((library / "meta.json").read_text()))
+    meta = json.loads((library / "meta.json").read_text())
+    dependencies = output_dependencies(meta)
+    from .variables import declare_model
+
+    declare_model(meta)  # the units and meanings of its outputs
     result = simulate(scene, library=library)
     if not result.success:
         raise FmuBuildError(f"the reference simulation of scene {scene.name} failed: {result.message}")

@@ -35,12 +35,12 @@ try:  # inside the FMU: the copies shipped in resources/
     from miura_fmu_rt.params import TubeParameters
     from miura_fmu_rt.runtime import CompiledModel, SolverOptionError, SolverOptions
     from miura_fmu_rt.stepper import Stepper
-    from miura_fmu_rt.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare,
+    from miura_fmu_rt.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare_model,
                                         is_tunable, variable_info)
 except ImportError:  # in the repository (tests, build-time checks)
     from casadi_model.params import TubeParameters
     from miura_fmu.fmu.fmi2 import FMI_METHODS, Fmi2Adapter, state_from_bytes, state_to_bytes
-    from miura_fmu.fmu.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare,
+    from miura_fmu.fmu.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare_model,
                                          is_tunable, variable_info)
     from miura_fmu.runtime import CompiledModel, SolverOptionError, SolverOptions
     from miura_fmu.stepper import Stepper
@@ -66,7 +66,7 @@ class MiuraTubeEngine:
         res = Path(slave.resources) if slave.resources else Path(folder)
         self.config = cfg = json.loads((res / CONFIG_NAME).read_text())
         self.model = m = CompiledModel.load(res / "model")
-        declare(m.meta.get("declarations", ()))  # the effects' variables, units and tunability
+        declare_model(m.meta)  # the effects' variables, units and tunability; the outputs' units
         self.n2 = n2 = 2 * m.N
         self._status = {name: code for code, name in enumerate(m.layout.statuses)}
         self._pnames = list(m.param_names) + [n for n in STATE_PARAMETERS if n not in m.param_names]

@@ -27,15 +27,11 @@ INPUT_INFO: dict[str, tuple[str, str]] = {}
 #: energy accounts (quadrature states): name -> (description, sign in the energy balance)
 QUAD_INFO: dict[str, tuple[str, float]] = {}
 #: outputs by base name (the part before "[i]"): name -> (unit, description; {i} is the index)
+#: (the generated outputs, theta, omega, x, y, T, V and the effects', come from the compiled model's
+#: meta.json through `declare_model`; these are the ones the slave derives from them)
 OUTPUT_INFO: dict[str, tuple[str, str]] = {
-    "theta": ("rad", "fold angle theta_A of half-cell {i}"),
-    "omega": ("rad/s", "fold rate d(theta_A)/dt of half-cell {i}"),
-    "x": ("m", "x position of vertex ({i},1)"),
-    "y": ("m", "y position of vertex ({i},1)"),
     "dx": ("m", "x displacement of vertex ({i},1) since the start"),
     "dy": ("m", "y displacement of vertex ({i},1) since the start"),
-    "T": ("J", "kinetic energy"),
-    "V": ("J", "potential energy (creases, and the potentials of the effects built in)"),
     "energy_residual": ("J", "energy balance T + V + the energy accounts with their signs - (T + V)(start) "
                              "(0 up to solver error; not meaningful after tuning a physical parameter)"),
     "tip_x": ("m", "x position of the free end, vertex (2N,1)"),
@@ -50,6 +46,18 @@ SOLVER_INFO = {
 }
 #: display units the effects declare for their parameters: unit -> [(name, factor, 0)]
 DISPLAY_UNITS: dict[str, list[tuple[str, float, float]]] = {}
+
+
+#: the generated outputs by full name: (unit, description), from meta.json's layout
+MODEL_OUTPUTS: dict[str, tuple[str, str]] = {}
+
+
+def declare_model(meta: Mapping[str, Any]) -> None:
+    """Add the variables of a compiled model: its effects' declarations and the units and meanings of
+    its generated outputs (meta.json's ``declarations`` and ``outputs``)."""
+    declare(meta.get("declarations", ()))
+    for o in meta.get("outputs", ()):
+        MODEL_OUTPUTS[o["name"]] = (o["unit"], o["description"])
 
 
 def declare(declarations: Iterable[EffectDeclaration | Mapping[str, Any]]) -> None:
@@ -86,6 +94,9 @@ def is_tunable(name: str) -> bool:
 
 def variable_info(name: str) -> tuple[str | None, str]:
     """(SI unit or None for dimensionless/unknown, description) of an FMU variable by name."""
+    if name in MODEL_OUTPUTS:
+        unit, desc = MODEL_OUTPUTS[name]
+        return (None if unit == "1" else unit), desc
     base, _, rest = name.partition("[")
     i = rest.rstrip("]")
     for table in (OUTPUT_INFO, INPUT_INFO, SOLVER_INFO, PARAMETER_INFO):
