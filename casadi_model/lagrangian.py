@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .effects import BASE_PARAMETERS, EFFECTS, accounts, normalize_effects
+from .effects import BASE_PARAMETERS, EFFECTS, Output, accounts, normalize_effects
 from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
 from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
 
@@ -133,20 +133,20 @@ class SymbolicModel:
         return ca.Function("ode", [x, p, u], [ca.vertcat(qd, a, P)], ["x", "p", "u"], ["xdot"])
 
 
-#: the outputs every model has: base name -> (unit, meaning; {i} is the index)
-CORE_OUTPUTS = {
-    "theta": ("rad", "fold angle theta_A of half-cell {i}"),
-    "omega": ("rad/s", "fold rate d(theta_A)/dt of half-cell {i}"),
-    "x": ("m", "x position of vertex ({i},1)"),
-    "y": ("m", "y position of vertex ({i},1)"),
-    "T": ("J", "kinetic energy"),
-    "V": ("J", "potential energy (creases, and the potentials of the effects built in)"),
-}
+#: the outputs every model has ({i} is the index of a per-half-cell output)
+CORE_OUTPUTS = (
+    Output("theta", "rad", "fold angle theta_A of half-cell {i}", per_half_cell=True),
+    Output("omega", "rad/s", "fold rate d(theta_A)/dt of half-cell {i}", per_half_cell=True),
+    Output("x", "m", "x position of vertex ({i},1)", per_half_cell=True),
+    Output("y", "m", "y position of vertex ({i},1)", per_half_cell=True),
+    Output("T", "J", "kinetic energy"),
+    Output("V", "J", "potential energy (creases, and the potentials of the effects built in)"),
+)
 
 
 def output_units(effects) -> dict[str, tuple[str, str]]:
     """(unit, meaning) of the outputs by base name: the core ones and those the effects declare."""
-    out = dict(CORE_OUTPUTS)
+    out = {o.name: (o.unit, o.description) for o in CORE_OUTPUTS}
     for e in normalize_effects(effects):
         for o in EFFECTS[e].declaration.outputs:
             out[o.name] = (o.unit, o.description)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runtime import CompiledModel, SolverOptions
+from .runtime import Closing, CompiledModel, SolverOptions
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "miura_cvode.c"
 LIBRARY = "libmiura_cvode.so"
@@ -186,7 +186,7 @@ def settings(**kw):
         SETTINGS.update(old)
 
 
-class CvodeInstance:
+class CvodeInstance(Closing):
     """CVODE over one workspace of a compiled model; statistics and monitors add up over `simulate` calls.
 
     ``jacobian``: "analytic" (the model's generated Jacobian, a library built on first use) or "dq"
@@ -232,12 +232,6 @@ class CvodeInstance:
         if getattr(self, "_ws", None):
             self.model.lib.miura_free(self._ws)
             self._ws = None
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
 
     def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
         """States and outputs at the grid t (inputs u constant); returns (X, Y, status, reached index)."""

@@ -4,13 +4,11 @@ This is what runs inside the FMU. A model library (built by `casadi_model.codege
 
     miura_new / miura_free / miura_reset          one workspace per instance
     miura_integrate(ws, method, t0, t1, x, p, u, opts)      x in place
-    miura_advance(ws, method, t, t_target, t_stop, x, p, u, opts, restart)
-                                                  x in place, continuing from the lead point
+    miura_advance(ws, method, t, t_target, t_stop, x, p, u, opts, restart)   x in place, from the lead point
     miura_simulate(ws, method, t[], nt, p, u, opts, X, Y, &reached)
     miura_rhs / miura_jac / miura_outputs / miura_kinematics / miura_vertices
     miura_carry_get / miura_carry_set             solver state carried between calls
-    miura_cosim_bind / miura_cosim_step / miura_cosim_outputs
-                                                  miura_advance and miura_outputs on arrays bound once
+    miura_cosim_bind / _step / _outputs           miura_advance and miura_outputs on arrays bound once
     miura_dims / miura_layout                     sizes; the names of the enums (statuses, methods,
                                                   options, carry fields, monitors) in code order
 
@@ -264,7 +262,17 @@ class CompiledModel:
         return Instance(self)
 
 
-class Instance:
+class Closing:
+    """Frees its native resources in `close()` (a subclass's), also on garbage collection."""
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class Instance(Closing):
     """One workspace of a compiled model: the integrator's carried state lives here."""
 
     def __init__(self, model: CompiledModel):
@@ -278,12 +286,6 @@ class Instance:
         if self._ws:
             self._free(self._ws)
             self._ws = None
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
 
     def reset(self) -> None:
         self.model.lib.miura_reset(self._ws)

@@ -122,3 +122,22 @@ def test_work_precision_quick_smoke(tmp_path):
     assert all(r["status"] in ("success", "failure", "not available") for r in rows)
     assert sum(r["status"] == "success" for r in rows) >= 6
     assert (tmp_path / "work_precision_time_quick.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("method", ["dopri5", "rodas4", "cvode"])
+@pytest.mark.parametrize("theta_init", [0.0, 3.6e-17, 1e-12, 1e-8])
+def test_a_start_at_the_noise_level_of_atol_takes_steps(method, theta_init):
+    """Found by the rigid-folding property test: started at theta = 3.6e-17 rad with an acceleration of
+    2.5e3 rad/s^2, the initial-step formula 0.01 d0/d1 gave 1e-22 s and the adaptive methods stopped at
+    t = 0 below their step-size floor; the first step now starts at 1e-12 s at the least."""
+    from casadi_model.params import TubeParameters
+    from miura_fmu.scenes import Scene
+
+    P = TubeParameters(N=2, a_A=0.0625, b=0.0625, gamma_A=1.0, gamma_B=1.25, k=0.03125, mu=1.0, c0=0.005, rho=1.0,
+                       theta0=1.0, theta_init=theta_init)
+    ref = simulate(Scene(name="rigid", params=P.replace(theta_init=0.0), effects=("damping",), t_end=0.3,
+                         solver=SolverOptions("rk4", h=1e-5)))
+    r = simulate(Scene(name="rigid", params=P, effects=("damping",), t_end=0.3,
+                       solver=SolverOptions(method, rtol=1e-10, atol=1e-12)))
+    assert r.success, r.message
+    assert np.max(np.abs(r.tip_x - ref.tip_x)) < 1e-7

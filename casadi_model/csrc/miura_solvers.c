@@ -318,6 +318,9 @@ static int outside_domain(const double *x) {
   return 0;
 }
 
+/* the smallest first step (s): 100x the step-size floor of adaptive_loop at |t| <= 1 */
+#define H_START_MIN 1e-12
+
 static double initial_step(ws_t *ws, const double *x, const double *fx, double rtol, double atol, int order, double span, int *st) {
   double d0 = 0, d1 = 0, d2 = 0;
   for (int i = 0; i < NX; ++i) {
@@ -338,7 +341,10 @@ static double initial_step(ws_t *ws, const double *x, const double *fx, double r
   }
   d2 = sqrt(d2 / NX) / h0;
   double h1 = (fmax(d1, d2) <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / (order + 1));
-  return fmin(100 * h0, h1);
+  /* a state just above the noise level of atol (e.g. theta = 1e-17 with a large acceleration) makes
+     0.01 d0/d1 absurdly small; the first step then starts at H_START_MIN, and error control takes it
+     from there, instead of falling below the step-size floor at once */
+  return fmin(fmax(fmin(100 * h0, h1), H_START_MIN), span);
 }
 
 /* ---- one step of each method; return status, err (adaptive) in *err, new state in ws->y1 ---- */

@@ -84,15 +84,10 @@ int CVodeSetNoInactiveRootWarn(void *mem);
 int CVode(void *mem, sunrealtype tout, N_Vector yout, sunrealtype *tret, int itask);
 int CVodeGetDky(void *mem, sunrealtype t, int k, N_Vector dky);
 int CVodeGetRootInfo(void *mem, int *rootsfound);
-int CVodeGetNumSteps(void *mem, long *n);
-int CVodeGetNumRhsEvals(void *mem, long *n);
-int CVodeGetNumLinRhsEvals(void *mem, long *n);
-int CVodeGetNumJacEvals(void *mem, long *n);
-int CVodeGetNumLinSolvSetups(void *mem, long *n);
-int CVodeGetNumErrTestFails(void *mem, long *n);
-int CVodeGetNumStepSolveFails(void *mem, long *n);
-int CVodeGetNumNonlinSolvIters(void *mem, long *n);
-int CVodeGetNumGEvals(void *mem, long *n);
+/* the counters: int CVodeGetNum<what>(void *mem, long *n) */
+#define CV_COUNTER(what) int CVodeGetNum##what(void *mem, long *n);
+CV_COUNTER(Steps) CV_COUNTER(RhsEvals) CV_COUNTER(LinRhsEvals) CV_COUNTER(JacEvals) CV_COUNTER(LinSolvSetups)
+CV_COUNTER(ErrTestFails) CV_COUNTER(StepSolveFails) CV_COUNTER(NonlinSolvIters) CV_COUNTER(GEvals)
 int CVodeGetLastStep(void *mem, sunrealtype *h);
 int CVodeGetCurrentStep(void *mem, sunrealtype *h);
 int CVodeGetLastOrder(void *mem, int *q);
