@@ -48,29 +48,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from miura_fmu.fmu.builder import build_fmu
+from miura_fmu.fmu.builder import build_fmu, run_pythonfmu
 from miura_fmu.runtime import CompiledModel
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import initial_state, model_library, simulate
 
-TRIVIAL = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
-
-class Trivial(Fmi2Slave):
-    """Two outputs; do_step sets one."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.a = 0.0
-        self.b = 0.0
-        self.register_variable(Real("a", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
-        self.register_variable(Real("b", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
-
-    def do_step(self, current_time, step_size):
-        self.a = current_time + step_size
-        return True
-'''
+#: the trivial pythonfmu FMU, the floor of any pythonfmu FMU, is built from this script
+TRIVIAL_SCRIPT = Path(__file__).resolve().parent / "trivial_slave.py"
 
 
 class Unpacked:
@@ -197,17 +181,9 @@ def in_process_restarts(scene, h: float, n: int, u_of_k) -> tuple[float, dict]:
 
 
 def build_trivial(folder: Path) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
-    script = folder / "trivial_slave.py"
-    script.write_text(TRIVIAL)
-    saved = set(sys.modules)
-    try:
-        return Path(FmuBuilder.build_FMU(script, dest=folder))
-    finally:
-        for name in set(sys.modules) - saved:
-            if name == "trivial_slave":
-                del sys.modules[name]
+    script = folder / TRIVIAL_SCRIPT.name
+    script.write_text(TRIVIAL_SCRIPT.read_text())
+    return run_pythonfmu(script, folder)
 
 
 def main(argv=None) -> int:

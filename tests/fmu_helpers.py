@@ -6,7 +6,6 @@ which run that file as a script, import it too; tests/conftest.py builds its fix
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import fmpy
@@ -15,24 +14,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 #: a trivial pythonfmu FMU (two outputs; do_step sets one): the floor of any pythonfmu FMU
-TRIVIAL = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
-
-class Trivial(Fmi2Slave):
-    """Two outputs; do_step sets one."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.a = 0.0
-        self.b = 0.0
-        self.register_variable(Real("a", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
-        self.register_variable(Real("b", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous))
-
-    def do_step(self, current_time, step_size):
-        self.a = current_time + step_size
-        return True
-'''
+TRIVIAL = (Path(__file__).resolve().parent.parent / "benchmarks" / "trivial_slave.py").read_text()
 
 
 class LogCapture:
@@ -101,17 +83,11 @@ def close(*slaves: FMU2Slave) -> None:
 def build_script_fmu(folder: Path, script_name: str, source: str, dest: Path | None = None) -> Path:
     """Build a pythonfmu FMU from the slave script `source` (as ``folder/script_name.py``); pythonfmu's
     builder imports the script, which is forgotten afterwards."""
-    from pythonfmu.builder import FmuBuilder
+    from miura_fmu.fmu.builder import run_pythonfmu
 
     script = Path(folder) / f"{script_name}.py"
     script.write_text(source)
-    saved = set(sys.modules)
-    try:
-        return Path(FmuBuilder.build_FMU(script, dest=dest or Path(folder)))
-    finally:
-        for name in set(sys.modules) - saved:
-            if name == script_name:
-                del sys.modules[name]
+    return run_pythonfmu(script, dest or Path(folder))
 
 
 def carry_layout():

@@ -237,13 +237,29 @@ def pythonfmu_library() -> Path:
 
 
 # -- entry point ---------------------------------------------------------------------------------
+def run_pythonfmu(script: Path, dest: Path, forget: tuple[str, ...] = (), **options) -> Path:
+    """pythonfmu's builder on the slave `script` (options as `FmuBuilder.build_FMU` takes them); return
+    the FMU. The builder imports the script (and what it imports) and puts its folder on sys.path: the
+    modules it imported under the script's name or a prefix in `forget`, and the folders it added, are
+    forgotten again, so that the next build (or instance) imports its own copies."""
+    from pythonfmu.builder import FmuBuilder
+
+    script = Path(script)
+    saved_modules, saved_path = set(sys.modules), list(sys.path)
+    try:
+        return Path(FmuBuilder.build_FMU(script, dest=dest, **options))
+    finally:
+        for name in set(sys.modules) - saved_modules:
+            if name == script.stem or name.startswith(forget or (script.stem,)):
+                del sys.modules[name]
+        sys.path[:] = [d for d in sys.path if d in saved_path]
+
+
 def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = None,
               output: str | Path | None = None, *, quiet: bool = True) -> Path:
     """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory)."""
     if sys.platform != "linux":
         raise FmuBuildError(f"building the FMU is supported on Linux only (this is {sys.platform})")
-    from pythonfmu.builder import FmuBuilder
-
     from casadi_model.codegen import build_library
     from ..simulate import simulate
 
@@ -292,16 +308,8 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         draw_model_png(library, scene, x_final, doc / "model.png")
         ref_cols = write_reference(result, doc)
         raw = tmp / "raw.fmu"
-        saved_modules = set(sys.modules)
-        try:
-            FmuBuilder.build_FMU(stage / f"{SLAVE_MODULE}.py", dest=raw, project_files=project,
-                                 documentation_folder=None, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        finally:  # the builder imports the staged slave; forget it (its folder is about to go)
-            for name in set(sys.modules) - saved_modules:
-                if name == SLAVE_MODULE or name.startswith("miura_fmu_rt"):
-                    del sys.modules[name]
-            while str(stage) in sys.path:
-                sys.path.remove(str(stage))
+        run_pythonfmu(stage / f"{SLAVE_MODULE}.py", raw, forget=("miura_fmu_rt",), project_files=project,
+                      documentation_folder=None, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         shim = tmp / f"{MODEL_IDENTIFIER}.so"
         compile_shim(shim)
         with zipfile.ZipFile(raw) as zin:

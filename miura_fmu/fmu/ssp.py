@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -32,7 +31,7 @@ from types import ModuleType
 from xml.etree import ElementTree as ET
 
 from ..scenes import Scene, load_scene
-from .builder import FmuBuildError, build_fmu, compile_shim, pythonfmu_library
+from .builder import FmuBuildError, build_fmu, compile_shim, pythonfmu_library, run_pythonfmu
 from .units import unit_definitions
 
 NS = {
@@ -97,8 +96,6 @@ def bus_model_description(xml: bytes) -> bytes:
 def build_bus_fmu(output: str | Path) -> Path:
     """Build ``BusBody.fmu`` from `miura_fmu/fmu/bus.py` (pythonfmu, post-processed modelDescription,
     the status shim as its binary); return its path."""
-    from pythonfmu.builder import FmuBuilder
-
     from . import bus
 
     output = Path(output)
@@ -108,16 +105,7 @@ def build_bus_fmu(output: str | Path) -> Path:
         tmp = Path(tmp)
         script = tmp / f"{BUS_SCRIPT}.py"
         shutil.copy2(HERE / "bus.py", script)
-        raw = tmp / "raw.fmu"
-        saved = set(sys.modules)
-        try:
-            FmuBuilder.build_FMU(script, dest=raw, documentation_folder=None)
-        finally:  # the builder imports the staged script; forget it (its folder is about to go)
-            for name in set(sys.modules) - saved:
-                if name == BUS_SCRIPT:
-                    del sys.modules[name]
-            while str(tmp) in sys.path:
-                sys.path.remove(str(tmp))
+        raw = run_pythonfmu(script, tmp / "raw.fmu", documentation_folder=None)
         shim = tmp / f"{bus.MODEL_IDENTIFIER}.so"
         compile_shim(shim)
         output.parent.mkdir(parents=True, exist_ok=True)
