@@ -253,3 +253,17 @@ def test_input_without_its_effect_is_an_error():
     with pytest.raises(SceneError) as e:
         replace(sc, inputs={"tip_force_x": ((0.0, 1.0),)})
     assert "effect `tip_load` is not on" in str(e.value)
+
+
+def test_declaring_the_effects_again_adds_no_display_unit():
+    """Every FMU instance and every build declares its model's effects again: the tables stay as they were."""
+    from casadi_model.effects import declarations
+    from miura_fmu.fmu import variables
+    from miura_fmu.fmu.units import unit_definitions
+
+    variables.declare(declarations())
+    before = {u: list(d) for u, d in variables.DISPLAY_UNITS.items()}
+    variables.declare(declarations())
+    variables.declare(declarations())
+    assert variables.DISPLAY_UNITS == before
+    assert unit_definitions(["kg/m3"], {"kg/m3": [("g/m3", 1e3, 0.0)] * 2})["kg/m3"][1] == [("g/m3", 1e3, 0.0)]

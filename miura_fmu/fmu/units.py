@@ -60,6 +60,8 @@ def unit_definitions(units, extra_display: dict[str, list[tuple[str, float, floa
         if u in (None, "1"):
             continue
         displays = list(DISPLAY.get(u, []))
-        displays += [d for d in extra.get(u, []) if d[0] not in {x[0] for x in displays}]
+        for d in extra.get(u, []):
+            if d[0] not in {x[0] for x in displays}:
+                displays.append(d)
         out[u] = (base_exponents(u), displays)
     return out

@@ -70,7 +70,10 @@ def declare(declarations: Iterable[EffectDeclaration | Mapping[str, Any]]) -> No
         for p in d.parameters:
             (TUNABLE.add if p.tunable else TUNABLE.discard)(p.name)
             if p.display:
-                DISPLAY_UNITS.setdefault(p.unit, []).append((p.display[0], float(p.display[1]), 0.0))
+                shown = DISPLAY_UNITS.setdefault(p.unit, [])
+                entry = (p.display[0], float(p.display[1]), 0.0)
+                if entry not in shown:  # declaring again (each instance, each build) adds nothing
+                    shown.append(entry)
         for i in d.inputs:
             INPUT_INFO[i.name] = (i.unit, i.description)
         for o in d.outputs:
