@@ -27,6 +27,7 @@ import casadi as ca
 
 from .effects import accounts, declarations, normalize_effects
 from .lagrangian import SymbolicModel, build_model
+from .layout import output_layout
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SOLVER_SOURCE = PACKAGE_DIR / "csrc" / "miura_solvers.c"
@@ -39,7 +40,8 @@ LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 #: CasADi's code generator settings for every generated file
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 
-GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices")
+GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices", "start", "reference",
+             "derived")
 
 
 def cache_root() -> Path:
@@ -137,6 +139,9 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         f"#define MIURA_NY {n_out}",
         f"#define MIURA_NK {model.functions['kinematics'].size1_out(0)}",
         f"#define MIURA_NV {n_vert}",
+        f"#define MIURA_NS {model.functions['start'].size1_in(0)}",
+        f"#define MIURA_NR {model.functions['reference'].size1_out(0)}",
+        f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
         *([] if jacobian else _jacobian_stub(model.functions["jacobian"])),
         f'#include "{SOLVER_SOURCE.as_posix()}"',
         "",
@@ -245,7 +250,7 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
             "n_state": model.n_state, "param_names": list(model.param_names),
             "input_names": list(model.input_names), "quad_names": list(model.quad_names),
             "output_names": list(model.output_names), "state_names": model.state_names(),
-            "outputs": model.output_layout(),
+            "derived_names": list(model.derived_names), **output_layout(model),
             "declarations": [d.as_dict() for d in declarations(effects)],
             "accounts": [{"name": a.name, "sign": a.sign, "description": a.description, "unit": a.unit}
                          for a in accounts(effects) if a.name in model.quad_names],

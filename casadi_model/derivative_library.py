@@ -33,7 +33,8 @@ DERIVATIVE_TREE = ("jac", "fwd", "fwd.fwd")
 
 
 def derivative_functions(model: SymbolicModel) -> list:
-    """``f``, ``jac_f``, ``fwd1_f`` and ``fwd1_fwd1_f`` for every function of DERIVATIVE_FUNCTIONS."""
+    """``f``, ``jac_f``, ``fwd1_f`` and ``fwd1_fwd1_f`` for every function of DERIVATIVE_FUNCTIONS, and
+    the start state ``start``."""
     e = model.expr
     q, qd, p = e["q"], e["qd"], e["p"]
     tip = ca.Function("mz_tip", [q, p], [e["tip"]], ["q", "p"], ["tip"], CSE)
@@ -53,7 +54,7 @@ def derivative_functions(model: SymbolicModel) -> list:
             for step in spec.split("."):
                 g = {"jac": lambda h: h.jacobian(), "fwd": lambda h: h.forward(1), "adj": lambda h: h.reverse(1)}[step](g)
             out.append(g)
-    return out
+    return out + [model.functions["start"]]  # the start state x0(s, p), no derivatives needed
 
 
 
@@ -86,7 +87,7 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
         t3 = time.perf_counter()
         meta = {"key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
                 "n_dof": model.n_dof, "param_names": list(model.param_names), "input_names": list(model.input_names),
-                "functions": {k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS},
+                "functions": {**{k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS}, "start": "mz_start"},
                 "instructions": sizes, "compile_seconds": times, "time_symbolic": t1 - t0, "time_codegen": t2 - t1,
                 "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,
                 "casadi_version": ca.__version__, "compiler": compiler(), "cflags": DERIVATIVE_CFLAGS}

@@ -357,7 +357,7 @@ def problem_for_scene(scene, settings: DesignSettings, q_final_guess=None) -> Da
     model = design_model(P.N, scene.effects)
     Pd = P if P.per_half_cell or "transverse" not in scene.effects else P.replace(c0=[P.c0] * (2 * P.N))
     p = np.array(Pd.values_for(model.param_names))
-    x0 = np.array(P.start_state(model.n_dof))
+    x0 = np.array(model.functions["start"](P.start_values(model.n_dof), p)).ravel()[:2 * model.n_dof]  # (q, q')
     return DampingProblem(model, p, x0, settings, q_final_guess=q_final_guess)
 
 

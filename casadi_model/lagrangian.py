@@ -18,7 +18,10 @@ The generated functions (all dense, column-major, see `codegen`):
     force(q, qd, p, u)    -> f                       (n)
     power(q, qd, p, u)    -> dE/dt                   (nq)
     jacobian(q, qd, a, p, u) -> d(f - M a)/dq, df/dqd, dP/dq, dP/dqd   (a held fixed)
-    outputs(q, qd, p, u)  -> theta(2N), omega(2N), x(2N), y(2N), T, V
+    outputs(q, qd, p, u)  -> theta(2N), omega(2N), x(2N), y(2N), T, V, the effects' outputs
+    start(s, p)           -> x0                      (the start state; `derived`)
+    reference(x, p)       -> r                       (the start reference: positions, T + V)
+    derived(x, p, r)      -> accounts, energy residual, dx, dy, tip (`derived`)
     vertices(q, p)        -> positions of vertices (i,1..4), i = 0..2N, for pictures
 """
 from __future__ import annotations
@@ -27,6 +30,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
+from .derived import build_derived
 from .effects import BASE_PARAMETERS, EFFECTS, Output, accounts, normalize_effects
 from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
 from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
@@ -78,6 +82,9 @@ class SymbolicModel:
     functions: dict = field(default_factory=dict)
     expr: dict = field(default_factory=dict)
     per_half_cell: tuple[str, ...] = ()
+    #: the outputs of ``derived`` (accounts, energy balance, displacements, tip) and those equal to an output
+    derived_names: tuple[str, ...] = ()
+    same_as: dict = field(default_factory=dict)
 
     @property
     def n_half_cells(self) -> int:
@@ -93,31 +100,6 @@ class SymbolicModel:
         else:
             qn = [f"theta[{i}]" for i in range(1, self.n_dof + 1)]
         return qn + [f"d/dt({n})" for n in qn] + list(self.quad_names)
-
-    def output_layout(self) -> list[dict]:
-        """Every output of the generated ``outputs`` function: name, offset, size, unit, meaning and
-        what it depends on, from CasADi's structural sparsity: ``state`` (``q``/``qd``: through the
-        coordinates or the rates), ``parameters`` and ``inputs`` (direct feedthrough) by name."""
-        f = self.functions["outputs"]
-        sp = [f.jac_sparsity(0, i) for i in range(4)]  # d y / d (q, qd, p, u)
-        names = [self.param_names, self.input_names]
-        rows = [[set(s.get_triplet()[0]) for s in sp[:2]]] + [None]
-        deps_p = [[] for _ in self.output_names]
-        deps_u = [[] for _ in self.output_names]
-        for j, (spj, acc) in enumerate(((sp[2], deps_p), (sp[3], deps_u))):
-            r, c = spj.get_triplet()
-            for ri, ci in zip(r, c):
-                acc[ri].append(names[j][ci])
-        units = output_units(self.effects)
-        out = []
-        for k, name in enumerate(self.output_names):
-            unit, desc = units.get(name.partition("[")[0], ("1", ""))
-            index = name.partition("[")[2].rstrip("]")
-            out.append({"name": name, "offset": k, "size": 1, "unit": unit, "description": desc.replace("{i}", index),
-                        "state": [s for s, dep in zip(("q", "qd"), (k in rows[0][0], k in rows[0][1])) if dep],
-                        "parameters": sorted(set(deps_p[k]), key=self.param_names.index),
-                        "inputs": sorted(set(deps_u[k]), key=self.input_names.index)})
-        return out
 
     def ode(self) -> ca.Function:
         """x' = F(x, p, u) with the mass matrix solved symbolically (MX, for checks and CVODES)."""
@@ -142,15 +124,6 @@ CORE_OUTPUTS = (
     Output("T", "J", "kinetic energy"),
     Output("V", "J", "potential energy (creases, and the potentials of the effects built in)"),
 )
-
-
-def output_units(effects) -> dict[str, tuple[str, str]]:
-    """(unit, meaning) of the outputs by base name: the core ones and those the effects declare."""
-    out = {o.name: (o.unit, o.description) for o in CORE_OUTPUTS}
-    for e in normalize_effects(effects):
-        for o in EFFECTS[e].declaration.outputs:
-            out[o.name] = (o.unit, o.description)
-    return out
 
 
 def check_per_half_cell(N: int, effects, per_half_cell) -> tuple[str, ...]:
@@ -336,6 +309,8 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
             verts += list(c)
     verts = ca.densify(ca.vertcat(*[ca.SX(v) for v in verts]))
 
+    derived = build_derived(N, q, qd, psym, xs[1:], ys[1:], T, V,
+                            [(a.name, a.sign) for a in accounts(effects) if a.name in quad_names])
     ins4 = [q, qd, psym, usym]
     names4 = ["q", "qd", "p", "u"]
     F = {
@@ -348,12 +323,14 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
         "kinematics": ca.Function("mz_kinematics", [q, qd, psym], [kinematics], ["q", "qd", "p"], ["y"], CSE),
         "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"], CSE),
         "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"], CSE),
+        **derived["functions"],
     }
     return SymbolicModel(
         N=N, effects=effects, param_names=tuple(pnames), input_names=tuple(unames),
         quad_names=tuple(quad_names), output_names=tuple(output_names), n_dof=n, functions=F,
+        derived_names=tuple(derived["names"]), same_as=derived["same_as"],
         expr={"T": T, "V": V, "R": R, "M": M, "f": f, "q": q, "qd": qd, "p": psym, "u": usym,
-              "tip": ca.vertcat(xs[-1], ys[-1]), "P": P, "r_cm": ctx.r_cm, "total_mass": ctx.total_mass,
+              "tip": ca.vertcat(xs[-1], ys[-1]), "derived": derived["expressions"], "P": P, "r_cm": ctx.r_cm, "total_mass": ctx.total_mass,
               "F_ext": ca.vertcat(*[sum(f[c] for f in ctx.external_forces) if ctx.external_forces else 0
                                     for c in range(3)])},
         per_half_cell=per_half_cell,

@@ -359,21 +359,19 @@ class TubeParameters:
         """The parameters given per half-cell (the model is built with ``name[1..2N]`` for them)."""
         return tuple(n for n in PER_HALF_CELL if isinstance(getattr(self, n), tuple))
 
-    def start_state(self, n_dof: int, n_quadratures: int = 0) -> list[float]:
-        """The start state x(0) = (q, q', E = 0) of a model with `n_dof` coordinates: theta_init and
-        theta_dot_init per half-cell (2N DOF) or, in the rigid-folding model (one DOF), their common
-        value; per-half-cell values are then an error."""
+    def start_values(self, n_dof: int) -> list[float]:
+        """The start vector s of a model with `n_dof` coordinates: theta_init[1..2N], then
+        theta_dot_init[1..2N] (the generated start state ``mz_start`` maps it to x(0), see
+        `casadi_model.derived`). The rigid-folding model (one DOF) takes their common value;
+        per-half-cell values are then an error."""
         th, thd = list(self.theta_init), list(self.theta_dot_init)
         if n_dof == 1:
             if len(set(th)) > 1 or len(set(thd)) > 1:
                 raise ValueError("without the `transverse` effect all half-cells fold alike: `theta_init` and "
                                  "`theta_dot_init` must be uniform (one number), got per-half-cell values")
-            q, qd = th[:1], thd[:1]
-        elif n_dof == 2 * self.N:
-            q, qd = th, thd
-        else:
+        elif n_dof != 2 * self.N:
             raise ValueError(f"a model with {n_dof} coordinates does not fit N = {self.N} (it has 1 or 2N = {2 * self.N})")
-        return q + qd + [0.0] * n_quadratures
+        return th + thd
 
     def values_for(self, names: Sequence[str]) -> list[float]:
         """The numeric parameter vector in the order a generated model expects."""

@@ -25,14 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-#: the integration methods (what `SolverOptions.method` accepts; their codes come from the library)
-METHOD_INFO = {
-    "rk4": "classical fixed-step Runge-Kutta 4 (the paper's method; step `h`)",
-    "dopri5": "adaptive explicit Dormand-Prince 5(4) (non-stiff)",
-    "rodas4": "adaptive L-stable Rosenbrock RODAS4 with the exact Jacobian (stiff)",
-}
-#: methods that run in process only, beside those of the compiled library (METHOD_INFO); never in the FMU
-IN_PROCESS_METHODS = {"cvode": "SUNDIALS CVODE, variable-order BDF over the compiled model (miura_fmu.cvode)"}
+from .solver_options import IN_PROCESS_METHODS, METHOD_INFO, OPTION_RULES, SolverOptionError, SolverOptions
+
 #: what each solver status means, by the library's name of it (its code comes from the library)
 STATUS_INFO = {
     "ok": "success",
@@ -62,77 +56,6 @@ class SolverError(RuntimeError):
         self.status = status
         self.message = message
         super().__init__(f"{where}: {message}")
-
-
-class SolverOptionError(ValueError):
-    """A solver option out of its range: `name` (the `SolverOptions` field), `value`, `rule` (what is valid)."""
-
-    def __init__(self, name: str, value, rule: str):
-        self.name, self.value, self.rule = name, value, rule
-        super().__init__(f"solver option `{name}` = {value!r} is invalid: it must be {rule}")
-
-
-#: what each solver option must be: the one set of rules, for every caller (scenes, the CLI, the FMU)
-OPTION_RULES = {
-    "method": "one of " + ", ".join([*METHOD_INFO, *IN_PROCESS_METHODS]),
-    "rtol": "a finite number in [1e-14, inf): > 0, and >= 1e-14 (double precision)",
-    "atol": "a finite number > 0",
-    "h": "a finite number of seconds > 0",
-    "h_max": "a finite number of seconds >= 0 (0: no limit)",
-    "max_steps": "a whole number >= 1",
-    "h_init": "a finite number of seconds >= 0 (0: automatic)",
-    "dense": "True or False",
-}
-
-
-def _option_ok(name: str, v) -> bool:
-    if name == "method":
-        return isinstance(v, str) and (v in METHOD_INFO or v in IN_PROCESS_METHODS)
-    if name == "dense":
-        return isinstance(v, (bool, np.bool_))
-    if isinstance(v, bool):
-        return False
-    if name == "max_steps":
-        return isinstance(v, (int, np.integer)) and v >= 1
-    if not isinstance(v, (int, float)) or not math.isfinite(v):
-        return False
-    return v >= 1e-14 if name == "rtol" else v >= 0 if name in ("h_max", "h_init") else v > 0
-
-
-@dataclass(frozen=True)
-class SolverOptions:
-    """Integration options. `rtol`/`atol` for the adaptive methods, `h` the RK4 step (s).
-
-    `dense` (adaptive methods): True integrates continuously over the whole output grid and
-    interpolates the outputs (DOPRI5's order-4 continuous extension, RODAS4's order-3 one), so the
-    output grid does not limit the step size; False stops the integrator at every output time (what
-    the FMU does when its master changes an input at every communication point). RK4 is fixed-step and always stops at output times.
-    `max_steps` counts per output interval with dense = False, per run with dense = True.
-    The fields are the names of the library's options vector (`SolverLayout.options`); `OPTION_RULES`
-    says what each must be.
-    """
-
-    method: str = "dopri5"
-    rtol: float = 1e-8
-    atol: float = 1e-10
-    h: float = 1e-4
-    h_max: float = 0.0
-    max_steps: int = 10_000_000
-    h_init: float = 0.0
-    dense: bool = True
-
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not _option_ok(f.name, v):
-                if f.name == "dense":
-                    raise TypeError(f"solver option `dense` = {v!r} is invalid: it must be {OPTION_RULES['dense']}")
-                raise SolverOptionError(f.name, v, OPTION_RULES[f.name])
-
-    def vector(self) -> np.ndarray:
-        """The C options vector: the fields in order (each loaded library's `SolverLayout.options` is
-        checked to be these names in this order)."""
-        return np.array([float(getattr(self, f.name)) for f in fields(self) if f.name != "method"])
 
 
 @dataclass(frozen=True)
@@ -188,25 +111,22 @@ class CompiledModel:
         self.lib = ctypes.CDLL(str(folder / self.meta["library"]))
         L = self.lib
         L.miura_new.restype = ctypes.c_void_p
-        L.miura_free.argtypes = L.miura_reset.argtypes = [ctypes.c_void_p]
-        L.miura_integrate.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, _dp, _dp, _dp, _dp]
-        L.miura_advance.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                                    _dp, _dp, _dp, _dp, ctypes.c_int]
-        L.miura_cosim_bind.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, _dp, _dp, _dp, _dp]
-        L.miura_cosim_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                                       ctypes.c_int]
-        L.miura_cosim_outputs.argtypes = L.miura_cosim_kinematics.argtypes = [ctypes.c_void_p]
-        L.miura_kinematics.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
-        L.miura_simulate.argtypes = [ctypes.c_void_p, ctypes.c_int, _dp, ctypes.c_int, _dp, _dp, _dp, _dp, _dp,
-                                     ctypes.POINTER(ctypes.c_int)]
-        for name in ("miura_rhs", "miura_jac", "miura_outputs"):
-            getattr(L, name).argtypes = [ctypes.c_void_p, _dp, _dp, _dp, _dp]
-        L.miura_vertices.argtypes = [ctypes.c_void_p, _dp, _dp, _dp]
-        L.miura_carry_get.argtypes = L.miura_carry_set.argtypes = [ctypes.c_void_p, _dp]
-        dims = (ctypes.c_int * 10)()
+        vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+        for name, args in (("miura_free", [vp]), ("miura_reset", [vp]), ("miura_integrate", [vp, i, d, d, _dp, _dp, _dp, _dp]),
+                           ("miura_advance", [vp, i, d, d, d, _dp, _dp, _dp, _dp, i]),
+                           ("miura_cosim_bind", [vp, i, _dp, _dp, _dp, _dp, _dp]), ("miura_cosim_step", [vp, d, d, d, i]),
+                           ("miura_cosim_outputs", [vp]), ("miura_cosim_kinematics", [vp]),
+                           ("miura_kinematics", [vp, _dp, _dp, _dp]), ("miura_vertices", [vp, _dp, _dp, _dp]),
+                           ("miura_simulate", [vp, i, _dp, i, _dp, _dp, _dp, _dp, _dp, ctypes.POINTER(i)]),
+                           ("miura_rhs", [vp, _dp, _dp, _dp, _dp]), ("miura_jac", [vp, _dp, _dp, _dp, _dp]),
+                           ("miura_outputs", [vp, _dp, _dp, _dp, _dp]), ("miura_start", [vp, _dp, _dp, _dp]),
+                           ("miura_reference", [vp, _dp, _dp, _dp]), ("miura_derived", [vp, i, _dp, _dp, _dp, _dp]),
+                           ("miura_carry_get", [vp, _dp]), ("miura_carry_set", [vp, _dp])):
+            getattr(L, name).argtypes = args
+        dims = (ctypes.c_int * 13)()
         L.miura_dims(dims)
         (self.n_dof, self.n_quad, self.n_param, self.n_input, self.n_out, self.n_vert, self.n_state, self.n_carry,
-         self.n_mon, self.n_kin) = list(dims)
+         self.n_mon, self.n_kin, self.n_start, self.n_ref, self.n_derived) = list(dims)
         if self.n_dof != self.meta["n_dof"] or self.n_param != len(self.meta["param_names"]):
             raise RuntimeError(f"compiled model in {folder} does not match its meta.json")
         self.layout = SolverLayout.read(L, folder, self.n_mon)
@@ -218,6 +138,7 @@ class CompiledModel:
         self.input_names = tuple(self.meta["input_names"])
         self.quad_names = tuple(self.meta["quad_names"])
         self.output_names = tuple(self.meta["output_names"])
+        self.derived_names = tuple(self.meta["derived_names"])
         # the stiff solver's Jacobian: linked in (the FMU), or a second library bound on first use
         self._jacobian_lib = None
         if self.meta.get("jacobian", "linked") == "separate":
@@ -321,47 +242,61 @@ class Instance(Closing):
             raise ValueError(f"`{what}` must have {n} values, got {a.size}")
         return a
 
-    def _call(self, fname: str, size: int, x, p, u) -> np.ndarray:
+    def _eval(self, fname: str, size: int, *args) -> np.ndarray:
         """The one place that calls an evaluation function of the library; a status becomes SolverError."""
-        m = self.model
-        x, p, u = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p"), self._vec(u, m.n_input, "u")
         out = np.empty(size)
-        st = getattr(m.lib, fname)(self._ws, _ptr(x), _ptr(p), _ptr(u if u.size else np.zeros(1)), _ptr(out))
+        st = getattr(self.model.lib, fname)(self._ws, *[_ptr(a if a.size else np.zeros(1)) for a in args], _ptr(out))
         if st:
-            raise SolverError(st, fname, m.layout.status_message(st))
+            raise SolverError(st, fname, self.model.layout.status_message(st))
         return out
+
+    def _xpu(self, x, p, u=None) -> list:
+        m = self.model
+        return [self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p")] + (
+            [] if u is None else [self._vec(u, m.n_input, "u")])
 
     def rhs(self, x, p, u=()) -> np.ndarray:
         """x' = F(x, p, u)."""
-        return self._call("miura_rhs", self.model.n_state, x, p, u)
+        return self._eval("miura_rhs", self.model.n_state, *self._xpu(x, p, u))
 
     def jacobian(self, x, p, u=()) -> np.ndarray:
         """dF/dx (n_state x n_state)."""
         self.model.ensure_jacobian()
         n = self.model.n_state
-        return self._call("miura_jac", n * n, x, p, u).reshape(n, n, order="F")
+        return self._eval("miura_jac", n * n, *self._xpu(x, p, u)).reshape(n, n, order="F")
 
     def outputs(self, x, p, u=()) -> np.ndarray:
-        """theta, omega, x[i], y[i] of vertices (i,1), T, V (see meta 'output_names')."""
-        return self._call("miura_outputs", self.model.n_out, x, p, u)
+        """theta, omega, x[i], y[i] of vertices (i,1), T, V and the effects' outputs (meta 'output_names')."""
+        return self._eval("miura_outputs", self.model.n_out, *self._xpu(x, p, u))
 
     def kinematics(self, x, p) -> np.ndarray:
         """The leading outputs theta, omega, x[i], y[i] alone (4 x 2N values, no energies)."""
-        m = self.model
-        x, p = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p")
-        out = np.empty(m.n_kin)
-        st = m.lib.miura_kinematics(self._ws, _ptr(x), _ptr(p), _ptr(out))
-        if st:
-            raise SolverError(st, "miura_kinematics", m.layout.status_message(st))
-        return out
+        return self._eval("miura_kinematics", self.model.n_kin, *self._xpu(x, p))
 
     def vertices(self, x, p) -> np.ndarray:
         """Vertices (i,j), j = 1..4, i = 0..2N: array (4, 2N+1, 3)."""
+        return self._eval("miura_vertices", self.model.n_vert, *self._xpu(x, p)).reshape(4, 2 * self.model.N + 1, 3)
+
+    def start_state(self, s, p) -> np.ndarray:
+        """x0 from the start values s (meta 'start_names': theta_init[1..2N], theta_dot_init[1..2N]), p."""
         m = self.model
-        x, p = self._vec(x, m.n_state, "x"), self._vec(p, m.n_param, "p")
-        out = np.empty(m.n_vert)
-        m.lib.miura_vertices(self._ws, _ptr(x), _ptr(p), _ptr(out))
-        return out.reshape(4, 2 * m.N + 1, 3)
+        return self._eval("miura_start", m.n_state, self._vec(s, m.n_start, "s"), self._vec(p, m.n_param, "p"))
+
+    def reference(self, x0, p) -> np.ndarray:
+        """The start reference r of the start state x0: the positions x[i], y[i] and T + V."""
+        return self._eval("miura_reference", self.model.n_ref, *self._xpu(x0, p))
+
+    def derived(self, X, p, r) -> np.ndarray:
+        """The derived outputs (``model.derived_names``: energy accounts and residual, dx, dy, the tip) at
+        the states X (one per row) against the start reference r: array (rows of X, n_derived)."""
+        m = self.model
+        X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
+        if X.shape[1] != m.n_state:
+            raise ValueError(f"`X` must have {m.n_state} columns (the state), got {X.shape[1]}")
+        D = np.empty((X.shape[0], m.n_derived))
+        m.lib.miura_derived(self._ws, X.shape[0], _ptr(X), _ptr(self._vec(p, m.n_param, "p")),
+                            _ptr(self._vec(r, m.n_ref, "r")), _ptr(D))
+        return D
 
     # -- integration ------------------------------------------------------------------------
     def integrate(self, t0: float, t1: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
@@ -398,3 +333,7 @@ class Instance(Closing):
         if r + 1 < t.size:
             X[r + 1:] = np.nan
         return X, Y, int(st), r
+
+
+__all__ = ["Closing", "CompiledModel", "IN_PROCESS_METHODS", "Instance", "METHOD_INFO", "OPTION_RULES", "STATUS_INFO",
+           "SolverError", "SolverLayout", "SolverOptionError", "SolverOptions"]

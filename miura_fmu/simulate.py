@@ -33,8 +33,13 @@ def model_library(N: int, effects, per_half_cell=()) -> Path:
 
 
 def initial_state(scene: Scene, model: CompiledModel) -> np.ndarray:
-    """x(0) of the scene for this compiled model (`TubeParameters.start_state`)."""
-    return np.array(scene.params.start_state(model.n_dof, model.n_state - 2 * model.n_dof))
+    """x(0) of the scene for this compiled model: the generated start state of the scene's start
+    values (`TubeParameters.start_values`) and parameters."""
+    inst = model.instance()
+    try:
+        return inst.start_state(scene.params.start_values(model.n_dof), scene.params.values_for(model.param_names))
+    finally:
+        inst.close()
 
 
 @dataclass
@@ -60,6 +65,9 @@ class SimulationResult:
     outputs: dict = field(default_factory=dict)  # further outputs of the effects by name
     #: the energy accounts of the model: name -> (E(t), sign in the balance T + V + sum(sign E) = const)
     accounts: dict = field(default_factory=dict)
+    #: the generated derived outputs by name (meta.json's ``derived``): the accounts, energy_residual,
+    #: dx[i], dy[i] (since the start), tip_x, tip_y, length
+    derived: dict = field(default_factory=dict)
 
     def __post_init__(self):
         z = np.zeros_like(self.T)
@@ -83,7 +91,9 @@ class SimulationResult:
     @property
     def energy_residual(self) -> np.ndarray:
         """(T + V + sum(sign E))(t) - (T + V)(0), J, over the model's energy accounts E with their
-        signs (E_dissipated, E_contact: +1; W_external: -1)."""
+        signs (E_dissipated, E_contact: +1; W_external: -1): the generated output when there is one."""
+        if "energy_residual" in self.derived:
+            return self.derived["energy_residual"]
         if self.accounts:
             E = self.T + self.V + sum(sign * v for v, sign in self.accounts.values())
         else:
@@ -258,9 +268,13 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     xs = np.hstack([np.zeros((nt, 1)), per_cell("x")])
     ys = np.hstack([np.zeros((nt, 1)), per_cell("y")])
     Tk, Vp = Y[:, col["T"]], Y[:, col["V"]]
-    qn = list(model.quad_names)
-    accounts = {a["name"]: (X[:, 2 * model.n_dof + qn.index(a["name"])], float(a["sign"]))
-                for a in model.meta["accounts"]}
+    ev = model.instance()  # the derived outputs against the start reference (generated, one foreign call)
+    try:
+        D = ev.derived(X, p, ev.reference(X[0], p))
+    finally:
+        ev.close()
+    derived = {nm: D[:, k] for k, nm in enumerate(model.derived_names)}
+    accounts = {a["name"]: (derived[a["name"]], float(a["sign"])) for a in model.meta["accounts"]}
     acc = {a: (accounts[a][0] if a in accounts else np.zeros(nt)) for a in ("E_dissipated", "E_contact", "W_external")}
     core = ("theta", "omega", "x", "y", "T", "V")
     extra = {nm: Y[:, k] for nm, k in col.items() if nm.partition("[")[0] not in core}
@@ -285,7 +299,7 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
                             E_dissipated=acc["E_dissipated"], status=st, message=message, stats=stats,
                             wall_time=wall, indexes=idx, events=events, warnings=warnings,
                             E_contact=acc["E_contact"], W_external=acc["W_external"], outputs=extra,
-                            accounts=accounts)
+                            accounts=accounts, derived=derived)
 
 
 __all__ = ["simulate", "SimulationResult", "model_library", "initial_state"]

@@ -14,6 +14,10 @@ library functions with the workspace bound (`Instance.entry`), so a caller's ste
     advance(t, t_target, t_cap, restart) -> status     x(t) becomes x(t_target) (miura_advance)
     evaluate_outputs() -> status                       y = the outputs at (x, p, u)
     evaluate_kinematics() -> status                    the leading n_kin outputs alone
+    evaluate_derived() -> status                       d = the derived outputs at (x, p) against r
+
+`start(s)` sets x to the generated start state of the start values s and r to its start reference
+(the positions and T + V the derived outputs dx, dy and energy_residual are measured from).
 
 Steps end at t_cap at the latest. Without `restart` the adaptive methods go on from the lead point
 and interpolate x(t_target); `restart` (something the right-hand side depends on changed at t)
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -36,23 +41,22 @@ _DP = ctypes.POINTER(ctypes.c_double)
 class Stepper:
     """One workspace of `model` with its bound arrays, options and carried integrator state.
 
-    `y`: the array the outputs are written into (float64, contiguous, ``model.n_out`` values; e.g. a
-    view of a caller's value table), or None for an array of its own.
+    `y`, `d`: the arrays the outputs and the derived outputs are written into (float64, contiguous,
+    ``model.n_out`` and ``model.n_derived`` values; e.g. views of a caller's value table), or None for
+    arrays of their own.
     """
 
-    def __init__(self, model: CompiledModel, options: SolverOptions, y: np.ndarray | None = None):
+    def __init__(self, model: CompiledModel, options: SolverOptions, y: np.ndarray | None = None,
+                 d: np.ndarray | None = None):
         if not isinstance(options, SolverOptions):
             raise TypeError(f"`options` must be a SolverOptions, got {type(options).__name__}")
-        if y is None:
-            y = np.zeros(model.n_out)
-        elif not (isinstance(y, np.ndarray) and y.dtype == np.float64 and y.shape == (model.n_out,)
-                  and y.flags.c_contiguous and y.flags.writeable):
-            raise ValueError(f"`y` must be a writeable contiguous float64 array of {model.n_out} values")
+        y, d = _buffer("y", y, model.n_out), _buffer("d", d, model.n_derived)
         self.model = model
         self.x = np.zeros(model.n_state)
         self.p = np.zeros(model.n_param)
         self.u = np.zeros(max(model.n_input, 1))
-        self.y = y
+        self.r = np.zeros(model.n_ref)
+        self.y, self.d = y, d
         self._opts = np.zeros(len(model.layout.options))
         self._inst = model.instance()
         entry = self._inst.entry
@@ -60,6 +64,9 @@ class Stepper:
         self.evaluate_outputs = entry("miura_cosim_outputs")
         self.evaluate_kinematics = entry("miura_cosim_kinematics")
         self._bind_entry = entry("miura_cosim_bind")
+        ptr = (lambda a: a.ctypes.data_as(_DP))
+        self.evaluate_derived = functools.partial(entry("miura_derived"), 1, ptr(self.x), ptr(self.p), ptr(self.r),
+                                                  ptr(self.d))
         self.options = options
         self._use(options)
 
@@ -98,6 +105,14 @@ class Stepper:
         """The library's code of the current method."""
         return self.model.methods[self.options.method]
 
+    # -- the start -------------------------------------------------------------------------
+    def start(self, s) -> None:
+        """x = the start state of the start values s (``model`` meta 'start_names') and the parameters
+        p, r = its start reference; the integrator starts over (`reset`)."""
+        self.x[:] = self._inst.start_state(s, self.p)
+        self.r[:] = self._inst.reference(self.x, self.p)
+        self.reset()
+
     # -- the carried state -----------------------------------------------------------------
     def reset(self) -> None:
         """Forget the lead point, the step size, the monitors and the work counters."""
@@ -114,14 +129,15 @@ class Stepper:
         return self._inst.monitors()
 
     def save(self) -> dict:
-        """Everything needed to go on exactly (JSON-ready: floats round-trip): x, u, the options, the carry."""
-        return {"x": self.x.tolist(), "u": self.u.tolist(), "solver": dataclasses.asdict(self.options),
-                "carry": self._inst.carry().tolist()}
+        """Everything needed to go on exactly (JSON-ready: floats round-trip): x, u, the start reference,
+        the options, the carry."""
+        return {"x": self.x.tolist(), "u": self.u.tolist(), "r": self.r.tolist(),
+                "solver": dataclasses.asdict(self.options), "carry": self._inst.carry().tolist()}
 
     def restore(self, state: dict) -> None:
         """Go back to a state of `save` (of a stepper of the same model); p is the caller's to set."""
         m = self.model
-        sizes = {"x": m.n_state, "u": self.u.size, "carry": m.n_carry}
+        sizes = {"x": m.n_state, "u": self.u.size, "r": m.n_ref, "carry": m.n_carry}
         for key, n in sizes.items():
             if len(state[key]) != n:
                 raise ValueError(f"the saved state has {len(state[key])} values of `{key}`, this model {n}: "
@@ -131,11 +147,24 @@ class Stepper:
             self._use(options)
         self.x[:] = state["x"]
         self.u[:] = state["u"]
+        self.r[:] = state["r"]
         self._inst.set_carry(np.array(state["carry"], dtype=float))
 
     def close(self) -> None:
         """Free the workspace (the entry points are unusable afterwards)."""
-        self.advance = self.evaluate_outputs = self.evaluate_kinematics = self._bind_entry = None
+        self.advance = self.evaluate_outputs = self.evaluate_kinematics = self.evaluate_derived = None
+        self._bind_entry = None
         self._inst.close()
+
+
+def _buffer(name: str, a: np.ndarray | None, n: int) -> np.ndarray:
+    """`a` if it is a writeable contiguous float64 array of n values, a new one if None."""
+    if a is None:
+        return np.zeros(n)
+    if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous
+            and a.flags.writeable):
+        raise ValueError(f"`{name}` must be a writeable contiguous float64 array of {n} values")
+    return a
+
 
 __all__ = ["Stepper"]

@@ -107,6 +107,21 @@ def test_model_structure_lists_the_feedthrough(mds):
         assert all(u.dependencies == [] for u in mds[key].outputs)
 
 
+def test_initial_unknowns_come_from_the_generated_start(mds):
+    """The start values' dependencies are the generated functions' sparsity composed with the
+    generated start state: displacements, accounts and the balance start at 0 (depend on nothing),
+    the tip on theta_init and the geometry, not on stiffness or damping."""
+    for key in ("boom-on-spacecraft", "paper-nominal"):
+        init = {u.variable.name: {d.name for d in u.dependencies} for u in mds[key].initialUnknowns}
+        for name in ("dx[1]", "dy[12]", "energy_residual", "E_dissipated"):
+            assert init[name] == set(), (key, name, init[name])
+        assert {"theta_init", "b", "gamma_A"} <= init["tip_x"] and not {"k", "mu", "c0"} & init["tip_x"]
+        assert init["tip_x"] == init["x[12]"] and init["fold_through"] == {"theta_init"} == init["theta[1]"]
+        assert "theta_init" not in init["E_dissipated"] and {"k", "theta_init"} <= init["V"]
+    init = {u.variable.name: {d.name for d in u.dependencies} for u in mds["boom-on-spacecraft"].initialUnknowns}
+    assert init["W_external"] == set() and set(INPUTS) <= init["base_force_x"]
+
+
 # -- (2) inputs held constant: the FMU equals simulate() ---------------------------------------
 CONSTANT = {"tip_force_x": 0.002, "tip_force_y": -0.003, "base_acc_x": 0.3, "base_acc_y": -0.2}
 

@@ -12,9 +12,11 @@
  *             [ dP/dq        dP/dq'       0 ]
  *
  * This file is included by the generated glue, which defines MIURA_N (DOF), MIURA_NQ, MIURA_NP,
- * MIURA_NU, MIURA_NY, MIURA_NK, MIURA_NV and the generated functions mz_mass, mz_force, mz_power,
- * mz_jacobian, mz_outputs, mz_kinematics (the leading MIURA_NK outputs: theta, omega, x[i], y[i]),
- * mz_vertices (CasADi calling convention).
+ * MIURA_NU, MIURA_NY, MIURA_NK, MIURA_NV, MIURA_NS, MIURA_NR, MIURA_ND and the generated functions
+ * mz_mass, mz_force, mz_power, mz_jacobian, mz_outputs, mz_kinematics (the leading MIURA_NK outputs:
+ * theta, omega, x[i], y[i]), mz_vertices, mz_start (the start state from the MIURA_NS start values),
+ * mz_reference (the MIURA_NR values of the start reference) and mz_derived (the MIURA_ND derived
+ * outputs: energy accounts and balance, displacements, tip) (CasADi calling convention).
  *
  * Dense output (miura_simulate with opts[O_DENSE] = 1, adaptive methods): the integration runs
  * continuously over the whole grid and the states at the output times are interpolated inside the
@@ -117,6 +119,7 @@ static int work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w,
 API int miura_dims(int *out) {
   out[0] = MIURA_N; out[1] = MIURA_NQ; out[2] = MIURA_NP; out[3] = MIURA_NU;
   out[4] = MIURA_NY; out[5] = MIURA_NV; out[6] = NX; out[7] = CARRY_SIZE; out[8] = NMON; out[9] = MIURA_NK;
+  out[10] = MIURA_NS; out[11] = MIURA_NR; out[12] = MIURA_ND;
   return 0;
 }
 
@@ -149,6 +152,9 @@ API ws_t *miura_new(void) {
   work_max(&a, &r, &i, &w, mz_outputs_work);
   work_max(&a, &r, &i, &w, mz_kinematics_work);
   work_max(&a, &r, &i, &w, mz_vertices_work);
+  work_max(&a, &r, &i, &w, mz_start_work);
+  work_max(&a, &r, &i, &w, mz_reference_work);
+  work_max(&a, &r, &i, &w, mz_derived_work);
   ws->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
   ws->res = (casadi_real **)calloc(r + 1, sizeof(void *));
   ws->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
@@ -785,6 +791,29 @@ API int miura_kinematics(ws_t *ws, const double *x, const double *p, double *y) 
 API int miura_vertices(ws_t *ws, const double *x, const double *p, double *v) {
   ws->arg[0] = x; ws->arg[1] = p; ws->res[0] = v;
   if (mz_vertices(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  return ST_OK;
+}
+
+/* the start state x0 (NX values) from the MIURA_NS start values s and the parameters */
+API int miura_start(ws_t *ws, const double *s, const double *p, double *x) {
+  ws->arg[0] = s; ws->arg[1] = p; ws->res[0] = x;
+  if (mz_start(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  return all_finite(x, NX) ? ST_OK : ST_NONFINITE;
+}
+
+/* the start reference r (MIURA_NR values: the positions x[i], y[i] and T + V) of the start state x */
+API int miura_reference(ws_t *ws, const double *x, const double *p, double *r) {
+  ws->arg[0] = x; ws->arg[1] = p; ws->res[0] = r;
+  if (mz_reference(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  return all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
+}
+
+/* the MIURA_ND derived outputs at the states X[k*NX], k < n, against the start reference r, into D[k*ND] */
+API int miura_derived(ws_t *ws, int n, const double *X, const double *p, const double *r, double *D) {
+  for (int k = 0; k < n; ++k) {
+    ws->arg[0] = X + (long)k * NX; ws->arg[1] = p; ws->arg[2] = r; ws->res[0] = D + (long)k * MIURA_ND;
+    if (mz_derived(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  }
   return ST_OK;
 }
 

@@ -36,6 +36,7 @@ from xml.etree import ElementTree as ET
 
 from ..scenes import Scene, load_scene
 from .documentation import MODEL_IDENTIFIER, draw_model_png, write_index_html, write_reference
+from .variables import STATE_PARAMETERS
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = HERE.parent
@@ -106,7 +107,7 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     rt.mkdir()
     (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
     for src in (HERE / "slave.py", HERE / "fmi2.py", HERE / "fmi2_values.py", HERE / "variables.py",
-                PACKAGE / "stepper.py", PACKAGE / "runtime.py"):
+                PACKAGE / "stepper.py", PACKAGE / "runtime.py", PACKAGE / "solver_options.py"):
         shutil.copy2(src, rt / src.name)
     shutil.copy2(ROOT / "casadi_model" / "effects" / "declaration.py", rt / "declaration.py")
     shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
@@ -122,26 +123,28 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
 
 # -- modelDescription post-processing ----------------------------------------------------------
 def output_dependencies(meta: dict) -> dict[str, dict]:
-    """What each FMU output depends on, from the generated outputs' structural sparsity in the
-    model's ``meta.json``: {output: {"inputs": [...] (direct feedthrough), "initial": [...] (the
-    parameters and inputs its start value depends on; ``theta_init`` if it depends on the
-    coordinates), or None for all}}. The outputs the slave derives take their sources' dependencies:
-    tip_x, tip_y and length are x[2N], y[2N]; displacements, energy accounts and the energy
-    residual are 0 at the start and functions of the state."""
-    out: dict[str, dict] = {}
-    for o in meta["outputs"]:
-        initial = list(o["parameters"]) + list(o["inputs"]) + (["theta_init"] if "q" in o["state"] else [])
-        out[o["name"]] = {"inputs": list(o["inputs"]), "initial": initial}
-    n2 = 2 * int(meta["N"])
-    for derived, source in (("tip_x", f"x[{n2}]"), ("tip_y", f"y[{n2}]"), ("length", f"x[{n2}]")):
-        out[derived] = out[source]
-    thetas = [out[f"theta[{i}]"] for i in range(1, n2 + 1)]
-    out["fold_through"] = {"inputs": [], "initial": sorted({d for t in thetas for d in t["initial"]})}
-    zero = {"inputs": [], "initial": []}
-    for i in range(1, n2 + 1):
-        out[f"dx[{i}]"] = out[f"dy[{i}]"] = zero
-    for q in [*meta.get("quad_names", ()), "energy_residual"]:
-        out[q] = zero
+    """What each FMU output depends on, from the generated functions' structural sparsity in the
+    model's ``meta.json`` (``outputs`` and ``derived``): {output: {"inputs": [...] (direct
+    feedthrough), "initial": [...] (the parameters and inputs its start value depends on, through
+    the generated start state)}}. Of the start values, theta_init[i] is the FMU's parameter
+    theta_init; theta_dot_init is fixed at build time (not a variable). fold_through, the FMU's one
+    output not generated (an Integer count of |theta[i]| > pi/2), depends on what the theta do."""
+    start = set(meta["start_names"])
+
+    def fmu_names(names):  # a start value is its FMU parameter (STATE_PARAMETERS) or none
+        out: list[str] = []
+        for nm in names:
+            base = nm.partition("[")[0]
+            nm = base if nm in start and base in STATE_PARAMETERS else None if nm in start else nm
+            if nm is not None and nm not in out:
+                out.append(nm)
+        return out
+
+    out = {o["name"]: {"inputs": list(o["inputs"]), "initial": fmu_names(o["initial"])}
+           for o in [*meta["outputs"], *meta["derived"]]}
+    thetas = [o for o in meta["outputs"] if o["name"].startswith("theta[")]
+    out["fold_through"] = {"inputs": sorted({d for o in thetas for d in o["inputs"]}),
+                           "initial": fmu_names([d for o in thetas for d in o["initial"]])}
     return out
 
 

@@ -17,9 +17,10 @@ validated by `TubeParameters`, solver settings by `SolverOptions` (under the FMU
 `SOLVER_OPTION_OF`). The `Stepper` owns the workspace, the state, the options and everything the
 integrator carries; fmi2DoStep is one call of its ``advance`` (``miura_cosim_step``). The outputs are
 evaluated when read, in three levels: theta, omega, x[i], y[i] (``miura_cosim_kinematics``), all the
-model's outputs (``miura_cosim_outputs``), and the derived ones (dx, dy, the tip, the energy accounts
-and balance). Inputs (``tip_force_*``, ``base_acc_*``) start at the scene schedule's value at t = 0 and
-are held constant over each communication step; the kinematics do not depend on them.
+model's outputs (``miura_cosim_outputs``), and the derived ones (the generated ``mz_derived``: the
+energy accounts and balance, dx, dy against the start reference the stepper keeps). Inputs
+(``tip_force_*``, ``base_acc_*``) start at the scene schedule's value at t = 0 and are held constant
+over each communication step; the kinematics do not depend on them.
 """
 from __future__ import annotations
 
@@ -35,12 +36,12 @@ try:  # inside the FMU: the copies shipped in resources/
     from miura_fmu_rt.params import TubeParameters
     from miura_fmu_rt.runtime import CompiledModel, SolverOptionError, SolverOptions
     from miura_fmu_rt.stepper import Stepper
-    from miura_fmu_rt.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare_model,
+    from miura_fmu_rt.variables import (SOLVER_INFO, STATE_PARAMETERS, declare_model,
                                         is_tunable, variable_info)
 except ImportError:  # in the repository (tests, build-time checks)
     from casadi_model.params import TubeParameters
     from miura_fmu.fmu.fmi2 import FMI_METHODS, Fmi2Adapter, state_from_bytes, state_to_bytes
-    from miura_fmu.fmu.variables import (QUAD_INFO, SOLVER_INFO, STATE_PARAMETERS, declare_model,
+    from miura_fmu.fmu.variables import (SOLVER_INFO, STATE_PARAMETERS, declare_model,
                                          is_tunable, variable_info)
     from miura_fmu.runtime import CompiledModel, SolverOptionError, SolverOptions
     from miura_fmu.stepper import Stepper
@@ -68,56 +69,36 @@ class MiuraTubeEngine:
         self.model = m = CompiledModel.load(res / "model")
         declare_model(m.meta)  # the effects' variables, units and tunability; the outputs' units
         self.n2 = n2 = 2 * m.N
+        self._theta = np.array([m.output_names.index(f"theta[{i}]") for i in range(1, n2 + 1)])  # slots of theta[i]
         self._status = {name: code for code, name in enumerate(m.layout.statuses)}
         self._pnames = list(m.param_names) + [n for n in STATE_PARAMETERS if n not in m.param_names]
         self._params = TubeParameters.from_mapping(cfg["parameters"])
-        self._quads = list(m.quad_names)
-        self._real_outputs = (list(m.output_names) + self._quads + ["energy_residual"]
-                              + [f"dx[{i}]" for i in range(1, n2 + 1)] + [f"dy[{i}]" for i in range(1, n2 + 1)]
-                              + ["tip_x", "tip_y", "length"])
+        self._real_outputs = list(m.output_names) + list(m.derived_names)
         n_out = len(self._real_outputs)
         self.fmi = fmi = Fmi2Adapter(slave, n_out + len(self._pnames) + m.n_input + len(SOLVER_INFO))
         self.R = R = fmi.R
         # dense is simulate()'s output mode: the stepper interpolates from its lead point whatever it says
         s = cfg["solver"]
         options = SolverOptions(**{**s, "max_steps": min(int(s.get("max_steps", 10_000_000)), INT_MAX), "dense": False})
-        self.stepper = st = Stepper(m, options, y=R[:m.n_out])
+        self.stepper = st = Stepper(m, options, y=R[:m.n_out], d=R[m.n_out:m.n_out + m.n_derived])
         self.advance = st.advance
         st.p[:] = self._params.values_for(m.param_names)
         u0 = cfg.get("inputs", {})
         st.u[:m.n_input] = [float(u0.get(nm, 0.0)) for nm in m.input_names]
         self._register(n2, m)
-        # the slots of the derived outputs, of the energy accounts in x and R, their signs in the balance
-        i = {nm: j for j, nm in enumerate(self._real_outputs)}
-        self._sl_x, self._sl_y = self._block("x"), self._block("y")
-        self._sl_dx, self._sl_dy = slice(i["dx[1]"], i["dx[1]"] + n2), slice(i["dy[1]"], i["dy[1]"] + n2)
-        self._i_T, self._i_V, self._i_res = i["T"], i["V"], i["energy_residual"]
-        self._i_tipx, self._i_tipy, self._i_len = i["tip_x"], i["tip_y"], i["length"]
-        nq = len(self._quads)
-        self._sl_qstate = slice(2 * m.n_dof, 2 * m.n_dof + nq)
-        self._sl_qout = slice(i[self._quads[0]], i[self._quads[0]] + nq) if nq else slice(0, 0)
-        self._qsign = np.array([QUAD_INFO.get(q, ("", 1.0))[1] for q in self._quads])
-        self._E0 = 0.0
-        self._x_start, self._y_start = np.zeros(n2), np.zeros(n2)
-        fmi.set_levels([(0, st.evaluate_kinematics), (0, st.evaluate_outputs), (OUTPUTS, self._derived)])
+        # the derived outputs (generated: accounts, energy balance, displacements, tip) come last
+        fmi.set_levels([(0, st.evaluate_kinematics), (0, st.evaluate_outputs), (OUTPUTS, st.evaluate_derived)])
         fmi.attach(self)
-
-    def _block(self, base: str) -> slice:
-        """The slots of ``base[1..2N]`` among the model outputs (meta.json's layout), contiguous."""
-        names = list(self.model.output_names)
-        first = names.index(f"{base}[1]")
-        if names[first:first + self.n2] != [f"{base}[{i}]" for i in range(1, self.n2 + 1)]:
-            raise RuntimeError(f"the outputs {base}[1..{self.n2}] of the compiled model are not contiguous")
-        return slice(first, first + self.n2)
 
     # -- variables -------------------------------------------------------------------------
     def _register(self, n2: int, m: CompiledModel) -> None:
         fmi, st = self.fmi, self.stepper
         out, par = Fmi2Causality.output, Fmi2Causality.parameter
         tunable, fixed = Fmi2Variability.tunable, Fmi2Variability.fixed
-        # tip_x, tip_y and length read the model outputs they copy (x[2N], y[2N]): no derived outputs needed
+        # a derived output equal to a model output by construction (meta.json's same_as: the tip is x[2N],
+        # y[2N]) reads that output's slot, so it needs no derived evaluation
         col = {nm: j for j, nm in enumerate(m.output_names)}
-        alias = {"tip_x": col[f"x[{n2}]"], "tip_y": col[f"y[{n2}]"], "length": col[f"x[{n2}]"]}
+        alias = {o["name"]: col[o["same_as"]] for o in m.meta["derived"] if "same_as" in o}
         for j, nm in enumerate(self._real_outputs):
             desc = variable_info(nm)[1].replace("(2N,1)", f"({n2},1)").replace("x[2N]", f"x[{n2}]")
             level = KINEMATICS if j < m.n_kin else OUTPUTS if j < m.n_out else DERIVED
@@ -143,7 +124,7 @@ class MiuraTubeEngine:
                     setter=lambda v: self._set_option("fmi2SetInteger", "max_steps", int(v)))
 
     def _fold_through(self) -> int:
-        return int(np.count_nonzero(np.abs(self.R[:self.n2]) > HALF_PI))
+        return int(np.count_nonzero(np.abs(self.R[self._theta]) > HALF_PI))
 
     # -- setters (the adapter has checked the type, causality, variability and that the value is new) --
     def _set_param(self, name: str, value) -> bool:
@@ -189,35 +170,18 @@ class MiuraTubeEngine:
 
     # -- the model's side of the adapter --------------------------------------------------------
     def start(self) -> None:
-        """The start state from the parameters (before stepping starts)."""
+        """The start state and its reference from the parameters (before stepping starts)."""
         m, P, st, R = self.model, self._params, self.stepper, self.R
         start = P.replace(theta_dot_init=self.config.get("theta_dot_init", 0.0))
-        st.x[:] = start.start_state(m.n_dof, m.n_state - 2 * m.n_dof)
-        st.reset()
+        st.start(start.start_values(m.n_dof))
         for nm, vr in self._param_vr.items():
             v = P.get(nm)
             R[vr] = v[0] if isinstance(v, tuple) else v
         for nm, vr in self._solver_vr.items():
             R[vr] = getattr(st.options, SOLVER_OPTION_OF[nm])
-        status = st.evaluate_outputs()
+        status = st.evaluate_outputs() or st.evaluate_derived()
         if status:
             self.fmi.error(f"the initial state gives non-finite outputs ({m.layout.status_message(status)})")
-        self._x_start[:] = R[self._sl_x]
-        self._y_start[:] = R[self._sl_y]
-        self._E0 = float(R[self._i_T] + R[self._i_V])
-        self._derived()
-
-    def _derived(self) -> int:
-        """dx, dy, the tip, the energy accounts and balance from the model's outputs (status 0)."""
-        R = self.R
-        np.subtract(R[self._sl_x], self._x_start, out=R[self._sl_dx])
-        np.subtract(R[self._sl_y], self._y_start, out=R[self._sl_dy])
-        R[self._i_tipx] = R[self._i_len] = R[3 * self.n2 - 1]
-        R[self._i_tipy] = R[4 * self.n2 - 1]
-        q = self.stepper.x[self._sl_qstate]
-        R[self._sl_qout] = q
-        R[self._i_res] = R[self._i_T] + R[self._i_V] + float(np.dot(self._qsign, q)) - self._E0
-        return 0
 
     def step_error(self, status: int) -> str:
         layout, code = self.model.layout, self._status
@@ -234,19 +198,15 @@ class MiuraTubeEngine:
         return self.model.layout.status_message(status)
 
     def save(self) -> dict:
-        """The model's part of the FMU state: the stepper's (state, inputs, options, carry), the
-        parameters, the start energy and positions."""
-        return {**self.stepper.save(), "params": {nm: self.R[vr] for nm, vr in self._param_vr.items()},
-                "E0": self._E0, "x_start": self._x_start.tolist(), "y_start": self._y_start.tolist()}
+        """The model's part of the FMU state: the stepper's (state, inputs, start reference, options,
+        carry) and the parameters."""
+        return {**self.stepper.save(), "params": {nm: self.R[vr] for nm, vr in self._param_vr.items()}}
 
     def restore(self, state: dict) -> None:
         params = self._params.replace(**state["params"])
         self.stepper.restore(state)
         self._params = params
         self.stepper.p[:] = params.values_for(self.model.param_names)
-        self._E0 = float(state["E0"])
-        self._x_start[:] = state["x_start"]
-        self._y_start[:] = state["y_start"]
 
 
 __all__ = ["AUTHOR", "DESCRIPTION", "FMI_METHODS", "MiuraTubeEngine", "SOLVER_OPTION_OF", "state_from_bytes",

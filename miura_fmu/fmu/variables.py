@@ -11,10 +11,10 @@ from __future__ import annotations
 from typing import Any, Iterable, Mapping
 
 try:  # inside the FMU: the copies shipped in resources/
-    from miura_fmu_rt.declaration import EffectDeclaration, Output
+    from miura_fmu_rt.declaration import EffectDeclaration
     from miura_fmu_rt.params import PARAMETER_INFO, declare_parameters
 except ImportError:  # in the repository
-    from casadi_model.effects.declaration import EffectDeclaration, Output
+    from casadi_model.effects.declaration import EffectDeclaration
     from casadi_model.params import PARAMETER_INFO, declare_parameters
 
 #: parameters of every model that are tunable (act from the next step); an effect's parameter is
@@ -24,22 +24,8 @@ TUNABLE: set[str] = {"k", "mu"}
 STATE_PARAMETERS = ("theta_init",)
 #: inputs of the effects: name -> (unit, description)
 INPUT_INFO: dict[str, tuple[str, str]] = {}
-#: energy accounts (quadrature states): name -> (description, sign in the energy balance)
-QUAD_INFO: dict[str, tuple[str, float]] = {}
-#: outputs by base name (the part before "[i]"): name -> (unit, description; {i} is the index)
-#: the outputs the slave derives from the generated ones (those, theta, omega, x, y, T, V and the
-#: effects', come from the compiled model's meta.json through `declare_model`)
-DERIVED_OUTPUTS = (
-    Output("dx", "m", "x displacement of vertex ({i},1) since the start", per_half_cell=True),
-    Output("dy", "m", "y displacement of vertex ({i},1) since the start", per_half_cell=True),
-    Output("energy_residual", "J", "energy balance T + V + the energy accounts with their signs - (T + V)(start) "
-                                   "(0 up to solver error; not meaningful after tuning a physical parameter)"),
-    Output("tip_x", "m", "x position of the free end, vertex (2N,1)"),
-    Output("tip_y", "m", "y position of the free end, vertex (2N,1)"),
-    Output("length", "m", "tube length x[2N]"),
-)
-#: outputs by base name (the part before "[i]"): name -> (unit, description; {i} is the index)
-OUTPUT_INFO: dict[str, tuple[str, str]] = {o.name: (o.unit, o.description) for o in DERIVED_OUTPUTS}
+#: outputs of the effects by base name (the part before "[i]"): name -> (unit, description; {i} is the index)
+OUTPUT_INFO: dict[str, tuple[str, str]] = {}
 SOLVER_INFO = {
     "tolerance": ("1", "relative tolerance rtol of the adaptive solver"),
     "abs_tolerance": ("1", "absolute tolerance atol of the adaptive solver"),
@@ -56,9 +42,9 @@ MODEL_OUTPUTS: dict[str, tuple[str, str]] = {}
 
 def declare_model(meta: Mapping[str, Any]) -> None:
     """Add the variables of a compiled model: its effects' declarations and the units and meanings of
-    its generated outputs (meta.json's ``declarations`` and ``outputs``)."""
+    its generated outputs and derived outputs (meta.json's ``declarations``, ``outputs``, ``derived``)."""
     declare(meta.get("declarations", ()))
-    for o in meta.get("outputs", ()):
+    for o in [*meta.get("outputs", ()), *meta.get("derived", ())]:
         MODEL_OUTPUTS[o["name"]] = (o["unit"], o["description"])
 
 
@@ -79,7 +65,6 @@ def declare(declarations: Iterable[EffectDeclaration | Mapping[str, Any]]) -> No
         for o in d.outputs:
             OUTPUT_INFO[o.name] = (o.unit, o.description)
         for a in d.accounts:
-            QUAD_INFO[a.name] = (a.description, a.sign)
             OUTPUT_INFO[a.name] = (a.unit, a.description)
 
 
