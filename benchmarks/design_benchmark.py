@@ -141,12 +141,14 @@ def main(argv=None) -> int:
         ratios["robust (3 scenarios) / per-half-cell"] = rows["robust"]["seconds"] / rows["per_half_cell"]["seconds"]
     rows["ratios"] = ratios
     RESULTS.mkdir(parents=True, exist_ok=True)
+    opts = sim.scene.solver
+    sim_method = f"{opts.method} rtol {opts.rtol:g}" + (", dense" if opts.dense and opts.method != "cvode" else "")
     stem = "design_benchmark_quick" if args.quick else "design_benchmark"
     (RESULTS / f"{stem}.json").write_text(json.dumps(jsonable(rows), indent=1))
     lines = [f"# Damping design benchmark ({rows['machine']}, N = {N}{', quick' if args.quick else ''})", "",
              "| run | wall (s) | work |", "|---|---:|---|",
              f"| brute-force sweep, {len(grid)} uniform c0, 1 worker | {sw:.2f} | best Ts,x {best['settling_time_x']:.4f} s at c0 = {best['c0']:.4g} |",
-             f"| simulate() of the {h:g} s horizon (dopri5, dense) | {sim.wall_time:.4f} | {sim.stats['steps']} steps, {sim.stats['rhs_evaluations']} RHS |"]
+             f"| simulate() of the {h:g} s horizon ({sim_method}) | {sim.wall_time:.4f} | {sim.stats['steps']} steps, {sim.stats['rhs_evaluations']} RHS |"]
     for label, e in evals.items():
         lines.append(f"| J by CVODES ({label} damping) | {e['J_seconds']:.4f} | one forward integration |")
         lines.append(f"| J, KS and their gradients, {2 * N} dampers ({label}) | {e['gradient_seconds']:.4f} | one forward + one adjoint pass |")

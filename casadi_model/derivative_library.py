@@ -1,11 +1,13 @@
 """The derivative library: the model functions the damping design integrates, with their generated
 derivatives, compiled with exported symbols so that CasADi loads them as `external` functions.
 
-For each of mass(q, p), force(q, qd, p, u), tip(q, p) and base_force(q, qd, qdd, p) it holds the
-function, its Jacobian (``jac_``), a forward derivative (``fwd1_``) and that one's forward
-derivative (``fwd1_fwd1_``): what CVODES's forward and adjoint sensitivities ask of them. One
-translation unit per function, compiled in parallel at -O1 and cached by a hash like the model
-library (`codegen`).
+It holds the right-hand side the design integrates, x' = F(x, p) = (q', M^-1 f), as one function
+``mz_ode`` with its Jacobian ``jac_mz_ode`` built from the model's generated partial derivatives
+(`ode_functions`): CVODES's Newton matrices, and the products its adjoint sensitivities need, come
+from it, so no second derivatives are generated. Beside it mass(q, p), force(q, qd, p, u), tip(q, p)
+and base_force(q, qd, qdd, p) with their Jacobians (``jac_``; the rest state, the tip on the grid, the
+base force, the natural frequency), and the start state. One translation unit per function, compiled
+in parallel at -O1 and cached by a hash like the model library (`codegen`).
 """
 from __future__ import annotations
 
@@ -22,19 +24,19 @@ from .effects import normalize_effects
 from .lagrangian import CSE, SymbolicModel, build_model
 
 #: compiler flags of the derivative library: its symbols are exported (CasADi's `external` loads
-#: them by name), and -O1 compiles its large second-derivative functions in a fraction of -O2's time
+#: them by name), and -O1 compiles its large Jacobians in a fraction of -O2's time
 DERIVATIVE_CFLAGS = ["-O1", "-fPIC", "-fno-fast-math"]
 DERIVATIVE_LIBRARY = "libmiura_derivatives.so" if sys.platform != "win32" else "miura_derivatives.dll"
-#: the model functions the design integrates (CVODES over externals), with what CVODES's forward and
-#: adjoint sensitivities ask of them: the Jacobian, a forward derivative, and its forward derivative
+#: the model functions the design evaluates beside the ode, each with its Jacobian
 DERIVATIVE_FUNCTIONS = ("mass", "force", "tip", "base_force")
-#: the derivatives generated of each ("fwd.fwd": the forward derivative of the forward derivative)
-DERIVATIVE_TREE = ("jac", "fwd", "fwd.fwd")
+#: the derivatives generated of each (a path like "fwd.fwd", the forward derivative of the forward
+#: derivative, is possible; measured: the adjoint over ``mz_ode`` needs none beyond the Jacobian)
+DERIVATIVE_TREE = ("jac",)
 
 
 def derivative_functions(model: SymbolicModel) -> list:
-    """``f``, ``jac_f``, ``fwd1_f`` and ``fwd1_fwd1_f`` for every function of DERIVATIVE_FUNCTIONS, and
-    the start state ``start``."""
+    """``f`` and the derivatives of DERIVATIVE_TREE (``jac_f``) for every function of
+    DERIVATIVE_FUNCTIONS, the start state ``start`` and the ode with its Jacobian."""
     e = model.expr
     q, qd, p = e["q"], e["qd"], e["p"]
     tip = ca.Function("mz_tip", [q, p], [e["tip"]], ["q", "p"], ["tip"], CSE)
@@ -54,7 +56,35 @@ def derivative_functions(model: SymbolicModel) -> list:
             for step in spec.split("."):
                 g = {"jac": lambda h: h.jacobian(), "fwd": lambda h: h.forward(1), "adj": lambda h: h.reverse(1)}[step](g)
             out.append(g)
-    return out + [model.functions["start"]]  # the start state x0(s, p), no derivatives needed
+    return out + [model.functions["start"], *ode_functions(model)]  # the start state x0(s, p): no derivatives
+
+
+def ode_functions(model: SymbolicModel) -> list:
+    """The design's right-hand side x' = F(x, p) = (q', M^-1 f) of x = (q, q') as one function
+    ``mz_ode`` (the QR solve in the generated code) and its Jacobian ``jac_mz_ode`` from the model's
+    generated partial derivatives, at the nominal acceleration a = M^-1 f (an input of it):
+
+        dF/dx = [0, I; M^-1 A, M^-1 B],   dF/dp = [0; M^-1 H_p],
+        A = d(f - M a)/dq, B = df/dq', H_p = d(f - M a)/dp  (a held fixed)
+
+    CasADi's CVODES takes its Newton matrices from ``jac_mz_ode`` and its forward and adjoint
+    sensitivities as products with it, instead of differentiating through the mass and force."""
+    e, F = model.expr, model.functions
+    n, n_p, n_u = model.n_dof, e["p"].numel(), e["u"].numel()
+    x, p, out = ca.MX.sym("x", 2 * n), ca.MX.sym("p", n_p), ca.MX.sym("out_xdot", 2 * n)
+    q, qd, u = x[:n], x[n:], ca.DM.zeros(n_u)
+    M = F["mass"](q, p)
+    ode = ca.Function("mz_ode", [x, p], [ca.vertcat(qd, ca.solve(M, F["force"](q, qd, p, u), "qr"))],
+                      ["x", "p"], ["xdot"])
+    h_p = ca.Function("mz_h_p", [e["q"], e["qd"], e["a"], e["p"], e["u"]], [ca.densify(ca.jacobian(e["h"], e["p"]))],
+                      CSE)
+    a = out[n:]
+    A, B = F["jacobian"](q, qd, a, p, u)[:2]
+    MA = ca.solve(M, ca.horzcat(A, B, h_p(q, qd, a, p, u)), "qr")
+    Jx = ca.vertcat(ca.horzcat(ca.DM.zeros(n, n), ca.DM.eye(n)), MA[:, :2 * n])
+    Jp = ca.vertcat(ca.DM.zeros(n, n_p), MA[:, 2 * n:])
+    jac = ca.Function("jac_mz_ode", [x, p, out], [Jx, Jp], ["x", "p", "out_xdot"], ["jac_xdot_x", "jac_xdot_p"])
+    return [ode, jac]
 
 
 
@@ -87,7 +117,7 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
         t3 = time.perf_counter()
         meta = {"key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
                 "n_dof": model.n_dof, "param_names": list(model.param_names), "input_names": list(model.input_names),
-                "functions": {**{k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS}, "start": "mz_start"},
+                "functions": {**{k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS}, "start": "mz_start", "ode": "mz_ode"},
                 "instructions": sizes, "compile_seconds": times, "time_symbolic": t1 - t0, "time_codegen": t2 - t1,
                 "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,
                 "casadi_version": ca.__version__, "compiler": compiler(), "cflags": DERIVATIVE_CFLAGS}

@@ -21,15 +21,17 @@ The K overshoot rows are aggregated into one smooth maximum (Kreisselmeier-Stein
     KS(g) = m + s ln sum_k exp((g_k - m) / s),   m = max_k g_k,   s = `ks_resolution` (m)
 
 with max_k g_k <= KS <= max_k g_k + s ln K: a conservative limit (by at most s ln K, 11 um at the
-defaults), and one constraint row instead of K, whatever the number of design variables.
+defaults), and one constraint row instead of K, whatever the number of design variables. Entries
+more than 40 s below the limit count as that floor (`design_problem.ks_max`): they cannot reach it,
+and their zero derivative spares the adjoint a restart at their grid times.
 
-Transcription: single shooting. CVODES (BDF) integrates the model's equations of motion, whose
-mass matrix, force and tip position are generated C with their derivatives, compiled into one
-library with exported symbols (`derivative_library.build_derivative_library`) and called as CasADi
-externals; J is a CVODES quadrature. IPOPT gets gradients by CVODES adjoint sensitivities: one
-backward pass for J and KS together, whose cost hardly grows with the number of design variables
-(forward sensitivities cost one direction per variable). The Hessian is IPOPT's limited-memory
-approximation. Measured alternatives are in docs/damping-design.md.
+Transcription: single shooting. CVODES (BDF) integrates the model's equations of motion as one
+generated, compiled function x' = F(x, p) with its compiled Jacobian (`derivative_library`, in a
+library with exported symbols called as CasADi externals); J is a CVODES quadrature. IPOPT gets
+gradients by CVODES adjoint sensitivities: one backward pass for J and the limits together, whose
+cost hardly grows with the number of design variables; its Newton matrices and products are the
+compiled Jacobian. The Hessian is IPOPT's limited-memory approximation. Measured alternatives are
+in docs/damping-design.md.
 """
 from __future__ import annotations
 
@@ -260,8 +262,7 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
              "intervals": s.intervals, "ks_overshoot": max(ks), "scenarios": len(probs),
              "limits": nlp.limit_values(w), "base_force_peak_grid": ev["base_force_peak"],
              "scenario_objectives": Js, "scenario_ks_overshoot": ks,
-             "transcription": "single shooting (CVODES over compiled externals, "
-                              + ("forward" if prob.ad_weight == 0 else "adjoint") + " sensitivities)",
+             "transcription": "single shooting (CVODES over the compiled ode and its Jacobian, adjoint sensitivities)",
              "hessian": s.hessian}
     return DesignResult(
         c=c, c_start=prob.c_of(w0), objective=comb, objective_start=comb0,

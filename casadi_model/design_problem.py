@@ -20,23 +20,14 @@ from .design_settings import DesignSettings
 from .effects import EFFECTS, normalize_effects
 from .reference import BAND_X, BAND_Y
 
-#: up to this many design variables the gradients are forward sensitivities, beyond adjoint ones
-#: (measured at N = 6: 1 variable, forward 0.18 s against adjoint 0.82 s per gradient, and the
-#: uniform design 2.7 s against 64 s; 12 variables, adjoint 0.23-1.5 s against forward 0.9-4.8 s;
-#: the 3-variable co-design (N = 1, base-force limit) stalled 1.2 % above the adjoint's optimum with
-#: forward sensitivities)
-FORWARD_SENSITIVITY_MAX_VARIABLES = 1
-
-
-def sensitivity_weight(n_variables: int) -> float:
-    """CasADi's ad_weight: 0 (forward sensitivities) for few design variables, 1 (adjoint) for many."""
-    return 0.0 if n_variables <= FORWARD_SENSITIVITY_MAX_VARIABLES else 1.0
+#: the gradients are adjoint (reverse) sensitivities: one backward pass whatever the number of design
+#: variables (measured at N = 6 over the compiled ode: the uniform design in 1.6 s against 2.8 s with
+#: forward sensitivities, which also need second derivatives of the model; docs/damping-design.md)
+AD_WEIGHT = 1.0
 
 
 #: further CVODES options (measured choices; docs/damping-design.md)
 INTEGRATOR_OPTIONS: dict = {}
-#: the linear solver of M(q) a = f inside the right-hand side
-LINEAR_SOLVER = "symbolicqr"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -63,12 +54,9 @@ class DesignModel:
         return 2 * self.N
 
     def ode(self, x, p):
-        """x' = (q', M(q)^-1 f(q, q', p)) as an MX expression."""
-        n = self.n_dof
-        q, qd = x[:n], x[n:2 * n]
-        M = self.functions["mass"](q, p)
-        f = self.functions["force"](q, qd, p, ca.MX(0, 1))
-        return ca.vertcat(qd, ca.solve(M, f, LINEAR_SOLVER))
+        """x' = (q', M(q)^-1 f(q, q', p)) as the compiled ``mz_ode``, whose derivatives are products
+        with its compiled Jacobian ``jac_mz_ode`` (`derivative_library.ode_functions`)."""
+        return self.functions["ode"](x, p)
 
 
 def design_model(N: int, effects=("transverse", "damping")) -> DesignModel:
@@ -213,8 +201,24 @@ class LowestFrequency:
         return g
 
 
-def ks_max(g, s: float):
-    """Smooth maximum m + s ln sum exp((g - m)/s) of the entries of g (max <= KS <= max + s ln len(g))."""
+#: with a limit, entries more than KS_FLOOR * s below it are raised to that floor (see `ks_max`)
+KS_FLOOR = 40.0
+
+
+def ks_max(g, s: float, limit: float | None = None):
+    """Smooth maximum m + s ln sum exp((g - m)/s) of the entries of g (max <= KS <= max + s ln len(g)).
+
+    With the ``limit`` the aggregate is held to, entries more than KS_FLOOR s below it count as that
+    floor: KS stays an upper bound of the maximum, and where the maximum is within KS_FLOOR s of the
+    limit it changes by less than len(g) exp(-KS_FLOOR) s. If all entries are below the floor, KS is
+    floor + s ln len(g) < limit (len(g) < exp(KS_FLOOR)): the limit is inactive, and rightly so. The
+    entries below the floor get a derivative of exactly 0, so the adjoint sensitivities add no jump
+    at their grid times, each of which would restart the backward integration (measured at N = 6,
+    12 dampers, a point settled within s of the target: 0.94 s per gradient without the floor)."""
+    if limit is not None:
+        if g.numel() >= np.exp(KS_FLOOR):
+            raise ValueError(f"a KS aggregate of {g.numel()} entries is too large for its floor")
+        g = ca.fmax(g, limit - KS_FLOOR * s)
     m = ca.mmax(g)
     return m + s * ca.log(ca.sum1(ca.exp((g - m) / s)))
 
@@ -262,6 +266,7 @@ class DampingProblem:
         t = ca.MX.sym("t")
         tip = model.functions["tip"](x[:n], pp)
         ex, ey = tip[0] - tf[0], tip[1] - tf[1]
+        self.ad_weight = AD_WEIGHT
         dae = {"x": x, "p": ca.vertcat(pp, tf), "t": t, "ode": model.ode(x, pp),
                "quad": t * (ex ** 2 / BAND_X ** 2 + ey ** 2 / BAND_Y ** 2)}
         self.integrator = ca.integrator("tube", "cvodes", dae, 0.0, self.t[1:],
@@ -272,7 +277,7 @@ class DampingProblem:
         exk = (tips[0, :] - tip_f[0]).T
         eyk = (tips[1, :] - tip_f[1]).T
         J = out["qf"][-1]
-        g_ks = ks_max(exk, s.ks_resolution)
+        g_ks = ks_max(exk, s.ks_resolution, s.xhat_max)
         # the limits beyond the overshoot: (name, expression, upper bound); each a scalar output of fg
         self.limits = [("overshoot", g_ks, s.xhat_max)]
         extra = []
@@ -282,7 +287,8 @@ class DampingProblem:
             A = acc(Xa, ca.repmat(p_sym, 1, K + 1))
             F = model.functions["base_force"].map(K + 1)(Xa[:n, :], Xa[n:, :], A, ca.repmat(p_sym, 1, K + 1))
             self.base_force = ca.sqrt(ca.sum1(F ** 2)).T
-            extra.append(("base force", ks_max(self.base_force, s.force_resolution), s.base_force_max))
+            extra.append(("base force", ks_max(self.base_force, s.force_resolution, s.base_force_max),
+                          s.base_force_max))
         else:
             self.base_force = ca.MX(0, 1)
         if s.frequency_min is not None:
@@ -290,7 +296,6 @@ class DampingProblem:
             extra.append(("frequency", -self._frequency(p_sym), -s.frequency_min))
         self.limits += extra
         # J and the limits in one function whose derivatives are adjoint (reverse) sensitivities
-        self.ad_weight = sensitivity_weight(self.n_w)
         self.fg = ca.Function("objective_and_limits", [w], [J] + [e for _, e, _ in self.limits],
                               {"ad_weight": self.ad_weight, "ad_weight_sp": self.ad_weight})
         self.trajectory = ca.Function("trajectory", [w], [J, exk, eyk, X, tip_f, self.base_force])

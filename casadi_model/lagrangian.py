@@ -329,7 +329,7 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
         N=N, effects=effects, param_names=tuple(pnames), input_names=tuple(unames),
         quad_names=tuple(quad_names), output_names=tuple(output_names), n_dof=n, functions=F,
         derived_names=tuple(derived["names"]), same_as=derived["same_as"],
-        expr={"T": T, "V": V, "R": R, "M": M, "f": f, "q": q, "qd": qd, "p": psym, "u": usym,
+        expr={"T": T, "V": V, "R": R, "M": M, "f": f, "q": q, "qd": qd, "p": psym, "u": usym, "h": h, "a": a,
               "tip": ca.vertcat(xs[-1], ys[-1]), "derived": derived["expressions"], "P": P, "r_cm": ctx.r_cm, "total_mass": ctx.total_mass,
               "F_ext": ca.vertcat(*[sum(f[c] for f in ctx.external_forces) if ctx.external_forces else 0
                                     for c in range(3)])},

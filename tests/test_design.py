@@ -63,8 +63,11 @@ def test_objective_equals_the_quadrature_of_the_compiled_run(small_scene):
 
 
 def test_gradients_match_central_differences(small_scene):
-    """Adjoint gradients of J and of the KS overshoot aggregate against central differences (1e-4 relative)."""
-    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True, xhat_max=1e-4,
+    """Adjoint gradients of J and of the KS overshoot aggregate against central differences (1e-4 relative).
+    At rtol 1e-12: at 1e-10 the central difference of J itself is off by about 1e-7 on the smallest
+    component (measured: -1.05010e-3 and -1.05079e-3 with two step sizes, against -1.04997e-3 from
+    the adjoint and from the differences at 1e-12), the size of the tolerance there."""
+    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-12, atol=1e-14, per_half_cell=True, xhat_max=1e-4,
                        vary=("c0", "k"))
     prob = problem_for_scene(small_scene, s)
     rng = np.random.default_rng(3)
@@ -87,6 +90,28 @@ def test_ks_aggregate_bounds_the_grid_maximum():
     g = np.array([-3e-4, 1e-4, 0.9e-4, -1e-5])
     ks = float(ks_max(ca.DM(g), 2e-6))
     assert g.max() <= ks <= g.max() + 2e-6 * np.log(g.size)
+
+
+def test_ks_aggregate_with_a_limit_skips_entries_that_cannot_reach_it():
+    """Below the floor (KS_FLOOR s under the limit) an entry has derivative 0 (no adjoint jump at its
+    grid time); the aggregate still bounds the maximum, and with every entry below the floor it
+    stays below the limit."""
+    import casadi as ca
+
+    from casadi_model.design_problem import KS_FLOOR
+
+    s, limit = 2e-6, 1e-4
+    g = ca.MX.sym("g", 4)
+    ks = ks_max(g, s, limit)
+    f = ca.Function("ks", [g], [ks, ca.gradient(ks, g)])
+    near = np.array([-3e-4, 0.99e-4, 0.97e-4, limit - 1.01 * KS_FLOOR * s])
+    value, grad = (np.array(v).ravel() for v in f(near))
+    assert near.max() <= value[0] <= near.max() + s * np.log(near.size)
+    assert abs(value[0] - float(ks_max(ca.DM(near), s))) < 1e-15  # the floor changes nothing here
+    assert grad[0] == 0.0 and grad[3] == 0.0 and grad[1] > 0 and grad[2] > 0
+    settled = np.array([-1e-3, 0.0, 1e-12, -1e-12])
+    value, grad = (np.array(v).ravel() for v in f(settled))
+    assert settled.max() <= value[0] < limit and not grad.any()
 
 
 def test_small_problem_solves_and_is_confirmed_by_simulation(small_scene, small_result):
