@@ -110,6 +110,9 @@ class DesignNLP:
 
     def __init__(self, probs: list[DampingProblem], s: DesignSettings):
         self.probs, self.s = probs, s
+        #: the worst case's objective unit (the start's worst J; an NLP parameter): IPOPT's absolute
+        #: tolerances on tau and on the rows J_i / J_ref - tau are then relative ones
+        self.J_ref = ca.MX.sym("J_ref")
         first = probs[0]
         w = first.w
         outs = [prob.fg(w) for prob in probs]  # one problem per scenario, the same w layout
@@ -129,12 +132,12 @@ class DesignNLP:
             f = Js[0]
         elif s.robust == "mean":
             f = sum(Js) / S
-        else:  # worst case: min tau s.t. J_i <= tau
+        else:  # worst case: min tau s.t. J_i <= tau, in units of the start's worst J (a parameter J_ref)
             tau = ca.MX.sym("tau")
             x = ca.vertcat(w, tau)
             f = tau
             for J in Js:
-                g.append(J - tau)
+                g.append(J / self.J_ref - tau)
                 lbg.append(-np.inf)
                 ubg.append(0.0)
         # limits per scenario; the overshoot in mm (IPOPT's absolute constraint tolerances are 1e-4 or larger)
@@ -152,8 +155,8 @@ class DesignNLP:
             g.append(ca.sum1(w[:first.n_c] * 0.01))
             lbg.append(-np.inf)
             ubg.append(first.model.n_half_cells * s.budget)
-        self.nlp = {"x": x, "f": f, "g": ca.vertcat(*g) if g else ca.MX(0, 1)}
         self.epigraph = S > 1 and s.robust == "worst"
+        self.nlp = {"x": x, "f": f, "g": ca.vertcat(*g) if g else ca.MX(0, 1), "p": self.J_ref}
         lo_c, hi_c = s.bounds_of("c0")
         sc = first.scale[first.n_c:]
         self.lbx = np.array([lo_c / 0.01] * first.n_c + [s.bounds_of(v)[0] / k for v, k in zip(first.others, sc)]
@@ -241,14 +244,14 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
         raise ValueError(f"the start c0 = {c0s:g} N s/rad does not simulate: {e}") from None
     if not np.isfinite(comb0):
         raise ValueError(f"the start c0 = {c0s:g} N s/rad does not simulate (non-finite objective)")
-    x0 = np.concatenate([w0, [comb0 * 1.001]]) if nlp.epigraph else w0
+    x0 = np.concatenate([w0, [1.001]]) if nlp.epigraph else w0  # tau in units of comb0 (nlp.J_ref)
     opts = {"ipopt": {"print_level": s.print_level, "tol": s.tol, "max_iter": s.max_iter,
                       "hessian_approximation": s.hessian, "sb": "yes", **IPOPT_OPTIONS},
             "print_time": False}
     solver = ca.nlpsol("damping_design", "ipopt", nlp.nlp, opts)
     setup = time.perf_counter() - t0
     t1 = time.perf_counter()
-    sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=comb0)
     wall = time.perf_counter() - t1
     st = solver.stats()
     w = np.array(sol["x"]).ravel()[:w0.size]
