@@ -339,16 +339,17 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
                          "rejected_steps": int(st["rejected_steps"]), **e,
                          "note": f"{n} fmi2DoStep + fmi2GetReal; indexes on the communication grid"})
         build_rows.append({"item": "FMU instantiate + initialize (FMPy, min)", "N": 6, "seconds": min(inst_times)})
-        # bare round trip per communication step
+        # the round trip per communication step, nearly without integration: steps of 1 us (FMI 2.0
+        # refuses h = 0), answered from the integrator's interpolant (benchmarks/fmu_overhead.py has more)
         s = FMU2Slave(guid=md.guid, unzipDirectory=unz, modelIdentifier=md.coSimulation.modelIdentifier,
                       instanceName="bare")
         s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.exitInitializationMode()
-        m = 2000
+        m, h = 2000, 1e-6
         t1 = time.perf_counter()
-        for _ in range(m):
-            s.doStep(0.0, 0.0)
+        for k in range(m):
+            s.doStep(k * h, h)
             s.getReal(outs)
-        build_rows.append({"item": "FMU bare fmi2DoStep(h=0) + fmi2GetReal round trip", "N": 6,
+        build_rows.append({"item": "FMU fmi2DoStep(h = 1 us) + fmi2GetReal round trip", "N": 6,
                            "seconds": (time.perf_counter() - t1) / m})
         s.terminate(); s.freeInstance()
     return rows
@@ -487,18 +488,28 @@ def summary(rows, scal, build_rows, refs, quick):
         S["speedup_vs_numpy_scipy"] = best_np["wall_s"] / best_c["wall_s"]
     if best_c and best_cv:
         S["speedup_vs_casadi_vm_cvodes"] = best_cv["wall_s"] / best_c["wall_s"]
+    # the fastest in process at all (the C integrators and cvode, the in-process method of the mildly stiff scenes)
+    best_in = min([r for r in (best_c, best_cvode) if r], key=lambda r: r["wall_s"], default=None)
+    if best_in:
+        S["nominal_best_in_process"] = {x: best_in[x] for x in ("family", "method", "variant", "rtol", "wall_s",
+                                                                 "tip_error_max", "rhs_evaluations")}
+        for k, r in (("numpy_scipy", best_np), ("casadi_vm_cvodes", best_cv), ("casadi_sx_cvodes", best_sx)):
+            if r:
+                S[f"speedup_in_process_vs_{k}"] = r["wall_s"] / best_in["wall_s"]
     fm = [r for r in rows if r["family"] == "fmu-fmpy" and r["h"] == 1e-3 and r["status"] == "success"]
     if fm:
+        # the FMU steps across communication points (dopri5 with its interpolant): the in-process dense run
+        # of the same method and tolerance takes the same steps; stopping at every 1 ms is what it avoids
         same = [r for r in rows if r["scene"] == nom and r["family"] == "compiled" and r["method"] == "dopri5"
-                and r["rtol"] == fm[0]["rtol"] and r["dense"] is False]
-        dflt = [r for r in rows if r["scene"] == nom and r["family"] == "compiled" and r["method"] == "dopri5"
                 and r["rtol"] == fm[0]["rtol"] and r["dense"] is True]
+        stop = [r for r in rows if r["scene"] == nom and r["family"] == "compiled" and r["method"] == "dopri5"
+                and r["rtol"] == fm[0]["rtol"] and r["dense"] is False]
         S["fmu_1ms_wall_s"] = fm[0]["wall_s"]
         if same:
             S["fmu_ratio_vs_inprocess_same_algorithm"] = fm[0]["wall_s"] / same[0]["wall_s"]
             S["fmu_per_step_overhead_us"] = (fm[0]["wall_s"] - same[0]["wall_s"]) / round(6.0 / 1e-3) * 1e6
-        if dflt:
-            S["fmu_ratio_vs_inprocess_dense_default"] = fm[0]["wall_s"] / dflt[0]["wall_s"]
+        if stop:
+            S["fmu_ratio_vs_inprocess_stopping_at_outputs"] = fm[0]["wall_s"] / stop[0]["wall_s"]
     st = "stiff (lambda 2e8)"
     ok = [r for r in rows if r["scene"] == st and r["status"] == "success" and r["family"] in ("compiled", "casadi-vm")
           and np.isfinite(r["err_Ts_x"]) and r["err_Ts_x"] <= 5e-3]
@@ -549,6 +560,7 @@ def plan(quick: bool, sc: dict):
             runs += [(name, "cvodes-sx", (1e-6, "bdf"))]
             runs += [(name, "cvode", (1e-6, "bdf"))]
             runs += [(name, "numpy", ("DOP853", 1e-7))]
+            runs += [(name, "fmu", None)]
             continue
         runs += [(name, "rk4", h) for h in (1e-3, 5e-4, 2.5e-4, 1e-4)]
         if stiff:
@@ -606,7 +618,7 @@ def fmu_only(out: Path, repeats: int) -> int:
     build_rows = list(csv.DictReader(open(out / "work_precision_build.csv")))
     build_rows = [b for b in build_rows if not b["item"].startswith("FMU")]
     new = fmu_rows(name, scene, ref, (1e-3, 1e-2, 1e-1), repeats, build_rows)
-    rows = [r for r in rows if r["family"] != "fmu-fmpy"] + new
+    rows = [r for r in rows if r["family"] not in ("fmu-fmpy", "fmu")] + new  # "fmu": a failed earlier try
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
         w.writeheader()
@@ -732,6 +744,44 @@ def shipped_scenes(out: Path, repeats: int, tol: float = 1e-6) -> int:
     return 0
 
 
+def run_label(r: dict) -> str:
+    """The name of a CSV row in the report's full tables."""
+    fam, method, variant = r["family"], r["method"], r["variant"]
+    rtol = f" rtol={float(r['rtol']):g}" if r["rtol"] else ""
+    if fam == "fmu-fmpy":
+        return f"FMU {variant}"
+    if fam == "compiled" and method == "rk4":
+        return f"rk4 h={float(r['h']):g}"
+    if fam == "compiled":
+        return f"{method}{rtol}" + (" stop" if r["dense"] == "False" else "")
+    if fam == "casadi-vm":
+        return f"CVODES {variant}{rtol}"
+    if fam == "casadi-sx":
+        return f"CVODES-SX {variant}{rtol}"
+    if fam == "rigid-folding":
+        return f"rigid 1-DOF {method}{rtol}"
+    return " ".join(x for x in (method, variant) if x) + rtol
+
+
+def full_tables(csv_path: Path) -> str:
+    """The report's full tables (one per scene, every row of a full run's CSV) as markdown."""
+    rows = list(csv.DictReader(open(csv_path, newline="")))
+    out = []
+    for scene in dict.fromkeys(r["scene"] for r in rows):
+        out += [f"#### {scene}", "", "| run | status | wall (s) | RHS | Jac | steps | tip err (m) | ΔTs,x (s) | "
+                "ΔTs,y (s) | Δx̂ (m) | Δŷ+ (m) | Δŷ− (m) |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in (r for r in rows if r["scene"] == scene):
+            ok = r["status"] == "success"
+            status = "success" if ok else f"**failure**: {r['message'][:70]}"
+            errs = [f"{float(r['tip_error_max']):.2e}" if ok and r["tip_error_max"] else "—"] + [
+                f"{float(r[k]):.1e}" if ok and r[k] else "—"
+                for k in ("err_Ts_x", "err_Ts_y", "err_xhat", "err_yhat_plus", "err_yhat_minus")]
+            out.append(f"| {run_label(r)} | {status} | {float(r['wall_s']):.4g} | {r['rhs_evaluations']} | "
+                       f"{r['jacobian_evaluations']} | {r['steps']} | " + " | ".join(errs) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="CI smoke test: nominal scene over 1 s, a few runs")
@@ -745,7 +795,11 @@ def main(argv=None) -> int:
                     help="only the nominal scene against CVODES on the SX graph (one run; a few seconds)")
     ap.add_argument("--shipped-scenes", action="store_true",
                     help="only the shipped scenes (scenes/*.toml) with dopri5, rodas4 and cvode ladders (about 10 min)")
+    ap.add_argument("--tables", metavar="CSV", help="print the report's full tables of a full run's CSV and exit")
     args = ap.parse_args(argv)
+    if args.tables:
+        print(full_tables(Path(args.tables)))
+        return 0
     if args.shipped_scenes:
         return shipped_scenes(Path(args.out_dir), args.repeats or 3)
     if args.strong_baseline:
@@ -836,10 +890,14 @@ def main(argv=None) -> int:
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    with open(out / f"work_precision_build{sfx}.csv", "w", newline="") as fh:
+    build_path = out / f"work_precision_build{sfx}.csv"
+    # the rows benchmarks/cold_build.py measures ("cold ...", "warm ...") stay; this run's own rows are replaced
+    kept = [r for r in csv.DictReader(open(build_path))] if build_path.exists() else []
+    kept = [r for r in kept if r["item"].startswith(("cold ", "warm "))]
+    with open(build_path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["item", "N", "seconds"])
         w.writeheader()
-        w.writerows(build_rows)
+        w.writerows(build_rows + kept)
     if scal:
         with open(out / f"work_precision_scaling{sfx}.csv", "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(scal[0]))
@@ -854,6 +912,12 @@ def main(argv=None) -> int:
     (out / f"work_precision_summary{sfx}.json").write_text(json.dumps(S, indent=1, default=str))
     print(json.dumps({k: v for k, v in S.items() if k not in ("machine", "reference_floors")}, indent=1, default=str))
     print(f"wrote {out / f'work_precision{sfx}.csv'} ({len(rows)} rows) in {S['total_benchmark_seconds']:.0f} s")
+    failed = [r for r in rows if r.get("status") != "success"]
+    if quick and failed:  # every quick run is on the nominal scene and must succeed (CI runs this form)
+        for r in failed:
+            print(f"FAILED: {r['scene']} {r['family']} {r['method']} {r.get('variant', '')}: {r.get('message', '')}",
+                  file=sys.stderr)
+        return 1
     return 0
 
 
