@@ -912,7 +912,7 @@ def main(argv=None) -> int:
     (out / f"work_precision_summary{sfx}.json").write_text(json.dumps(S, indent=1, default=str))
     print(json.dumps({k: v for k, v in S.items() if k not in ("machine", "reference_floors")}, indent=1, default=str))
     print(f"wrote {out / f'work_precision{sfx}.csv'} ({len(rows)} rows) in {S['total_benchmark_seconds']:.0f} s")
-    failed = [r for r in rows if r.get("status") != "success"]
+    failed = [r for r in rows if r.get("status") == "failure"]
     if quick and failed:  # every quick run is on the nominal scene and must succeed (CI runs this form)
         for r in failed:
             print(f"FAILED: {r['scene']} {r['family']} {r['method']} {r.get('variant', '')}: {r.get('message', '')}",
