@@ -74,23 +74,22 @@ def build_derived(N: int, q, qd, psym, xs, ys, T, V, accounts) -> dict:
             "derived": ca.Function("mz_derived", [x, psym, r], [d], ["x", "p", "r"], ["d"], CSE),
         },
         "names": names, "expressions": {"d": d, "d_start": d_start, "x": x, "s": s, "r": r},
-        "same_as": {nm: same for nm, same in (("tip_x", f"x[{n2}]"), ("tip_y", f"y[{n2}]"), ("length", f"x[{n2}]"))},
+        "same_as": same_as(names, d, xs, ys),
     }
+
+
+def same_as(names, d, xs, ys) -> dict[str, str]:
+    """The derived outputs that are the very expression of a position output x[i] or y[i] (the same
+    node of CasADi's graph): {derived name: output name}. The FMU reads those at the kinematics level."""
+    positions = {f"{c}[{i}]": e for c, es in (("x", xs), ("y", ys)) for i, e in enumerate(es, start=1)}
+    return {nm: on for k, nm in enumerate(names) for on, e in positions.items() if ca.is_equal(d[k], e, 0)}
 
 
 def initial_dependencies(outputs: ca.Function, start: ca.Function, d_start, s, p, n_dof: int, n_input: int) -> tuple:
     """Structural sparsity of the outputs and the derived outputs at the start, against (s, p, u):
-    (rows of y0 = outputs(x0(s, p), p, u): [columns of s], [of p], [of u]; rows of d0: [s], [p])."""
+    ([d y0 / d s, d y0 / d p, d y0 / d u] of y0 = outputs(x0(s, p), p, u), [d d0 / d s, d d0 / d p])."""
     sm, pm, um = ca.MX.sym("s", s.numel()), ca.MX.sym("p", p.numel()), ca.MX.sym("u", n_input)
     x0 = start(sm, pm)
     y0 = ca.Function("y0", [sm, pm, um], [outputs(x0[:n_dof], x0[n_dof:2 * n_dof], pm, um)])
     f0 = ca.Function("d0", [s, p], [d_start])
-
-    def rows(sp, n_rows):
-        out = [[] for _ in range(n_rows)]
-        for ri, ci in zip(*sp.get_triplet()):
-            out[ri].append(ci)
-        return out
-
-    ny, nd = y0.size1_out(0), f0.size1_out(0)
-    return ([rows(y0.jac_sparsity(0, i), ny) for i in range(3)], [rows(f0.jac_sparsity(0, i), nd) for i in range(2)])
+    return [y0.jac_sparsity(0, i) for i in range(3)], [f0.jac_sparsity(0, i) for i in range(2)]

@@ -77,8 +77,9 @@ def output_layout(model: SymbolicModel) -> dict:
                                   len(model.input_names))
     knowns = (s_names, list(model.param_names), list(model.input_names))
 
-    def initial(groups):  # per row: the names of the knowns its start value depends on
-        return [[knowns[j][c] for j, cols in enumerate(groups) for c in cols[k]] for k in range(len(groups[0]))]
+    def initial(sparsities):  # per row: the names of the knowns its start value depends on (s, p, u)
+        per_known = [_rows(sp, sp.size1(), names) for sp, names in zip(sparsities, knowns)]
+        return [sum((rows[k] for rows in per_known), []) for k in range(sparsities[0].size1())]
 
     outputs = _entries(model, model.output_names, F["outputs"], (("q", 0, 0, n), ("qd", 1, 0, n)), 2, 3, initial(y0))
     derived = _entries(model, model.derived_names, F["derived"],
