@@ -10,7 +10,7 @@ from CasADi's structural sparsity (`Function.jac_sparsity`), never by probing:
     inputs      the inputs it depends on directly (direct feedthrough)
     initial     what its start value depends on: parameters, inputs and start values
                 (``start_names``: theta_init[i], theta_dot_init[i]), through the start state
-    same_as     (derived outputs) the output of ``outputs`` it equals, by construction
+    same_as     (derived outputs) the position output x[i] or y[i] whose very node in CasADi's graph it is
 
 The FMU's variables, units and ModelStructure, `simulate` and the slave read these lists.
 """
