@@ -67,8 +67,9 @@ def ode_functions(model: SymbolicModel) -> list:
         dF/dx = [0, I; M^-1 A, M^-1 B],   dF/dp = [0; M^-1 H_p],
         A = d(f - M a)/dq, B = df/dq', H_p = d(f - M a)/dp  (a held fixed)
 
-    CasADi's CVODES takes its Newton matrices from ``jac_mz_ode`` and its forward and adjoint
-    sensitivities as products with it, instead of differentiating through the mass and force."""
+    CasADi's CVODES takes its Newton matrices from ``jac_mz_ode`` and its adjoint sensitivities as
+    products with it, instead of differentiating through the mass and force (forward sensitivities
+    would differentiate the Jacobian once more, which has no generated derivative)."""
     e, F = model.expr, model.functions
     n, n_p, n_u = model.n_dof, e["p"].numel(), e["u"].numel()
     x, p, out = ca.MX.sym("x", 2 * n), ca.MX.sym("p", n_p), ca.MX.sym("out_xdot", 2 * n)

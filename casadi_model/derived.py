@@ -41,11 +41,12 @@ def start_names(N: int) -> list[str]:
     return [f"{name}[{i}]" for name in START_PARAMETERS for i in range(1, 2 * N + 1)]
 
 
-def build_derived(N: int, q, qd, psym, xs, ys, T, V, accounts) -> dict:
+def build_derived(N: int, q, qd, psym, xs, ys, T, V, accounts, options: dict) -> dict:
     """The start state, start reference and derived outputs of a model (SX in its symbols).
 
     ``xs``, ``ys``: the positions x_i, y_i of the vertices (i,1), i = 1..2N; ``T``, ``V``: the
-    energies; ``accounts``: [(name, sign)] of the quadrature states E, in state order. Returns the
+    energies; ``accounts``: [(name, sign)] of the quadrature states E, in state order; ``options``:
+    those of every generated function (`lagrangian.CSE`). Returns the
     functions ``start`` (s, p) -> x0, ``reference`` (x, p) -> r and ``derived`` (x, p, r) -> d, the
     names of d and the expressions `initial_dependencies` needs.
     """
@@ -66,12 +67,11 @@ def build_derived(N: int, q, qd, psym, xs, ys, T, V, accounts) -> dict:
              + [f"dy[{i}]" for i in range(1, n2 + 1)] + ["tip_x", "tip_y", "length"])
     # at the start r = ref(x0): substitute the reference first, then the start state
     d_start = ca.substitute(ca.substitute(d, r, ref), x, x0)
-    CSE = {"cse": True}
     return {
         "functions": {
-            "start": ca.Function("mz_start", [s, psym], [ca.densify(x0)], ["s", "p"], ["x0"], CSE),
-            "reference": ca.Function("mz_reference", [x, psym], [ref], ["x", "p"], ["r"], CSE),
-            "derived": ca.Function("mz_derived", [x, psym, r], [d], ["x", "p", "r"], ["d"], CSE),
+            "start": ca.Function("mz_start", [s, psym], [ca.densify(x0)], ["s", "p"], ["x0"], options),
+            "reference": ca.Function("mz_reference", [x, psym], [ref], ["x", "p"], ["r"], options),
+            "derived": ca.Function("mz_derived", [x, psym, r], [d], ["x", "p", "r"], ["d"], options),
         },
         "names": names, "expressions": {"d": d, "d_start": d_start, "x": x, "s": s, "r": r},
         "same_as": same_as(names, d, xs, ys),

@@ -21,8 +21,9 @@ from .effects import EFFECTS, normalize_effects
 from .reference import BAND_X, BAND_Y
 
 #: the gradients are adjoint (reverse) sensitivities: one backward pass whatever the number of design
-#: variables (measured at N = 6 over the compiled ode: the uniform design in 1.6 s against 2.8 s with
-#: forward sensitivities, which also need second derivatives of the model; docs/damping-design.md)
+#: variables (measured at N = 6: the uniform design over the compiled ode in 1.6 s, against 2.8 s with
+#: forward sensitivities through the mass and force, which need their second derivatives;
+#: docs/damping-design.md)
 AD_WEIGHT = 1.0
 
 

@@ -310,7 +310,7 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     verts = ca.densify(ca.vertcat(*[ca.SX(v) for v in verts]))
 
     derived = build_derived(N, q, qd, psym, xs[1:], ys[1:], T, V,
-                            [(a.name, a.sign) for a in accounts(effects) if a.name in quad_names])
+                            [(a.name, a.sign) for a in accounts(effects) if a.name in quad_names], CSE)
     ins4 = [q, qd, psym, usym]
     names4 = ["q", "qd", "p", "u"]
     F = {

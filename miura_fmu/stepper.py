@@ -27,15 +27,12 @@ which validates them (`SolverOptions`). The FMU's slave engine is built on this;
 """
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import functools
 
 import numpy as np
 
-from .runtime import CompiledModel, SolverOptionError, SolverOptions
-
-_DP = ctypes.POINTER(ctypes.c_double)
+from .runtime import CompiledModel, SolverOptionError, SolverOptions, _ptr
 
 
 class Stepper:
@@ -64,9 +61,8 @@ class Stepper:
         self.evaluate_outputs = entry("miura_cosim_outputs")
         self.evaluate_kinematics = entry("miura_cosim_kinematics")
         self._bind_entry = entry("miura_cosim_bind")
-        ptr = (lambda a: a.ctypes.data_as(_DP))
-        self.evaluate_derived = functools.partial(entry("miura_derived"), 1, ptr(self.x), ptr(self.p), ptr(self.r),
-                                                  ptr(self.d))
+        self.evaluate_derived = functools.partial(entry("miura_derived"), 1, _ptr(self.x), _ptr(self.p), _ptr(self.r),
+                                                  _ptr(self.d))
         self.options = options
         self._use(options)
 
@@ -85,8 +81,7 @@ class Stepper:
 
     def _bind(self) -> None:
         """Give the workspace the method and the addresses of x, p, u, the options and y."""
-        ptr = (lambda a: a.ctypes.data_as(_DP))
-        self._bind_entry(self.method_code, ptr(self.x), ptr(self.p), ptr(self.u), ptr(self._opts), ptr(self.y))
+        self._bind_entry(self.method_code, _ptr(self.x), _ptr(self.p), _ptr(self.u), _ptr(self._opts), _ptr(self.y))
 
     def set_options(self, **changes) -> bool:
         """Change solver options by `SolverOptions` field name; they are validated there (a bad value

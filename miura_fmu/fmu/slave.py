@@ -95,8 +95,8 @@ class MiuraTubeEngine:
         fmi, st = self.fmi, self.stepper
         out, par = Fmi2Causality.output, Fmi2Causality.parameter
         tunable, fixed = Fmi2Variability.tunable, Fmi2Variability.fixed
-        # a derived output equal to a model output by construction (meta.json's same_as: the tip is x[2N],
-        # y[2N]) reads that output's slot, so it needs no derived evaluation
+        # a derived output that is a model output's very expression (meta.json's same_as, found by CasADi:
+        # the tip is x[2N], y[2N]) reads that output's slot, so it needs no derived evaluation
         col = {nm: j for j, nm in enumerate(m.output_names)}
         alias = {o["name"]: col[o["same_as"]] for o in m.meta["derived"] if "same_as" in o}
         for j, nm in enumerate(self._real_outputs):
