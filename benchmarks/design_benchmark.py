@@ -33,12 +33,12 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from casadi_model.design import (DesignSettings, design_model, objective_curve, optimize_damping,  # noqa: E402
+from miura_fmu.studies.design.optimize import (DesignSettings, design_model, objective_curve, optimize_damping,  # noqa: E402
                                  problem_for_scene)
 from miura_fmu.overrides import jsonable  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import model_library, simulate  # noqa: E402
-from miura_fmu.studies.design_cli import XHAT_MAX_DEFAULT, plot_design_sweep, plot_per_half_cell  # noqa: E402
+from miura_fmu.studies.design.cli import XHAT_MAX_DEFAULT, plot_design_sweep, plot_per_half_cell  # noqa: E402
 from miura_fmu.studies.sweep import sweep  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"

@@ -28,8 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from casadi_model.params import LAMBDA_REFERENCE_LENGTH  # noqa: E402
-from casadi_model.reference import (P_POINTS_PAPER, Q_POINTS_PAPER, R_POINTS_PAPER, REPORTED_PAPER,  # noqa: E402
+from miura_fmu.runtime.params import LAMBDA_REFERENCE_LENGTH  # noqa: E402
+from miura_fmu.reference import (P_POINTS_PAPER, Q_POINTS_PAPER, R_POINTS_PAPER, REPORTED_PAPER,  # noqa: E402
                                     C0_VALLEY_PAPER, CRITICAL_DAMPING_PAPER)
 from miura_fmu.runtime import SolverOptions  # noqa: E402
 from miura_fmu.scenes import Scene, load_scene  # noqa: E402

@@ -28,7 +28,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from casadi_model.reference import K_RANGE_PAPER, MU_RANGE_PAPER  # noqa: E402
+from miura_fmu.reference import K_RANGE_PAPER, MU_RANGE_PAPER  # noqa: E402
 from miura_fmu.plots import pyplot  # noqa: E402
 from miura_fmu.studies.sweep import parse_set, sweep  # noqa: E402
 from miura_fmu.tables import read_csv, write_csv  # noqa: E402

@@ -2,13 +2,13 @@
 
 `build_library(N, effects)` turns the symbolic model into one shared library: CasADi generates C
 for the functions of `lagrangian` (prefixed ``mz_``); a small generated glue file defines the model
-dimensions and includes the hand-written integrators (`csrc/miura_solvers.c`), so the model and the
+dimensions and includes the hand-written integrators (`miura_fmu/runtime/csrc/miura_solvers.c`), so the model and the
 solver loop compile into one translation unit. The result lives in a cache folder named by a hash
 of everything it depends on (N, effects, casadi version, the sources of this package, the compiler
 and its flags): an unchanged model is never generated twice, and nothing generated is committed.
 
 Cache folder: $MIURA_CACHE_DIR, else ~/.cache/miura-fmu. Each entry holds ``model.c``, ``glue.c``,
-``libmiura.so`` and ``meta.json`` (names, sizes, timings) that `miura_fmu.runtime` reads.
+``libmiura.so`` and ``meta.json`` (names, sizes, timings) that `miura_fmu.runtime.library` reads.
 """
 from __future__ import annotations
 
@@ -25,12 +25,20 @@ from pathlib import Path
 
 import casadi as ca
 
+from miura_fmu import runtime
+from miura_fmu.runtime.library import set_jacobian_builder
+
 from .effects import accounts, declarations, normalize_effects
 from .lagrangian import SymbolicModel, build_model
 from .layout import output_layout
 
 PACKAGE_DIR = Path(__file__).resolve().parent
-SOLVER_SOURCE = PACKAGE_DIR / "csrc" / "miura_solvers.c"
+#: the integrators every model library compiles in (with the header they share)
+SOLVER_SOURCE = runtime.CSRC / "miura_solvers.c"
+#: what a model library is made of beyond this package: the C compiled into it and the run-time
+#: modules this package imports (the declarations and the parameter object); the cache key hashes them
+#: (tests/test_layers.py checks that this package imports nothing else of the runtime)
+RUNTIME_SOURCES = ("csrc", "declaration.py", "params.py", "variables.py")
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 #: optimisation level per translation unit where it differs from CFLAGS (measured: the expanded Jacobian,
 #: the largest unit and used by rodas4 alone, compiles in half the time at -O1)
@@ -53,17 +61,16 @@ def compiler() -> str:
     return os.environ.get("CC", "cc")
 
 
-#: modules that use the generated code but do not shape it (left out of the cache key)
-CONSUMERS = ("design.py", "design_problem.py", "design_settings.py", "reference.py")
-
-
-def _sources_digest() -> str:
+def sources_digest() -> str:
+    """A hash of the sources a model library is made from: this package and `RUNTIME_SOURCES`."""
     h = hashlib.sha256()
-    for path in sorted(PACKAGE_DIR.rglob("*")):
-        if path.name in CONSUMERS and path.parent == PACKAGE_DIR:
-            continue
+    paths = [*PACKAGE_DIR.rglob("*")]
+    for name in RUNTIME_SOURCES:
+        src = runtime.PACKAGE_DIR / name
+        paths += src.rglob("*") if src.is_dir() else [src]
+    for path in sorted(paths):
         if path.suffix in (".py", ".c", ".h") and "__pycache__" not in path.parts:
-            h.update(path.relative_to(PACKAGE_DIR).as_posix().encode())
+            h.update(path.relative_to(PACKAGE_DIR.parent).as_posix().encode())
             h.update(path.read_bytes())
     return h.hexdigest()
 
@@ -72,7 +79,7 @@ def model_key(N: int, effects, per_half_cell=(), kind: str = "model", cflags=Non
     """The hash that names a cache entry."""
     effects = normalize_effects(effects)
     spec = {
-        "N": N, "effects": effects, "casadi": ca.__version__, "sources": _sources_digest(),
+        "N": N, "effects": effects, "casadi": ca.__version__, "sources": sources_digest(),
         "cc": compiler(), "cflags": CFLAGS, "unit_optimization": UNIT_OPTIMIZATION,
         "machine": platform.machine(), "system": platform.system(),
     }
@@ -86,12 +93,12 @@ def model_key(N: int, effects, per_half_cell=(), kind: str = "model", cflags=Non
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
-def _describe(N: int, effects, per_half_cell) -> str:
+def describe(N: int, effects, per_half_cell) -> str:
     extra = f", per-half-cell {', '.join(per_half_cell)}" if per_half_cell else ""
     return f"N = {N}, effects {', '.join(effects) or 'none'}{extra}"
 
 
-def _progress(msg: str) -> None:
+def progress(msg: str) -> None:
     print(f"miura: {msg}", file=sys.stderr, flush=True)
 
 
@@ -123,7 +130,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         hg.add(f)
         if key == "jacobian" and not jacobian:
             continue
-        _write_unit(f, f"unit_{key}.c", folder)
+        write_unit(f, f"unit_{key}.c", folder)
     hg.generate(str(folder) + os.sep)
     (folder / "model_all.c").unlink()
     n_out = model.functions["outputs"].size1_out(0)
@@ -186,22 +193,22 @@ def build_jacobian_library(N: int, effects=("transverse", "damping"), *, per_hal
     lib = "libmiura_jacobian.so" if sys.platform != "win32" else "miura_jacobian.dll"
 
     def build(tmp: Path) -> None:
-        _progress(f"compiling the model's Jacobian for rodas4 ({_describe(N, effects, per_half_cell)}), once per "
-                  f"model: about {_rough_seconds(N, effects) - _rough_seconds(N, effects, False):.0f} s ...")
+        progress(f"compiling the model's Jacobian for rodas4 ({describe(N, effects, per_half_cell)}), once per "
+                  f"model: about {rough_seconds(N, effects) - rough_seconds(N, effects, False):.0f} s ...")
         t0 = time.perf_counter()
         model = build_model(N, effects, per_half_cell)
-        unit = _write_unit(model.functions["jacobian"], "unit_jacobian.c", tmp)
+        unit = write_unit(model.functions["jacobian"], "unit_jacobian.c", tmp)
         t1 = time.perf_counter()
         flags = ["-fPIC", "-fno-fast-math", UNIT_OPTIMIZATION.get(unit.name, "-O2")]
-        times = _compile_units(tmp, [unit], lib, flags, 1)
+        times = compile_units(tmp, [unit], lib, flags, 1)
         t2 = time.perf_counter()
         (tmp / "meta.json").write_text(json.dumps({"key": key, "N": N, "effects": list(effects),
                                                    "per_half_cell": list(per_half_cell), "library": lib,
                                                    "time_codegen": t1 - t0, "time_compile": t2 - t1,
                                                    "compile_seconds": times}, indent=1))
-        _progress(f"compiled the Jacobian {key} in {t2 - t0:.1f} s")
+        progress(f"compiled the Jacobian {key} in {t2 - t0:.1f} s")
 
-    return _cached_build(key, lib, force, build)
+    return cached_build(key, lib, force, build)
 
 
 def compile_library(folder: Path) -> dict:
@@ -209,10 +216,10 @@ def compile_library(folder: Path) -> dict:
     the seconds each unit took."""
     units = sorted(folder.glob("unit_*.c"), key=lambda u: -u.stat().st_size) + [folder / "glue.c"]
     flags = [f for f in CFLAGS if f != "-shared"]
-    return _compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION)
+    return compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION)
 
 
-def _rough_seconds(N: int, effects, jacobian: bool = True) -> float:
+def rough_seconds(N: int, effects, jacobian: bool = True) -> float:
     """A rough cold-build time on this kind of machine (measured at N = 6: 3 s without the expanded
     Jacobian, 9 s for the Jacobian alone at -O1; both grow about like N^2 up to 16 DOF)."""
     n = 2 * N if "transverse" in effects else 1
@@ -234,8 +241,8 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
     key = model_key(N, effects, per_half_cell, kind="model" if jacobian else "model:lazy-jacobian")
 
     def build(tmp: Path) -> None:
-        _progress(f"compiling the model ({_describe(N, effects, per_half_cell)}), once per model: "
-                  f"about {_rough_seconds(N, effects, jacobian):.0f} s ...")
+        progress(f"compiling the model ({describe(N, effects, per_half_cell)}), once per model: "
+                  f"about {rough_seconds(N, effects, jacobian):.0f} s ...")
         t0 = time.perf_counter()
         model = build_model(N, effects, per_half_cell)
         t1 = time.perf_counter()
@@ -260,12 +267,12 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
             "library": LIBRARY_NAME, **sizes,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-        _progress(f"compiled model {key} in {t3 - t0:.1f} s (cached in {cache_root()})")
+        progress(f"compiled model {key} in {t3 - t0:.1f} s (cached in {cache_root()})")
 
-    return _cached_build(key, LIBRARY_NAME, force, build)
+    return cached_build(key, LIBRARY_NAME, force, build)
 
 
-def _cached_build(key: str, library: str, force: bool, build) -> Path:
+def cached_build(key: str, library: str, force: bool, build) -> Path:
     """The cache entry ``key`` (its ``library`` and ``meta.json``): returned as it is when complete
     (unless ``force``), else ``build(tmp)`` writes both into a fresh folder beside it, which then
     replaces the entry by an atomic rename; if another process finished the same entry first, its
@@ -293,14 +300,14 @@ def _cached_build(key: str, library: str, force: bool, build) -> Path:
         raise
 
 
-def _write_unit(f: ca.Function, name: str, folder: Path) -> Path:
+def write_unit(f: ca.Function, name: str, folder: Path) -> Path:
     """Generate one function (with what it calls) into its own translation unit ``folder/name``."""
     cg = ca.CodeGenerator(name, CODEGEN_OPTIONS)
     cg.add(f)
     cg.generate(str(folder) + os.sep)
     return folder / name
 
-def _compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int,
+def compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int,
                    levels: dict | None = None) -> dict:
     """Compile translation units in parallel (``jobs`` at a time), then link; return seconds per unit.
     ``levels`` overrides the optimisation flag of units by file name."""
@@ -333,3 +340,7 @@ def _compile_units(folder: Path, units: list[Path], library: str, flags: list[st
     for u in units:
         u.with_suffix(".o").unlink(missing_ok=True)
     return times
+
+
+# a model library built without its Jacobian gets it from here when a method needs it
+set_jacobian_builder(build_jacobian_library)

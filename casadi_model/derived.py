@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .effects.declaration import Output
+from miura_fmu.runtime.declaration import Output
 
 #: the start values, each given per half-cell (the model's start vector s holds their 2N values each)
 START_PARAMETERS = ("theta_init", "theta_dot_init")

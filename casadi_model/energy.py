@@ -22,7 +22,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .kinematics import Geometry, HalfCell, half_cell, signed_offset
-from .params import LAMBDA_REFERENCE_LENGTH
+from miura_fmu.runtime.params import LAMBDA_REFERENCE_LENGTH
 
 
 def kinetic_energy(cells: list[HalfCell], rates: list[dict], g: Geometry, rho):

@@ -128,7 +128,7 @@ CORE_OUTPUTS = (
 
 def check_per_half_cell(N: int, effects, per_half_cell) -> tuple[str, ...]:
     """Validate the names of the parameters given per half-cell (2N values) for these effects."""
-    from .params import PER_HALF_CELL
+    from miura_fmu.runtime.params import PER_HALF_CELL
 
     effects = normalize_effects(effects)
     names = tuple(per_half_cell)

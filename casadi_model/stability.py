@@ -18,7 +18,7 @@ import numpy as np
 
 from .energy import crease_energy
 from .kinematics import Geometry, half_cell
-from .params import TubeParameters
+from miura_fmu.runtime.params import TubeParameters
 
 
 def _uniform_energy_function(N: int) -> ca.Function:

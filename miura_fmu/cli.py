@@ -8,6 +8,7 @@
     miura sweep [SCENE] --grid NAME=a:b:n[:log] | --grid NAME=v1,v2 | --list POINTS.csv [--set NAME=VALUE]
                 --out FILE.csv [--workers N] [--scheduler ADDRESS] [--no-progress]
     miura optimize-damping [SCENE] [--per-half-cell] [--set NAME=VALUE] [--xhat-max M|none] [--json] ...
+    miura build-fmu [--scene SCENE | --ssp SCENE] [--set NAME=VALUE ...] [--step-size H] [-o FILE]
 
 Exit codes: 0 success, 1 the simulation failed (solver status; for sweep: any point failed), 2 bad input.
 """
@@ -20,6 +21,7 @@ import sys
 from dataclasses import replace
 
 from .overrides import jsonable as _jsonable
+from .runtime.methods import METHODS
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -128,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     s.add_argument("--csv", metavar="FILE", help="write time, tip_x, tip_y, theta[1..2N] at every output time")
     s.add_argument("--plot", metavar="FILE.png", help="draw the tip histories with bands, settling times and overshoots")
-    s.add_argument("--method", choices=["rk4", "dopri5", "rodas4", "cvode"], help="integration method")
+    s.add_argument("--method", choices=list(METHODS), help="integration method")
     s.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods)")
     s.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods)")
     s.add_argument("--h", type=float, help="step size of rk4 (s)")
@@ -161,9 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
-    from .studies.design_cli import add_parser as add_optimize_damping  # miura optimize-damping
+    from .studies.design.cli import add_parser as add_optimize_damping  # miura optimize-damping
 
     add_optimize_damping(sub)
+    from .fmu import cli as fmu_cli  # miura build-fmu
+
+    b = fmu_cli.add_arguments(sub.add_parser("build-fmu", help=fmu_cli.SUMMARY))
+    b.set_defaults(func=fmu_cli.run)
     return ap
 
 

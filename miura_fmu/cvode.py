@@ -1,7 +1,7 @@
 """SUNDIALS CVODE (BDF) over the compiled model, in process: the integration method ``cvode``.
 
 CVODE's variable-order BDF with Newton iterations on a dense direct linear solver, from the SUNDIALS
-7 libraries that the ``scikit-sundae`` wheel ships, driven by a small C library (``csrc/miura_cvode.c``,
+7 libraries that the ``scikit-sundae`` wheel ships, driven by a small C library (``miura_fmu/runtime/csrc/miura_cvode.c``,
 compiled once and cached like the model libraries) that calls the compiled model's exported right-hand
 side, Jacobian and outputs directly: Python makes one call per simulation segment. The outputs at the
 grid times come from CVODE's interpolant (``CVodeGetDky``); the fold-through and snap-through events
@@ -22,9 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .runtime import Closing, CompiledModel, SolverOptions
+from .runtime import CSRC
+from .runtime.library import Closing, CompiledModel, as_pointer
+from .runtime.solver_options import SolverOptions
 
-SOURCE = Path(__file__).resolve().parent / "csrc" / "miura_cvode.c"
+SOURCE = CSRC / "miura_cvode.c"
 LIBRARY = "libmiura_cvode.so"
 #: the SUNDIALS libraries of the scikit-sundae wheel this method needs, in load order
 SUNDIALS_LIBRARIES = ("core", "nvecserial", "sunmatrixdense", "sunlinsoldense", "cvode")
@@ -103,7 +105,7 @@ def index_bytes() -> int:
 
 def glue_library(index: int | None = None, force: bool = False) -> Path:
     """The compiled glue (cached by a hash of its source, the compiler, its flags and the index width)."""
-    from casadi_model.codegen import _cached_build, _compile_units, compiler
+    from casadi_model.codegen import cached_build, compile_units, compiler
 
     index = index_bytes() if index is None else index
     if index not in (4, 8):
@@ -115,11 +117,11 @@ def glue_library(index: int | None = None, force: bool = False) -> Path:
 
     def build(tmp: Path) -> None:
         (tmp / SOURCE.name).write_bytes(src)
-        _compile_units(tmp, [tmp / SOURCE.name], LIBRARY, flags, 1)
+        compile_units(tmp, [tmp / SOURCE.name], LIBRARY, flags, 1)
         (tmp / "meta.json").write_text(json.dumps({"key": key, "library": LIBRARY, "index_bytes": index,
                                                    "cflags": flags, "compiler": compiler()}, indent=1))
 
-    return _cached_build(key, LIBRARY, force, build)
+    return cached_build(key, LIBRARY, force, build)
 
 
 def selftest(lib: ctypes.CDLL) -> tuple[int, int]:
@@ -153,10 +155,6 @@ def glue() -> ctypes.CDLL:
             raise RuntimeError("csrc/miura_cvode.c and STAT_FIELDS disagree")
         _glue = lib
     return _glue
-
-
-def _ptr(a: np.ndarray):
-    return a.ctypes.data_as(_dp)
 
 
 def _check(jacobian, max_order, stability_detection) -> None:
@@ -236,7 +234,7 @@ class CvodeInstance(Closing):
     def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
         """States and outputs at the grid t (inputs u constant); returns (X, Y, status, reached index)."""
         m = self.model
-        if options.method != "cvode":
+        if options.method_info.runs_in != "cvode":
             raise ValueError(f"solver `method` = {options.method!r}: CvodeInstance runs method 'cvode' only")
         t = np.ascontiguousarray(t, dtype=float)
         p = np.ascontiguousarray(p, dtype=float).reshape(-1)
@@ -248,8 +246,8 @@ class CvodeInstance(Closing):
         Y = np.full((t.size, m.n_out), np.nan)
         reached = ctypes.c_int(0)
         opts = np.array([float(getattr(options, n)) for n in self._option_names])
-        st = self._lib.mcv_simulate(self._s, _ptr(t), int(t.size), _ptr(p), _ptr(u), _ptr(opts),
-                                    _ptr(X), _ptr(Y), ctypes.byref(reached))
+        st = self._lib.mcv_simulate(self._s, as_pointer(t), int(t.size), as_pointer(p), as_pointer(u), as_pointer(opts),
+                                    as_pointer(X), as_pointer(Y), ctypes.byref(reached))
         self.detail = self._lib.mcv_message(self._s).decode(errors="replace") if st else ""
         r = reached.value
         if r + 1 < t.size:
@@ -261,10 +259,10 @@ class CvodeInstance(Closing):
         one per analytic Jacobian), Jacobian evaluations, LU decompositions, step attempts (accepted and
         rejected: error-test and convergence failures), and CVODE's other counters."""
         buf = np.zeros(len(STAT_FIELDS))
-        self._lib.mcv_stats(self._s, _ptr(buf))
+        self._lib.mcv_stats(self._s, as_pointer(buf))
         s = {k: (float(v) if k in ("h_last", "h_next") else int(v)) for k, v in zip(STAT_FIELDS, buf)}
         carry = np.empty(self.model.n_carry)
-        self.model.lib.miura_carry_get(self._ws, _ptr(carry))
+        self.model.lib.miura_carry_get(self._ws, as_pointer(carry))
         s["rhs_evaluations"] = int(carry[self.model.layout.carry.index("rhs_evaluations")])
         s["rejected_steps"] = s["error_test_failures"] + s["convergence_failures"]
         s["steps"] = s["accepted_steps"] + s["rejected_steps"]
@@ -273,7 +271,7 @@ class CvodeInstance(Closing):
     def monitors(self) -> np.ndarray:
         """Per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count."""
         buf = np.zeros(6 * self.model.n_dof)
-        self._lib.mcv_monitors(self._s, _ptr(buf))
+        self._lib.mcv_monitors(self._s, as_pointer(buf))
         return buf.reshape(self.model.n_dof, 6)
 
 

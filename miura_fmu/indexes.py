@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from casadi_model.reference import BAND_X, BAND_Y  # noqa: F401  (the paper's bands, m)
+from miura_fmu.reference import BAND_X, BAND_Y  # noqa: F401  (the paper's bands, m)
 
 #: the paper's five indexes, in the order of `transient_indexes` (s, s, m, m, m)
 INDEX_NAMES = ("settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus", "overshoot_y_minus")

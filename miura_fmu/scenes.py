@@ -34,11 +34,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from casadi_model.params import EFFECT_PARAMETERS as EFFECT_PARAMETER_DECLARATIONS
-from casadi_model.params import PAPER_EFFECT_PARAMETERS, PARAMETER_INFO, TubeParameters
-from .runtime import METHOD_INFO, SolverOptions
+from miura_fmu.runtime.params import EFFECT_PARAMETERS as EFFECT_PARAMETER_DECLARATIONS
+from miura_fmu.runtime.params import PAPER_EFFECT_PARAMETERS, PARAMETER_INFO, TubeParameters, start_problem
+from .runtime.methods import FMU_METHODS
+from .runtime.solver_options import SolverOptions
 
-SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+#: the shipped scenes: the top-level scenes/ folder, linked into the package so that a wheel ships it
+SCENES_DIR = Path(__file__).resolve().parent / "scene_files"
 DEFAULT_SCENE = "paper-nominal"
 
 _TABLES = {
@@ -121,9 +123,9 @@ class Scene:
     def __post_init__(self):
         from casadi_model.effects import EFFECTS, normalize_effects  # validation only
 
-        if self.fmu_method is not None and self.fmu_method not in METHOD_INFO:
+        if self.fmu_method is not None and self.fmu_method not in FMU_METHODS:
             raise SceneError(f"`solver.fmu_method` = {self.fmu_method!r} is invalid: the FMU runs "
-                             f"{', '.join(METHOD_INFO)}")
+                             f"{', '.join(FMU_METHODS)}")
 
         object.__setattr__(self, "effects", normalize_effects(self.effects))
         known = {n for e in self.effects for n in EFFECTS[e].inputs}
@@ -147,12 +149,8 @@ class Scene:
                     f"a per-half-cell `{name}` needs the `transverse` effect: without it all half-cells fold alike "
                     f"and only the sum of the {2 * self.params.N} values matters; give one number (their mean, "
                     f"{sum(getattr(self.params, name)) / (2 * self.params.N):.6g}) instead")
-        if "contact" in self.effects:
-            worst = max(abs(v) for v in self.params.theta_init)
-            if worst > self.params.contact_angle:
-                raise SceneError(
-                    f"initial angle |theta| = {worst!r} rad is beyond `contact_angle` = {self.params.contact_angle!r} rad: "
-                    "with contact on the facets would start interpenetrated; start below the contact angle")
+        if (problem := start_problem(self.params, self.effects.declarations)) is not None:
+            raise SceneError(problem)
         for name in ("t_end", "dt_out"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:

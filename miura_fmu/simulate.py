@@ -16,10 +16,15 @@ import numpy as np
 
 from . import tables
 from .indexes import transient_indexes
-from .runtime import CompiledModel, SolverOptions
+from .runtime.library import CompiledModel
+from .runtime.methods import Method
+from .runtime.solver_options import SolverOptions
 from .scenes import Scene, load_scene
+from casadi_model.effects import EFFECTS, EffectSet
 
 HALF_PI = math.pi / 2
+#: every energy account any effect declares (a result has each: zeros where its effect is not built in)
+ACCOUNT_NAMES = tuple(a.name for a in EffectSet(EFFECTS).accounts)
 
 
 def model_library(N: int, effects, per_half_cell=()) -> Path:
@@ -30,6 +35,16 @@ def model_library(N: int, effects, per_half_cell=()) -> Path:
     from casadi_model.codegen import build_library  # needs casadi and a C compiler on first use
 
     return build_library(N, effects, per_half_cell=tuple(per_half_cell))
+
+
+def instance_for(method: Method, model: CompiledModel):
+    """The instance that runs `method` on `model` (`Method.runs_in`): the model library's own, or
+    SUNDIALS CVODE over it (in process only)."""
+    if method.runs_in == "cvode":
+        from .cvode import CvodeInstance
+
+        return CvodeInstance(model)
+    return model.instance()
 
 
 def initial_state(scene: Scene, model: CompiledModel) -> np.ndarray:
@@ -52,7 +67,6 @@ class SimulationResult:
     y: np.ndarray              # (nt, 2N+1) m
     T: np.ndarray              # J
     V: np.ndarray              # J
-    E_dissipated: np.ndarray   # J, crease damping
     status: int
     message: str
     stats: dict
@@ -60,8 +74,6 @@ class SimulationResult:
     indexes: dict
     events: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
-    E_contact: np.ndarray | None = None   # J, dissipated by facet contact
-    W_external: np.ndarray | None = None  # J, work of the inputs (tip load, base motion)
     outputs: dict = field(default_factory=dict)  # further outputs of the effects by name
     #: the energy accounts of the model: name -> (E(t), sign in the balance T + V + sum(sign E) = const)
     accounts: dict = field(default_factory=dict)
@@ -69,12 +81,16 @@ class SimulationResult:
     #: dx[i], dy[i] (since the start), tip_x, tip_y, length
     derived: dict = field(default_factory=dict)
 
-    def __post_init__(self):
-        z = np.zeros_like(self.T)
-        if self.E_contact is None:
-            self.E_contact = z
-        if self.W_external is None:
-            self.W_external = z
+    def __getattr__(self, name: str) -> np.ndarray:
+        """Every declared energy account reads as an attribute, J over t (`r.E_dissipated`, `r.E_contact`,
+        `r.E_drag`, `r.W_external`): the model's own, or zeros for an account of an effect not built in."""
+        accounts = self.__dict__.get("accounts")
+        if accounts is not None:
+            if name in accounts:
+                return accounts[name][0]
+            if name in ACCOUNT_NAMES:
+                return np.zeros_like(self.__dict__["T"])
+        raise AttributeError(f"{type(self).__name__} has no attribute `{name}`")
 
     @property
     def success(self) -> bool:
@@ -91,24 +107,15 @@ class SimulationResult:
     @property
     def energy_residual(self) -> np.ndarray:
         """(T + V + sum(sign E))(t) - (T + V)(0), J, over the model's energy accounts E with their
-        signs (E_dissipated, E_contact: +1; W_external: -1): the generated output when there is one."""
-        if "energy_residual" in self.derived:
-            return self.derived["energy_residual"]
-        if self.accounts:
-            E = self.T + self.V + sum(sign * v for v, sign in self.accounts.values())
-        else:
-            E = self.T + self.V + self.E_dissipated + self.E_contact - self.W_external
-        return E - E[0]
+        signs (E_dissipated, E_contact: +1; W_external: -1): the generated output."""
+        return self.derived["energy_residual"]
 
     @property
     def energy_scale(self) -> float:
         """The energy the balance is measured against (J): the largest of |T + V| at the start,
         the kinetic energy, the work of the inputs and the energy dissipated."""
-        if self.accounts:
-            work = sum((np.abs(v) for v, sign in self.accounts.values() if sign < 0), np.zeros_like(self.T))
-            lost = sum((v for v, sign in self.accounts.values() if sign > 0), np.zeros_like(self.T))
-        else:
-            work, lost = np.abs(self.W_external), self.E_dissipated + self.E_contact
+        work = sum((np.abs(v) for v, sign in self.accounts.values() if sign < 0), np.zeros_like(self.T))
+        lost = sum((v for v, sign in self.accounts.values() if sign > 0), np.zeros_like(self.T))
         parts = [np.abs(self.T[0] + self.V[0]), self.T, work, lost]
         return float(max(np.nanmax(np.atleast_1d(v)) for v in parts))
 
@@ -133,10 +140,7 @@ class SimulationResult:
             "max_theta": float(np.nanmax(self.theta)),
             "min_theta": float(np.nanmin(self.theta)),
             "energy_residual_relative": self.energy_residual_relative,
-            "E_dissipated_final": float(self.E_dissipated[-1]),
-            "E_contact_final": float(self.E_contact[-1]),
-            "W_external_final": float(self.W_external[-1]),
-            **{f"{name}_final": float(v[-1]) for name, (v, _) in self.accounts.items()},
+            **{f"{name}_final": float(getattr(self, name)[-1]) for name in ACCOUNT_NAMES},
             "status": "success" if self.success else "failure",
             "status_code": self.status,
             "message": self.message,
@@ -181,18 +185,27 @@ def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarr
     return events, warnings
 
 
-def _contact_events(t: np.ndarray, pen: np.ndarray) -> list:
-    """Contact of half-cell i: from the penetration outputs (resolved at the output step)."""
+def _output_events(model: CompiledModel, t: np.ndarray, extra: dict) -> list:
+    """The events the effects declare on their outputs (`Output.event`: the kind of event while the
+    output is > 0, e.g. contact while a half-cell's penetration is), per half-cell, resolved at the
+    output step."""
     events = []
-    for i in range(pen.shape[1]):
-        on = pen[:, i] > 0
-        if not on.any():
-            continue
-        starts = np.nonzero(on & ~np.concatenate([[False], on[:-1]]))[0]
-        k = int(np.argmax(pen[:, i]))
-        events.append({"kind": "contact", "half_cell": i + 1, "time": float(t[starts[0]]), "count": int(starts.size),
-                       "max_penetration": float(pen[k, i]), "time_of_max": float(t[k]),
-                       "duration": float(np.count_nonzero(on) * (t[1] - t[0]))})
+    for d in model.meta["declarations"]:
+        for o in d["outputs"]:
+            if not o.get("event"):
+                continue
+            kind, measure = o["event"]
+            names = [f"{o['name']}[{i}]" for i in range(1, 2 * model.N + 1)] if o["per_half_cell"] else [o["name"]]
+            for i, nm in enumerate(names):
+                v = extra[nm]
+                on = v > 0
+                if not on.any():
+                    continue
+                starts = np.nonzero(on & ~np.concatenate([[False], on[:-1]]))[0]
+                k = int(np.argmax(v))
+                events.append({"kind": kind, **({"half_cell": i + 1} if o["per_half_cell"] else {}),
+                               "time": float(t[starts[0]]), "count": int(starts.size), f"max_{measure}": float(v[k]),
+                               "time_of_max": float(t[k]), "duration": float(np.count_nonzero(on) * (t[1] - t[0]))})
     return events
 
 
@@ -224,17 +237,12 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     opts = options or scene.solver
     folder = Path(library) if library else model_library(scene.params.N, scene.effects, scene.params.per_half_cell)
     model = CompiledModel.load(folder)
-    if opts.method == "rodas4":
+    if opts.method_info.needs_jacobian:
         model.ensure_jacobian()  # a second cached library, built on first use (not timed as integration)
     if model.N != scene.params.N or tuple(model.effects) != tuple(scene.effects):
         raise ValueError(f"the model library in {folder} is for N={model.N}, effects={model.effects}, "
                          f"not the scene's N={scene.params.N}, effects={scene.effects}")
-    if opts.method == "cvode":
-        from .cvode import CvodeInstance  # SUNDIALS over the compiled model, in process only
-
-        inst = CvodeInstance(model)
-    else:
-        inst = model.instance()
+    inst = instance_for(opts.method_info, model)
     p = np.array(scene.params.values_for(model.param_names))
     x0 = initial_state(scene, model)
     nt = scene.grid_size
@@ -275,7 +283,6 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
         ev.close()
     derived = {nm: D[:, k] for k, nm in enumerate(model.derived_names)}
     accounts = {a["name"]: (derived[a["name"]], float(a["sign"])) for a in model.meta["accounts"]}
-    acc = {a: (accounts[a][0] if a in accounts else np.zeros(nt)) for a in ("E_dissipated", "E_contact", "W_external")}
     core = ("theta", "omega", "x", "y", "T", "V")
     extra = {nm: Y[:, k] for nm, k in col.items() if nm.partition("[")[0] not in core}
     message = model.layout.status_message(st)
@@ -287,19 +294,15 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
         k: float("nan") for k in ("settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus",
                                   "overshoot_y_minus")} | {"settled": False}
     events, warnings = _events(scene, model, mon, theta[ok])
-    pen_names = [f"contact_penetration[{i}]" for i in range(1, n2 + 1)]
-    if pen_names[0] in extra:
-        events += _contact_events(t[ok], np.column_stack([extra[n] for n in pen_names])[ok])
+    events += _output_events(model, t[ok], {nm: v[ok] for nm, v in extra.items()})
     if st == 0 and not idx["settled"]:
         warnings.append(f"not settled: the tip is still outside its error band at t_end = {scene.t_end} s; "
                         "the indexes use the last value as the final one (raise t_end)")
     if st:
         warnings.append(message)
-    return SimulationResult(scene=scene, t=t, theta=theta, theta_dot=omega, x=xs, y=ys, T=Tk, V=Vp,
-                            E_dissipated=acc["E_dissipated"], status=st, message=message, stats=stats,
-                            wall_time=wall, indexes=idx, events=events, warnings=warnings,
-                            E_contact=acc["E_contact"], W_external=acc["W_external"], outputs=extra,
-                            accounts=accounts, derived=derived)
+    return SimulationResult(scene=scene, t=t, theta=theta, theta_dot=omega, x=xs, y=ys, T=Tk, V=Vp, status=st,
+                            message=message, stats=stats, wall_time=wall, indexes=idx, events=events,
+                            warnings=warnings, outputs=extra, accounts=accounts, derived=derived)
 
 
 __all__ = ["simulate", "SimulationResult", "model_library", "initial_state"]

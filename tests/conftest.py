@@ -18,7 +18,6 @@ def nominal_result(nominal_scene):
 def trivial_fmu(tmp_path_factory):
     """A trivial pythonfmu FMU, the floor of any pythonfmu FMU (the FMU test helpers are in
     tests/fmu_helpers.py, which the robustness tests' child processes import as well)."""
-    pytest.importorskip("fmpy")
     from fmu_helpers import TRIVIAL, build_script_fmu
 
     return build_script_fmu(tmp_path_factory.mktemp("trivial"), "trivial_slave", TRIVIAL)

@@ -1,4 +1,4 @@
-"""Optimal damping design (casadi_model.design, `miura optimize-damping`).
+"""Optimal damping design (miura_fmu.studies.design.optimize, `miura optimize-damping`).
 
 - identity: the per-half-cell dynamics with every c0_i = c0 equal build_model(N).ode() (relative 1e-12);
 - a small problem (N = 1, 1 s horizon) solves with IPOPT status Solve_Succeeded, and its optimum is
@@ -13,10 +13,10 @@ import pytest
 
 from dataclasses import replace
 
-from casadi_model.design import DesignSettings, design_model, ks_max, optimize_damping, problem_for_scene
-from casadi_model.reference import BAND_X, BAND_Y
+from miura_fmu.studies.design.optimize import DesignSettings, design_model, ks_max, optimize_damping, problem_for_scene
+from miura_fmu.reference import BAND_X, BAND_Y
 from miura_fmu.cli import main
-from miura_fmu.studies.design_cli import brute_force_sweep
+from miura_fmu.studies.design.cli import brute_force_sweep
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import simulate
 
@@ -98,7 +98,7 @@ def test_ks_aggregate_with_a_limit_skips_entries_that_cannot_reach_it():
     stays below the limit."""
     import casadi as ca
 
-    from casadi_model.design_problem import KS_FLOOR
+    from miura_fmu.studies.design.problem import KS_FLOOR
 
     s, limit = 2e-6, 1e-4
     g = ca.MX.sym("g", 4)
@@ -142,7 +142,7 @@ def test_small_problem_solves_and_is_confirmed_by_simulation(small_scene, small_
 def test_objective_minimum_matches_a_grid_of_objective_values(small_scene, small_result):
     """The optimum has the lowest J among feasible uniform c0 near it (same discretization; here the
     overshoot limit is active, so the lower c0 values are infeasible)."""
-    from casadi_model.design import objective_curve
+    from miura_fmu.studies.design.optimize import objective_curve
 
     r = small_result
     s = DesignSettings(**SMALL_SETTINGS)
@@ -246,7 +246,7 @@ def test_codesign_without_limits_takes_the_stiffest_creases(co_scene):
 def test_codesign_with_an_active_base_force_limit(co_scene):
     """The boom designer's case: k, mu and c0 with a base-force limit below the nominal peak; the
     limit is active at the optimum, and simulate() of the optimum confirms the peak force."""
-    from casadi_model.design import problem_for_scene
+    from miura_fmu.studies.design.optimize import problem_for_scene
 
     prob = problem_for_scene(co_scene, DesignSettings(**CO, base_force_max=10.0))
     peak = prob.evaluate(0.003)["base_force_peak"]
@@ -259,7 +259,7 @@ def test_codesign_with_an_active_base_force_limit(co_scene):
 
 
 def test_codesign_frequency_limit(co_scene):
-    from casadi_model.design import problem_for_scene
+    from miura_fmu.studies.design.optimize import problem_for_scene
 
     prob = problem_for_scene(co_scene, DesignSettings(**CO, frequency_min=1.0))
     f1 = prob._frequency.value(prob.p)

@@ -7,7 +7,7 @@ import pytest
 
 from casadi_model.codegen import generate_c, model_key
 from casadi_model.lagrangian import build_model
-from casadi_model.params import TubeParameters
+from miura_fmu.runtime.params import TubeParameters
 from casadi_model.stability import stationary_points
 from miura_fmu.runtime import CompiledModel, SolverOptions
 from miura_fmu.scenes import SceneError, list_scenes, load_scene, scene_from_dict
@@ -258,7 +258,7 @@ def test_input_without_its_effect_is_an_error():
 def test_declaring_the_effects_again_adds_no_display_unit():
     """Every FMU instance and every build declares its model's effects again: the tables stay as they were."""
     from casadi_model.effects import declarations
-    from miura_fmu.fmu import variables
+    from miura_fmu.runtime import variables
     from miura_fmu.fmu.units import unit_definitions
 
     variables.declare(declarations())

@@ -1,4 +1,4 @@
-"""The generic FMI 2.0 slave (`miura_fmu.fmu.fmi2`) with a model that is not the tube: x' = u - a x.
+"""The generic FMI 2.0 slave (`miura_fmu.runtime.fmi2`) with a model that is not the tube: x' = u - a x.
 
 In process, without building an FMU: a pythonfmu `Fmi2Slave` host (its messages go to its log queue),
 the adapter, and a toy model whose advance is exact. Checked: the state machine and the step checks,
@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("pythonfmu")
+import pythonfmu  # noqa: E402,F401 (a dependency: its absence is a failure)
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability  # noqa: E402
 
-from miura_fmu.fmu import fmi2  # noqa: E402
+from miura_fmu.runtime import fmi2  # noqa: E402
 
 OUT, PAR = Fmi2Causality.output, Fmi2Causality.parameter
 

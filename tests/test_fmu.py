@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
+import fmpy
 from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 from fmu_helpers import LogCapture, build_script_fmu, open_slave  # noqa: E402
@@ -214,7 +214,7 @@ def probe_path(tmp_path_factory) -> Path:
 
 
 def test_libcosim_coupling_agrees_with_fmpy(fmu_path, probe_path, fmpy_nominal):
-    cosim = pytest.importorskip("libcosimpy.CosimExecution")
+    import libcosimpy.CosimExecution as cosim
     from libcosimpy import CosimConstants
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -326,7 +326,8 @@ def test_fmu_contents(fmu_path, reference):
         assert {"documentation/index.html", "model.png", "documentation/model.png",
                 f"documentation/{MODEL_IDENTIFIER}_ref.csv", f"documentation/{MODEL_IDENTIFIER}_ref.opt",
                 "resources/model/libmiura.so", "resources/model/meta.json",
-                "resources/miura_fmu_rt/runtime.py", "resources/miura_fmu_rt/params.py",
+                "resources/miura_fmu/__init__.py", "resources/miura_fmu/runtime/library.py",
+                "resources/miura_fmu/runtime/params.py", "resources/miura_fmu/runtime/tube_fmu.py",
                 f"binaries/linux64/{MODEL_IDENTIFIER}.so"} <= names
         assert z.read("model.png")[:8] == b"\x89PNG\r\n\x1a\n" and len(z.read("model.png")) > 20_000
         index = z.read("documentation/index.html").decode()
@@ -366,7 +367,9 @@ def test_runs_where_casadi_cannot_be_imported(fmu_path, reference, tmp_path):
         r = simulate_fmu({str(fmu_path)!r}, stop_time=0.5, output_interval=1e-3, output=["tip_x"])
         assert sys.modules.get("casadi") is None
         mod = sys.modules["miura_tube_slave"]
-        assert mod.TubeParameters.__module__ == "miura_fmu_rt.params", mod.TubeParameters.__module__
+        assert mod.TubeParameters.__module__ == "miura_fmu.runtime.params", mod.TubeParameters.__module__
+        # the run time the FMU ships, not the checkout's (which this interpreter cannot import)
+        assert "/resources/miura_fmu/runtime/" in sys.modules["miura_fmu.runtime.tube_fmu"].__file__
         print(repr(float(r["tip_x"][-1])), len(r))
     """))
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}

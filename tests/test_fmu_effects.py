@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 from fmu_helpers import LogCapture, close, open_slave  # noqa: E402
@@ -207,7 +206,7 @@ def run_by_hand(tube: Path, bus: Path, h: float, thrust: dict | None = None) -> 
 
 @pytest.fixture(scope="module")
 def coupled(fmus, bus_fmu):
-    pytest.importorskip("libcosimpy")
+    import libcosimpy  # noqa: F401 (a test dependency: its absence is a failure)
     tube = fmus["boom-on-spacecraft"]
     return {
         (1e-3, False): run_libcosim(tube, bus_fmu, 1e-3),

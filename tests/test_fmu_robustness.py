@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
 # the FMU test helpers (a module beside this file: the child processes import it too)
 from fmu_helpers import LogCapture, close, open_slave, unpacked  # noqa: E402
 

@@ -27,7 +27,6 @@ import math
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
 from fmu_helpers import carry_layout, close, open_slave  # noqa: E402
 

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from casadi_model.effects import normalize_effects
-from casadi_model.params import TubeParameters
+from miura_fmu.runtime.params import TubeParameters
 from miura_fmu.runtime import SolverOptions
 from miura_fmu.scenes import SceneError, load_scene, scene_from_dict
 

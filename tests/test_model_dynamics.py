@@ -9,7 +9,7 @@ import pytest
 
 from casadi_model.codegen import build_library, model_key
 from casadi_model.lagrangian import build_model
-from casadi_model.params import TubeParameters
+from miura_fmu.runtime.params import TubeParameters
 from casadi_model.stability import critical_mu, energy_barrier, stationary_points
 from miura_fmu.runtime import CompiledModel, SolverOptions
 from miura_fmu.simulate import simulate

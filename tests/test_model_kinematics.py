@@ -7,7 +7,7 @@ import pytest
 
 from casadi_model.kinematics import Geometry, half_cell, vertex_positions
 from casadi_model.lagrangian import build_model
-from casadi_model.params import TubeParameters
+from miura_fmu.runtime.params import TubeParameters
 
 DEG = math.pi / 180
 GEOMS = [(0.0381, 0.0381, 60 * DEG, 75 * DEG), (0.02, 0.04, 45 * DEG, 70 * DEG), (0.07, 0.035, 75 * DEG, 80 * DEG)]

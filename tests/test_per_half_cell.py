@@ -81,7 +81,7 @@ def test_one_parser_rules():
 
 
 def test_fmu_with_per_half_cell_damping(tmp_path, small):
-    fmpy = pytest.importorskip("fmpy")
+    import fmpy
     from fmpy import read_model_description, simulate_fmu
     from fmpy.validation import validate_fmu
 
@@ -110,18 +110,17 @@ def test_fmu_with_per_half_cell_damping(tmp_path, small):
 @pytest.mark.parametrize("items", [["N=6.0"], ["k=1", "k=2"], ["c0=[1, 2"], ["k=abc"], ["c0=[0.1, 0.2]", "N=3"],
                                    ["lambda=inf"]])
 def test_the_same_set_text_gives_the_same_answer_everywhere(items):
-    """`miura simulate`/`animate`/`optimize-damping` (cli), `miura sweep` and build_fmu.py share one parser."""
-    import importlib.util
-    from pathlib import Path
+    """`miura simulate`/`animate`/`optimize-damping` (cli), `miura sweep` and `miura build-fmu` (build_fmu.py)
+    share one parser."""
+    import inspect
 
-    from miura_fmu import cli
+    from miura_fmu import cli, overrides
+    from miura_fmu.fmu import cli as fmu_cli
     from miura_fmu.studies import sweep
 
-    spec = importlib.util.spec_from_file_location("build_fmu", Path(__file__).resolve().parent.parent / "build_fmu.py")
-    build_fmu = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(build_fmu)
+    assert "parse_set(args.sets)" in inspect.getsource(fmu_cli.run)  # build-fmu parses with overrides.parse_set
     answers = []
-    for parse in (cli._parse_set, sweep.parse_set, build_fmu.parse_set):
+    for parse in (cli._parse_set, sweep.parse_set, overrides.parse_set):
         try:
             answers.append(("ok", parse(items)))
         except ValueError as e:

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from casadi_model.kinematics import Geometry, half_cell
 from casadi_model.lagrangian import build_model
-from casadi_model.params import TubeParameters
+from miura_fmu.runtime.params import TubeParameters
 from miura_fmu.runtime import SolverOptions
 from miura_fmu.scenes import Scene
 from miura_fmu.simulate import simulate

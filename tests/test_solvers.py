@@ -130,7 +130,7 @@ def test_a_start_at_the_noise_level_of_atol_takes_steps(method, theta_init):
     """Found by the rigid-folding property test: started at theta = 3.6e-17 rad with an acceleration of
     2.5e3 rad/s^2, the initial-step formula 0.01 d0/d1 gave 1e-22 s and the adaptive methods stopped at
     t = 0 below their step-size floor; the first step now starts at 1e-12 s at the least."""
-    from casadi_model.params import TubeParameters
+    from miura_fmu.runtime.params import TubeParameters
     from miura_fmu.scenes import Scene
 
     P = TubeParameters(N=2, a_A=0.0625, b=0.0625, gamma_A=1.0, gamma_B=1.25, k=0.03125, mu=1.0, c0=0.005, rho=1.0,

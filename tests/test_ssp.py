@@ -23,7 +23,6 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
@@ -124,7 +123,7 @@ def test_ssd_and_ssv_validate_against_the_ssp_schema(ssp, tmp_path):
 
     ssd = read_ssd(str(ssp), validate=True)  # FMPy's reader, with its schema check
     assert [c.name for c in ssd.system.elements] == ["tube", "bus"] and len(ssd.system.connections) == 4
-    pyssp = pytest.importorskip("pyssp_standard.ssd")
+    import pyssp_standard.ssd as pyssp
     from pyssp_standard.ssv import SSV
 
     with zipfile.ZipFile(ssp) as z:
@@ -221,7 +220,7 @@ def run_libcosim_ssp(ssp: Path, h: float | None = None) -> dict:
 
 @pytest.fixture(scope="module")
 def libcosim(ssp, ssp_thrust, tmp_path_factory):
-    pytest.importorskip("libcosimpy")
+    import libcosimpy  # noqa: F401 (a test dependency: its absence is a failure)
     d = tmp_path_factory.mktemp("unpacked")
     with zipfile.ZipFile(ssp) as z:
         z.extractall(d)

@@ -11,7 +11,7 @@ import pytest
 
 from miura_fmu.runtime import CompiledModel, SolverOptionError, SolverOptions
 from miura_fmu.simulate import initial_state, model_library, simulate
-from miura_fmu.stepper import Stepper
+from miura_fmu.runtime.stepper import Stepper
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from casadi_model.reference import MU_CRIT_PAPER
+from miura_fmu.reference import MU_CRIT_PAPER
 from miura_fmu.studies import paper as studies
 from miura_fmu.studies.paper import STUDY_COLUMNS, POINT_COLUMNS
 from miura_fmu.tables import read_csv

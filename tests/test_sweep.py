@@ -207,7 +207,7 @@ def test_invalid_list_files(tmp_path):
 
 
 def test_dask_cluster_gives_the_same_rows_as_local(tmp_path, local_csv, capsys):
-    distributed = pytest.importorskip("dask.distributed")
+    import dask.distributed as distributed
     out = tmp_path / "dask.csv"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:

@@ -26,7 +26,8 @@ import importlib
 import pkgutil
 from types import ModuleType
 
-from .declaration import Account, EffectDeclaration, Input, Output, Parameter
+from miura_fmu.runtime.declaration import Account, EffectDeclaration, Input, Output, Parameter
+from miura_fmu.runtime.variables import declare
 
 _HOOKS = ("potential", "dissipation", "applied", "external_force", "outputs")
 
@@ -69,7 +70,7 @@ class Effect:
 def _discover() -> dict[str, Effect]:
     found = []
     for info in pkgutil.iter_modules(__path__):
-        if info.name.startswith("_") or info.name == "declaration":
+        if info.name.startswith("_"):
             continue
         module = importlib.import_module(f"{__name__}.{info.name}")
         if hasattr(module, "DECLARATION"):
@@ -88,39 +89,64 @@ BASE_PARAMETERS = ("k", "mu", "rho", "theta0", "a_A", "b", "gamma_A", "gamma_B")
 PAPER_EFFECTS = ("transverse", "damping")
 
 
+class EffectSet(tuple):
+    """A validated list of effect names, in canonical order: the one value the model's functions take.
+
+    Made once, where a scene or a build enters (`normalize_effects`); every function below passes
+    it on as it is. Its `declarations` and `accounts` are those of its effects."""
+
+    def __new__(cls, effects) -> "EffectSet":
+        if isinstance(effects, str):
+            raise TypeError(f"`effects` must be a list of effect names, got the string {effects!r}")
+        names = list(effects)
+        for n in names:
+            if not isinstance(n, str) or n not in EFFECTS:
+                hint = difflib.get_close_matches(str(n), list(EFFECTS), n=1)
+                extra = f" (did you mean `{hint[0]}`?)" if hint else ""
+                raise ValueError(f"unknown effect `{n}`{extra}; known effects: {', '.join(EFFECTS)}")
+        if len(set(names)) != len(names):
+            raise ValueError(f"`effects` lists an effect twice: {names}")
+        for n in names:
+            for r in EFFECTS[n].requires:
+                if r not in names:
+                    raise ValueError(f"effect `{n}` needs effect `{r}`; add it to `effects`")
+        return super().__new__(cls, tuple(n for n in EFFECTS if n in names))
+
+    def __repr__(self) -> str:
+        return f"EffectSet({tuple(self)!r})"
+
+    @property
+    def declarations(self) -> list[EffectDeclaration]:
+        return [EFFECTS[n].declaration for n in self]
+
+    @property
+    def accounts(self) -> list[Account]:
+        """The energy accounts of these effects, in state order (an account shared by two effects once)."""
+        out: dict[str, Account] = {}
+        for d in self.declarations:
+            for a in d.accounts:
+                out.setdefault(a.name, a)
+        return list(out.values())
+
+
+def normalize_effects(effects) -> EffectSet:
+    """`effects` as an `EffectSet` (validated and in canonical order); an EffectSet as it is."""
+    return effects if type(effects) is EffectSet else EffectSet(effects)
+
+
 def declarations(effects=None) -> list[EffectDeclaration]:
     """The declarations of these effects (default: all), in canonical order."""
-    names = normalize_effects(effects) if effects is not None else tuple(EFFECTS)
-    return [EFFECTS[n].declaration for n in names]
+    return (normalize_effects(effects) if effects is not None else EffectSet(EFFECTS)).declarations
 
 
 def accounts(effects) -> list[Account]:
     """The energy accounts of these effects, in state order (an account shared by two effects once)."""
-    out: dict[str, Account] = {}
-    for d in declarations(effects):
-        for a in d.accounts:
-            out.setdefault(a.name, a)
-    return list(out.values())
+    return normalize_effects(effects).accounts
 
 
-def normalize_effects(effects) -> tuple[str, ...]:
-    """Validate effect names and return them in canonical order."""
-    if isinstance(effects, str):
-        raise TypeError(f"`effects` must be a list of effect names, got the string {effects!r}")
-    names = list(effects)
-    for n in names:
-        if not isinstance(n, str) or n not in EFFECTS:
-            hint = difflib.get_close_matches(str(n), list(EFFECTS), n=1)
-            extra = f" (did you mean `{hint[0]}`?)" if hint else ""
-            raise ValueError(f"unknown effect `{n}`{extra}; known effects: {', '.join(EFFECTS)}")
-    if len(set(names)) != len(names):
-        raise ValueError(f"`effects` lists an effect twice: {names}")
-    for n in names:
-        for r in EFFECTS[n].requires:
-            if r not in names:
-                raise ValueError(f"effect `{n}` needs effect `{r}`; add it to `effects`")
-    return tuple(n for n in EFFECTS if n in names)
-
+# the runtime's parameter object and variable tables know every effect in process (inside the FMU
+# they know those of the model's meta.json)
+declare(declarations())
 
 __all__ = ["EFFECTS", "BASE_PARAMETERS", "PAPER_EFFECTS", "Effect", "EffectDeclaration", "Parameter", "Input",
-           "Output", "Account", "declarations", "accounts", "normalize_effects"]
+           "Output", "Account", "EffectSet", "declarations", "accounts", "normalize_effects"]

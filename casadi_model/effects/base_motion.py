@@ -8,7 +8,7 @@ Outputs: the force the tube exerts on the base, F = F_ext - m (a_b + r_cm'') wit
 external forces of the other effects (tip load, gravity), and the tube's momentum relative to the
 base, m r_cm'.
 """
-from .declaration import EffectDeclaration, Input, Output
+from miura_fmu.runtime.declaration import EffectDeclaration, Input, Output
 from .tip_load import W_EXTERNAL
 
 DECLARATION = EffectDeclaration(

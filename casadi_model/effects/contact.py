@@ -12,7 +12,7 @@ The law is continuous and only pushes back. The dissipated power 2 R_c is booked
 """
 import math
 
-from .declaration import Account, EffectDeclaration, Output, Parameter
+from miura_fmu.runtime.declaration import Account, EffectDeclaration, Output, Parameter
 
 DECLARATION = EffectDeclaration(
     name="contact", order=30, description="facet contact at the flat-folded state (unilateral, dissipative)",
@@ -27,8 +27,9 @@ DECLARATION = EffectDeclaration(
                   option="damping"),
     ),
     outputs=(Output("contact_penetration", "rad", "contact penetration max(0, |theta_{i}| - contact_angle) of half-cell {i}",
-                    per_half_cell=True),),
+                    per_half_cell=True, event=("contact", "penetration")),),
     accounts=(Account("E_contact", "energy dissipated by facet contact since the start"),),
+    start_below="contact_angle", start_reason="with contact on, the facets would start interpenetrated",
 )
 
 

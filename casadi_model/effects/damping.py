@@ -7,7 +7,7 @@ A Rayleigh function quadratic in the fold rates::
 C_ii is proportional to c0 (`casadi_model.damping.damping_coefficient`, S5): one c0 for all
 half-cells, or (a per-half-cell build, parameters c0[1..2N]) c0_i for half-cell i.
 """
-from .declaration import Account, EffectDeclaration, Parameter
+from miura_fmu.runtime.declaration import Account, EffectDeclaration, Parameter
 
 DECLARATION = EffectDeclaration(
     name="damping", order=20, description="viscous crease damping (S1-S5)",

@@ -20,7 +20,7 @@ F. M. White, Fluid Mechanics, 7th ed., Table 7.3: 1.18). Applying it to the whol
 treats every facet as if it moved face-on: an upper bound of the drag (a plate moving edgewise
 feels much less). The air density default is that of dry air at 20 deg C and 101.325 kPa.
 """
-from .declaration import Account, EffectDeclaration, Parameter
+from miura_fmu.runtime.declaration import Account, EffectDeclaration, Parameter
 
 #: m/s: the speed below which |v| is smoothed (the drag then tends to a tiny linear one)
 SPEED_SMOOTHING = 1e-6

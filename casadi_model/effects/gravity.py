@@ -5,7 +5,7 @@
 with m_c, r_c the mass and centroid of each sheet of each half-cell. It is also an external force
 m g on the tube (for the base reaction of ``base_motion``).
 """
-from .declaration import EffectDeclaration, Parameter
+from miura_fmu.runtime.declaration import EffectDeclaration, Parameter
 
 DECLARATION = EffectDeclaration(
     name="gravity", order=40, description="uniform gravity",

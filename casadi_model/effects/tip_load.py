@@ -2,7 +2,7 @@
 
     Q = (d r_tip/dq)^T F,   power F . r_tip' booked in W_external (work done on the tube)
 """
-from .declaration import Account, EffectDeclaration, Input
+from miura_fmu.runtime.declaration import Account, EffectDeclaration, Input
 
 W_EXTERNAL = Account("W_external", "work done on the tube by the inputs (tip load, base motion) since the start", sign=-1.0)
 

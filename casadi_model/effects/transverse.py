@@ -9,7 +9,7 @@ with xi_j the angle the shared crease j makes between neighbouring half-cells (`
 Off, all half-cells fold alike, theta_i = q (one DOF): the rigid-folding limit lambda -> infinity,
 where V_theta vanishes identically.
 """
-from .declaration import EffectDeclaration, Parameter
+from miura_fmu.runtime.declaration import EffectDeclaration, Parameter
 
 DECLARATION = EffectDeclaration(
     name="transverse", order=10,

@@ -4,8 +4,8 @@
 
 1. compiles the model (`casadi_model.codegen.build_library(N, effects)`, cached) and stages, for
    pythonfmu's ``resources/``: the slave script (`miura_fmu/fmu/script.py` as ``miura_tube_slave.py``), the
-   numpy-only runtime (``miura_fmu_rt/``: copies of `miura_fmu/fmu/` slave.py, fmi2.py, fmi2_values.py, variables.py,
-   `miura_fmu/` stepper.py, runtime.py and `casadi_model/params.py`), ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
+   casadi-free run-time package as it is (``miura_fmu/runtime/``, with ``miura_fmu/__init__.py``),
+   ``model/libmiura.so`` + ``meta.json`` and ``miura_fmu.json`` (the
    scene: N, effects, parameter start values, input start values = the schedules at t = 0, the
    schedules themselves for the record, solver options);
 2. writes the documentation: ``index.html``, ``model.png`` (initial and final shapes) and the
@@ -34,9 +34,10 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 
+from .. import runtime
 from ..scenes import Scene, load_scene
 from .documentation import MODEL_IDENTIFIER, draw_model_png, write_index_html, write_reference
-from .variables import STATE_PARAMETERS
+from ..runtime.variables import STATE_PARAMETERS
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = HERE.parent
@@ -51,7 +52,7 @@ def variable_unit(name: str) -> str | None:
     """The SI unit of an FMU variable by name (None: dimensionless), from the variable tables (the
     model's and the effects' declarations); a unit string that does not parse is an error."""
     from .units import base_exponents
-    from .variables import variable_info
+    from ..runtime.variables import variable_info
 
     unit = variable_info(name)[0]
     if unit is not None:
@@ -78,7 +79,7 @@ def scene_config(scene: Scene) -> dict:
         raise FmuBuildError("the FMU has one parameter `theta_init` for all half-cells, but the scene gives "
                             f"per-half-cell values {list(P.theta_init)}: use a uniform theta_init")
     from casadi_model.effects import EFFECTS
-    from casadi_model.params import EFFECT_PARAMETERS
+    from miura_fmu.runtime.params import EFFECT_PARAMETERS
 
     # the model's parameters and those of the effects built in (the FMU knows only their declarations)
     built = {n for e in scene.effects for n in EFFECTS[e].parameters}
@@ -101,24 +102,22 @@ def scene_config(scene: Scene) -> dict:
 
 
 def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
-    """Write the slave script and its project files into `folder`; return the project files."""
+    """Write the slave script and its project files into `folder`; return the project files: the
+    run-time package as it is (``miura_fmu/`` with only its ``__init__`` and ``runtime/``), the model
+    and the scene's configuration."""
     shutil.copy2(HERE / "script.py", folder / f"{SLAVE_MODULE}.py")
-    rt = folder / "miura_fmu_rt"
-    rt.mkdir()
-    (rt / "__init__.py").write_text('"""numpy-only runtime of the Miura tube FMU (copied at build time)."""\n')
-    for src in (HERE / "slave.py", HERE / "fmi2.py", HERE / "fmi2_values.py", HERE / "variables.py",
-                PACKAGE / "stepper.py", PACKAGE / "runtime.py", PACKAGE / "solver_options.py"):
-        shutil.copy2(src, rt / src.name)
-    shutil.copy2(ROOT / "casadi_model" / "effects" / "declaration.py", rt / "declaration.py")
-    shutil.copy2(ROOT / "casadi_model" / "params.py", rt / "params.py")
+    pkg = folder / "miura_fmu"
+    pkg.mkdir()
+    shutil.copy2(PACKAGE / "__init__.py", pkg / "__init__.py")
+    shutil.copytree(runtime.PACKAGE_DIR, pkg / "runtime", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     mdir = folder / "model"
     mdir.mkdir()
     meta = json.loads((library / "meta.json").read_text())
     for name in ("meta.json", meta["library"]):
         shutil.copy2(library / name, mdir / name)
     cfg = folder / "miura_fmu.json"
-    cfg.write_text(json.dumps(scene_config(scene), indent=1))
-    return [rt, mdir, cfg]
+    cfg.write_text(json.dumps({**scene_config(scene), "runtime_digest": runtime.digest()}, indent=1))
+    return [pkg, mdir, cfg]
 
 
 # -- modelDescription post-processing ----------------------------------------------------------
@@ -155,7 +154,7 @@ def fix_model_description(xml: bytes, cfg: dict, dependencies: dict[str, dict] |
     a function of the state only), and its InitialUnknown the parameters and inputs its start value
     depends on (an output not in `dependencies` depends on all knowns)."""
     from .units import DEFAULT_DISPLAY, unit_definitions
-    from .variables import DISPLAY_UNITS
+    from ..runtime.variables import DISPLAY_UNITS
 
     dependencies = dependencies or {}
     root = ET.fromstring(xml)
@@ -273,11 +272,11 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     output = Path(output) if output else Path.cwd() / f"{MODEL_IDENTIFIER}.fmu"
     if output.suffix != ".fmu":
         raise FmuBuildError(f"output file {output} must end in .fmu")
-    from ..runtime import METHOD_INFO
+    from ..runtime.methods import FMU_METHODS
 
-    if scene.fmu_solver.method not in METHOD_INFO:
+    if scene.fmu_solver.method not in FMU_METHODS:
         raise FmuBuildError(f"solver method {scene.solver.method!r} of scene {scene.name} runs in process only; "
-                            f"the FMU runs {', '.join(METHOD_INFO)} (set the scene's `solver.fmu_method` to one of them)")
+                            f"the FMU runs {', '.join(FMU_METHODS)} (set the scene's `solver.fmu_method` to one of them)")
     # the FMU runs its own method (`solver.fmu_method`); its reference result and config follow it
     scene = replace(scene, solver=scene.fmu_solver, fmu_method=None)
     # the FMU cannot compile at run time and its solver_method can change at instantiation: the
@@ -286,7 +285,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     cfg = scene_config(scene)
     meta = json.loads((library / "meta.json").read_text())
     dependencies = output_dependencies(meta)
-    from .variables import declare_model
+    from ..runtime.variables import declare_model
 
     declare_model(meta)  # the units and meanings of its outputs
     result = simulate(scene, library=library)
@@ -300,7 +299,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         doc.mkdir()
         project = stage_resources(scene, library, stage)
         n = result.t.size
-        from ..runtime import CompiledModel
+        from ..runtime.library import CompiledModel
         from ..simulate import initial_state
 
         model = CompiledModel.load(library)
@@ -311,7 +310,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         draw_model_png(library, scene, x_final, doc / "model.png")
         ref_cols = write_reference(result, doc)
         raw = tmp / "raw.fmu"
-        run_pythonfmu(stage / f"{SLAVE_MODULE}.py", raw, forget=("miura_fmu_rt",), project_files=project,
+        run_pythonfmu(stage / f"{SLAVE_MODULE}.py", raw, project_files=project,
                       documentation_folder=None, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         shim = tmp / f"{MODEL_IDENTIFIER}.so"
         compile_shim(shim)

@@ -61,7 +61,7 @@ def write_reference(result, folder: Path) -> list[str]:
 def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref_cols: list[str],
                      feedthrough: dict | None = None) -> None:
     """index.html: what the FMU is, what it was built from, its variables, state and reference."""
-    from .variables import is_tunable
+    from ..runtime.variables import is_tunable
 
     feedthrough = feedthrough or {}
     esc = html.escape

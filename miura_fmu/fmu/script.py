@@ -1,24 +1,49 @@
 """The script pythonfmu runs at every fmi2Instantiate of the Miura tube FMU: a thin `Fmi2Slave`.
 
-`build_fmu.py` ships it as ``resources/miura_tube_slave.py``. pythonfmu 0.7.0 compiles and executes
-this script anew for each instance and keeps the class it finds alive, with its namespace; importing
-or subclassing a slave class from a packaged module crashed it (docs/hard-cases.md). So the script
-holds only this small class, and it delegates by composition: each instance owns one
-`MiuraTubeEngine` (`miura_fmu.fmu.slave`, shipped as ``miura_fmu_rt/slave.py``, a module imported
-once per process), whose `Fmi2Adapter` (the generic FMI 2.0 part, ``miura_fmu_rt/fmi2.py``) serves
-the FMI calls: its methods are set on the instance, so the host's calls reach them directly
-(``do_step`` below is what `Fmi2Slave` requires of a class).
+`build_fmu.py` ships it as ``resources/miura_tube_slave.py``, beside the run-time package
+`miura_fmu.runtime` as it is (``resources/miura_fmu/runtime/``, with the package's ``__init__``).
+pythonfmu 0.7.0 compiles and executes this script anew for each instance and keeps the class it
+finds alive, with its namespace; importing or subclassing a slave class from a packaged module
+crashed it (docs/hard-cases.md). So the script holds only this small class, and it delegates by
+composition: each instance owns one `MiuraTubeEngine` (`miura_fmu.runtime.tube_fmu`, imported once
+per process), whose `Fmi2Adapter` (the generic FMI 2.0 part, `miura_fmu.runtime.fmi2`) serves the
+FMI calls: its methods are set on the instance, so the host's calls reach them directly (``do_step``
+below is what `Fmi2Slave` requires of a class).
+
+Which `miura_fmu` runs: the one this FMU ships, unless the process has imported a `miura_fmu`
+already (a script that also simulates in process); that one is used only if its run-time package
+is the very code the FMU was built with (`miura_fmu.runtime.digest`, checked by the engine), else
+fmi2Instantiate fails with a message that says so.
 """
+import importlib.util
+import sys
 from pathlib import Path
 
 from pythonfmu import Fmi2Slave
 
-try:  # inside the FMU: the copies shipped in resources/
-    from miura_fmu_rt import slave as engine_module
-    from miura_fmu_rt.params import TubeParameters
-except ImportError:  # in the repository (build time)
-    from casadi_model.params import TubeParameters
-    from miura_fmu.fmu import slave as engine_module
+
+
+def _resources() -> Path:
+    """The folder of this script (pythonfmu puts it on sys.path; it may run the script without a
+    ``__file__``)."""
+    if globals().get("__file__"):
+        return Path(globals()["__file__"]).resolve().parent
+    for folder in reversed(sys.path):
+        if (Path(folder) / "miura_tube_slave.py").is_file() and (Path(folder) / "miura_fmu" / "runtime").is_dir():
+            return Path(folder)
+    raise ImportError("the Miura tube FMU's resources (miura_tube_slave.py beside miura_fmu/runtime/) are not on sys.path")
+
+
+if sys.modules.get("miura_fmu") is None:  # load the package shipped beside this script
+    _here = _resources() / "miura_fmu"
+    _spec = importlib.util.spec_from_file_location("miura_fmu", _here / "__init__.py",
+                                                   submodule_search_locations=[str(_here)])
+    _package = importlib.util.module_from_spec(_spec)
+    sys.modules["miura_fmu"] = _package
+    _spec.loader.exec_module(_package)
+
+from miura_fmu.runtime import tube_fmu as engine_module  # noqa: E402
+from miura_fmu.runtime.params import TubeParameters  # noqa: E402
 
 
 class MiuraTube(Fmi2Slave):

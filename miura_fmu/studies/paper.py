@@ -11,7 +11,7 @@ significant digits) and its PNG (`miura_fmu.studies.paper_figures`), and returns
     fig11 study_cells      N = 1 .. 8
     fig12 study_configurations  nested-in (paper-nominal) against bulged-out (paper-bulged-out)
 
-The paper's points and ranges are those of `casadi_model.reference`. ``quick=True`` uses tiny grids
+The paper's points and ranges are those of `miura_fmu.reference`. ``quick=True`` uses tiny grids
 and t_end = 2 s (for tests); the full grids are the defaults of `benchmarks/reproduce_paper.py`.
 Named points (P, Q, R, S, the two configurations) are simulated directly and collected in
 `POINT_COLUMNS` rows (see `named_points_csv`).
@@ -28,7 +28,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from casadi_model.reference import (C0_RANGE_PAPER, C0_VALLEY_PAPER, GAMMA_A_RANGE_PAPER, K_RANGE_PAPER,
+from miura_fmu.reference import (C0_RANGE_PAPER, C0_VALLEY_PAPER, GAMMA_A_RANGE_PAPER, K_RANGE_PAPER,
                                     LAMBDA_RANGE_PAPER, MU_RANGE_PAPER, N_RANGE_PAPER, P_POINTS_PAPER,
                                     Q_POINTS_PAPER, R_POINTS_PAPER, RATIO_RANGE_PAPER, S_POINTS_PAPER)
 
@@ -175,7 +175,7 @@ QUICK_STABILITY_CHECKS = ((K_RANGE_PAPER[1], 20.0),)
 
 
 def _barrier_task(args):
-    from casadi_model.params import TubeParameters
+    from miura_fmu.runtime.params import TubeParameters
     from casadi_model.stability import critical_mu, energy_barrier
 
     values, want_mu_crit = args
@@ -199,7 +199,7 @@ def stability_k_mu(k_values: Sequence[float], mu_values: Sequence[float], *, k_r
     """Energy barrier (J) over k x mu. V is proportional to k (every crease term has the factor k),
     so the barrier is computed along mu at k_ref and scaled by k / k_ref; `check` (k, mu) pairs are
     also computed directly and returned as (k, mu, direct, scaled)."""
-    from casadi_model.params import TubeParameters
+    from miura_fmu.runtime.params import TubeParameters
     from casadi_model.stability import critical_mu
 
     check = list(check)

@@ -3,7 +3,7 @@
 Each ``figure_*`` function takes the study's rows (SI units), its named-point histories
 ``[(name, SimulationResult), ...]`` and what else it shows, and writes one PNG in the units people
 read (mm, deg, mN/rad and the paper's kg mm/s for c0). The paper's points (P, Q, R, S) and its
-x-hat peak of Fig. 10 are marked from `casadi_model.reference`.
+x-hat peak of Fig. 10 are marked from `miura_fmu.reference`.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from casadi_model.reference import P_POINTS_PAPER, R_POINTS_PAPER, XHAT_PEAK_PAPER
+from miura_fmu.reference import P_POINTS_PAPER, R_POINTS_PAPER, XHAT_PEAK_PAPER
 from ..indexes import INDEX_NAMES
 from ..plots import pyplot
 from ..tables import column

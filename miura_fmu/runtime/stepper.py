@@ -32,7 +32,8 @@ import functools
 
 import numpy as np
 
-from .runtime import CompiledModel, SolverOptionError, SolverOptions, _ptr
+from .library import CompiledModel, as_pointer
+from .solver_options import SolverOptionError, SolverOptions
 
 
 class Stepper:
@@ -61,8 +62,8 @@ class Stepper:
         self.evaluate_outputs = entry("miura_cosim_outputs")
         self.evaluate_kinematics = entry("miura_cosim_kinematics")
         self._bind_entry = entry("miura_cosim_bind")
-        self.evaluate_derived = functools.partial(entry("miura_derived"), 1, _ptr(self.x), _ptr(self.p), _ptr(self.r),
-                                                  _ptr(self.d))
+        self.evaluate_derived = functools.partial(entry("miura_derived"), 1, as_pointer(self.x), as_pointer(self.p), as_pointer(self.r),
+                                                  as_pointer(self.d))
         self.options = options
         self._use(options)
 
@@ -73,7 +74,7 @@ class Stepper:
             raise SolverOptionError("method", options.method, "one of the compiled library's methods, "
                                     f"{', '.join(self.model.methods)} ('{options.method}' runs in process only, "
                                     "through simulate())")
-        if options.method == "rodas4":
+        if options.method_info.needs_jacobian:
             self.model.ensure_jacobian()
         self._opts[:] = [float(getattr(options, name)) for name in self.model.layout.options]
         self.options = options
@@ -81,7 +82,7 @@ class Stepper:
 
     def _bind(self) -> None:
         """Give the workspace the method and the addresses of x, p, u, the options and y."""
-        self._bind_entry(self.method_code, _ptr(self.x), _ptr(self.p), _ptr(self.u), _ptr(self._opts), _ptr(self.y))
+        self._bind_entry(self.method_code, as_pointer(self.x), as_pointer(self.p), as_pointer(self.u), as_pointer(self._opts), as_pointer(self.y))
 
     def set_options(self, **changes) -> bool:
         """Change solver options by `SolverOptions` field name; they are validated there (a bad value

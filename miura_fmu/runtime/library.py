@@ -25,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .solver_options import IN_PROCESS_METHODS, METHOD_INFO, OPTION_RULES, SolverOptionError, SolverOptions
+from .methods import LIBRARY_METHODS, METHODS
+from .variables import declare_model
+from .solver_options import SolverOptions
 
 #: what each solver status means, by the library's name of it (its code comes from the library)
 STATUS_INFO = {
@@ -45,8 +47,21 @@ _COUNTS = frozenset({"rhs_evaluations", "jacobian_evaluations", "lu_decompositio
 _dp = ctypes.POINTER(ctypes.c_double)
 
 
-def _ptr(a: np.ndarray):
+def as_pointer(a: np.ndarray):
+    """A float64 array's data as a ``double *`` for the library's entry points (no copy)."""
     return a.ctypes.data_as(_dp)
+
+
+#: builds a model's separate Jacobian library: (N, effects, per_half_cell) -> its cache folder. Set by
+#: `casadi_model.codegen` when imported (in process, where models are built); None in the FMU, whose
+#: library links its Jacobian.
+_jacobian_builder = None
+
+
+def set_jacobian_builder(build) -> None:
+    """Make `build(N, effects, per_half_cell=...)` the way a library without its Jacobian gets one."""
+    global _jacobian_builder
+    _jacobian_builder = build
 
 
 class SolverError(RuntimeError):
@@ -76,10 +91,10 @@ class SolverLayout:
         layout = cls(*(tuple(n for n in lists[k].split(",") if n) for k in ("status", "method", "option", "carry",
                                                                               "monitor")))
         expect = tuple(f.name for f in fields(SolverOptions) if f.name != "method")
-        if (layout.options != expect or set(layout.methods) != set(METHOD_INFO)
+        if (layout.options != expect or layout.methods != LIBRARY_METHODS
                 or not set(layout.statuses) <= set(STATUS_INFO) or len(layout.monitors) != n_mon):
             raise RuntimeError(f"the compiled model in {where} has solver layout {layout}, which this runtime does "
-                               f"not know (options {expect}, methods {tuple(METHOD_INFO)}): rebuild the model")
+                               f"not know (options {expect}, methods {LIBRARY_METHODS}): rebuild the model")
         return layout
 
     def status_message(self, status: int) -> str:
@@ -108,6 +123,7 @@ class CompiledModel:
             raise FileNotFoundError(f"no compiled model in {folder} (meta.json missing)")
         self.folder = folder
         self.meta = json.loads(meta_path.read_text())
+        declare_model(self.meta)  # its effects' parameters and variables are known from here on
         self.lib = ctypes.CDLL(str(folder / self.meta["library"]))
         L = self.lib
         L.miura_new.restype = ctypes.c_void_p
@@ -164,13 +180,10 @@ class CompiledModel:
         needs casadi and a C compiler: in process, never in the FMU, whose library links it)."""
         if self.jacobian_bound:
             return
-        try:
-            from casadi_model.codegen import build_jacobian_library
-        except ImportError:
-            raise RuntimeError("this model library has no Jacobian (needed by rodas4) and casadi is not "
-                               "available to build it; build the model with its Jacobian linked") from None
-        self.bind_jacobian(build_jacobian_library(self.N, self.effects,
-                                                  per_half_cell=tuple(self.meta.get("per_half_cell", ()))))
+        if _jacobian_builder is None:
+            raise RuntimeError("this model library has no Jacobian (needed by rodas4) and nothing here can build "
+                               "it (that needs casadi_model and a C compiler); build the model with its Jacobian linked")
+        self.bind_jacobian(_jacobian_builder(self.N, self.effects, per_half_cell=tuple(self.meta.get("per_half_cell", ()))))
 
     @classmethod
     def load(cls, folder: str | Path) -> "CompiledModel":
@@ -214,14 +227,14 @@ class Instance(Closing):
     # -- carried solver state ------------------------------------------------------------
     def carry(self) -> np.ndarray:
         buf = np.empty(self.model.n_carry)
-        self.model.lib.miura_carry_get(self._ws, _ptr(buf))
+        self.model.lib.miura_carry_get(self._ws, as_pointer(buf))
         return buf
 
     def set_carry(self, buf: np.ndarray) -> None:
         buf = np.ascontiguousarray(buf, dtype=float)
         if buf.shape != (self.model.n_carry,):
             raise ValueError(f"solver state must have {self.model.n_carry} values, got {buf.shape}")
-        self.model.lib.miura_carry_set(self._ws, _ptr(buf))
+        self.model.lib.miura_carry_set(self._ws, as_pointer(buf))
 
     def stats(self) -> dict:
         return self.model.layout.stats(self.carry())
@@ -245,7 +258,7 @@ class Instance(Closing):
     def _eval(self, fname: str, size: int, *args) -> np.ndarray:
         """The one place that calls an evaluation function of the library; a status becomes SolverError."""
         out = np.empty(size)
-        st = getattr(self.model.lib, fname)(self._ws, *[_ptr(a if a.size else np.zeros(1)) for a in args], _ptr(out))
+        st = getattr(self.model.lib, fname)(self._ws, *[as_pointer(a if a.size else np.zeros(1)) for a in args], as_pointer(out))
         if st:
             raise SolverError(st, fname, self.model.layout.status_message(st))
         return out
@@ -294,31 +307,31 @@ class Instance(Closing):
         if X.shape[1] != m.n_state:
             raise ValueError(f"`X` must have {m.n_state} columns (the state), got {X.shape[1]}")
         D = np.empty((X.shape[0], m.n_derived))
-        m.lib.miura_derived(self._ws, X.shape[0], _ptr(X), _ptr(self._vec(p, m.n_param, "p")),
-                            _ptr(self._vec(r, m.n_ref, "r")), _ptr(D))
+        m.lib.miura_derived(self._ws, X.shape[0], as_pointer(X), as_pointer(self._vec(p, m.n_param, "p")),
+                            as_pointer(self._vec(r, m.n_ref, "r")), as_pointer(D))
         return D
 
     # -- integration ------------------------------------------------------------------------
     def integrate(self, t0: float, t1: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
                   method: int) -> int:
         """Advance x (float64, contiguous, modified in place) from t0 to t1; return the status."""
-        if method == self.model.methods["rodas4"]:
+        if METHODS[self.model.layout.methods[method]].needs_jacobian:
             self.model.ensure_jacobian()
-        return self.model.lib.miura_integrate(self._ws, method, t0, t1, _ptr(x), _ptr(p), _ptr(u), _ptr(opts))
+        return self.model.lib.miura_integrate(self._ws, method, t0, t1, as_pointer(x), as_pointer(p), as_pointer(u), as_pointer(opts))
 
     def advance(self, t: float, t_target: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
                 method: int, t_stop: float = math.inf, restart: bool = False) -> int:
         """The state x at t (modified in place) becomes the state at t_target, continuing from the lead
         point of the last call (see miura_advance); return the status. On failure nothing changes."""
-        if method == self.model.methods["rodas4"] and not self.model.jacobian_bound:
+        if METHODS[self.model.layout.methods[method]].needs_jacobian and not self.model.jacobian_bound:
             self.model.ensure_jacobian()
-        return self.model.lib.miura_advance(self._ws, method, t, t_target, t_stop, _ptr(x), _ptr(p), _ptr(u),
-                                            _ptr(opts), int(restart))
+        return self.model.lib.miura_advance(self._ws, method, t, t_target, t_stop, as_pointer(x), as_pointer(p), as_pointer(u),
+                                            as_pointer(opts), int(restart))
 
     def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
         """States and outputs at the grid t; returns (X, Y, status, reached index)."""
         m = self.model
-        if options.method == "rodas4":
+        if options.method_info.needs_jacobian:
             m.ensure_jacobian()
         t = np.ascontiguousarray(t, dtype=float)
         p = self._vec(p, m.n_param, "p")
@@ -327,13 +340,13 @@ class Instance(Closing):
         X[0] = self._vec(x0, m.n_state, "x0")
         Y = np.full((t.size, m.n_out), np.nan)
         reached = ctypes.c_int(0)
-        st = m.lib.miura_simulate(self._ws, m.methods[options.method], _ptr(t), int(t.size), _ptr(p), _ptr(u),
-                                  _ptr(options.vector()), _ptr(X), _ptr(Y), ctypes.byref(reached))
+        st = m.lib.miura_simulate(self._ws, m.methods[options.method], as_pointer(t), int(t.size), as_pointer(p), as_pointer(u),
+                                  as_pointer(options.vector()), as_pointer(X), as_pointer(Y), ctypes.byref(reached))
         r = reached.value
         if r + 1 < t.size:
             X[r + 1:] = np.nan
         return X, Y, int(st), r
 
 
-__all__ = ["Closing", "CompiledModel", "IN_PROCESS_METHODS", "Instance", "METHOD_INFO", "OPTION_RULES", "STATUS_INFO",
-           "SolverError", "SolverLayout", "SolverOptionError", "SolverOptions"]
+__all__ = ["Closing", "CompiledModel", "Instance", "STATUS_INFO", "SolverError", "SolverLayout", "as_pointer",
+           "set_jacobian_builder"]

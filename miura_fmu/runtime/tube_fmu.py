@@ -1,18 +1,16 @@
 """The Miura tube FMU's model: its variables mapped onto a runtime `Stepper` (numpy only, no casadi).
 
 `build_fmu.py` ships, in ``resources/``: the slave script (`miura_fmu/fmu/script.py` as
-``miura_tube_slave.py``, a thin `Fmi2Slave` whose instances each own a `MiuraTubeEngine`), the
-package ``miura_fmu_rt`` (copies of this file, the generic FMI 2.0 slave ``fmi2.py`` and
-``fmi2_values.py``, ``variables.py``, ``miura_fmu/stepper.py``, ``miura_fmu/runtime.py`` and
-``casadi_model/params.py``), ``model/`` (``libmiura.so`` + ``meta.json`` from
+``miura_tube_slave.py``, a thin `Fmi2Slave` whose instances each own a `MiuraTubeEngine`), this
+package `miura_fmu.runtime` as it is, ``model/`` (``libmiura.so`` + ``meta.json`` from
 `casadi_model.codegen.build_library`) and ``miura_fmu.json`` (the scene the FMU was built from: N,
 effects, parameter start values, input start values, solver options). This module is imported once
 per process; pythonfmu re-executes only the small script at each fmi2Instantiate.
 
 The engine registers the FMU's variables with its `Fmi2Adapter` (the FMI 2.0 state machine, typed
-get/set, errors, FMU state: `miura_fmu.fmu.fmi2`) and maps them onto the model: the variables follow
+get/set, errors, FMU state: `miura_fmu.runtime.fmi2`) and maps them onto the model: the variables follow
 the compiled model (``param_names``, ``input_names``, ``quad_names``, ``output_names``), so only the
-effects built in appear; units and descriptions come from `miura_fmu.fmu.variables`. Parameters are
+effects built in appear; units and descriptions come from `miura_fmu.runtime.variables`. Parameters are
 validated by `TubeParameters`, solver settings by `SolverOptions` (under the FMU's names of
 `SOLVER_OPTION_OF`). The `Stepper` owns the workspace, the state, the options and everything the
 integrator carries; fmi2DoStep is one call of its ``advance`` (``miura_cosim_step``). The outputs are
@@ -31,20 +29,15 @@ from pathlib import Path
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability
 
-try:  # inside the FMU: the copies shipped in resources/
-    from miura_fmu_rt.fmi2 import FMI_METHODS, Fmi2Adapter, state_from_bytes, state_to_bytes
-    from miura_fmu_rt.params import TubeParameters
-    from miura_fmu_rt.runtime import CompiledModel, SolverOptionError, SolverOptions
-    from miura_fmu_rt.stepper import Stepper
-    from miura_fmu_rt.variables import (SOLVER_INFO, STATE_PARAMETERS, declare_model,
-                                        is_tunable, variable_info)
-except ImportError:  # in the repository (tests, build-time checks)
-    from casadi_model.params import TubeParameters
-    from miura_fmu.fmu.fmi2 import FMI_METHODS, Fmi2Adapter, state_from_bytes, state_to_bytes
-    from miura_fmu.fmu.variables import (SOLVER_INFO, STATE_PARAMETERS, declare_model,
-                                         is_tunable, variable_info)
-    from miura_fmu.runtime import CompiledModel, SolverOptionError, SolverOptions
-    from miura_fmu.stepper import Stepper
+from . import digest
+from .fmi2 import FMI_METHODS, Fmi2Adapter, state_from_bytes, state_to_bytes
+from .library import CompiledModel
+from .methods import METHODS
+from .solver_options import SolverOptionError, SolverOptions
+from .declaration import EffectDeclaration
+from .params import TubeParameters, start_problem
+from .stepper import Stepper
+from .variables import SOLVER_INFO, STATE_PARAMETERS, declare_model, is_tunable, variable_info
 
 HALF_PI = math.pi / 2
 CONFIG_NAME = "miura_fmu.json"
@@ -66,8 +59,14 @@ class MiuraTubeEngine:
     def __init__(self, slave, folder: str | Path | None = None):
         res = Path(slave.resources) if slave.resources else Path(folder)
         self.config = cfg = json.loads((res / CONFIG_NAME).read_text())
+        if cfg.get("runtime_digest") != (here := digest()):
+            raise RuntimeError(f"this process runs miura_fmu.runtime from {Path(__file__).parent} (code {here}), but the FMU "
+                               f"was built with other code ({cfg.get('runtime_digest')}): it uses the run time it ships unless "
+                               "the process imported miura_fmu before; load it in a process without miura_fmu, or "
+                               "rebuild the FMU with the miura_fmu this process has")
         self.model = m = CompiledModel.load(res / "model")
         declare_model(m.meta)  # the effects' variables, units and tunability; the outputs' units
+        self._declarations = [EffectDeclaration.from_dict(d) for d in m.meta["declarations"]]
         self.n2 = n2 = 2 * m.N
         self._theta = np.array([m.output_names.index(f"theta[{i}]") for i in range(1, n2 + 1)])  # slots of theta[i]
         self._status = {name: code for code, name in enumerate(m.layout.statuses)}
@@ -133,11 +132,8 @@ class MiuraTubeEngine:
         except (ValueError, TypeError) as e:
             self.fmi.error(f"fmi2SetReal: {e}; value unchanged")
             return False
-        if "contact" in self.model.effects and max(abs(v) for v in new.theta_init) >= new.contact_angle:
-            self.fmi.error(f"fmi2SetReal: parameter `{name}` = {float(value)!r} is invalid: the initial angle "
-                           f"|theta_init| = {max(abs(v) for v in new.theta_init)!r} rad must stay below "
-                           f"`contact_angle` = {new.contact_angle!r} rad (the facets would start interpenetrated); "
-                           "value unchanged")
+        if (problem := start_problem(new, self._declarations)) is not None:
+            self.fmi.error(f"fmi2SetReal: parameter `{name}` = {float(value)!r} is invalid: {problem}; value unchanged")
             return False
         self._params = new
         self.stepper.p[:] = new.values_for(self.model.param_names)
@@ -186,9 +182,9 @@ class MiuraTubeEngine:
     def step_error(self, status: int) -> str:
         layout, code = self.model.layout, self._status
         if status == code["max_steps"]:
+            stiff = " or ".join(f"{code} ({name})" for name, code in self.model.methods.items() if METHODS[name].stiff)
             return (f"the maximum number of solver steps (max_steps = {self.stepper.options.max_steps}) was reached "
-                    f"in this communication step (raise `max_steps`, or use solver_method = "
-                    f"{self.model.methods['rodas4']} (rodas4) for stiff cases)")
+                    f"in this communication step (raise `max_steps`, or use solver_method = {stiff} for stiff cases)")
         if status == code["non_finite"]:
             return (f"{layout.status_message(status)} (check the parameters; the tube may have reached a singular "
                     "configuration)")

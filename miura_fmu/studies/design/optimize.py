@@ -41,9 +41,9 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from .design_problem import DampingProblem, ScalarOutputs, design_model, equilibrium, ks_max, problem_for_scene
-from .design_settings import DEFAULT_BOUNDS, VARIABLES, DesignResult, DesignSettings
-from .reference import BAND_X, BAND_Y
+from .problem import DampingProblem, ScalarOutputs, design_model, equilibrium, ks_max, problem_for_scene
+from .settings import DEFAULT_BOUNDS, VARIABLES, DesignResult, DesignSettings
+from ...reference import BAND_X, BAND_Y
 
 #: further IPOPT options: the constraint (mm) is met to 1e-6 mm; a simulation-based J is noisy at the level of
 #: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-3 relative over 5 iterations

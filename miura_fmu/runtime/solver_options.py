@@ -1,8 +1,8 @@
 """Solver options: the one vocabulary and the one set of rules, for every caller (scenes, the CLI,
-simulate, the FMU's slave). Numpy only; shipped in the FMU beside `runtime`.
+simulate, the FMU's model). Numpy only. The methods and their defaults are those of `methods`.
 
 `SolverOptions` holds the method and its settings; its fields, method aside, are the library's
-options vector in order (`miura_fmu.runtime.SolverLayout.options` is checked against them).
+options vector in order (`miura_fmu.runtime.library.SolverLayout.options` is checked against them).
 `OPTION_RULES` says what each must be; a bad value raises `SolverOptionError` naming it.
 """
 from __future__ import annotations
@@ -12,14 +12,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-#: the integration methods (what `SolverOptions.method` accepts; their codes come from the library)
-METHOD_INFO = {
-    "rk4": "classical fixed-step Runge-Kutta 4 (the paper's method; step `h`)",
-    "dopri5": "adaptive explicit Dormand-Prince 5(4) (non-stiff)",
-    "rodas4": "adaptive L-stable Rosenbrock RODAS4 with the exact Jacobian (stiff)",
-}
-#: methods that run in process only, beside those of the compiled library (METHOD_INFO); never in the FMU
-IN_PROCESS_METHODS = {"cvode": "SUNDIALS CVODE, variable-order BDF over the compiled model (miura_fmu.cvode)"}
+from .methods import METHODS, OPTION_DEFAULTS
 
 class SolverOptionError(ValueError):
     """A solver option out of its range: `name` (the `SolverOptions` field), `value`, `rule` (what is valid)."""
@@ -31,7 +24,7 @@ class SolverOptionError(ValueError):
 
 #: what each solver option must be: the one set of rules, for every caller (scenes, the CLI, the FMU)
 OPTION_RULES = {
-    "method": "one of " + ", ".join([*METHOD_INFO, *IN_PROCESS_METHODS]),
+    "method": "one of " + ", ".join(METHODS),
     "rtol": "a finite number in [1e-14, inf): > 0, and >= 1e-14 (double precision)",
     "atol": "a finite number > 0",
     "h": "a finite number of seconds > 0",
@@ -44,7 +37,7 @@ OPTION_RULES = {
 
 def _option_ok(name: str, v) -> bool:
     if name == "method":
-        return isinstance(v, str) and (v in METHOD_INFO or v in IN_PROCESS_METHODS)
+        return isinstance(v, str) and v in METHODS
     if name == "dense":
         return isinstance(v, (bool, np.bool_))
     if isinstance(v, bool):
@@ -70,13 +63,13 @@ class SolverOptions:
     """
 
     method: str = "dopri5"
-    rtol: float = 1e-8
-    atol: float = 1e-10
-    h: float = 1e-4
-    h_max: float = 0.0
-    max_steps: int = 10_000_000
-    h_init: float = 0.0
-    dense: bool = True
+    rtol: float = OPTION_DEFAULTS["rtol"]
+    atol: float = OPTION_DEFAULTS["atol"]
+    h: float = OPTION_DEFAULTS["h"]
+    h_max: float = OPTION_DEFAULTS["h_max"]
+    max_steps: int = OPTION_DEFAULTS["max_steps"]
+    h_init: float = OPTION_DEFAULTS["h_init"]
+    dense: bool = OPTION_DEFAULTS["dense"]
 
     def __post_init__(self):
         for f in fields(self):
@@ -92,4 +85,10 @@ class SolverOptions:
         return np.array([float(getattr(self, f.name)) for f in fields(self) if f.name != "method"])
 
 
-__all__ = ["IN_PROCESS_METHODS", "METHOD_INFO", "OPTION_RULES", "SolverOptionError", "SolverOptions"]
+    @property
+    def method_info(self):
+        """The method's row of the table (`miura_fmu.runtime.methods.METHODS`)."""
+        return METHODS[self.method]
+
+
+__all__ = ["OPTION_RULES", "SolverOptionError", "SolverOptions"]

@@ -1,7 +1,7 @@
 """The variables of a generic FMI 2.0 co-simulation slave: registration, the value table, lazily
 evaluated outputs, typed get/set by value reference, and error reporting; nothing of any model.
 
-`Fmi2Values` is the part of `miura_fmu.fmu.fmi2.Fmi2Adapter` (its subclass, which adds the state
+`Fmi2Values` is the part of `miura_fmu.runtime.fmi2.Fmi2Adapter` (its subclass, which adds the state
 machine, stepping and the FMU state) that holds the variables. The Real variables come first, and
 their values live in one array ``R`` indexed by value reference, so an fmi2GetReal is one fancy-index
 (its index array kept per list of value references). Outputs may be evaluated lazily in nested

@@ -15,7 +15,8 @@ Physical parameters (Table 2, in SI; docs/model.md)::
     theta0 = 60 deg            stress-free fold angle theta_A^0
     theta_init = 86.4 deg      initial fold angle of every half-cell (released at rest)
 
-This module is free of casadi: the FMU runtime imports it.
+Casadi-free. The effects' own parameters are declared into it by whoever knows them: `casadi_model.effects`
+when it is imported (in process), the tube's FMU model from its meta.json (in the FMU).
 """
 from __future__ import annotations
 
@@ -25,10 +26,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
-try:  # inside the FMU: the copy shipped in resources/
-    from miura_fmu_rt.declaration import Parameter
-except ImportError:
-    from casadi_model.effects.declaration import Parameter
+from .declaration import EffectDeclaration, Parameter
 
 #: parameters that may be given per half-cell (a 2N list) instead of one number
 PER_HALF_CELL = ("c0",)
@@ -76,8 +74,9 @@ def _rebuild_info() -> None:
 
 
 def declare_parameters(parameters: Sequence[Parameter]) -> None:
-    """Make effect parameters known (the FMU declares those of its meta.json; in process all effects'
-    are known from `casadi_model.effects`). Declaring a name again replaces its declaration."""
+    """Make effect parameters known (the FMU declares those of its meta.json; in process
+    `casadi_model.effects` declares every effect's when imported). Declaring a name again replaces
+    its declaration."""
     for d in parameters:
         EFFECT_PARAMETERS[d.name] = d
     _rebuild_info()
@@ -87,14 +86,19 @@ def _generic() -> list[Parameter]:
     return [d for n, d in EFFECT_PARAMETERS.items() if n not in PAPER_EFFECT_PARAMETERS]
 
 
-try:  # in process: every effect's declaration (casadi-free)
-    from casadi_model.effects import declarations as _declarations
-except ImportError:  # inside the FMU: declared from meta.json by the slave
-    _declarations = None
-if _declarations is not None:
-    declare_parameters([p for d in _declarations() for p in d.parameters])
-else:
-    _rebuild_info()
+_rebuild_info()
+
+
+def start_problem(params: "TubeParameters", declarations: Sequence[EffectDeclaration]) -> str | None:
+    """None if the start values suit the effects of these declarations, else what is wrong: every
+    |theta_init| must stay below the parameter an effect names in `EffectDeclaration.start_below`
+    (contact: `contact_angle`). The one check of it, for scenes and the FMU alike."""
+    worst = max(abs(v) for v in params.theta_init)
+    for d in declarations:
+        if d.start_below is not None and worst >= (limit := params.get(d.start_below)):
+            return (f"the initial angle |theta_init| = {worst!r} rad is beyond `{d.start_below}` = {limit!r} rad: it must "
+                    f"stay below it ({d.start_reason})")
+    return None
 
 
 def _fail(name: str, value: Any, rule: str) -> ValueError:

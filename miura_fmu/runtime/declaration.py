@@ -3,7 +3,7 @@
 An effect module (``casadi_model/effects/<name>.py``) opens with its equations and holds one
 `EffectDeclaration`: its parameters (unit, display unit, range, default, tunability, scene option),
 inputs, outputs and energy accounts (each with its sign in the balance). Everything else derives
-from these declarations: `casadi_model.params` (validation, units), `miura_fmu.scenes` (scene
+from these declarations: `miura_fmu.runtime.params` (validation, units), `miura_fmu.scenes` (scene
 options, --set names), the FMU's variables (units, tunability, ModelStructure) and the energy
 balance of `miura_fmu.simulate`. They reach the FMU as data: the compiled model's ``meta.json``
 holds `as_dict()` of each effect built in, and `from_dict` reads it back without casadi.
@@ -66,12 +66,16 @@ class Input:
 
 @dataclass(frozen=True)
 class Output:
-    """An output of the effect; ``per_half_cell``: one per half-cell, ``name[1..2N]``."""
+    """An output of the effect; ``per_half_cell``: one per half-cell, ``name[1..2N]``. ``event`` is
+    (kind, measure) if the output marks an event while it is > 0 (contact while a half-cell's
+    penetration is): `simulate` reports each such event with its start, count, duration and the
+    largest value as ``max_<measure>``."""
 
     name: str
     unit: str
     description: str
     per_half_cell: bool = False
+    event: tuple[str, str] | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,9 @@ class EffectDeclaration:
     outputs: tuple[Output, ...] = ()
     accounts: tuple[Account, ...] = ()
     requires: tuple[str, ...] = field(default=())
+    #: a parameter every |theta_init| must stay below with this effect on, and why (`params.start_problem`)
+    start_below: str | None = None
+    start_reason: str = ""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-able data (what ``meta.json`` holds)."""
@@ -111,7 +118,8 @@ class EffectDeclaration:
             name=d["name"], description=d["description"], order=int(d["order"]),
             parameters=tuple(Parameter(**{k: tup(v) for k, v in p.items()}) for p in d.get("parameters", ())),
             inputs=tuple(Input(**i) for i in d.get("inputs", ())),
-            outputs=tuple(Output(**o) for o in d.get("outputs", ())),
+            outputs=tuple(Output(**{k: tup(v) for k, v in o.items()}) for o in d.get("outputs", ())),
             accounts=tuple(Account(**a) for a in d.get("accounts", ())),
             requires=tuple(d.get("requires", ())),
+            start_below=d.get("start_below"), start_reason=d.get("start_reason", ""),
         )

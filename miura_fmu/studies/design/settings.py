@@ -1,6 +1,6 @@
 """Settings and result of the damping design (casadi-free: SI units, validated when made).
 
-`DesignSettings` holds every option of `casadi_model.design.optimize_damping` (and of
+`DesignSettings` holds every option of `miura_fmu.studies.design.optimize.optimize_damping` (and of
 `miura optimize-damping`); `DesignResult` the optimum, how it was found and what it cost.
 """
 from __future__ import annotations

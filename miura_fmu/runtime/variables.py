@@ -1,21 +1,17 @@
 """The FMU's variables: units, descriptions, tunability and energy-balance signs by name.
 
 The model's own variables (fold angles, vertices, energies, solver options) are listed here; those
-of the effects come from the effects' declarations (`casadi_model.effects.declaration`): in
-process from `casadi_model.effects`, inside the FMU from the compiled model's ``meta.json``
-(`declare`). Shipped in the FMU as ``miura_fmu_rt/variables.py`` (no numpy, no casadi); the slave
-engine and the builder (units, ModelStructure) read these tables.
+of the effects come from the effects' declarations (`miura_fmu.runtime.declaration`): in
+process `casadi_model.effects` declares all of them when it is imported, inside the FMU the tube's
+model declares those of its ``meta.json`` (`declare`). No numpy, no casadi; the tube's FMU model
+and the builder (units, ModelStructure) read these tables.
 """
 from __future__ import annotations
 
 from typing import Any, Iterable, Mapping
 
-try:  # inside the FMU: the copies shipped in resources/
-    from miura_fmu_rt.declaration import EffectDeclaration
-    from miura_fmu_rt.params import PARAMETER_INFO, declare_parameters
-except ImportError:  # in the repository
-    from casadi_model.effects.declaration import EffectDeclaration
-    from casadi_model.params import PARAMETER_INFO, declare_parameters
+from .declaration import EffectDeclaration
+from .params import PARAMETER_INFO, declare_parameters
 
 #: parameters of every model that are tunable (act from the next step); an effect's parameter is
 #: tunable as its declaration says; any other parameter (geometry, rho, theta0) is fixed
@@ -67,13 +63,6 @@ def declare(declarations: Iterable[EffectDeclaration | Mapping[str, Any]]) -> No
         for a in d.accounts:
             OUTPUT_INFO[a.name] = (a.unit, a.description)
 
-
-try:  # in process: all effects (inside the FMU the slave declares those of its meta.json)
-    from casadi_model.effects import declarations as _all
-except ImportError:
-    _all = None
-if _all is not None:
-    declare(_all())
 
 
 def is_tunable(name: str) -> bool:

@@ -5,7 +5,7 @@ generated Jacobians and forward derivatives, from `derivative_library.build_deri
 externals. `DampingProblem` integrates the equations of motion from the scene's initial state
 with CVODES (BDF), J as a quadrature and the tip on the overshoot grid, and aggregates the grid
 by a KS function; its `fg(w)` gives (J, KS) of the scaled design variables w, and its
-derivatives are CVODES adjoint sensitivities. See `casadi_model.design` for the problem.
+derivatives are CVODES adjoint sensitivities. See `miura_fmu.studies.design.optimize` for the problem.
 """
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .design_settings import DesignSettings
-from .effects import EFFECTS, normalize_effects
-from .reference import BAND_X, BAND_Y
+from .settings import DesignSettings
+from casadi_model.effects import EFFECTS, normalize_effects
+from ...reference import BAND_X, BAND_Y
 
 #: the gradients are adjoint (reverse) sensitivities: one backward pass whatever the number of design
 #: variables (measured at N = 6: the uniform design over the compiled ode in 1.6 s, against 2.8 s with

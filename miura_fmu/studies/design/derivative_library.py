@@ -19,9 +19,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from .codegen import _cached_build, _compile_units, _describe, _progress, _rough_seconds, _write_unit, compiler, model_key
-from .effects import normalize_effects
-from .lagrangian import CSE, SymbolicModel, build_model
+from casadi_model.codegen import cached_build, compile_units, describe, progress, rough_seconds, write_unit, compiler, model_key
+from casadi_model.effects import normalize_effects
+from casadi_model.lagrangian import CSE, SymbolicModel, build_model
 
 #: compiler flags of the derivative library: its symbols are exported (CasADi's `external` loads
 #: them by name), and -O1 compiles its large Jacobians in a fraction of -O2's time
@@ -103,18 +103,18 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
 
     def build(tmp: Path) -> None:
         jobs = max(1, os.cpu_count() or 1)
-        _progress(f"compiling the model's derivatives for CVODES ({_describe(N, effects, per_half_cell)}), once per "
-                  f"model: about {6.0 * _rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
+        progress(f"compiling the model's derivatives for CVODES ({describe(N, effects, per_half_cell)}), once per "
+                  f"model: about {6.0 * rough_seconds(N, effects) / min(jobs, 4):.0f} s on {jobs} core(s) ...")
         t0 = time.perf_counter()
         model = build_model(N, effects, per_half_cell)
         funcs = derivative_functions(model)
         t1 = time.perf_counter()
-        units = [_write_unit(f, f"{f.name()}.c", tmp) for f in funcs]
+        units = [write_unit(f, f"{f.name()}.c", tmp) for f in funcs]
         sizes = {f.name(): int(f.n_instructions()) for f in funcs}
         t2 = time.perf_counter()
         # the largest units first: the last one to finish bounds the wall time
         units.sort(key=lambda u: -u.stat().st_size)
-        times = _compile_units(tmp, units, DERIVATIVE_LIBRARY, DERIVATIVE_CFLAGS + ["-fPIC"], jobs)
+        times = compile_units(tmp, units, DERIVATIVE_LIBRARY, DERIVATIVE_CFLAGS + ["-fPIC"], jobs)
         t3 = time.perf_counter()
         meta = {"key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
                 "n_dof": model.n_dof, "param_names": list(model.param_names), "input_names": list(model.input_names),
@@ -123,6 +123,6 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
                 "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,
                 "casadi_version": ca.__version__, "compiler": compiler(), "cflags": DERIVATIVE_CFLAGS}
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-        _progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
+        progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
 
-    return _cached_build(key, DERIVATIVE_LIBRARY, force, build)
+    return cached_build(key, DERIVATIVE_LIBRARY, force, build)
