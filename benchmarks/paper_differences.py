@@ -1,7 +1,8 @@
-"""The remaining differences from the paper, measured: a weaker damping, and the fold-through plateau.
+"""The remaining differences from the paper, measured: a weaker damping, the fold-through plateau, x-hat at c0 = 1.
 
     python3 benchmarks/paper_differences.py            # prints the tables; writes benchmarks/results/paper_differences.md
     python3 benchmarks/paper_differences.py --factor 0.9 --workers 2
+    python3 benchmarks/paper_differences.py --only xhat   # section 4 alone (a few seconds); prints it, writes nothing
 
 1. Damping. The paper-nominal scene and the paper's named points with every c0 as the paper prints
    it (factor 1) and scaled by FACTOR (default 0.913, about 9 % weaker), beside the paper's numbers:
@@ -13,6 +14,11 @@
    range in which half-cell 1 stays folded through 90 deg (bisected), and P5 with three integrators.
 3. Eq. 16-17: xi_A and xi_B at theta and at 180 deg - theta (Tables 1-2 geometry), and the cost in
    V_theta of taking half-cell 1 back across 90 deg from P5's final state.
+4. x-hat at c0 = 1 kg mm/s (R1) and the final value. With c0 as printed and x FACTOR: the first peak
+   of the tip x (time, height), x-hat against the static equilibrium (the final value of a long,
+   t_end = LONG_T_END run at R1, checked against a heavily damped run at c0 = 100 kg mm/s), x-hat with
+   x(6 s) as the final value (miura_fmu/indexes.py), and the time windows in which a "final" value
+   read there would give the paper's x-hat of 80 mm or more.
 """
 from __future__ import annotations
 
@@ -51,6 +57,11 @@ EDGE_RTOL = 2e-3
 FLAT = math.pi / 2
 KG_MM_S = 1e-3   # N s/rad per kg mm/s
 DEG = math.pi / 180
+#: section 4: the long run that gives the static equilibrium (s), and the heavily damped check of it
+LONG_T_END = 24.0
+HEAVY_C0, HEAVY_T_END = 100.0, 12.0   # kg mm/s (R5), s
+#: the paper's x-hat at R1 (m), the target of the windows of section 4
+XHAT_R1_PAPER = REPORTED_PAPER["R1"]["overshoot_x"]
 
 
 def _indexes(scene: Scene, overrides: dict, factor: float, solver: SolverOptions | None = None):
@@ -179,16 +190,82 @@ def return_cost(scene: Scene, run: dict) -> dict:
             "final": pair(run["final_theta_1"]), "mirror": pair(math.pi - run["final_theta_1"]), "flat": pair(FLAT)}
 
 
+# -- 4. x-hat at c0 = 1 kg mm/s (R1) ---------------------------------------------------------------
+
+def _windows(t: np.ndarray, d: np.ndarray) -> list[tuple[float, float, float]]:
+    """(start, end, largest d) of each stretch with d >= 0, the edges interpolated linearly between samples."""
+    on = d >= 0
+    out = []
+    for k in np.nonzero(on & ~np.concatenate([[False], on[:-1]]))[0]:
+        e = k
+        while e + 1 < on.size and on[e + 1]:
+            e += 1
+        t0 = t[k] if k == 0 else t[k - 1] + (t[k] - t[k - 1]) * (-d[k - 1]) / (d[k] - d[k - 1])
+        t1 = t[e] if e == on.size - 1 else t[e] + (t[e + 1] - t[e]) * d[e] / (d[e] - d[e + 1])
+        out.append((float(t0), float(t1), float(d[k:e + 1].max())))
+    return out
+
+
+def equilibrium(scene: Scene) -> dict:
+    """The static equilibrium of the tip x (m): the final value of a long run at R1, and of a heavily damped run."""
+    long = simulate(scene.with_overrides({"c0": R_POINTS_PAPER["R1"], "t_end": LONG_T_END}))
+    heavy = simulate(scene.with_overrides({"c0": HEAVY_C0 * KG_MM_S, "t_end": HEAVY_T_END}))
+    if not (long.success and heavy.success):
+        raise RuntimeError("a run of the static equilibrium failed")
+    last = long.t >= long.t[-1] - 1.0
+    return {"x_eq": float(long.tip_x[-1]), "ptp_last_s": float(np.ptp(long.tip_x[last])), "x_heavy": float(heavy.tip_x[-1]),
+            "xhat_long": long.indexes["overshoot_x"]}
+
+
+def xhat_r1(scene: Scene, factor: float, x_eq: float) -> dict:
+    """R1 at factor x c0: the first peak, x-hat against x_eq and against x(6 s), and the 80 mm windows."""
+    r = simulate(scene.with_overrides({"c0": factor * R_POINTS_PAPER["R1"]}))
+    long = simulate(scene.with_overrides({"c0": factor * R_POINTS_PAPER["R1"], "t_end": LONG_T_END}))
+    if not (r.success and long.success):
+        raise RuntimeError(f"an R1 run at factor {factor} failed: {r.message}; {long.message}")
+    t, x = r.t, r.tip_x
+    k = int(np.argmax(x))
+    # a "final" value x(t_f) read at t_f > t_peak gives x-hat = x_peak - x(t_f): the windows where that is >= 80 mm
+    after = t > t[k]
+    wins = [(a, b, XHAT_R1_PAPER + m) for a, b, m in _windows(t[after], x[k] - x[after] - XHAT_R1_PAPER)]
+    return {"factor": factor, "t_peak": float(t[k]), "x_peak": float(x[k]), "x_end": float(x[-1]), "t_end": float(t[-1]),
+            "xhat_end": float(x[k] - x[-1]), "xhat_index": r.indexes["overshoot_x"], "xhat_eq": float(x[k] - x_eq),
+            "ts_x_end": r.indexes["settling_time_x"], "ts_x_long": long.indexes["settling_time_x"], "windows": wins}
+
+
+def xhat_section(scene: Scene, factor: float) -> list[str]:
+    eq = equilibrium(scene)
+    runs = [xhat_r1(scene, f, eq["x_eq"]) for f in (1.0, factor)]
+    L = ["", "## 4. x-hat at c0 = 1 kg mm/s (R1): the final value", "",
+         f"Static equilibrium of the tip x: {eq['x_eq'] * 1e3:.4f} mm, the final value of R1 run to t_end = {LONG_T_END:g} s "
+         f"(peak to peak over its last second {eq['ptp_last_s'] * 1e6:.2f} um); a heavily damped run (c0 = {HEAVY_C0:g} kg mm/s, "
+         f"t_end = {HEAVY_T_END:g} s) ends at {eq['x_heavy'] * 1e3:.4f} mm. The paper's x-hat at R1: {XHAT_R1_PAPER * 1e3:.0f} mm.", "",
+         "| c0 | first peak: t | first peak: x | x(6 s) | x-hat, final x(6 s) | x-hat, final the equilibrium | Ts,x, final x(6 s) | "
+         f"Ts,x, final x({LONG_T_END:g} s) | "
+         f"windows of the 'final' value giving x-hat >= {XHAT_R1_PAPER * 1e3:.0f} mm (largest x-hat in each) |",
+         "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in runs:
+        if abs(r["xhat_end"] - r["xhat_index"]) > 1e-12:
+            raise RuntimeError(f"x-hat from x(t_end) {r['xhat_end']} differs from the project's index {r['xhat_index']}")
+        name = "1 (as printed)" if r["factor"] == 1.0 else f"1 x {r['factor']:g}"
+        wins = ", ".join(f"{a:.3f}-{b:.3f} s ({m * 1e3:.1f} mm)" for a, b, m in r["windows"]) or "none"
+        L.append(f"| {name} | {r['t_peak']:.3f} s | {r['x_peak'] * 1e3:.2f} mm | {r['x_end'] * 1e3:.2f} mm | "
+                 f"{r['xhat_end'] * 1e3:.2f} mm | {r['xhat_eq'] * 1e3:.2f} mm | {r['ts_x_end']:.3f} s | {r['ts_x_long']:.3f} s | {wins} |")
+    L += ["", "The peak and x(6 s) are read on the 1 ms output grid; a window's edges are interpolated linearly between "
+          "samples. x-hat and Ts,x with x(6 s) as the final value are the project's indexes (`miura_fmu/indexes.py`); "
+          f"Ts,x with x({LONG_T_END:g} s) is that of the same c0 run to t_end = {LONG_T_END:g} s, whose final value is the "
+          f"equilibrium (at c0 as printed its x-hat is {eq['xhat_long'] * 1e3:.2f} mm)."]
+    return L
+
+
 # -- report ----------------------------------------------------------------------------------------
 
 def _fmt(key: str, v: float) -> str:
     return f"{v * 1e3:.1f} mm" if key.startswith("overshoot") else f"{v:.3f} s"
 
 
-def report(factor: float, workers: int | None) -> str:
-    scene = load_scene("paper-nominal")
-    L = [f"# The remaining differences from the paper (`python3 benchmarks/paper_differences.py`, factor {factor:g})", "",
-         "## 1. Damping: c0 as printed and c0 x factor", "",
+def damping_section(scene: Scene, factor: float, workers: int | None) -> list[str]:
+    L = ["", "## 1. Damping: c0 as printed and c0 x factor", "",
          f"| point | index | paper | c0 as printed | c0 x {factor:g} |", "|---|---|---:|---:|---:|"]
     for name, key, paper, one, scaled in named_points(scene, factor):
         L.append(f"| {name} | {key} | {_fmt(key, paper)} | {_fmt(key, one)} | {_fmt(key, scaled)} |")
@@ -203,9 +280,12 @@ def report(factor: float, workers: int | None) -> str:
           + " | ".join(f"{scans[f]['valley_ts_x']:.3f} s" for f in (1.0, factor)) + " |",
           f"| first c0 without overshoot | {CRITICAL_DAMPING_PAPER / KG_MM_S:.2f} | "
           + " | ".join(f"{scans[f]['first_without_overshoot']:.2f}" for f in (1.0, factor)) + " |"]
+    return L
 
+
+def plateau_sections(scene: Scene) -> list[str]:
     pl = plateau(scene)
-    L += ["", "## 2. Fig. 7: half-cell 1 over lambda", "",
+    L = ["", "## 2. Fig. 7: half-cell 1 over lambda", "",
           "| lambda | method | max theta_1 (deg) | final theta_1 (deg) | Ts,x (s) | x_tip final (m) |",
           "|---:|---|---:|---:|---:|---:|"]
     for r in pl["runs"]:
@@ -238,6 +318,23 @@ def report(factor: float, workers: int | None) -> str:
         c = return_cost(scene, run)
         L.append(f"| {name} | {c['lambda']:.4g} | {math.degrees(c['theta_1']):.1f}, {math.degrees(c['theta_2']):.1f} | "
                  f"{c['final']:.3g} | {c['mirror']:.3g} | {c['flat']:.3g} | {run['V0']:.3g} |")
+    return L
+
+
+#: the parts of the report (--only): damping (section 1), plateau (sections 2-3), xhat (section 4)
+SECTIONS = ("damping", "plateau", "xhat")
+
+
+def report(factor: float, workers: int | None, only=SECTIONS) -> str:
+    scene = load_scene("paper-nominal")
+    cmd = "python3 benchmarks/paper_differences.py" + ("" if set(only) == set(SECTIONS) else " --only " + " ".join(only))
+    L = [f"# The remaining differences from the paper (`{cmd}`, factor {factor:g})"]
+    if "damping" in only:
+        L += damping_section(scene, factor, workers)
+    if "plateau" in only:
+        L += plateau_sections(scene)
+    if "xhat" in only:
+        L += xhat_section(scene, factor)
     return "\n".join(L) + "\n"
 
 
@@ -245,13 +342,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--factor", type=float, default=FACTOR, help=f"damping factor on c0 (default {FACTOR})")
     ap.add_argument("--workers", type=int, default=os.cpu_count(), help="processes of the c0 scans (default: all cores)")
-    ap.add_argument("--out", type=Path, default=RESULTS / "paper_differences.md", help="the Markdown report")
+    ap.add_argument("--only", nargs="+", choices=SECTIONS, metavar="PART",
+                    help=f"run only these parts ({', '.join(SECTIONS)}); prints them and writes nothing unless --out is given")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="the Markdown report (default: benchmarks/results/paper_differences.md for the full report)")
     a = ap.parse_args(argv)
     if not (math.isfinite(a.factor) and a.factor > 0):
         ap.error(f"--factor {a.factor!r} is invalid: it must be a finite number > 0")
-    text = report(a.factor, a.workers)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(text)
+    only = tuple(s for s in SECTIONS if s in a.only) if a.only else SECTIONS
+    text = report(a.factor, a.workers, only)
+    out = a.out if a.out is not None or a.only else RESULTS / "paper_differences.md"
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
     print(text, end="")
     return 0
 
