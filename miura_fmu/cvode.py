@@ -234,7 +234,7 @@ class CvodeInstance(Closing):
     def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
         """States and outputs at the grid t (inputs u constant); returns (X, Y, status, reached index)."""
         m = self.model
-        if options.method_info.runs_in != "cvode":
+        if options.method_info.runs_in != "sundials":
             raise ValueError(f"solver `method` = {options.method!r}: CvodeInstance runs method 'cvode' only")
         t = np.ascontiguousarray(t, dtype=float)
         p = np.ascontiguousarray(p, dtype=float).reshape(-1)

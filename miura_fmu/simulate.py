@@ -40,7 +40,7 @@ def model_library(N: int, effects, per_half_cell=()) -> Path:
 def instance_for(method: Method, model: CompiledModel):
     """The instance that runs `method` on `model` (`Method.runs_in`): the model library's own, or
     SUNDIALS CVODE over it (in process only)."""
-    if method.runs_in == "cvode":
+    if method.runs_in == "sundials":
         from .cvode import CvodeInstance
 
         return CvodeInstance(model)

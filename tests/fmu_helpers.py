@@ -6,6 +6,10 @@ which run that file as a script, import it too; tests/conftest.py builds its fix
 """
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import fmpy
@@ -99,3 +103,18 @@ def carry_layout():
 
     P = load_scene("paper-nominal").params
     return CompiledModel.load(model_library(P.N, ("transverse", "damping"))).layout
+
+
+def run_without(folder: Path, blocked: tuple[str, ...], body: str, path: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+    """Run the Python `body` in a child interpreter (in `folder`) in which importing any of `blocked`
+    fails (casadi must be one of them: the child exits early if it imports anyway), with `path` on its
+    PYTHONPATH; returns the finished process."""
+    site = folder / "blocked_site"
+    site.mkdir(exist_ok=True)
+    (site / "sitecustomize.py").write_text(f"import sys\nfor name in {blocked!r}:\n    sys.modules[name] = None  # import fails\n")
+    script = folder / "run.py"
+    script.write_text("try:\n    import casadi  # noqa: F401\nexcept ImportError:\n    pass\nelse:\n"
+                      "    raise SystemExit('casadi imported')\n" + textwrap.dedent(body))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = os.pathsep.join([str(site), *path])
+    return subprocess.run([sys.executable, str(script)], cwd=folder, env=env, capture_output=True, text=True, timeout=120)

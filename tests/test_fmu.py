@@ -7,10 +7,6 @@ Tolerances are stated where they are used.
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
-import textwrap
 import zipfile
 from pathlib import Path
 
@@ -20,7 +16,7 @@ import pytest
 import fmpy
 from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
-from fmu_helpers import LogCapture, build_script_fmu, open_slave  # noqa: E402
+from fmu_helpers import LogCapture, build_script_fmu, open_slave, run_without  # noqa: E402
 
 from miura_fmu.fmu.builder import MODEL_IDENTIFIER, build_fmu  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402
@@ -346,23 +342,8 @@ def test_fmu_contents(fmu_path, reference):
 
 # -- no casadi at run time ------------------------------------------------------------------------
 def test_runs_where_casadi_cannot_be_imported(fmu_path, reference, tmp_path):
-    shim = tmp_path / "shim"
-    shim.mkdir()
-    (shim / "sitecustomize.py").write_text(textwrap.dedent("""
+    proc = run_without(tmp_path, ("casadi", "casadi_model", "miura_fmu"), f"""
         import sys
-        # `import casadi` (and the repository's packages) fail in this interpreter
-        for name in ("casadi", "casadi_model", "miura_fmu"):
-            sys.modules[name] = None
-    """))
-    script = tmp_path / "run.py"
-    script.write_text(textwrap.dedent(f"""
-        import sys
-        try:
-            import casadi
-        except ImportError:
-            pass
-        else:
-            raise SystemExit("casadi imported")
         from fmpy import simulate_fmu
         r = simulate_fmu({str(fmu_path)!r}, stop_time=0.5, output_interval=1e-3, output=["tip_x"])
         assert sys.modules.get("casadi") is None
@@ -371,11 +352,7 @@ def test_runs_where_casadi_cannot_be_imported(fmu_path, reference, tmp_path):
         # the run time the FMU ships, not the checkout's (which this interpreter cannot import)
         assert "/resources/miura_fmu/runtime/" in sys.modules["miura_fmu.runtime.tube_fmu"].__file__
         print(repr(float(r["tip_x"][-1])), len(r))
-    """))
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
-    env["PYTHONPATH"] = str(shim)
-    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=120)
+    """)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     tip, n = proc.stdout.split()[-2:]
     assert int(n) == 501

@@ -10,15 +10,12 @@ import cycle, no module over 400 lines, and a run time that works with casadi ma
 from __future__ import annotations
 
 import ast
-import os
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import pytest
 
 from casadi_model.codegen import RUNTIME_SOURCES
+from fmu_helpers import run_without
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("casadi_model", "miura_fmu")
@@ -143,40 +140,24 @@ def nominal_library():
 def test_the_runtime_runs_with_casadi_unimportable(tmp_path, nominal_library):
     """Every module of the run-time package imports, and a compiled model steps, in an interpreter
     where `import casadi` and `import casadi_model` fail."""
-    (tmp_path / "sitecustomize.py").write_text(textwrap.dedent("""
-        import sys
-        for name in ("casadi", "casadi_model"):
-            sys.modules[name] = None  # import fails
-    """))
-    script = tmp_path / "run.py"
-    script.write_text(textwrap.dedent(f"""
+    proc = run_without(tmp_path, ("casadi", "casadi_model"), f"""
         import importlib, pkgutil, sys
-        import numpy as np
-        try:
-            import casadi  # noqa: F401
-        except ImportError:
-            pass
-        else:
-            raise SystemExit("casadi imported")
         import miura_fmu.runtime as rt
         names = [m.name for m in pkgutil.walk_packages(rt.__path__, "miura_fmu.runtime.")]
         for n in names:
             importlib.import_module(n)
         from miura_fmu.runtime.params import TubeParameters
         from miura_fmu.runtime.stepper import Stepper
-        model = rt.CompiledModel.load({str(nominal_library)!r})
+        model = rt.CompiledModel.load({str(nominal_library)!r})  # declares its effects' parameters
         P = TubeParameters()
         st = Stepper(model, rt.SolverOptions("dopri5"))
         st.p[:] = P.values_for(model.param_names)
         st.start(P.start_values(model.n_dof))
         for k in range(100):
             assert st.advance(k * 1e-3, (k + 1) * 1e-3, 1.0, False) == 0
-        assert not any(k == "casadi" or k.startswith("casadi") for k, v in sys.modules.items() if v is not None)
+        assert not any(k.split(".")[0] in ("casadi", "casadi_model") for k, v in sys.modules.items() if v is not None)
         print(len(names), float(st.x[0]))
-    """))
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), str(ROOT)])
-    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    """, path=(str(ROOT),))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     n, theta1 = proc.stdout.split()
     assert int(n) >= 10 and 0 < float(theta1) < 3.2

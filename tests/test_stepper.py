@@ -1,4 +1,4 @@
-"""The runtime `Stepper` (miura_fmu/stepper.py) in process: stepping by communication intervals
+"""The runtime `Stepper` (miura_fmu/runtime/stepper.py) in process: stepping by communication intervals
 equals the in-process dense run, save/restore continues bit for bit, options are validated by
 `SolverOptions` and a bad one changes nothing, and the library's layout is what the runtime reads.
 """

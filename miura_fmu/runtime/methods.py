@@ -10,7 +10,7 @@ A method runs in one of two places:
 - ``library``: an integrator of the model library (``csrc/miura_solvers.c``; its code there is
   `c_name`, and the library reports its methods by name in ``miura_layout``): in process and in
   the FMU;
-- ``cvode``: SUNDIALS CVODE over the compiled model (``csrc/miura_cvode.c``, `miura_fmu.cvode`): in
+- ``sundials``: SUNDIALS CVODE over the compiled model (``csrc/miura_cvode.c``, `miura_fmu.cvode`): in
   process only.
 
 Adding a method is a row here plus its C (and, for a new place, the instance that runs it).
@@ -68,7 +68,7 @@ METHODS: Mapping[str, Method] = {m.name: m for m in (
     Method("rodas4", "adaptive L-stable Rosenbrock RODAS4 with the exact Jacobian (stiff), order-3 dense output",
            "stiff creases (large lambda), heavy damping", "library", "required", True, True, "M_RODAS4", _ADAPTIVE),
     Method("cvode", "SUNDIALS CVODE, variable-order BDF over the compiled model (miura_fmu.cvode)",
-           "the in-process default of the mildly stiff scenes: fewest RHS evaluations per accuracy", "cvode",
+           "the in-process default of the mildly stiff scenes: fewest RHS evaluations per accuracy", "sundials",
            "optional", True, True, None, ("rtol", "atol", "h_max", "max_steps", "h_init")),
 )}
 
