@@ -9,13 +9,13 @@ process, so nothing is reused: the model library as a run without rodas4 builds 
 Jacobian), the Jacobian library rodas4 adds on first use, and the model the FMU links (with the
 Jacobian). The stages (symbolic model, code generation, compilation) come from each entry's
 meta.json; the wall time is the child's. The rows replace those of the same item and N in
-benchmarks/results/work_precision_build.csv (the other rows of that file come from work_precision.py).
+benchmarks/results/work_precision_build.csv (the other rows of that file come from work_precision.py,
+whose full run keeps these; both through miura_fmu.tables.replace_rows).
 Time it with nothing else running.
 """
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -25,6 +25,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from miura_fmu.tables import replace_rows  # noqa: E402
+
 OUT = ROOT / "benchmarks" / "results" / "work_precision_build.csv"
 
 BUILD = """
@@ -96,13 +100,8 @@ def main(argv=None) -> int:
                  {"item": "warm `miura simulate` (wall)", "N": 6, "seconds": round(w, 3)}]
     if a.quick:
         return 0
-    old = list(csv.DictReader(open(a.out))) if a.out.exists() else []
     keys = {(r["item"], str(r["N"])) for r in rows}
-    kept = [r for r in old if (r["item"], str(r["N"])) not in keys]
-    with open(a.out, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["item", "N", "seconds"])
-        w.writeheader()
-        w.writerows(kept + rows)
+    replace_rows(a.out, rows, ["item", "N", "seconds"], replaces=lambda r: (r["item"], r["N"]) in keys)
     print(f"wrote {a.out}")
     return 0
 

@@ -1,10 +1,11 @@
 """The package's one CSV writer and reader: tidy tables, one row a record, a header of column names.
 
-Writing (`write_csv`, `CsvAppender` for rows that arrive one at a time): each cell by `format_value`,
-so that floats round-trip exactly (``repr``) unless a number of significant digits is asked for
-(the paper studies' CSVs use 7 to stay small); booleans as ``True``/``False``; None as an empty
-cell. Reading (`read_csv`): rows as dicts of text, or with the values parsed back (`parse_row`):
-the boolean columns of `BOOL_COLUMNS` as bool, the counts of `INT_COLUMNS` as int, the text
+Writing (`write_csv`, `CsvAppender` for rows that arrive one at a time, `replace_rows` for the rows
+of one kind in a file that other writers share): each cell by `format_value`, so that floats
+round-trip exactly (``repr``) unless a number of significant digits is asked for (the paper
+studies' CSVs use 7 to stay small); booleans as ``True``/``False``; None as an empty cell.
+Reading (`read_csv`): rows as dicts of text, or with the values parsed back (`parse_row`): the
+boolean columns of `BOOL_COLUMNS` as bool, the counts of `INT_COLUMNS` as int, the text
 columns of `TEXT_COLUMNS` as text, every other cell as a float where it is one, else as text.
 """
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -137,5 +138,17 @@ def read_csv(path: str | Path, *, parse: bool = True) -> list[dict]:
     return [parse_row(r) for r in rows] if parse else rows
 
 
-__all__ = ["write_csv", "CsvAppender", "read_csv", "read_records", "parse_row", "parse_cell", "format_value", "column",
+def replace_rows(path: str | Path, rows: Iterable[Mapping | Sequence], columns: Sequence[str], *,
+                 replaces: Callable[[dict], bool], first: bool = False, digits: int | None = None) -> Path:
+    """Rewrite the CSV file at `path` with `rows` in place of the rows of one kind: an old row (a dict of
+    text, as `read_csv(..., parse=False)` gives it) for which `replaces(row)` is true is dropped, every
+    other old row is kept as it was written, before the new rows (after them with `first`). A missing
+    file is an empty one; the header is `columns`."""
+    path = Path(path)
+    kept = [r for r in (read_csv(path, parse=False) if path.exists() else []) if not replaces(r)]
+    rows = list(rows)
+    return write_csv(path, rows + kept if first else kept + rows, columns, digits=digits)
+
+
+__all__ = ["write_csv", "CsvAppender", "replace_rows", "read_csv", "read_records", "parse_row", "parse_cell", "format_value", "column",
            "BOOL_COLUMNS", "INT_COLUMNS", "TEXT_COLUMNS"]

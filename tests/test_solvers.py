@@ -119,9 +119,29 @@ def test_work_precision_quick_smoke(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "work_precision_quick.csv")))
     assert len(rows) >= 6
     assert {"status", "message", "wall_s", "rhs_evaluations", "tip_error_max", "err_Ts_x"} <= set(rows[0])
-    assert all(r["status"] in ("success", "failure", "not available") for r in rows)
+    assert all(r["status"] in ("success", "failure") for r in rows)
     assert sum(r["status"] == "success" for r in rows) >= 6
     assert (tmp_path / "work_precision_time_quick.png").stat().st_size > 10_000
+
+
+def test_work_precision_build_csv_keeps_cold_build_rows(tmp_path, monkeypatch):
+    """work_precision.py and benchmarks/cold_build.py share work_precision_build.csv: each replaces only its own rows."""
+    from miura_fmu.tables import read_csv, replace_rows, write_csv
+
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    from wp_build import write_build
+
+    path = tmp_path / "work_precision_build.csv"
+    write_csv(path, [("time_compile", 6, 9.0), ("cold build: model library, no Jacobian (in process)", 6, 2.5),
+                     ("warm `miura simulate` (wall)", 6, 0.25)], ["item", "N", "seconds"])
+    write_build(path, [{"item": "time_compile", "N": 6, "seconds": 1.5}, {"item": "model.c lines", "N": 6, "seconds": 60520}])
+    assert [(r["item"], r["seconds"]) for r in read_csv(path)] == [
+        ("time_compile", 1.5), ("model.c lines", 60520.0), ("cold build: model library, no Jacobian (in process)", 2.5),
+        ("warm `miura simulate` (wall)", 0.25)]
+    # cold_build's way: the rows of the same item and N are replaced, the others kept before the new rows
+    replace_rows(path, [{"item": "warm `miura simulate` (wall)", "N": 6, "seconds": 0.5}], ["item", "N", "seconds"],
+                 replaces=lambda r: (r["item"], r["N"]) == ("warm `miura simulate` (wall)", "6"))
+    assert [r["seconds"] for r in read_csv(path)] == [1.5, 60520.0, 2.5, 0.5]
 
 
 @pytest.mark.parametrize("method", ["dopri5", "rodas4", "cvode"])

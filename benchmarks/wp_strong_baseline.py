@@ -1,0 +1,48 @@
+"""The strong baseline: the nominal scene, compiled dopri5 and cvode against CVODES on the SX graph.
+
+    python3 benchmarks/work_precision.py --strong-baseline [--repeats R] [--out-dir DIR]
+
+(work_precision.py calls `strong_baseline` here.) One run (a few seconds on an idle machine):
+compiled dopri5 (dense) at rtol 1e-5, 1e-6, 1e-8, method cvode (CVODE's BDF over the compiled model)
+at rtol 1e-4 .. 1e-9, and CasADi's CVODES on the model as one SX expression graph (BDF at rtol
+1e-4 .. 1e-8, Adams 1e-6, 1e-8), against RK4 at h = 20 us. Writes work_precision_sx.csv and prints
+the markdown table of benchmarks/REPORT.md's strong-baseline section and the ratios at tip error
+<= 1e-6 m and <= 1e-8 m.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from miura_fmu.runtime import SolverOptions
+from miura_fmu.scenes import load_scene
+from miura_fmu.tables import write_csv
+from wp_runners import CVODES_VARIANTS, FIELDS, cheapest, compiled_row, cvode_row, cvodes_sx_row, reference
+
+
+def strong_baseline(out: Path, repeats: int) -> int:
+    """Run the ladders, write `out`/work_precision_sx.csv (full precision), print the table and the ratios."""
+    sc = load_scene("paper-nominal")
+    ref = reference(sc, SolverOptions(method="dopri5", rtol=1e-11, atol=1e-13))
+    rows = [compiled_row("paper-nominal", sc, SolverOptions(method="dopri5", rtol=rt, atol=rt / 100), ref, repeats)
+            for rt in (1e-5, 1e-6, 1e-8)]
+    rows += [cvode_row("paper-nominal", sc, rt, "bdf", ref, repeats) for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)]
+    rows += [cvodes_sx_row("paper-nominal", sc, ref, rt, CVODES_VARIANTS["bdf"], "bdf", repeats)
+             for rt in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)]
+    rows += [cvodes_sx_row("paper-nominal", sc, ref, rt, CVODES_VARIANTS["adams functional"], "adams functional", repeats)
+             for rt in (1e-6, 1e-8)]
+    write_csv(out / "work_precision_sx.csv", rows, FIELDS)
+    print("| run | rtol | wall (ms) | tip error (m) | RHS evaluations | steps |")
+    print("|---|---:|---:|---:|---:|---:|")
+    label = {"compiled": "compiled dopri5, dense", "cvode": "cvode (CVODE BDF, compiled model)"}
+    for r in rows:
+        name = label.get(r["family"], f"SX + CVODES ({r['variant']})")
+        print(f"| {name} | {r['rtol']:g} | {r['wall_s'] * 1e3:.1f} | {r['tip_error_max']:.2g} | {r['rhs_evaluations']} | {r['steps']} |")
+    for tol in (1e-6, 1e-8):
+        b = cheapest(rows, "paper-nominal", lambda r: r["family"] == "casadi-sx", tol)
+        for fam in ("compiled", "cvode"):
+            c = cheapest(rows, "paper-nominal", lambda r, fam=fam: r["family"] == fam, tol)
+            if c and b:
+                print(f"tip error <= {tol:g} m: {label[fam]} {c['wall_s'] * 1e3:.1f} ms (rtol {c['rtol']:g}, "
+                      f"{c['rhs_evaluations']} RHS) against SX + CVODES {b['wall_s'] * 1e3:.1f} ms ({b['variant']}, "
+                      f"rtol {b['rtol']:g}, {b['rhs_evaluations']} RHS): {b['wall_s'] / c['wall_s']:.1f}x")
+    return 0
