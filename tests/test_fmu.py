@@ -352,6 +352,11 @@ def test_runs_where_casadi_cannot_be_imported(fmu_path, reference, tmp_path):
         # the run time the FMU ships, not the checkout's (which this interpreter cannot import)
         assert "/resources/miura_fmu/runtime/" in sys.modules["miura_fmu.runtime.tube_fmu"].__file__
         print(repr(float(r["tip_x"][-1])), len(r))
+        # leave without the exit handlers: pythonfmu 0.7.0's library finalizer can corrupt the heap at
+        # exit (docs/hard-cases.md); the result is printed already
+        import os
+        sys.stdout.flush()
+        os._exit(0)
     """)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     tip, n = proc.stdout.split()[-2:]

@@ -15,11 +15,8 @@ clear error"): bad input and wrong call order, instance life cycles, hard cases 
 2. Life cycles: 500 instantiate / 5 steps / free cycles (child process, RSS from /proc/self/statm),
    two interleaved instances with different parameters equal their solo runs bit for bit, fmi2Reset
    returns to the start state exactly and a re-run reproduces the first run bit for bit.
-3. Hard cases of tests/test_hard_cases.py through the FMU with communication steps 1e-5 s (over
-   0.02 s) to 1 s: finite outputs, status ok, tip_x independent of the communication step within
-   max(2e3 tol m, 10 e_tol) (e_tol: the run's own global error against tol/100), energy_residual within
-   50 tol of the energy scale, fold_through = count(|theta| > 90 deg). A step whose solver fails
-   (max_steps tiny; a half-cell folding over itself) is fmi2Error with the solver's message.
+3. Hard cases through the FMU: tests/test_fmu_hard_cases.py. The FMUs of both (`short_fmus`) are
+   built once per session, in tests/conftest.py.
 """
 from __future__ import annotations
 
@@ -232,27 +229,8 @@ def run_child(mode: str, paths: dict, *args, timeout: float = 300) -> list[dict]
 
 # -- fixtures -----------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict[str, Path]:
-    import dataclasses
-
-    from miura_fmu.fmu.builder import build_fmu
-    from miura_fmu.scenes import load_scene
-
-    d = tmp_path_factory.mktemp("robust")
-    return {
-        "nominal": build_fmu("paper-nominal", {"t_end": 1.0}, d / "nominal.fmu"),
-        "contact": build_fmu("physical-deployment", {"t_end": 1.0}, d / "contact.fmu"),
-        "boom": build_fmu("boom-on-spacecraft", {"t_end": 1.0}, d / "boom.fmu"),
-        # paper-nominal with a tip load (0 in the scene: the build's reference run must succeed)
-        "tip_load": build_fmu(dataclasses.replace(load_scene("paper-nominal"), t_end=0.2,
-                                                  effects=("transverse", "damping", "tip_load"),
-                                                  inputs={"tip_force_x": ((0.0, 0.0),)}), output=d / "push.fmu"),
-    }
-
-
-@pytest.fixture(scope="module")
-def bad_input_results(fmus) -> dict[str, dict]:
-    return {r["case"]: r for r in run_child("bad-input", fmus, timeout=300)}
+def bad_input_results(short_fmus) -> dict[str, dict]:
+    return {r["case"]: r for r in run_child("bad-input", short_fmus, timeout=300)}
 
 
 # -- 1. tests ---------------------------------------------------------------------------------------
@@ -267,10 +245,10 @@ def test_bad_input_is_a_clear_error(bad_input_results, name):
     assert r["ok"], r["error"]
 
 
-def test_setup_experiment_twice_is_allowed_and_the_last_one_counts(fmus):
+def test_setup_experiment_twice_is_allowed_and_the_last_one_counts(short_fmus):
     """FMI 2.0 allows fmi2SetupExperiment in Instantiated without a once-only rule."""
     log = LogCapture()
-    s, vr = open_slave(fmus["nominal"], "twice", log, setup=False, init=False)
+    s, vr = open_slave(short_fmus["nominal"], "twice", log, setup=False, init=False)
     s.setupExperiment(startTime=0.0)
     s.setupExperiment(startTime=0.25)
     s.enterInitializationMode()
@@ -282,13 +260,13 @@ def test_setup_experiment_twice_is_allowed_and_the_last_one_counts(fmus):
     close(s)
 
 
-def test_state_restored_after_an_error_continues_exactly(fmus):
+def test_state_restored_after_an_error_continues_exactly(short_fmus):
     """After fmi2Error a master may restore a state saved before: the run is the same as one without
     the error."""
-    v = unpacked(fmus["nominal"])[2]
+    v = unpacked(short_fmus["nominal"])[2]
     runs = []
     for fail in (False, True):
-        s, _ = open_slave(fmus["nominal"], f"restore{fail}", LogCapture())
+        s, _ = open_slave(short_fmus["nominal"], f"restore{fail}", LogCapture())
         for k in range(10):
             s.doStep(k * 1e-3, 1e-3)
         state = s.getFMUstate()
@@ -319,9 +297,9 @@ MEMORY_BOUND_KB = 20.0
 
 
 @pytest.mark.slow
-def test_500_instantiate_free_cycles_grow_memory_by_at_most_20_kb_each(fmus, trivial_fmu):
+def test_500_instantiate_free_cycles_grow_memory_by_at_most_20_kb_each(short_fmus, trivial_fmu):
     """Measured beside a trivial pythonfmu FMU in the same process (pythonfmu's own leak is the floor)."""
-    r, t = run_child("memory", {"tip_x": fmus["nominal"], "a": trivial_fmu}, CYCLES, 50, timeout=300)
+    r, t = run_child("memory", {"tip_x": short_fmus["nominal"], "a": trivial_fmu}, CYCLES, 50, timeout=300)
     per_cycle = {x["fmu"]: 1024 * (x["rss_after"] - x["rss_before"]) / CYCLES for x in (r, t)}
     print(f"RSS growth per instantiate / 5 steps / free cycle over {CYCLES} cycles: MiuraTube "
           f"{per_cycle['tip_x']:.1f} kB, trivial FMU {per_cycle['a']:.1f} kB; {r['classes']} MiuraTube classes alive")
@@ -338,17 +316,17 @@ def _run(s, vr, t0, h, n, names):
     return np.array(out)
 
 
-def test_two_instances_with_different_parameters_do_not_interfere(fmus):
+def test_two_instances_with_different_parameters_do_not_interfere(short_fmus):
     names = ["tip_x", "tip_y", "theta[1]", "omega[12]", "energy_residual", "T"]
     pa, pb = {"k": 0.02, "c0": 0.005}, {"k": 0.05, "c0": 0.02, "theta_init": 80 * DEG}
     h, n = 1e-3, 200
     solo = []
     for p in (pa, pb):
-        s, vr = open_slave(fmus["nominal"], "solo", real=p)
+        s, vr = open_slave(short_fmus["nominal"], "solo", real=p)
         solo.append(_run(s, vr, 0.0, h, n, names))
         close(s)
-    a, vr = open_slave(fmus["nominal"], "a", real=pa)
-    b, _ = open_slave(fmus["nominal"], "b", real=pb)
+    a, vr = open_slave(short_fmus["nominal"], "a", real=pa)
+    b, _ = open_slave(short_fmus["nominal"], "b", real=pb)
     ra, rb = [], []
     for k in range(n):  # interleaved, b steps twice as often in halves
         a.doStep(k * h, h)
@@ -362,8 +340,8 @@ def test_two_instances_with_different_parameters_do_not_interfere(fmus):
     assert np.max(np.abs(np.array(rb)[:, 0] - solo[1][:, 0])) < 1e-9
     assert np.max(np.abs(solo[0][:, 0] - solo[1][:, 0])) > 1e-3
     # and interleaved with b taking whole steps: bit for bit as well
-    a, _ = open_slave(fmus["nominal"], "a", real=pa)
-    b, _ = open_slave(fmus["nominal"], "b", real=pb)
+    a, _ = open_slave(short_fmus["nominal"], "a", real=pa)
+    b, _ = open_slave(short_fmus["nominal"], "b", real=pb)
     ra, rb = [], []
     for k in range(n):
         b.doStep(k * h, h)
@@ -374,14 +352,14 @@ def test_two_instances_with_different_parameters_do_not_interfere(fmus):
     assert np.array_equal(np.array(ra), solo[0]) and np.array_equal(np.array(rb), solo[1])
 
 
-def test_reset_returns_to_the_initial_state_exactly(fmus):
-    md, _, vr = unpacked(fmus["boom"])
+def test_reset_returns_to_the_initial_state_exactly(short_fmus):
+    md, _, vr = unpacked(short_fmus["boom"])
     real_outs = [v.valueReference for v in md.modelVariables if v.type == "Real"]
     int_vars = [v.valueReference for v in md.modelVariables if v.type == "Integer"]
-    fresh, _ = open_slave(fmus["boom"], "fresh")
+    fresh, _ = open_slave(short_fmus["boom"], "fresh")
     y_fresh, i_fresh = fresh.getReal(real_outs), fresh.getInteger(int_vars)
     close(fresh)
-    s, _ = open_slave(fmus["boom"], "reset", real={"k": 0.03, "theta_init": 80 * DEG},
+    s, _ = open_slave(short_fmus["boom"], "reset", real={"k": 0.03, "theta_init": 80 * DEG},
                       integer={"solver_method": 2})
     s.setReal([vr["base_acc_x"]], [5.0])
     first = _run(s, vr, 0.0, 1e-3, 100, ["tip_x", "base_force_x", "W_external"])
@@ -400,111 +378,6 @@ def test_reset_returns_to_the_initial_state_exactly(fmus):
     again = _run(s, vr, 0.0, 1e-3, 100, ["tip_x", "base_force_x", "W_external"])
     close(s)
     assert np.array_equal(first, again)  # bit for bit
-
-
-# -- 3. hard cases through the FMU ---------------------------------------------------------------------
-OUT = ["tip_x", "tip_y", "T", "V", "energy_residual"]
-
-
-def drive(path, h, t_end, real=None, integer=None, inputs=None, tol=None):
-    """Run one instance with communication step h to t_end; returns (times, outputs, thetas, fold_through)."""
-    real = dict(real or {})
-    if tol is not None:
-        real["tolerance"], real["abs_tolerance"] = tol
-    s, vr = open_slave(path, "hard", real=real, integer=integer)
-    if inputs:
-        s.setReal([vr[k] for k in inputs], list(inputs.values()))
-    n2 = sum(1 for k in vr if k.startswith("theta["))
-    th_vr = [vr[f"theta[{i}]"] for i in range(1, n2 + 1)]
-    n = int(round(t_end / h))
-    T, Y, TH, F = [0.0], [s.getReal([vr[o] for o in OUT])], [s.getReal(th_vr)], [s.getInteger([vr["fold_through"]])[0]]
-    for k in range(n):
-        s.doStep(k * h, h)
-        T.append((k + 1) * h)
-        Y.append(s.getReal([vr[o] for o in OUT]))
-        TH.append(s.getReal(th_vr))
-        F.append(s.getInteger([vr["fold_through"]])[0])
-    tol_used = s.getReal([vr["tolerance"]])[0]
-    close(s)
-    return np.array(T), np.array(Y), np.array(TH), np.array(F), tol_used
-
-
-HARD = {  # name -> (fmu, real, integer, inputs, (rtol, atol), long run t_end)
-    "lambda=2e8 rodas4": ("nominal", {"lambda": 2e8}, {"solver_method": 2}, None, (1e-6, 1e-9), 1.0),
-    "c0=0 (fold-through)": ("nominal", {"c0": 0.0}, None, None, (1e-8, 1e-10), 1.0),
-    "mu=50": ("nominal", {"mu": 50.0}, None, None, (1e-8, 1e-10), 1.0),
-    "near-flat 89.9 deg": ("nominal", {"theta_init": 89.9 * DEG}, None, None, (1e-8, 1e-10), 1.0),
-    "contact (physical-deployment)": ("contact", {}, None, None, (1e-8, 1e-10), 1.0),
-    "boom, base 100 / 1000 m/s2": ("boom", {}, None, {"base_acc_x": 100.0, "base_acc_y": 1000.0}, (1e-8, 1e-10), 1.0),
-}
-SLOW_HARD = {"lambda=2e8 rodas4", "c0=0 (fold-through)"}
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_HARD else n for n in HARD])
-def test_hard_case_through_the_fmu(fmus, name):
-    key, real, integer, inputs, tol, t_end = HARD[name]
-    path = fmus[key]
-    runs = {h: drive(path, h, t_end, real, integer, inputs, tol) for h in (1e-3, 0.1, 1.0)}
-    runs[1e-5] = drive(path, 1e-5, 0.02, real, integer, inputs, tol)
-    tight = drive(path, 1e-3, t_end, real, integer, inputs, (tol[0] / 100, tol[1] / 100))
-    rtol = tol[0]
-    base_t, base_y, _, _, tol_used = runs[1e-3]
-    assert tol_used == rtol
-    scale = float(np.max(np.abs(base_y[:, 2]) + np.abs(base_y[:, 3])))  # max of |T| + |V|
-    for h, (t, y, th, ft, _) in runs.items():
-        assert np.all(np.isfinite(y)) and np.all(np.isfinite(th)), h
-        assert np.max(np.abs(y[:, 4])) <= 50 * rtol * scale, (h, np.max(np.abs(y[:, 4])) / scale)
-        assert np.array_equal(ft, np.count_nonzero(np.abs(th) > math.pi / 2, axis=1)), h
-        if key == "contact" or key == "boom":
-            assert np.max(np.abs(th)) < math.pi / 2  # contact keeps every half-cell below flat
-    e_tol = float(np.max(np.abs(tight[1][:, 0] - base_y[:, 0])))
-    bound = max(2e3 * rtol, 10 * e_tol)
-    diffs = {}
-    for h, (t, y, *_rest) in runs.items():
-        on_grid = np.abs(t / 1e-3 - np.round(t / 1e-3)) < 1e-6  # the times common with the 1 ms run
-        idx = np.round(t[on_grid] / 1e-3).astype(int)
-        assert np.allclose(base_t[idx], t[on_grid], atol=1e-9)
-        diffs[h] = float(np.max(np.abs(y[on_grid, 0] - base_y[idx, 0])))
-    print(f"{name}: |tip_x(h) - tip_x(1 ms)| = {diffs} m, e_tol = {e_tol:.2e} m, bound {bound:.2e} m")
-    assert max(diffs.values()) <= bound, (diffs, bound)
-
-
-def test_failed_step_too_few_steps_is_an_error_with_the_solver_message(fmus):
-    log = LogCapture()
-    s, vr = open_slave(fmus["nominal"], "few", log, integer={"max_steps": 5})
-    before = s.getReal([vr["tip_x"]])
-    with pytest.raises(Exception, match=ERROR):
-        s.doStep(0.0, 1.0)
-    assert "max_steps = 5" in log.errors()[-1] and "t = 0 s" in log.errors()[-1]
-    assert s.getReal([vr["tip_x"]]) == before
-    close(s)
-
-
-def test_half_cell_folding_over_itself_is_an_error_with_the_solver_message(fmus):
-    """A 10 N push on the tip without contact folds a half-cell past 180 deg (tests/test_hard_cases.py
-    FOLDS_OVER "tip push 10 N"): the step is fmi2Error with status 6's message, the state stays at the
-    step's start (finite, inside the model's domain), and the same step fails again (nothing clamped)."""
-    log = LogCapture()
-    s, vr = open_slave(fmus["tip_load"], "fold", log)
-    s.setReal([vr["tip_force_x"]], [-10.0])
-    h, t, failed = 1e-3, 0.0, None
-    for _ in range(500):
-        try:
-            s.doStep(t, h)
-        except Exception as e:  # noqa: BLE001
-            failed = e
-            break
-        t += h
-    assert failed is not None and "status 3 (error)" in str(failed), "the half-cell never folded over"
-    msg = log.errors()[-1]
-    assert "folded over itself" in msg and "180 deg" in msg and f"from t = {t:.9g} s" in msg, msg
-    assert 0.05 < t < 0.2  # observed 0.105 s, as simulate() reports
-    th = s.getReal([vr[f"theta[{i}]"] for i in range(1, 13)])
-    assert all(math.isfinite(x) and abs(x) < math.pi for x in th)
-    with pytest.raises(Exception, match=ERROR):
-        s.doStep(t, h)
-    assert "folded over itself" in log.errors()[-1]
-    close(s)
 
 
 # -- the child process -----------------------------------------------------------------------------------

@@ -118,7 +118,8 @@ def test_no_import_cycle():
 
 
 def test_no_module_is_over_400_lines():
-    files = [*MODULES.values(), *sorted((ROOT / "benchmarks").glob("*.py")), ROOT / "build_fmu.py"]
+    files = [*MODULES.values(), *sorted((ROOT / "benchmarks").glob("*.py")), *sorted((ROOT / "tests").glob("*.py")),
+             ROOT / "build_fmu.py"]
     long = [f"{p.relative_to(ROOT)}: {n} lines" for p in files if (n := len(p.read_text().splitlines())) > 400]
     assert not long, "\n".join(long)
 

@@ -97,6 +97,13 @@ RIGID_LIMIT_GAMMA_B_MAX = 80 * DEG
                           c0=0.0, rho=0.5235987755982988, theta0=0.0432485193013305, theta_init=0.02729499350645824))
 @example(P=TubeParameters(N=2, a_A=0.0625, b=0.0625, gamma_A=1.0, gamma_B=1.5, k=0.046875, mu=8.0, lambda_=2.0,
                           c0=0.0, rho=1.0, theta0=0.0, theta_init=1.546875))
+# found by the search: started flat at theta = 0 with theta0 = 78.8 deg, every half-cell of the full model
+# folds through at 2e7..2e9 and none of the rigid one; with theta0 = 78.8 deg, gamma_B = 71.6 deg both fold
+# through, but not the same half-cells (the full model's sit on either side of 90 deg, the rigid one's past it)
+@example(P=TubeParameters(N=2, a_A=0.0625, b=0.0625, gamma_A=1.0, gamma_B=1.375, k=0.046875, mu=8.0, lambda_=2.0,
+                          c0=0.0, rho=1.0, theta0=1.375, theta_init=0.0))
+@example(P=TubeParameters(N=2, a_A=0.0625, b=0.0625, gamma_A=1.0, gamma_B=1.25, k=0.046875, mu=3.0, lambda_=2.0,
+                          c0=0.0, rho=3.0, theta0=1.375, theta_init=0.0))
 def test_rigid_folding_is_the_stiff_limit(P):
     """Started uniform, the full model converges to the rigid-folding model in x as lambda grows.
 
@@ -104,16 +111,18 @@ def test_rigid_folding_is_the_stiff_limit(P):
     beyond 2e7 (measured: 8.8e-4, 1.1e-4, 1.1e-5 m at 2e7, 2e8, 2e9), but with gamma_B near 90 deg
     (a_B many times a_A) it is still pre-asymptotic there (3.3e-3, 1.7e-3, 6.2e-4 m), and beyond
     RIGID_LIMIT_GAMMA_B_MAX not yet shrinking by 2e9, so the search stays below it; and a half-cell
-    may fold through in the full model at a moderate lambda where the rigid one does not (another
-    branch of the motion, not comparable). So the property is the limit: over lambda = 2e7, 2e8, 2e9
-    the gap shrinks by at least 1.5x per decade, unless it is already below 1e-3 of the motion (then
-    larger lambda is not run) or the smaller lambda's run folds through where the rigid one does not;
-    and the last gap is at least 1.5x below the largest."""
+    may fold through in the full model where the rigid one does not, or the other way round (another
+    branch of the motion, not comparable: near the flat-folded state each half-cell of the full model
+    picks its side of 90 deg). So the property is the limit: over lambda = 2e7, 2e8, 2e9 the gap
+    shrinks by at least 1.5x per decade, unless it is already below 1e-3 of the motion (then larger
+    lambda is not run) or the smaller lambda's run folds through other half-cells than the rigid one;
+    and the last gap is at least 1.5x below the largest, unless the last run is on another branch."""
     P = P.replace(c0=max(P.c0, 0.005))
     rigid = simulate(Scene(name="rigid", params=P, effects=("damping",), t_end=0.3,
                            solver=SolverOptions("dopri5", rtol=1e-10, atol=1e-12)))
     floor = 1e-3 * (np.ptp(rigid.tip_x) + 1e-6)
-    folds = lambda r: any(e["kind"] == "fold_through" for e in r.events)  # noqa: E731
+    # the half-cells that fold through (the rigid model's one DOF folds all of them)
+    folds = lambda r: {e["half_cell"] for e in r.events if e["kind"] == "fold_through"}  # noqa: E731
     gaps, other_branch = [], []
     for lam in (2e7, 2e8, 2e9):
         full = simulate(Scene(name="full", params=P.replace(lambda_=lam), t_end=0.3,
@@ -123,9 +132,9 @@ def test_rigid_folding_is_the_stiff_limit(P):
             return
         assert full.success and rigid.success
         gaps.append(np.max(np.abs(full.tip_x - rigid.tip_x)))
-        other_branch.append(folds(full) and not folds(rigid))
+        other_branch.append(folds(full) != folds(rigid))
         if gaps[-1] < floor:
             break
     for a, b, branch in zip(gaps[:-1], gaps[1:], other_branch[:-1]):
         assert b < a / 1.5 or b < floor or branch, (gaps, floor, other_branch)
-    assert gaps[-1] < floor or gaps[-1] < max(gaps) / 1.5, (gaps, floor)
+    assert gaps[-1] < floor or gaps[-1] < max(gaps) / 1.5 or other_branch[-1], (gaps, floor, other_branch)

@@ -10,8 +10,7 @@ momentum closure of its own coupling algorithm (P = (M_b + m) v_bus + m r_cm'; t
   the run stepped from Python.
 - FMPy (`fmpy.ssp.simulate_ssp`): Jacobi too, but its connectors start at 0: the bus's first step
   misses the tube's force F(0), so the balance is off by the constant -h F(0) on top of the delay error.
-
-ecos also runs the nominal FMU alone: its tip history equals in-process `simulate` to 1e-9 m.
+Bad arguments: tests/test_build_fmu_cli.py; ecos on the nominal FMU alone: tests/test_ecos.py.
 """
 from __future__ import annotations
 
@@ -23,14 +22,12 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
-from fmpy.validation import validate_fmu  # noqa: E402
-
-import build_fmu as build_fmu_cli  # noqa: E402
+import build_fmu as build_fmu_cli
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
 from coupling import (BUS_SIGNALS, M_BUS, T_COUPLED, THRUST, TUBE_SIGNALS, closure_bound,  # noqa: E402
                       momentum_error, observe_libcosim, run_libcosim, tube_mass)
-from miura_fmu.fmu.builder import build_fmu  # noqa: E402
 from miura_fmu.fmu.ssp import (CONNECTIONS, NS, PARAMETER_SET, import_ecospy, ssp_step_size,  # noqa: E402
                                validate_ssp)
 from miura_fmu.scenes import load_scene  # noqa: E402
@@ -146,33 +143,6 @@ def test_validation_finds_a_broken_system_description(ssp, tmp_path):
             zout.writestr(name, data)
     problems = validate_ssp(broken)
     assert problems and "sideways" in problems[0], problems
-
-
-# -- bad arguments ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("args, expect", [
-    (["--ssp", "paper-nominal"], ["paper-nominal", "base_motion"]),
-    (["--ssp", SCENE, "--set", "bus.mass=1"], ["bus.mass", "M_b"]),
-    (["--ssp", SCENE, "--set", "bus.M_b=-1"], ["bus.M_b", "-1.0", "> 0"]),
-    (["--ssp", SCENE, "--set", "nonsense=1"], ["nonsense"]),
-    (["--ssp", SCENE, "--step-size", "0"], ["step size", "0.0", "> 0"]),
-    (["--ssp", SCENE, "--step-size", "7"], ["step size", "7.0", "t_end"]),
-    (["--ssp", SCENE, "--step-size", "abc"], ["--step-size abc", "not a number"]),
-    (["--ssp", "no-such-scene"], ["no-such-scene"]),
-    (["--scene", "paper-nominal", "--ssp", SCENE], ["--scene", "--ssp"]),
-    (["--step-size", "1e-3"], ["--step-size", "--ssp"]),
-])
-def test_bad_arguments_exit_2_naming_the_value(args, expect, tmp_path, capsys):
-    assert build_fmu_cli.main(args + ["-o", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert all(e in err for e in expect), err
-    assert not list(tmp_path.iterdir())  # nothing written
-
-
-def test_output_folder_that_is_a_file_exits_2(tmp_path, capsys):
-    f = tmp_path / "file"
-    f.write_text("")
-    assert build_fmu_cli.main(["--ssp", SCENE, "-o", str(f)]) == 2
-    assert str(f) in capsys.readouterr().err
 
 
 # -- the bus FMU ---------------------------------------------------------------------------------
@@ -428,30 +398,3 @@ def test_fmpy_applies_only_the_parameter_set_it_is_given(fmpy_runs, F0, m):
     P = (M_BUS + m) * r["v_x"] + r["momentum_x"]
     assert abs(P[-1] - P[0] - 0.01 + H * F0[0]) < 2e-3 and np.max(np.abs(ex + H * F0[0])) < 2e-3
     assert np.all(fmpy_runs["thrust, no set"]["impulse_x"] == 0.0)  # the .ssd's bindings alone: not applied
-
-
-# -- ecos and the nominal FMU ----------------------------------------------------------------------
-def test_ecos_runs_the_nominal_fmu_as_simulate(tmp_path, nominal_scene):
-    """ecos's fixed 1 ms steps: the FMU steps continuously (dense output), so its tip at every
-    communication point is in-process simulate()'s (the same solver steps, interpolated)."""
-    fmu = build_fmu("paper-nominal", output=tmp_path / "MiuraTube.fmu")
-    ecospy = import_ecospy()
-    ecospy.EcosLib.set_log_level("warn")
-    ref = simulate(nominal_scene, options=nominal_scene.fmu_solver)  # the FMU's own method, in process
-    n = ref.t.size - 1
-    with ecospy.EcosSimulationStructure() as ss:
-        ss.add_model("tube", str(fmu))
-        with ecospy.EcosSimulation(structure=ss, step_size=H) as sim:
-            assert sim.init()
-            t, tip = [], []
-            for k in range(n + 1):
-                if k:
-                    sim.step()
-                t.append(sim.get_time())
-                tip.append((sim.get_real("tube::tip_x"), sim.get_real("tube::tip_y")))
-            sim.terminate()
-    tip = np.array(tip)
-    assert n == 6000 and np.max(np.abs(np.array(t) - ref.t)) < 1e-9
-    assert np.max(np.abs(tip[:, 0] - ref.tip_x)) < 1e-9  # m
-    assert np.max(np.abs(tip[:, 1] - ref.tip_y)) < 1e-9
-    assert np.ptp(ref.tip_x) > 0.1  # the tube deploys: 50 -> 300 mm

@@ -1,0 +1,37 @@
+"""ecos (ecospy) runs the nominal FMU alone: its tip history equals in-process `simulate` to 1e-9 m
+(the boom's SSP system in ecos: tests/test_ssp.py)."""
+from __future__ import annotations
+
+import numpy as np
+
+from miura_fmu.fmu.builder import build_fmu
+from miura_fmu.fmu.ssp import import_ecospy
+from miura_fmu.simulate import simulate
+
+H = 1e-3  # s: the communication step
+
+
+def test_ecos_runs_the_nominal_fmu_as_simulate(tmp_path, nominal_scene):
+    """ecos's fixed 1 ms steps: the FMU steps continuously (dense output), so its tip at every
+    communication point is in-process simulate()'s (the same solver steps, interpolated)."""
+    fmu = build_fmu("paper-nominal", output=tmp_path / "MiuraTube.fmu")
+    ecospy = import_ecospy()
+    ecospy.EcosLib.set_log_level("warn")
+    ref = simulate(nominal_scene, options=nominal_scene.fmu_solver)  # the FMU's own method, in process
+    n = ref.t.size - 1
+    with ecospy.EcosSimulationStructure() as ss:
+        ss.add_model("tube", str(fmu))
+        with ecospy.EcosSimulation(structure=ss, step_size=H) as sim:
+            assert sim.init()
+            t, tip = [], []
+            for k in range(n + 1):
+                if k:
+                    sim.step()
+                t.append(sim.get_time())
+                tip.append((sim.get_real("tube::tip_x"), sim.get_real("tube::tip_y")))
+            sim.terminate()
+    tip = np.array(tip)
+    assert n == 6000 and np.max(np.abs(np.array(t) - ref.t)) < 1e-9
+    assert np.max(np.abs(tip[:, 0] - ref.tip_x)) < 1e-9  # m
+    assert np.max(np.abs(tip[:, 1] - ref.tip_y)) < 1e-9
+    assert np.ptp(ref.tip_x) > 0.1  # the tube deploys: 50 -> 300 mm
