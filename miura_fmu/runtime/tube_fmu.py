@@ -31,6 +31,7 @@ from pythonfmu import Fmi2Causality, Fmi2Variability
 
 from . import digest
 from .fmi2 import FMI_METHODS, Fmi2Adapter, state_from_bytes, state_to_bytes
+from .fmi2_values import load_shim
 from .library import CompiledModel
 from .methods import METHODS
 from .solver_options import SolverOptionError, SolverOptions
@@ -57,6 +58,15 @@ class MiuraTubeEngine:
     the instance's `Fmi2Adapter`, which the script's calls go to."""
 
     def __init__(self, slave, folder: str | Path | None = None):
+        try:
+            self._setup(slave, folder)
+        except Exception as e:  # pythonfmu would say nothing with debug logging off: the shim logs why
+            shim = load_shim(slave.resources, slave.modelName)
+            if shim is not None:
+                shim.miura_shim_log(3, b"logStatusError", f"fmi2Instantiate: {e}".replace("%", " percent").encode())
+            raise
+
+    def _setup(self, slave, folder: str | Path | None) -> None:
         res = Path(slave.resources) if slave.resources else Path(folder)
         self.config = cfg = json.loads((res / CONFIG_NAME).read_text())
         if cfg.get("runtime_digest") != (here := digest()):
