@@ -226,3 +226,24 @@ def test_dask_cluster_gives_the_same_rows_as_local(tmp_path, local_csv, capsys):
         for c in local[k]:
             if c not in TIMING:
                 assert remote[k][c] == local[k][c], f"{k}: `{c}` differs between Dask and local"
+
+
+def test_every_build_happens_before_the_progress_bar(tmp_path):
+    """A cold sweep of a rodas4 scene builds the model and its Jacobian once, in the parent, before the
+    bar: every build message is a line of its own (the workers used to build the Jacobian each, and
+    their messages ran into the bar's line)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MIURA_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.run([sys.executable, "-m", "miura_fmu.cli", "sweep", "stiff-creases", "--grid", "c0=0.01,0.02",
+                           "--set", "N=1", "--set", "t_end=0.2", "--out", str(tmp_path / "s.csv"), "--workers", "2"],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.replace("\r", "\n").splitlines()
+    builds = [ln for ln in lines if "miura:" in ln]
+    assert builds and all(ln.startswith("miura: ") for ln in builds), builds
+    assert sum("compiled the Jacobian" in ln for ln in builds) == 1, builds
+    first_bar = next(i for i, ln in enumerate(lines) if ln.startswith("sweep:"))
+    assert all(lines.index(ln) < first_bar for ln in builds), lines

@@ -165,7 +165,10 @@ def _prepare_out(path: Path, columns: list[str], parameters: list[str]) -> set[t
 # -- the sweep ----------------------------------------------------------------------------------
 
 def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
-    """Build each distinct compiled model once, in this process: {_model_key: folder}, {_model_key: error}."""
+    """Build each distinct compiled model once, in this process (with the Jacobian library if the scene's
+    method needs it), so that no build message runs into the progress bar: {_model_key: folder},
+    {_model_key: error}."""
+    from ..runtime.library import CompiledModel
     from ..simulate import model_library
 
     needed = set()
@@ -178,6 +181,8 @@ def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
     for N, eff, phc in sorted(needed):
         try:
             libs[(N, eff, phc)] = str(model_library(N, eff, phc))
+            if scene.solver.method_info.needs_jacobian:  # its second library too, before any progress bar
+                CompiledModel.load(libs[(N, eff, phc)]).ensure_jacobian()
         except Exception as e:
             errors[(N, eff, phc)] = f"building the model for N = {N}, effects = {list(eff)} failed: {type(e).__name__}: {e}"
     return libs, errors
