@@ -27,6 +27,8 @@ from .runtime.library import Closing, CompiledModel, as_pointer
 from .runtime.solver_options import SolverOptions
 
 SOURCE = CSRC / "miura_cvode.c"
+#: the header it shares with the model library's integrators (copied beside it to compile, hashed with it)
+HEADERS = (CSRC / "miura_shared.h",)
 LIBRARY = "libmiura_cvode.so"
 #: the SUNDIALS libraries of the scikit-sundae wheel this method needs, in load order
 SUNDIALS_LIBRARIES = ("core", "nvecserial", "sunmatrixdense", "sunlinsoldense", "cvode")
@@ -104,24 +106,33 @@ def index_bytes() -> int:
 
 
 def glue_library(index: int | None = None, force: bool = False) -> Path:
-    """The compiled glue (cached by a hash of its source, the compiler, its flags and the index width)."""
+    """The compiled glue (cached by a hash of its source and headers, the compiler, its flags and the
+    index width)."""
     from casadi_model.codegen import cached_build, compile_units, compiler
 
     index = index_bytes() if index is None else index
     if index not in (4, 8):
         raise ValueError(f"`index` = {index!r} is invalid: sunindextype has 4 or 8 bytes")
     flags = CFLAGS + [f"-DMCV_INDEX={'int' if index == 4 else 'long long'}"]
-    src = SOURCE.read_bytes()
-    key = "cvode-" + hashlib.sha256(json.dumps({"src": hashlib.sha256(src).hexdigest(), "cc": compiler(),
+    files = {f.name: f.read_bytes() for f in (SOURCE, *HEADERS)}
+    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+    key = "cvode-" + hashlib.sha256(json.dumps({"src": digests, "cc": compiler(),
                                                 "flags": flags}).encode()).hexdigest()[:20]
 
     def build(tmp: Path) -> None:
-        (tmp / SOURCE.name).write_bytes(src)
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
         compile_units(tmp, [tmp / SOURCE.name], LIBRARY, flags, 1)
         (tmp / "meta.json").write_text(json.dumps({"key": key, "library": LIBRARY, "index_bytes": index,
                                                    "cflags": flags, "compiler": compiler()}, indent=1))
 
     return cached_build(key, LIBRARY, force, build)
+
+
+def glue_layout(lib: ctypes.CDLL) -> dict[str, tuple[str, ...]]:
+    """``mcv_layout()``: the glue's status, option and monitor names in code order, by list."""
+    lists = dict(line.split(":", 1) for line in lib.mcv_layout().decode().splitlines() if line)
+    return {k: tuple(n for n in v.split(",") if n) for k, v in lists.items()}
 
 
 def selftest(lib: ctypes.CDLL) -> tuple[int, int]:
@@ -149,7 +160,7 @@ def glue() -> ctypes.CDLL:
         lib.mcv_stats.argtypes = [ctypes.c_void_p, _dp]
         lib.mcv_monitors.argtypes = [ctypes.c_void_p, _dp]
         lib.mcv_message.restype = ctypes.c_char_p
-        lib.mcv_options.restype = lib.mcv_statuses.restype = ctypes.c_char_p
+        lib.mcv_layout.restype = ctypes.c_char_p
         lib.mcv_message.argtypes = [ctypes.c_void_p]
         if lib.mcv_nstats() != len(STAT_FIELDS):
             raise RuntimeError("csrc/miura_cvode.c and STAT_FIELDS disagree")
@@ -206,11 +217,15 @@ class CvodeInstance(Closing):
         self.model = model
         self.detail = ""
         self._lib = lib
-        self._option_names = [n for n in lib.mcv_options().decode().split(",") if n]
-        statuses = tuple(n for n in lib.mcv_statuses().decode().split(",") if n)
-        if model.layout.statuses[:len(statuses)] != statuses:
-            raise RuntimeError(f"the CVODE glue's statuses {statuses} differ from the model library's "
-                               f"{model.layout.statuses}: rebuild (delete the cache entry of {LIBRARY})")
+        layout = glue_layout(lib)
+        self._option_names = list(layout["option"])
+        #: the names of the monitor columns (those of the model library, checked here)
+        self.monitor_names = layout["monitor"]
+        statuses = layout["status"]
+        if model.layout.statuses[:len(statuses)] != statuses or self.monitor_names != model.layout.monitors:
+            raise RuntimeError(f"the CVODE glue's statuses {statuses} and monitors {self.monitor_names} differ from "
+                               f"the model library's {model.layout.statuses} and {model.layout.monitors}: rebuild "
+                               f"(delete the cache entry of {LIBRARY} or of the model)")
         self._ws = model.lib.miura_new()
         if not self._ws:
             raise MemoryError("could not allocate the model workspace")
@@ -269,11 +284,13 @@ class CvodeInstance(Closing):
         return s
 
     def monitors(self) -> np.ndarray:
-        """Per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count."""
-        buf = np.zeros(6 * self.model.n_dof)
+        """One row per DOF, the columns `monitor_names` (fold first time (-1: never), fold count, max |q|,
+        its time, first zero crossing, count)."""
+        n = len(self.monitor_names)
+        buf = np.zeros(n * self.model.n_dof)
         self._lib.mcv_monitors(self._s, as_pointer(buf))
-        return buf.reshape(self.model.n_dof, 6)
+        return buf.reshape(self.model.n_dof, n)
 
 
-__all__ = ["CvodeInstance", "CvodeUnavailable", "SETTINGS", "STAT_FIELDS", "glue", "glue_library", "index_bytes",
-           "load_sundials", "settings", "sundials_libraries"]
+__all__ = ["CvodeInstance", "CvodeUnavailable", "HEADERS", "SETTINGS", "STAT_FIELDS", "glue", "glue_layout",
+           "glue_library", "index_bytes", "load_sundials", "settings", "sundials_libraries"]

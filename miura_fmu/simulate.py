@@ -16,7 +16,7 @@ import numpy as np
 
 from . import tables
 from .indexes import transient_indexes
-from .runtime.library import CompiledModel
+from .runtime.library import CompiledModel, monitor_columns
 from .runtime.methods import Method
 from .runtime.solver_options import SolverOptions
 from .scenes import Scene, load_scene
@@ -163,25 +163,27 @@ class SimulationResult:
         tables.write_csv(path, np.column_stack([self.t, self.tip_x, self.tip_y, self.theta]), columns)
 
 
-def _events(scene: Scene, model: CompiledModel, mon: np.ndarray, theta: np.ndarray):
-    """Fold-through and snap-through events per half-cell from the integrator's monitors."""
+def _events(scene: Scene, model: CompiledModel, mon: dict, theta: np.ndarray):
+    """Fold-through and snap-through events per half-cell from the integrator's monitors, by name
+    ({monitor name: one value per DOF}, `monitor_columns`)."""
     n2 = 2 * scene.params.N
     dof = (lambda i: i) if model.n_dof == n2 else (lambda i: 0)
     events, warnings = [], []
     for i in range(n2):
-        m = mon[dof(i)]
-        if m[0] >= 0:
-            ev = {"kind": "fold_through", "half_cell": i + 1, "time": float(m[0]), "count": int(m[1]),
-                  "max_abs_theta": float(m[2]), "time_of_max": float(m[3]),
-                  "final_theta": float(theta[-1, i])}
+        m = {name: float(v[dof(i)]) for name, v in mon.items()}
+        t_fold, q_max, t_max = m["fold_first_time"], m["max_abs_q"], m["max_abs_q_time"]
+        if t_fold >= 0:
+            ev = {"kind": "fold_through", "half_cell": i + 1, "time": t_fold, "count": int(m["fold_count"]),
+                  "max_abs_theta": q_max, "time_of_max": t_max, "final_theta": float(theta[-1, i])}
             events.append(ev)
             warnings.append(
                 f"fold-through: half-cell {i + 1} passes |theta| = 90 deg (the flat-folded state; facets "
-                f"pass through each other) at t = {m[0]:.4f} s, reaching {math.degrees(m[2]):.1f} deg at "
-                f"t = {m[3]:.4f} s" + ("" if abs(theta[-1, i]) < HALF_PI else
-                                       f", and ends folded through at {math.degrees(theta[-1, i]):.1f} deg"))
-        if m[4] >= 0:
-            events.append({"kind": "snap_through", "half_cell": i + 1, "time": float(m[4]), "count": int(m[5])})
+                f"pass through each other) at t = {t_fold:.4f} s, reaching {math.degrees(q_max):.1f} deg at "
+                f"t = {t_max:.4f} s" + ("" if abs(theta[-1, i]) < HALF_PI else
+                                        f", and ends folded through at {math.degrees(theta[-1, i]):.1f} deg"))
+        if m["zero_first_time"] >= 0:
+            events.append({"kind": "snap_through", "half_cell": i + 1, "time": m["zero_first_time"],
+                           "count": int(m["zero_count"])})
     return events, warnings
 
 
@@ -266,7 +268,7 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     X, Y = X[keep], Y[keep]
     reached = int(np.count_nonzero(keep[: reached + 1])) - 1
     stats = inst.stats()
-    mon = inst.monitors()
+    mon = monitor_columns(inst.monitors(), inst.monitor_names)
     inst.close()
 
     n2 = 2 * model.N

@@ -44,6 +44,17 @@ def test_sundials_declarations_match_the_loaded_library(tmp_path, monkeypatch):
     assert size == 12 - width and bad != 0
 
 
+def test_glue_shares_the_model_library_names():
+    """The glue and the model library include one header (csrc/miura_shared.h): the glue's statuses
+    are the library's (or their prefix) and its monitor columns are the library's, by name."""
+    model = CompiledModel.load(model_library(6, ("transverse", "damping")))
+    layout = cvode.glue_layout(cvode.glue())
+    assert layout["status"] == model.layout.statuses[:len(layout["status"])] and "domain" in layout["status"]
+    assert layout["monitor"] == model.layout.monitors
+    assert cvode.CvodeInstance(model).monitor_names == model.layout.monitors == model.instance().monitor_names
+    assert set(layout["option"]) <= set(SolverOptions.__dataclass_fields__) - {"method"}
+
+
 def test_nominal_agrees_with_a_tight_dopri5_reference(nominal_ref):
     for rtol, bound in ((1e-6, 1e-6), (1e-8, 2e-8)):  # measured: 7.7e-8 m and 1.6e-9 m
         r = simulate("paper-nominal", options=SolverOptions("cvode", rtol=rtol, atol=rtol / 100))
@@ -86,8 +97,9 @@ def test_work_counts_are_present_and_consistent(nominal_ref):
 
 def test_events_at_their_true_times(nominal_ref):
     """Root finding puts the fold-through of half-cell 1 and the snap-throughs where the tight
-    reference's monitors (linear interpolation inside its short steps) put them (measured: within
-    5e-9 s and 3e-8 s), and the state at an event time is on the event's surface."""
+    reference's monitors (the roots of its dense output) put them (measured: within 3.5e-12 s and
+    1.5e-8 s, the latter cvode's own error at rtol 1e-8), and the state at an event time is on the
+    event's surface."""
     r = simulate("paper-nominal", options=SolverOptions("cvode", rtol=1e-8, atol=1e-10))
     ev = {(e["kind"], e["half_cell"]): e for e in r.events}
     ref = {(e["kind"], e["half_cell"]): e for e in nominal_ref.events}

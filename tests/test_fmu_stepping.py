@@ -32,6 +32,7 @@ from fmu_helpers import carry_layout, close, open_slave  # noqa: E402
 
 from miura_fmu.fmu.builder import build_fmu  # noqa: E402
 from miura_fmu.runtime import SolverOptions  # noqa: E402
+from miura_fmu.runtime.library import monitor_columns  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402
 
@@ -66,7 +67,7 @@ def solver_state(s) -> dict:
     # carry: the fields, the monitors and those before the lead step (6 per DOF each), then 7 state vectors
     n_mon = len(layout.monitors)
     n_dof = (c.size - len(layout.carry) - 7 * len(data["x"])) // (2 * n_mon)
-    out["monitors"] = layout.monitors_of(c, n_dof)
+    out["monitors"] = monitor_columns(layout.monitors_of(c, n_dof), layout.monitors)  # by name
     out["t"] = data["t"]
     return out
 
@@ -259,7 +260,7 @@ def test_fold_through_keeps_its_true_time(fmus):
     for h in (1e-3, 1e-2, 0.05):
         s, vr = open_slave(fmus["nominal"], "fold", stop=T_END)
         run(s, vr, h, round(T_END / h), ["tip_x"])
-        assert solver_state(s)["monitors"][0, 0] == t_fold, h  # the same steps: the same time
+        assert solver_state(s)["monitors"]["fold_first_time"][0] == t_fold, h  # the same steps: the same time
         close(s)
     # a communication point before the fold, inside the step that finds it
     s, vr = open_slave(fmus["nominal"], "fold")
@@ -269,9 +270,9 @@ def test_fold_through_keeps_its_true_time(fmus):
         s.doStep(k * h, h)
         k += 1
         st = solver_state(s)
-        if st["monitors"][0, 0] >= 0:
+        if st["monitors"]["fold_first_time"][0] >= 0:
             break
-    assert st["t"] < t_fold <= st["t_lead"] and st["monitors"][0, 0] == t_fold  # found past the point
+    assert st["t"] < t_fold <= st["t_lead"] and st["monitors"]["fold_first_time"][0] == t_fold  # found past the point
     assert s.getInteger([vr["fold_through"]]) == [0]  # not yet at the point
     # a restart here: the event has not happened yet, and is found again when it does
     tol = vr["tolerance"]
@@ -280,14 +281,15 @@ def test_fold_through_keeps_its_true_time(fmus):
     s.doStep(k * h, h)
     k += 1
     st = solver_state(s)
-    assert st["t_lead"] == st["t"] and st["monitors"][0, 0] == -1.0
+    assert st["t_lead"] == st["t"] and st["monitors"]["fold_first_time"][0] == -1.0
     while s.getInteger([vr["fold_through"]]) == [0]:
         s.doStep(k * h, h)
         k += 1
-    t_again = solver_state(s)["monitors"][0, 0]
+    t_again = solver_state(s)["monitors"]["fold_first_time"][0]
     print(f"fold-through: true {t_fold!r} s, after a restart before it {t_again!r} s")
     close(s)
-    assert abs(t_again - t_fold) < 1e-6, (t_again, t_fold)  # s: observed 1.5e-8 s
+    # s: observed 7.0e-14 s, both the root of the dense output (1.5e-8 s with the former linear interpolation)
+    assert abs(t_again - t_fold) < 1e-9, (t_again, t_fold)
 
 
 # -- RK4 ---------------------------------------------------------------------------------------------

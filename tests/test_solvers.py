@@ -87,6 +87,50 @@ def test_dense_output_interpolant_order(nominal_scene, method, order, effects, h
     assert np.all(slopes > order + 1 - slack), (errs, slopes)
 
 
+def _event_times(r, kind) -> dict:
+    return {e["half_cell"]: (e["time"], e["count"]) for e in r.events if e["kind"] == kind}
+
+
+@pytest.mark.parametrize("scene, kind, runs", [
+    ("paper-nominal", "fold_through", (SolverOptions("dopri5", rtol=1e-8, atol=1e-10),
+                                       SolverOptions("rodas4", rtol=1e-8, atol=1e-10), SolverOptions("rk4", h=1e-4))),
+    ("bistable-snap", "snap_through", (SolverOptions("dopri5", rtol=1e-8, atol=1e-10),
+                                       SolverOptions("rodas4", rtol=1e-8, atol=1e-10), SolverOptions("rk4", h=1e-5))),
+])
+def test_event_times_are_the_roots_of_the_continuous_extension(scene, kind, runs):
+    """Every method finds the fold-through and snap-through times as the root of its continuous
+    extension inside the step (DOPRI5's order-4 and RODAS4's order-3 dense output, RK4's cubic
+    Hermite interpolant), so they agree with a tight reference to the run's own accuracy, where the
+    former linear interpolation between the step's ends did not. Measured over t_end = 0.03 s against
+    dopri5 at rtol 1e-13 (which agrees with dopri5 at 3e-14, cvode at 1e-12 and rk4 at h = 1e-6
+    within 3e-15 s on the nominal scene and 9e-12 s on bistable-snap), |t - t_ref| in s, linear -> root:
+
+        paper-nominal, fold-through of half-cell 1 at 0.01732182142474 s:
+            dopri5 rtol 1e-8   1.98e-7 -> 5.4e-15
+            rodas4 rtol 1e-8   2.9e-8  -> 1.2e-12
+            rk4 h 1e-4         8.6e-9  -> 4.2e-12
+        bistable-snap, snap-throughs of the 12 half-cells (the largest):
+            dopri5 rtol 1e-8   5.7e-7  -> 6.8e-10 (half-cell 12, which crosses slowly at 0.021 s)
+            rodas4 rtol 1e-8   7.0e-8  -> 4.3e-11
+            rk4 h 1e-5         1.9e-8  -> 8.3e-11
+
+    RK4 at its default h = 1e-4 on bistable-snap is 6.0e-7 s off (linear: 1.6e-6 s): its own global
+    error, 1.1e-5 rad in theta at 0.0195 s where half-cell 12 moves at 15 rad/s, not the root finding.
+    """
+    sc = dataclasses.replace(load_scene(scene), t_end=0.03)
+    ref = simulate(sc, options=SolverOptions("dopri5", rtol=1e-13, atol=1e-15))
+    assert ref.success
+    R = _event_times(ref, kind)
+    assert len(R) == (1 if kind == "fold_through" else 2 * sc.params.N)
+    for opts in runs:
+        r = simulate(sc, options=opts)
+        assert r.success, r.message
+        T = _event_times(r, kind)
+        assert T.keys() == R.keys() and all(T[k][1] == R[k][1] for k in R), (opts.method, T, R)
+        err = max(abs(T[k][0] - R[k][0]) for k in R)
+        assert err < 1e-9, (opts.method, err)
+
+
 def test_dense_option_is_validated():
     with pytest.raises(TypeError, match="`dense`"):
         SolverOptions(dense=1)

@@ -47,6 +47,16 @@ _COUNTS = frozenset({"rhs_evaluations", "jacobian_evaluations", "lu_decompositio
 _dp = ctypes.POINTER(ctypes.c_double)
 
 
+def monitor_columns(mon: np.ndarray, names) -> dict[str, np.ndarray]:
+    """A monitors array (one row per DOF, the columns `names`: `SolverLayout.monitors`, or the CVODE
+    glue's) as {monitor name: its column, one value per DOF}, to read the monitors by name."""
+    mon = np.asarray(mon)
+    names = tuple(names)
+    if mon.ndim != 2 or mon.shape[1] != len(names):
+        raise ValueError(f"the monitors have shape {mon.shape}, not (DOF, {len(names)}) for the names {names}")
+    return {name: mon[:, k] for k, name in enumerate(names)}
+
+
 def as_pointer(a: np.ndarray):
     """A float64 array's data as a ``double *`` for the library's entry points (no copy)."""
     return a.ctypes.data_as(_dp)
@@ -239,8 +249,14 @@ class Instance(Closing):
     def stats(self) -> dict:
         return self.model.layout.stats(self.carry())
 
+    @property
+    def monitor_names(self) -> tuple[str, ...]:
+        """The names of the columns of `monitors` (`SolverLayout.monitors`)."""
+        return self.model.layout.monitors
+
     def monitors(self) -> np.ndarray:
-        """Per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count."""
+        """One row per DOF, the columns `monitor_names` (fold first time (-1: never), fold count, max |q|,
+        its time, first zero crossing, count); `monitor_columns` reads them by name."""
         return self.model.layout.monitors_of(self.carry(), self.model.n_dof)
 
     def entry(self, name: str):
@@ -349,4 +365,4 @@ class Instance(Closing):
 
 
 __all__ = ["Closing", "CompiledModel", "Instance", "STATUS_INFO", "SolverError", "SolverLayout", "as_pointer",
-           "set_jacobian_builder"]
+           "monitor_columns", "set_jacobian_builder"]

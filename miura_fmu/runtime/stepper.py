@@ -122,6 +122,7 @@ class Stepper:
         return self._inst.stats()
 
     def monitors(self) -> np.ndarray:
+        """One row per DOF, the columns `SolverLayout.monitors` (`library.monitor_columns` reads them by name)."""
         return self._inst.monitors()
 
     def save(self) -> dict:

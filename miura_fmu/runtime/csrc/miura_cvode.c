@@ -9,22 +9,27 @@
  * the library's index width, given at compile time as MCV_INDEX (the Python side probes it), and
  * mcv_selftest checks the declared layouts against the loaded library.
  *
- * Events, with the meaning of monitor() in miura_solvers.c but at the times CVODE's root finding
- * locates (per DOF i):  fold-through  |q_i| - pi/2 rising through 0 (|q_i| passing 90 deg outward),
- *                       snap-through  q_i crossing 0 (either way),
- *                       domain end    |q_i| - pi rising through 0 (|q_i| reaching 180 deg: the
- *                                     fold-angle model ends there; the run stops with status 6).
- * The monitors keep the layout of miura_solvers.c (NMON per DOF: fold first time, fold count, max |q|,
- * its time, first zero crossing, zero count); max |q| is sampled at every step end and output time.
+ * Events, with the meaning of monitor() in miura_solvers.c, at the roots CVODE's root finding locates
+ * on its interpolant (per DOF i):
+ *   fold-through  |q_i| - pi/2 rising through 0 (|q_i| passing 90 deg outward),
+ *   snap-through  q_i crossing 0 (either way),
+ *   domain end    |q_i| - pi rising through 0 (|q_i| reaching 180 deg: the fold-angle model ends
+ *                 there; the run stops with status 6).
+ * The monitors keep the layout of miura_solvers.c (MIURA_MONITORS of miura_shared.h, NMON per DOF: fold
+ * first time, fold count, max |q|, its time, first zero crossing, zero count); max |q| is sampled at
+ * every step end and output time.
  *
- * Statuses are those of miura_solvers.c: 0 success, 1 too many steps, 2 repeated error-test or
- * convergence failures (step size too small), 3 non-finite value, 4 singular matrix, 5 bad argument,
- * 6 a half-cell left the model's domain. The CVODE flag and message of a failure: mcv_message.
+ * Statuses are those of miura_solvers.c (MIURA_STATUSES of miura_shared.h): 0 success, 1 too many
+ * steps, 2 repeated error-test or convergence failures (step size too small), 3 non-finite value,
+ * 4 singular matrix, 5 bad argument, 6 a half-cell left the model's domain. The CVODE flag and message
+ * of a failure: mcv_message.
  */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "miura_shared.h" /* the statuses, the monitors (MIURA_MONITORS, NMON), the fold-angle thresholds */
 
 #define API __attribute__((visibility("default")))
 
@@ -101,19 +106,18 @@ void CVodeFree(void **mem);
 #define CV_ROOT_RETURN 2
 
 /* ---- this file ---- */
-/* the statuses this glue returns, by the model library's names (Python checks them against miura_layout) */
-#define MCV_STATUSES(X) X(ST_OK, "ok") X(ST_MAXSTEPS, "max_steps") X(ST_HMIN, "step_underflow") \
-  X(ST_NONFINITE, "non_finite") X(ST_SINGULAR, "singular") X(ST_BADARG, "bad_argument") X(ST_DOMAIN, "domain")
-/* the options this glue reads, in its own order; Python builds the vector by these names (mcv_options) */
+/* the options this glue reads, in its own order; Python builds the vector by these names (mcv_layout) */
 #define MCV_OPTIONS(X) X(O_RTOL, "rtol") X(O_ATOL, "atol") X(O_HMAX, "h_max") X(O_MAXSTEPS, "max_steps") \
   X(O_HINIT, "h_init") X(O_DENSE, "dense")
-#define MCV_ID(id, name) id,
-#define MCV_NAME(id, name) name ","
-enum { MCV_STATUSES(MCV_ID) ST_N };
-enum { MCV_OPTIONS(MCV_ID) O_NOPT };
-API const char *mcv_options(void) { return MCV_OPTIONS(MCV_NAME); }
-API const char *mcv_statuses(void) { return MCV_STATUSES(MCV_NAME); }
-#define NMON 6
+enum { MCV_OPTIONS(MIURA_ENUM_ID) O_NOPT };
+/* the names of the statuses this glue returns and of its monitor columns (miura_shared.h's, which
+   Python checks against the model library's miura_layout) and of the options it reads, one list a line
+   ("status:ok,max_steps,...,"), as miura_layout */
+API const char *mcv_layout(void) {
+  return "status:" MIURA_STATUSES(MIURA_ENUM_NAME) "\n"
+         "option:" MCV_OPTIONS(MIURA_ENUM_NAME) "\n"
+         "monitor:" MIURA_MONITORS(MIURA_ENUM_NAME) "\n";
+}
 /* accumulated statistics (doubles), see miura_fmu/cvode.py STAT_FIELDS */
 enum { S_NST, S_NFE, S_NFELS, S_NJE, S_NSETUPS, S_NETF, S_NSF, S_NNI, S_NGE, S_HLAST, S_HCUR, S_QLAST, S_STATUS,
        S_NSTATS };
@@ -141,7 +145,7 @@ static void err_handler(int line, const char *func, const char *file, const char
 
 static void monitors_reset(mcv_t *s) {
   memset(s->mon, 0, sizeof(double) * NMON * s->ndof);
-  for (int i = 0; i < s->ndof; ++i) { s->mon[NMON * i] = -1.0; s->mon[NMON * i + 4] = -1.0; }
+  for (int i = 0; i < s->ndof; ++i) { s->mon[NMON * i + MON_FOLD_T] = -1.0; s->mon[NMON * i + MON_ZERO_T] = -1.0; }
 }
 
 API mcv_t *mcv_new(void *ws, void *rhs, void *jac, void *outputs, int nx, int ndof, int ny) {
@@ -196,21 +200,17 @@ static int jac_cb(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *dat
   return st == ST_NONFINITE || st == ST_SINGULAR ? 1 : -1;
 }
 
-/*
- * The event functions. Near its root |q| - c is exact (Sterbenz), a whole multiple of the spacing of the
- * doubles there (2^-52 near pi/2, 2^-51 near pi); a quarter of that spacing added keeps it from being
- * exactly zero, which CVODE would take for a root at the start of the next step as well (a state that
- * moves less than one ulp in CVODE's small probe step) and stop with "root found at and very near t".
- */
+/* the event functions, offset by a quarter of the spacing of the doubles at the threshold so that they
+   are never exactly zero (see MIURA_FOLD_OFFSET in miura_shared.h) */
 static int root_cb(sunrealtype t, N_Vector y, sunrealtype *g, void *data) {
   (void)t;
   const mcv_t *s = (const mcv_t *)data;
   const double *q = N_VGetArrayPointer(y);
   for (int i = 0; i < s->ndof; ++i) {
     const double a = fabs(q[i]);
-    g[i] = a - 1.5707963267948966 + 0x1p-54;
+    g[i] = a - MIURA_FOLD_ANGLE + MIURA_FOLD_OFFSET;
     g[s->ndof + i] = q[i];
-    g[2 * s->ndof + i] = a - 3.141592653589793 + 0x1p-53;
+    g[2 * s->ndof + i] = a - MIURA_DOMAIN_ANGLE + MIURA_DOMAIN_OFFSET;
   }
   return 0;
 }
@@ -218,7 +218,7 @@ static int root_cb(sunrealtype t, N_Vector y, sunrealtype *g, void *data) {
 static void sample_max(mcv_t *s, double t, const double *x) {
   for (int i = 0; i < s->ndof; ++i) {
     double *m = s->mon + NMON * i, a = fabs(x[i]);
-    if (a > m[2]) { m[2] = a; m[3] = t; }
+    if (a > m[MON_QMAX]) { m[MON_QMAX] = a; m[MON_QMAX_T] = t; }
   }
 }
 
@@ -280,9 +280,10 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
     flag = CVode(mem, t[nt - 1], y, &tret, CV_ONE_STEP);
     if (flag < 0) {
       st = status_of(s, flag);
-      char tmp[sizeof(s->msg)];
+      char tmp[sizeof(s->msg) + 64] = {0}; /* the flag's name, ", " and the message, cut to s->msg's size */
       snprintf(tmp, sizeof(tmp), "%s%s%s", CVodeGetReturnFlagName(flag), s->msg[0] ? ", " : "", s->msg);
-      memcpy(s->msg, tmp, sizeof(tmp));
+      memcpy(s->msg, tmp, sizeof(s->msg) - 1);
+      s->msg[sizeof(s->msg) - 1] = 0;
       break;
     }
     long nst = 0;
@@ -309,8 +310,8 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
       CVodeGetRootInfo(mem, found);
       for (int i = 0; i < ndof; ++i) {
         double *m = s->mon + NMON * i;
-        if (found[i] > 0) { if (m[0] < 0) m[0] = tret; m[1] += 1; }
-        if (found[ndof + i]) { if (m[4] < 0) m[4] = tret; m[5] += 1; }
+        if (found[i] > 0) { if (m[MON_FOLD_T] < 0) m[MON_FOLD_T] = tret; m[MON_FOLD_N] += 1; }
+        if (found[ndof + i]) { if (m[MON_ZERO_T] < 0) m[MON_ZERO_T] = tret; m[MON_ZERO_N] += 1; }
         if (found[2 * ndof + i] > 0) {
           st = ST_DOMAIN;
           snprintf(s->msg, sizeof(s->msg), "|theta| of DOF %d reached 180 deg at t = %.9g s", i + 1, tret);

@@ -26,31 +26,34 @@
  *     r1 = y0, r2 = y1 - y0, r3 = h k1 - r2, r4 = r2 - h k7 - r3, r5 = h sum_j d_j k_j.
  *   RODAS4: the order-3 continuous extension of rodas.f (CONTRO, METH = 1):
  *     y(t0 + s h) = (1-s) y0 + s (y1 + (1-s) (c2 + s c3)),  c2 = sum_j d2j k_j, c3 = sum_j d3j k_j.
- * The monitors (fold-through, snap-through) are updated per accepted step either way. With
+ * The monitors (fold-through, snap-through) are updated per accepted step either way, their first
+ * times located at the roots of the step's continuous extension (RK4: the cubic Hermite interpolant
+ * of the step's ends; see monitor()). With
  * opts[O_DENSE] = 0 every output time is a step end. miura_advance (the FMU's doStep) uses the same
  * steps and interpolants one communication point at a time: it keeps the lead point, the last accepted
  * step's coefficients and the monitors before that step in the carry buffer (miura_carry_get/set), so
  * a saved and restored workspace continues bit for bit.
  *
- * Every call returns a status: 0 success, 1 too many steps, 2 step size underflow,
- * 3 non-finite value, 4 singular matrix (mass matrix not positive definite or singular
- * iteration matrix), 5 bad argument, 6 a half-cell left the model's domain |theta| < pi (the state
- * is left at the last accepted step inside it).
+ * Every call returns a status (MIURA_STATUSES of miura_shared.h): 0 success, 1 too many steps,
+ * 2 step size underflow, 3 non-finite value, 4 singular matrix (mass matrix not positive definite or
+ * singular iteration matrix), 5 bad argument, 6 a half-cell left the model's domain |theta| < pi (the
+ * state is left at the last accepted step inside it).
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "miura_shared.h" /* the statuses, the monitors (MIURA_MONITORS, NMON), the fold-angle thresholds */
+
 #define API __attribute__((visibility("default")))
 
 #define NX (2 * MIURA_N + MIURA_NQ)
 /*
- * The enums are defined from the lists below (X macros): each entry is (C name, the name the loader
- * uses), in code order. miura_layout() reports the same lists, so the Python runtime reads the codes,
- * the option and carry layouts and their sizes from the library instead of mirroring them.
+ * The enums are defined from the lists below and those of miura_shared.h (X macros): each entry is
+ * (C name, the name the loader uses), in code order. miura_layout() reports the same lists, so the
+ * Python runtime reads the codes, the option, carry and monitor layouts and their sizes from the
+ * library instead of mirroring them.
  */
-#define MIURA_STATUSES(X) X(ST_OK, "ok") X(ST_MAXSTEPS, "max_steps") X(ST_HMIN, "step_underflow") \
-  X(ST_NONFINITE, "non_finite") X(ST_SINGULAR, "singular") X(ST_BADARG, "bad_argument") X(ST_DOMAIN, "domain")
 #define MIURA_METHODS(X) X(M_RK4, "rk4") X(M_DOPRI5, "dopri5") X(M_RODAS4, "rodas4")
 /* solver options (doubles): the numeric fields of miura_fmu.runtime.SolverOptions, by name and in its order */
 #define MIURA_OPTIONS(X) X(O_RTOL, "rtol") X(O_ATOL, "atol") X(O_HFIXED, "h") X(O_HMAX, "h_max") \
@@ -66,17 +69,9 @@
   X(C_NLU, "lu_decompositions") X(C_NSTEPS, "steps") X(C_NACC, "accepted_steps") X(C_NREJ, "rejected_steps") \
   X(C_LASTSTATUS, "last_status") X(C_HLAST, "h_last") X(C_LEAD, "lead") X(C_TLEAD, "t_lead") X(C_TPREV, "t_prev") \
   X(C_HDENSE, "h_dense")
-/* monitors per DOF: fold first time (-1: never), fold count, max |q|, its time, first zero crossing, count */
-#define MIURA_MONITORS(X) X(MON_FOLD_T, "fold_first_time") X(MON_FOLD_N, "fold_count") X(MON_QMAX, "max_abs_q") \
-  X(MON_QMAX_T, "max_abs_q_time") X(MON_ZERO_T, "zero_first_time") X(MON_ZERO_N, "zero_count")
-#define MIURA_ENUM_ID(id, name) id,
-#define MIURA_ENUM_NAME(id, name) name ","
-
-enum { MIURA_STATUSES(MIURA_ENUM_ID) ST_COUNT };
 enum { MIURA_METHODS(MIURA_ENUM_ID) M_COUNT };
 enum { MIURA_OPTIONS(MIURA_ENUM_ID) O_NOPT };
 enum { MIURA_CARRY(MIURA_ENUM_ID) C_NCARRY };
-enum { MIURA_MONITORS(MIURA_ENUM_ID) NMON };
 #define OFF_MON C_NCARRY
 #define OFF_MON0 (OFF_MON + NMON * MIURA_N)
 #define OFF_XL (OFF_MON0 + NMON * MIURA_N)
@@ -98,6 +93,7 @@ typedef struct {
   double y1[NX], yt[NX], fx[NX], f1[NX];
   double carry[CARRY_SIZE];      /* see C_HNEXT .. CARRY_SIZE; the dense coefficients live at OFF_CONT */
   double carry_bak[CARRY_SIZE];  /* miura_advance's copy at entry: a failed call leaves the workspace as it was */
+  double cont[5 * NX];           /* the continuous extension of a step in which monitor() locates a crossing */
   const double *p, *u;
   /* the arrays of miura_cosim_bind (a co-simulation slave's state, parameters, inputs, options, outputs) */
   int b_method;
@@ -298,29 +294,9 @@ static double err_norm(const double *e, const double *y0, const double *y1, doub
   return sqrt(s / NX);
 }
 
-/* monitors: fold-through (|q| passing pi/2) and snap-through (q changing sign), per accepted step */
-static void monitor(ws_t *ws, double t0, const double *x0, double t1, const double *x1) {
-  const double half_pi = 1.5707963267948966;
-  for (int i = 0; i < MIURA_N; ++i) {
-    double *m = ws->carry + OFF_MON + NMON * i;
-    double a0 = fabs(x0[i]), a1 = fabs(x1[i]);
-    if (a0 < half_pi && a1 >= half_pi) {
-      double s = (half_pi - a0) / (a1 - a0);
-      if (m[0] < 0) m[0] = t0 + s * (t1 - t0);
-      m[1] += 1;
-    }
-    if (a1 > m[2]) { m[2] = a1; m[3] = t1; }
-    if ((x0[i] > 0 && x1[i] <= 0) || (x0[i] < 0 && x1[i] >= 0)) {
-      double s = x0[i] / (x0[i] - x1[i]);
-      if (m[4] < 0) m[4] = t0 + s * (t1 - t0);
-      m[5] += 1;
-    }
-  }
-}
-
 /* the fold-angle parametrization holds for |q| < pi: a half-cell folded over itself is outside it */
 static int outside_domain(const double *x) {
-  for (int i = 0; i < MIURA_N; ++i) if (!(fabs(x[i]) < 3.141592653589793)) return 1;
+  for (int i = 0; i < MIURA_N; ++i) if (!(fabs(x[i]) < MIURA_DOMAIN_ANGLE)) return 1;
   return 0;
 }
 
@@ -455,8 +431,8 @@ static int step_rodas4(ws_t *ws, const double *x, double h, double rtol, double 
 
 /* ---- dense output: coefficients of the accepted step (x -> ws->y1, size h), and evaluation ---- */
 
-static void dense_prepare(ws_t *ws, int method, const double *x, double h) {
-  double *r1 = ws->carry + OFF_CONT, *r2 = r1 + NX, *r3 = r2 + NX, *r4 = r3 + NX, *r5 = r4 + NX;
+static void dense_prepare(ws_t *ws, int method, const double *x, double h, double *r) {
+  double *r1 = r, *r2 = r1 + NX, *r3 = r2 + NX, *r4 = r3 + NX, *r5 = r4 + NX;
   if (method == M_DOPRI5) {
     static const double d1 = -12715105075.0 / 11282082432.0, d3 = 87487479700.0 / 32700410799.0,
                         d4 = -10690763975.0 / 1880347072.0, d5 = 701980252875.0 / 199316789632.0,
@@ -481,13 +457,130 @@ static void dense_prepare(ws_t *ws, int method, const double *x, double h) {
   }
 }
 
-static void dense_eval(const ws_t *ws, int method, double s, double *y) {
-  const double *r1 = ws->carry + OFF_CONT, *r2 = r1 + NX, *r3 = r2 + NX, *r4 = r3 + NX, *r5 = r4 + NX;
+static void dense_eval(const double *r, int method, double s, double *y) {
+  const double *r1 = r, *r2 = r1 + NX, *r3 = r2 + NX, *r4 = r3 + NX, *r5 = r4 + NX;
   const double s1 = 1.0 - s;
   if (method == M_DOPRI5)
     for (int i = 0; i < NX; ++i) y[i] = r1[i] + s * (r2[i] + s1 * (r3[i] + s * (r4[i] + s1 * r5[i])));
   else
     for (int i = 0; i < NX; ++i) y[i] = s1 * r1[i] + s * (r2[i] + s1 * (r3[i] + s * r4[i]));
+}
+
+/* ---- the monitors: fold-through and snap-through at the roots of the step's continuous extension ---- */
+
+/*
+ * RK4 has no continuous extension of its own: the monitors use the cubic Hermite interpolant of the
+ * step's ends (x, F(x)) -> (y1, F(y1)), which is DOPRI5's form with r5 = 0:
+ *   y(t0 + s h) = r1 + s (r2 + (1-s) (r3 + s r4)),  r1 = y0, r2 = y1 - y0, r3 = h f0 - r2, r4 = r2 - h f1 - r3.
+ * f0 = k1 of step_rk4 (ws->k[0]); F(y1) costs one RHS evaluation, made only for a step in which a
+ * monitored crossing's first time is wanted (once per event kind and DOF until miura_reset) and not
+ * counted in C_NFEV: the work counters stay those of the integration itself. 0 on success.
+ */
+static int hermite_prepare(ws_t *ws, const double *x, double h, double *r) {
+  const double nfev = ws->carry[C_NFEV];
+  const int st = rhs(ws, ws->y1, ws->f1); /* ws->f1 is scratch for RK4 */
+  ws->carry[C_NFEV] = nfev;
+  if (st) return st;
+  double *r1 = r, *r2 = r1 + NX, *r3 = r2 + NX, *r4 = r3 + NX, *r5 = r4 + NX;
+  const double *f0 = ws->k[0], *f1 = ws->f1;
+  for (int i = 0; i < NX; ++i) {
+    double dy = ws->y1[i] - x[i], bs = h * f0[i] - dy;
+    r1[i] = x[i]; r2[i] = dy; r3[i] = bs; r4[i] = dy - h * f1[i] - bs; r5[i] = 0.0;
+  }
+  return ST_OK;
+}
+
+/* component i of the continuous extension (coefficients r of dense_prepare or hermite_prepare) at s,
+   the expressions of dense_eval (M_RK4 evaluates the DOPRI5 form) */
+static double cont_eval1(const double *r, int method, int i, double s) {
+  const double r1 = r[i], r2 = r[NX + i], r3 = r[2 * NX + i], r4 = r[3 * NX + i], r5 = r[4 * NX + i];
+  const double s1 = 1.0 - s;
+  if (method == M_RODAS4) return s1 * r1 + s * (r2 + s1 * (r3 + s * r4));
+  return r1 + s * (r2 + s1 * (r3 + s * (r4 + s1 * r5)));
+}
+
+/* the event functions of DOF i: fold-through |q| - pi/2, snap-through q */
+static double event_fn(int fold, double q) { return fold ? fabs(q) - MIURA_FOLD_ANGLE : q; }
+
+/*
+ * A root in s of the event function of DOF i along the continuous extension r, bracketed by
+ * (sa, ga), (sb, gb) with ga and gb of opposite signs or gb = 0: the Illinois method (regula falsi that
+ * halves the value kept at an end twice in a row), until the bracket is 1e-14 of `tscale` wide in t
+ * (`hc`: the size of the step in t per unit s), the event function is 0, or the bracket cannot shrink
+ * (superlinear; at most 200 iterations).
+ */
+static double event_root(const double *r, int method, int i, int fold, double sa, double ga, double sb, double gb,
+                         double hc, double tscale) {
+  if (gb == 0.0) return sb;
+  const double width = 1e-14 * tscale / hc;
+  double s = sb;
+  int side = 0;
+  for (int it = 0; it < 200 && sb - sa > width; ++it) {
+    s = sb - gb * (sb - sa) / (gb - ga);
+    if (!(s > sa && s < sb)) s = 0.5 * (sa + sb);
+    if (!(s > sa && s < sb)) break;
+    const double g = event_fn(fold, cont_eval1(r, method, i, s));
+    if (g == 0.0) return s;
+    if ((g < 0) == (ga < 0)) { sa = s; ga = g; if (side == -1) gb *= 0.5; side = -1; }
+    else { sb = s; gb = g; if (side == 1) ga *= 0.5; side = 1; }
+  }
+  return fabs(ga) < fabs(gb) ? sa : sb;
+}
+
+/* the continuous extension over which monitor() locates crossings: s = (t - tc) / hc */
+typedef struct {
+  int method;        /* the form of its coefficients (M_RK4: the cubic Hermite interpolant) */
+  double tc, hc;
+  const double *r;   /* the coefficients (5 NX), or NULL: prepared on first need from the step's stages */
+  const double *x;   /* the step's start state (for preparing) */
+} cont_t;
+
+/* the coefficients of e, prepared into ws->cont on first need (not the carry's, which hold the
+   dense output of miura_advance's lead step); NULL if RK4's F(y1) failed */
+static const double *cont_coeffs(ws_t *ws, cont_t *e) {
+  if (e->r) return e->r;
+  if (e->method == M_RK4) {
+    if (hermite_prepare(ws, e->x, e->hc, ws->cont)) return NULL;
+  } else {
+    dense_prepare(ws, e->method, e->x, e->hc, ws->cont);
+  }
+  return e->r = ws->cont;
+}
+
+/* the time of a crossing of DOF i between the step's ends (t0, g0) and (t1, g1) (g: the event function
+   there, of opposite signs or g1 = 0), the root of the continuous extension; linear between the ends
+   if that is not available */
+static double crossing_time(ws_t *ws, cont_t *e, int i, int fold, double t0, double g0, double t1, double g1) {
+  const double *r = cont_coeffs(ws, e);
+  if (!r) return t0 + g0 / (g0 - g1) * (t1 - t0);
+  const double s = event_root(r, e->method, i, fold, (t0 - e->tc) / e->hc, g0, (t1 - e->tc) / e->hc, g1, e->hc,
+                              fmax(fabs(t0), fabs(t1)));
+  return fmin(t1, fmax(t0, e->tc + s * e->hc));
+}
+
+/*
+ * The monitors over the accepted step t0 -> t1 (states x0 -> x1), per DOF: fold-through (|q| passing
+ * pi/2 outward) and snap-through (q changing sign), counted when the states at the step's ends show
+ * them; the first time of each is the root of the event function along the step's continuous extension
+ * e (DOPRI5's order-4 and RODAS4's order-3 dense output, RK4's cubic Hermite interpolant), so every
+ * method locates events as CVODE's root finding does, at the accuracy of its solution. Max |q| is
+ * sampled at the step's end.
+ */
+static void monitor(ws_t *ws, cont_t *e, double t0, const double *x0, double t1, const double *x1) {
+  for (int i = 0; i < MIURA_N; ++i) {
+    double *m = ws->carry + OFF_MON + NMON * i;
+    double a0 = fabs(x0[i]), a1 = fabs(x1[i]);
+    if (a0 < MIURA_FOLD_ANGLE && a1 >= MIURA_FOLD_ANGLE) {
+      if (m[MON_FOLD_T] < 0)
+        m[MON_FOLD_T] = crossing_time(ws, e, i, 1, t0, a0 - MIURA_FOLD_ANGLE, t1, a1 - MIURA_FOLD_ANGLE);
+      m[MON_FOLD_N] += 1;
+    }
+    if (a1 > m[MON_QMAX]) { m[MON_QMAX] = a1; m[MON_QMAX_T] = t1; }
+    if ((x0[i] > 0 && x1[i] <= 0) || (x0[i] < 0 && x1[i] >= 0)) {
+      if (m[MON_ZERO_T] < 0) m[MON_ZERO_T] = crossing_time(ws, e, i, 0, t0, x0[i], t1, x1[i]);
+      m[MON_ZERO_N] += 1;
+    }
+  }
 }
 
 API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *u, double *y);
@@ -506,8 +599,8 @@ static int dense_store(ws_t *ws, int method, dense_out_t *d, double t, const dou
     double *xk = d->X + (long)d->k * NX;
     if (d->tg[d->k] == tn) memcpy(xk, ws->y1, sizeof(double) * NX);
     else {
-      if (!prepared) { dense_prepare(ws, method, x, hs); prepared = 1; }
-      dense_eval(ws, method, (d->tg[d->k] - t) / hs, xk);
+      if (!prepared) { dense_prepare(ws, method, x, hs, ws->carry + OFF_CONT); prepared = 1; }
+      dense_eval(ws->carry + OFF_CONT, method, (d->tg[d->k] - t) / hs, xk);
     }
     int st = miura_outputs(ws, xk, ws->p, ws->u, d->Y + (long)d->k * MIURA_NY);
     if (st) return st;
@@ -558,9 +651,10 @@ static int adaptive_loop(ws_t *ws, int method, double *t_io, double t_until, dou
       if (outside_domain(ws->y1)) { st = ST_DOMAIN; break; }
       const int lead_step = lead && tn > t_until;
       if (lead_step) memcpy(ws->carry + OFF_MON0, ws->carry + OFF_MON, sizeof(double) * NMON * MIURA_N);
-      monitor(ws, t, x, tn, ws->y1);
+      cont_t e = {method, t, hs, NULL, x};
+      monitor(ws, &e, t, x, tn, ws->y1);
       if (dout && (st = dense_store(ws, method, dout, t, x, tn, hs))) break;
-      if (lead_step) { dense_prepare(ws, method, x, hs); ws->carry[C_TPREV] = t; ws->carry[C_HDENSE] = hs; }
+      if (lead_step) { dense_prepare(ws, method, x, hs, ws->carry + OFF_CONT); ws->carry[C_TPREV] = t; ws->carry[C_HDENSE] = hs; }
       memcpy(x, ws->y1, sizeof(double) * NX);
       t = tn;
       ws->carry[C_NACC] += 1;
@@ -627,7 +721,8 @@ static int integrate(ws_t *ws, int method, double t0, double t1, double *x, cons
       double ta = t0 + s * h, tb = (s + 1 == m) ? t1 : t0 + (s + 1) * h;
       if ((st = step_rk4(ws, x, tb - ta))) return ws->carry[C_LASTSTATUS] = st;
       if (outside_domain(ws->y1)) return ws->carry[C_LASTSTATUS] = ST_DOMAIN;
-      monitor(ws, ta, x, tb, ws->y1);
+      cont_t e = {M_RK4, ta, tb - ta, NULL, x};
+      monitor(ws, &e, ta, x, tb, ws->y1);
       memcpy(x, ws->y1, sizeof(double) * NX);
       ws->carry[C_NSTEPS] += 1; ws->carry[C_NACC] += 1; ws->carry[C_HLAST] = tb - ta;
     }
@@ -661,7 +756,10 @@ static int advance_once(ws_t *ws, int method, double t, double t_target, double 
     /* a restart inside the lead step: its events after t have not happened (yet) */
     if (c[C_LEAD] == 2 && t >= c[C_TPREV] && t < c[C_TLEAD]) {
       memcpy(c + OFF_MON, c + OFF_MON0, sizeof(double) * NMON * MIURA_N);
-      if (t > c[C_TPREV]) monitor(ws, c[C_TPREV], c + OFF_CONT, t, x);
+      if (t > c[C_TPREV]) {
+        cont_t e = {method, c[C_TPREV], c[C_HDENSE], c + OFF_CONT, c + OFF_CONT};
+        monitor(ws, &e, c[C_TPREV], c + OFF_CONT, t, x);
+      }
     }
     c[C_LEAD] = 0;
     memcpy(xl, x, sizeof(double) * NX);
@@ -687,7 +785,7 @@ static int advance_once(ws_t *ws, int method, double t, double t_target, double 
     c[C_HNEXT] = h;
   }
   if (t_target == c[C_TLEAD]) memcpy(ws->yt, xl, sizeof(double) * NX);
-  else if (c[C_LEAD] == 2 && t_target >= c[C_TPREV]) dense_eval(ws, method, (t_target - c[C_TPREV]) / c[C_HDENSE], ws->yt);
+  else if (c[C_LEAD] == 2 && t_target >= c[C_TPREV]) dense_eval(c + OFF_CONT, method, (t_target - c[C_TPREV]) / c[C_HDENSE], ws->yt);
   else return ST_BADARG;
   if (!all_finite(ws->yt, NX)) return ST_NONFINITE;
   memcpy(x, ws->yt, sizeof(double) * NX);
