@@ -21,26 +21,18 @@ from pathlib import Path
 
 from pythonfmu import Fmi2Slave
 
-
-
-def _resources() -> Path:
-    """The folder of this script (pythonfmu puts it on sys.path; it may run the script without a
-    ``__file__``)."""
-    if globals().get("__file__"):
-        return Path(globals()["__file__"]).resolve().parent
-    for folder in reversed(sys.path):
-        if (Path(folder) / "miura_tube_slave.py").is_file() and (Path(folder) / "miura_fmu" / "runtime").is_dir():
-            return Path(folder)
-    raise ImportError("the Miura tube FMU's resources (miura_tube_slave.py beside miura_fmu/runtime/) are not on sys.path")
-
-
-if sys.modules.get("miura_fmu") is None:  # load the package shipped beside this script
-    _here = _resources() / "miura_fmu"
-    _spec = importlib.util.spec_from_file_location("miura_fmu", _here / "__init__.py",
-                                                   submodule_search_locations=[str(_here)])
-    _package = importlib.util.module_from_spec(_spec)
-    sys.modules["miura_fmu"] = _package
-    _spec.loader.exec_module(_package)
+# pythonfmu executes this script anew at every fmi2Instantiate and keeps its namespace alive: the
+# loading below defines no function and leaves no name behind
+if sys.modules.get("miura_fmu") is None:  # load the package shipped beside this script (on sys.path)
+    _spec = next((importlib.util.spec_from_file_location("miura_fmu", Path(_d) / "miura_fmu" / "__init__.py",
+                                                         submodule_search_locations=[str(Path(_d) / "miura_fmu")])
+                  for _d in [*reversed(sys.path), ""] if (Path(_d) / "miura_tube_slave.py").is_file()
+                  and (Path(_d) / "miura_fmu" / "runtime").is_dir()), None)
+    if _spec is None:
+        raise ImportError("the Miura tube FMU's resources (miura_tube_slave.py beside miura_fmu/runtime/) are not on sys.path")
+    sys.modules["miura_fmu"] = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(sys.modules["miura_fmu"])
+    del _spec
 
 from miura_fmu.runtime import tube_fmu as engine_module  # noqa: E402
 from miura_fmu.runtime.params import TubeParameters  # noqa: E402

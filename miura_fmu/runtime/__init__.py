@@ -17,6 +17,7 @@ its code generation compiles ``csrc/miura_solvers.c`` into every model library.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 from pathlib import Path
 
@@ -28,9 +29,11 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 CSRC = PACKAGE_DIR / "csrc"
 
 
+@functools.lru_cache(maxsize=None)
 def digest(folder: str | Path | None = None) -> str:
     """A hash of the Python code of the run-time package in `folder` (default: this one) and of
-    ``miura_fmu/__init__.py`` beside it: what an FMU records at build time and checks at run time."""
+    ``miura_fmu/__init__.py`` beside it: what an FMU records at build time and checks at run time
+    (computed once per process and folder: the code does not change while it runs)."""
     root = Path(folder) if folder is not None else PACKAGE_DIR
     h = hashlib.sha256()
     for path in [root.parent / "__init__.py", *sorted(root.rglob("*.py"))]:
