@@ -183,6 +183,9 @@ def main(argv: list[str] | None = None) -> int:
         args = ap.parse_args(["simulate", *argv])
     try:
         return args.func(args)
+    except BrokenPipeError:  # `miura scenes | head`: the reader left; nothing more to say
+        sys.stderr.close()
+        return 0
     except (ValueError, TypeError) as e:
         print(f"miura: error: {e}", file=sys.stderr)
         return EXIT_USAGE

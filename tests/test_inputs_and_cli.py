@@ -181,3 +181,17 @@ def test_cli_bad_input_exit_2(args, words):
 def test_cli_scenes_lists_default():
     p = run_cli("scenes")
     assert p.returncode == 0 and "paper-nominal" in p.stdout
+
+
+def test_a_reader_that_leaves_early_is_no_error():
+    """`miura scenes | grep -q NAME`: the reader closes the pipe after the first match; the command
+    exits 0 without a traceback (under `set -o pipefail` a BrokenPipeError failed the pipeline)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(f"{sys.executable} -m miura_fmu.cli scenes | head -c 1", shell=True, capture_output=True,
+                          text=True, timeout=60, executable="/bin/bash")
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", f"{sys.executable} -m miura_fmu.cli scenes | grep -q paper-nominal"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
