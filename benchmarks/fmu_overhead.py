@@ -48,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from miura_fmu.fmu.builder import build_fmu, run_pythonfmu
+from miura_fmu.fmu.builder import build_fmu, run_pythonfmu, state_payload
 from miura_fmu.runtime import CompiledModel
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import initial_state, model_library, simulate
@@ -78,7 +78,7 @@ class Unpacked:
 def work(s: FMU2Slave) -> dict:
     """Solver steps and RHS evaluations so far, from the FMU state's carry buffer."""
     state = s.getFMUstate()
-    carry = json.loads(bytes(s.serializeFMUstate(state)).decode())["carry"]
+    carry = json.loads(state_payload(s.serializeFMUstate(state)).decode())["carry"]
     s.freeFMUstate(state)
     sc = load_scene("paper-nominal")  # the compiled solver's carry fields (one layout for every model)
     c = dict(zip(CompiledModel.load(model_library(sc.params.N, sc.effects)).layout.carry, carry))

@@ -234,7 +234,7 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from miura_fmu.fmu.builder import build_fmu
+    from miura_fmu.fmu.builder import build_fmu, state_payload
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -270,7 +270,7 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
                     Y[k + 1] = s.getReal(outs)
                 w = time.perf_counter() - t1
                 state = s.getFMUstate()
-                carry = json.loads(bytes(s.serializeFMUstate(state)).decode())["carry"]
+                carry = json.loads(state_payload(s.serializeFMUstate(state)).decode())["carry"]
                 s.freeFMUstate(state)
                 s.terminate()
                 s.freeInstance()

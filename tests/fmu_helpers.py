@@ -6,6 +6,7 @@ which run that file as a script, import it too; tests/conftest.py builds its fix
 """
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -118,3 +119,38 @@ def run_without(folder: Path, blocked: tuple[str, ...], body: str, path: tuple[s
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = os.pathsep.join([str(site), *path])
     return subprocess.run([sys.executable, str(script)], cwd=folder, env=env, capture_output=True, text=True, timeout=120)
+
+
+def rss_mb() -> float:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def child_memory(paths: dict, cycles: int, warm: int) -> None:
+    """Instantiate / 5 steps / free cycles of each FMU in `paths` in turn (key: the output to read); one JSON
+    line of memory figures per FMU on stdout (the memory child of tests/test_fmu_robustness.py)."""
+    import gc
+
+    for output, path in paths.items():
+        _, _, vr = unpacked(path)
+
+        def cycle(i, path=path, vr=vr, output=output):
+            s, _ = open_slave(path, f"cycle{i}")
+            for k in range(5):
+                s.doStep(k * 1e-3, 1e-3)
+            tip = s.getReal([vr[output]])[0]
+            close(s)
+            return tip
+
+        tips = {cycle(i) for i in range(warm)}
+        gc.collect()
+        r0 = rss_mb()
+        tips |= {cycle(i) for i in range(cycles)}
+        gc.collect()
+        r1 = rss_mb()
+        alive = sum(1 for o in gc.get_objects()
+                    if type(o).__name__ in ("MiuraTube", "MiuraTubeEngine", "Fmi2Adapter", "Stepper"))
+        workspaces = sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance" and getattr(o, "_ws", None))
+        classes = sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__name__ == "MiuraTube")
+        print(json.dumps({"fmu": output, "rss_before": r0, "rss_after": r1, "tips": len(tips), "alive": alive,
+                          "workspaces": workspaces, "classes": classes, "sys_path": len(sys.path)}), flush=True)

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 # the FMU test helpers (a module beside this file: the child processes import it too)
-from fmu_helpers import LogCapture, close, open_slave, unpacked  # noqa: E402
+from fmu_helpers import LogCapture, child_memory, close, open_slave, unpacked  # noqa: E402
 
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
@@ -122,7 +122,10 @@ def run_bad_input_case(paths: dict, name: str) -> None:
     if call[0] in ("real", "int") and isinstance(call[1], str):
         watch.append(vr[call[1]])
     getter = s.getInteger if call[0] == "int" else s.getReal
-    before = getter(watch[-1:]) if call[0] == "int" else s.getReal(watch)
+    # variables are read from Initialization Mode on (FMI 2.0.4, 4.2.4): in Instantiated "nothing
+    # changed" is checked against a fresh instance once both are in Initialization Mode
+    readable = phase != "instantiated"
+    before = (getter(watch[-1:]) if call[0] == "int" else s.getReal(watch)) if readable else None
     if phase == "terminated":
         s.terminate()
     n_before = len(log.errors())
@@ -150,6 +153,16 @@ def run_bad_input_case(paths: dict, name: str) -> None:
     assert errors, f"no error logged with debug logging off: {log.messages}"
     for e in expect:
         assert e in errors[-1], (e, errors[-1])
+    if not readable:
+        ref, _ = open_slave(paths[key], "reference", setup=True, init=False)
+        ref.enterInitializationMode()
+        before = ref.getInteger(watch[-1:]) if call[0] == "int" else ref.getReal(watch)
+        ref.exitInitializationMode()
+        ref.terminate()
+        ref.freeInstance()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        phase = "init"
     after = getter(watch[-1:]) if call[0] == "int" else s.getReal(watch)
     assert np.array_equal(before, after, equal_nan=True), (before, after)  # nothing changed
     if phase == "init":
@@ -179,40 +192,6 @@ def _child_bad_input(paths: dict) -> None:
         except BaseException as e:  # noqa: BLE001 - report everything to the parent
             res = {"case": name, "ok": False, "error": f"{type(e).__name__}: {e}\n{traceback.format_exc()}"}
         print(json.dumps(res), flush=True)
-
-
-def rss_mb() -> float:
-    with open("/proc/self/statm") as fh:
-        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-
-
-def _child_memory(paths: dict, cycles: int, warm: int) -> None:
-    """Instantiate / 5 steps / free cycles of each FMU in `paths` in turn (key: the output to read)."""
-    import gc
-
-    for output, path in paths.items():
-        _, _, vr = unpacked(path)
-
-        def cycle(i, path=path, vr=vr, output=output):
-            s, _ = open_slave(path, f"cycle{i}")
-            for k in range(5):
-                s.doStep(k * 1e-3, 1e-3)
-            tip = s.getReal([vr[output]])[0]
-            close(s)
-            return tip
-
-        tips = {cycle(i) for i in range(warm)}
-        gc.collect()
-        r0 = rss_mb()
-        tips |= {cycle(i) for i in range(cycles)}
-        gc.collect()
-        r1 = rss_mb()
-        alive = sum(1 for o in gc.get_objects()
-                    if type(o).__name__ in ("MiuraTube", "MiuraTubeEngine", "Fmi2Adapter", "Stepper"))
-        workspaces = sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance" and getattr(o, "_ws", None))
-        classes = sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__name__ == "MiuraTube")
-        print(json.dumps({"fmu": output, "rss_before": r0, "rss_after": r1, "tips": len(tips), "alive": alive,
-                          "workspaces": workspaces, "classes": classes, "sys_path": len(sys.path)}), flush=True)
 
 
 def run_child(mode: str, paths: dict, *args, timeout: float = 300) -> list[dict]:
@@ -386,7 +365,7 @@ if __name__ == "__main__":
     if mode == "bad-input":
         _child_bad_input(paths)
     elif mode == "memory":
-        _child_memory(paths, int(sys.argv[3]), int(sys.argv[4]))
+        child_memory(paths, int(sys.argv[3]), int(sys.argv[4]))
     else:
         raise SystemExit(f"unknown mode {mode}")
     # Every result is printed: leave without the process's exit handlers. pythonfmu 0.7.0's library

@@ -30,7 +30,7 @@ import pytest
 from fmpy import read_model_description  # noqa: E402
 from fmu_helpers import carry_layout, close, open_slave  # noqa: E402
 
-from miura_fmu.fmu.builder import build_fmu  # noqa: E402
+from miura_fmu.fmu.builder import build_fmu, state_payload  # noqa: E402
 from miura_fmu.runtime import SolverOptions  # noqa: E402
 from miura_fmu.runtime.library import monitor_columns  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
@@ -59,7 +59,7 @@ def fmus(tmp_path_factory):
 def solver_state(s) -> dict:
     """The FMU state as serialized: the integrator's carry (work counts, lead point, monitors)."""
     st = s.getFMUstate()
-    data = json.loads(bytes(s.serializeFMUstate(st)).decode())
+    data = json.loads(state_payload(s.serializeFMUstate(st)).decode())
     s.freeFMUstate(st)
     c = np.array(data["carry"])
     layout = carry_layout()  # the compiled solver's names of the carry fields and monitors

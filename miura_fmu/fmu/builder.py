@@ -219,14 +219,41 @@ def fix_model_description(xml: bytes, cfg: dict, dependencies: dict[str, dict] |
 
 
 # -- shim ----------------------------------------------------------------------------------------
-def compile_shim(out: Path) -> None:
+def compile_shim(out: Path, model_description: bytes) -> None:
+    """The FMU's binary: the status shim (`shim.c`) for the build that this modelDescription.xml
+    describes (its GUID and LogCategories are compiled in)."""
     from casadi_model.codegen import compiler
 
-    cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-o", str(out), str(HERE / "shim.c"),
-           "-ldl"]
+    root = ET.fromstring(model_description)
+    guid = root.get("guid") or ""
+    categories = [c.get("name") for c in root.iter("Category")]
+    if not all(ch.isalnum() or ch in "-{}" for ch in guid) or not 0 < len(guid) < 64:
+        raise FmuBuildError(f"the FMU's GUID {guid!r} is not a UUID")
+    if not all(c and c.replace("_", "").isalnum() for c in categories):
+        raise FmuBuildError(f"the FMU's log categories {categories} are not plain names")
+    cs = root.find("CoSimulation")
+    flags = {f"MIURA_{k}": int(cs is not None and cs.get(a) == "true")
+             for k, a in (("CAN_GET_AND_SET_STATE", "canGetAndSetFMUstate"), ("CAN_SERIALIZE_STATE", "canSerializeFMUstate"))}
+    cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Werror", f'-DMIURA_GUID="{guid}"',
+           *([f'-DMIURA_LOG_CATEGORIES="{",".join(categories)}"'] if categories else []),
+           *(f"-D{k}={v}" for k, v in flags.items()),
+           "-o", str(out), str(HERE / "shim.c"), "-ldl"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise FmuBuildError(f"compiling the FMU status shim failed ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
+
+
+#: the envelope the shim puts around a serialized FMU state (shim.c): magic, version, co-simulation
+#: state, payload length, checksum, GUID
+STATE_MAGIC, STATE_HEADER_BYTES = b"MIURAFS1", 96
+
+
+def state_payload(data: bytes) -> bytes:
+    """The slave's own bytes (the state as JSON) inside a serialized FMU state of these FMUs."""
+    data = bytes(data)
+    if data[:8] != STATE_MAGIC or len(data) < STATE_HEADER_BYTES:
+        raise ValueError(f"not a serialized FMU state of this project's FMUs (no {STATE_MAGIC.decode()} header)")
+    return data[STATE_HEADER_BYTES:]
 
 
 def pythonfmu_library() -> Path:
@@ -313,9 +340,9 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         run_pythonfmu(stage / f"{SLAVE_MODULE}.py", raw, project_files=project,
                       documentation_folder=None, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         shim = tmp / f"{MODEL_IDENTIFIER}.so"
-        compile_shim(shim)
         with zipfile.ZipFile(raw) as zin:
             xml, variables = fix_model_description(zin.read("modelDescription.xml"), cfg, dependencies)
+            compile_shim(shim, xml if isinstance(xml, bytes) else xml.encode())
             write_index_html(doc, cfg, variables, result, ref_cols, {o: d['inputs'] for o, d in dependencies.items() if d['inputs']})
             output.parent.mkdir(parents=True, exist_ok=True)
             part = output.with_suffix(".fmu.part")
@@ -335,4 +362,4 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     return output
 
 
-__all__ = ["build_fmu", "FmuBuildError", "MODEL_IDENTIFIER", "fix_model_description", "variable_unit"]
+__all__ = ["build_fmu", "FmuBuildError", "MODEL_IDENTIFIER", "fix_model_description", "state_payload", "variable_unit"]

@@ -109,7 +109,66 @@ class BusBody(Fmi2Slave):
         else:
             self._values[name] = v
 
+    # -- the FMI calls pythonfmu would turn into fmi2Fatal (an unknown value reference, a type this FMU
+    # does not have) or serve without a check (a step that is not from the FMU's time, or not > 0)
+    def _known(self, call, vrs, kind):
+        if kind != "Real" and vrs:
+            self._report(f"{call}: this FMU has no {kind} variables (value references {list(vrs)}): its variables are Real; "
+                         "nothing was done")
+            return False
+        bad = [vr for vr in vrs if vr not in self.vars]
+        if bad:
+            self._report(f"{call}: value reference {bad[0]} is unknown: this FMU's value references are 0 .. "
+                         f"{len(self.vars) - 1}; nothing was done")
+            return False
+        return True
+
+    def get_real(self, vrs):
+        return super().get_real(vrs) if self._known("fmi2GetReal", vrs, "Real") else [0.0] * len(vrs)
+
+    def set_real(self, vrs, values):
+        if self._known("fmi2SetReal", vrs, "Real"):
+            super().set_real(vrs, values)
+
+    def get_integer(self, vrs):  # an empty list is a valid request
+        self._known("fmi2GetInteger", vrs, "Integer")
+        return [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        self._known("fmi2GetBoolean", vrs, "Boolean")
+        return [False] * len(vrs)
+
+    def get_string(self, vrs):
+        self._known("fmi2GetString", vrs, "String")
+        return [""] * len(vrs)
+
+    def set_integer(self, vrs, values):
+        self._known("fmi2SetInteger", vrs, "Integer")
+
+    def set_boolean(self, vrs, values):
+        self._known("fmi2SetBoolean", vrs, "Boolean")
+
+    def set_string(self, vrs, values):
+        self._known("fmi2SetString", vrs, "String")
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        if not math.isfinite(start_time):
+            self._report(f"fmi2SetupExperiment: startTime = {start_time!r} is invalid: it must be a finite number of "
+                         "seconds; nothing was done")
+            return
+        self._t = float(start_time)
+
     def do_step(self, current_time, step_size):
+        t = getattr(self, "_t", 0.0)
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self._report(f"fmi2DoStep: communicationStepSize = {step_size!r} is invalid: FMI 2.0 requires a finite number "
+                         f"of seconds > 0; nothing was done (the FMU stays at t = {t!r} s)")
+            return True
+        if not math.isfinite(current_time) or abs(current_time - t) > 1e-9 * max(1.0, abs(t)):
+            self._report(f"fmi2DoStep: currentCommunicationPoint = {current_time!r} s does not match the FMU's time "
+                         f"t = {t!r} s; call fmi2DoStep from the FMU's time; nothing was done")
+            return True
+        self._t = t + step_size
         x = self._values
         on = x["thrust_t0"] <= current_time + 1e-12 < x["thrust_t1"]
         tx, ty = (x["thrust_x"], x["thrust_y"]) if on else (0.0, 0.0)

@@ -11,15 +11,47 @@
  *     miura_shim_status(status)                   the FMI call returns at least this status
  *
  * so an invalid fmi2SetReal or a failed fmi2DoStep returns fmi2Error with a visible message, and the
- * host survives. The shim knows nothing of the model.
+ * host survives. The shim knows nothing of the model. What pythonfmu cannot do safely it does itself,
+ * tracking the co-simulation state from the calls' outcomes (FMI 2.0.4 section 4.2.4):
+ *
+ * - fmi2GetTypesPlatform, fmi2GetVersion answer without loading pythonfmu's library;
+ * - fmi2Instantiate refuses a GUID that is not this build's (MIURA_GUID, compiled in) and a library
+ *   that cannot be loaded, with a message, returning NULL;
+ * - fmi2Get* is refused in Instantiated (variables are read from Initialization Mode on);
+ * - FMU states are handles of the shim, registered per instance, that the master holds as serial
+ *   numbers (never reused): a freed, foreign or made-up pointer is refused (it is compared, never
+ *   dereferenced); the states left are freed with the instance;
+ * - serialized states are an envelope (magic, version, the FMI state, the payload's length, an FNV-1a
+ *   checksum and the build's GUID) around pythonfmu's bytes: truncated, corrupted or foreign bytes are
+ *   refused before they reach Python (pythonfmu turns a failed decoding into fmi2Fatal);
+ * - what the FMU does not provide (fmi2CancelStep, directional and input/output derivatives) is refused,
+ *   and the status inquiries fmi2Get*Status answer fmi2Discard (no asynchronous step is ever pending).
+ *
+ * Every refusal is fmi2Error with a message that names the call, whatever loggingOn says.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define API __attribute__((visibility("default")))
+#ifndef MIURA_GUID
+#define MIURA_GUID ""
+#endif
+/* the capability flags of the modelDescription (1: true) */
+#ifndef MIURA_CAN_GET_AND_SET_STATE
+#define MIURA_CAN_GET_AND_SET_STATE 1
+#endif
+#ifndef MIURA_CAN_SERIALIZE_STATE
+#define MIURA_CAN_SERIALIZE_STATE 1
+#endif
+/* the LogCategories of the modelDescription, comma-separated (fmi2SetDebugLogging refuses others) */
+#ifndef MIURA_LOG_CATEGORIES
+#define MIURA_LOG_CATEGORIES "logStatusWarning,logStatusDiscard,logStatusError,logStatusFatal,logAll"
+#endif
 
 typedef void *C;
 typedef unsigned int VR;
@@ -34,10 +66,25 @@ typedef struct {
   void *componentEnvironment;
 } callbacks_t;
 
+/* the co-simulation states the FMU can be in (it never enters stepInProgress, stepFailed, stepCanceled,
+ * error or fatal: a refused call leaves the state as it was) */
+enum { S_INSTANTIATED = 1, S_INIT = 2, S_STEP = 3, S_TERMINATED = 4 };
+static const char *const STATE_NAME[] = {"?", "Instantiated", "Initialization Mode", "stepComplete", "Terminated"};
+
+typedef struct handle_t {
+  struct handle_t *next;
+  uintptr_t id;  /* what the master holds as its fmi2FMUstate: a serial number, never reused */
+  void *inner;   /* pythonfmu's state */
+  int fmi_state; /* the co-simulation state saved with it */
+} handle_t;
+
 typedef struct {
   void *inner;
   callbacks_t cb;
   char name[256];
+  int state;
+  int quiet;        /* the master switched the error messages off (fmi2SetDebugLogging) */
+  handle_t *states; /* the live FMU states of this instance */
 } comp_t;
 
 static void *lib = NULL;
@@ -61,38 +108,68 @@ static void *sym(const char *name) {
 
 API void miura_shim_log(int status, const char *category, const char *message) {
   comp_t *c = current;
-  if (c && c->cb.logger) c->cb.logger(c->cb.componentEnvironment, c->name, status, category, message);
+  if (c && c->cb.logger && !c->quiet) c->cb.logger(c->cb.componentEnvironment, c->name, status, category, message);
 }
 
 API void miura_shim_status(int status) {
   if (status > pending) pending = status;
 }
 
+/* log `fmt` as fmi2Error (or `status`) of instance w, whatever loggingOn is; return the status */
+static St report(const comp_t *w, St status, const char *fmt, ...) {
+  char raw[1024], msg[1024];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(raw, sizeof raw, fmt, ap);
+  va_end(ap);
+  /* the message is the logger's format string (many hosts do not format it): no '%' in it */
+  size_t k = 0;
+  for (const char *q = raw; *q && k + 1 < sizeof msg; ++q) msg[k++] = *q == '%' ? '#' : *q;
+  msg[k] = '\0';
+  if (w && w->cb.logger && !w->quiet)
+    w->cb.logger(w->cb.componentEnvironment, w->name, status, status == 2 ? "logStatusDiscard" : "logStatusError", msg);
+  return status;
+}
+
 #define ENTER(c) comp_t *w_ = (comp_t *)(c); comp_t *prev_ = current; current = w_; pending = 0
 #define LEAVE(st) do { St s_ = (st); current = prev_; if (pending > s_) s_ = pending; pending = 0; return s_; } while (0)
 #define INNER(name, ...) ((St(*)())sym(#name))(__VA_ARGS__)
+#define NOINST(c) do { if (!(c)) return 3; } while (0)
+#define ARRAYS(call, n, vr, v) do { if ((n) && (!(vr) || !(v))) LEAVE(report(w_, 3, "%s: nvr = %zu but the value " \
+  "reference or value array is NULL; nothing was done", call, (size_t)(n))); } while (0)
 
-API const char *fmi2GetTypesPlatform(void) { return ((const char *(*)(void))sym("fmi2GetTypesPlatform"))(); }
-API const char *fmi2GetVersion(void) { return ((const char *(*)(void))sym("fmi2GetVersion"))(); }
+API const char *fmi2GetTypesPlatform(void) { return "default"; }
+API const char *fmi2GetVersion(void) { return "2.0"; }
 
 API C fmi2Instantiate(const char *name, int type, const char *guid, const char *resources, const callbacks_t *cb,
                       int visible, int loggingOn) {
+  comp_t probe = {0};
+  if (cb) probe.cb = *cb;
+  snprintf(probe.name, sizeof probe.name, "%s", name ? name : "");
+  if (type != 1) {
+    report(&probe, 3, "fmi2Instantiate: fmuType = %d is invalid: this FMU is a co-simulation FMU (fmi2CoSimulation = 1)", type);
+    return NULL;
+  }
+  if (MIURA_GUID[0] && (!guid || strcmp(guid, MIURA_GUID) != 0)) {
+    report(&probe, 3, "fmi2Instantiate: fmuGUID = %s is not this FMU's (%s): the modelDescription.xml the host read "
+           "belongs to another build", guid ? guid : "(null)", MIURA_GUID);
+    return NULL;
+  }
   void *(*inst)(const char *, int, const char *, const char *, const callbacks_t *, int, int) =
       (void *(*)(const char *, int, const char *, const char *, const callbacks_t *, int, int))sym("fmi2Instantiate");
   if (!inst) {
-    if (cb && cb->logger) cb->logger(cb->componentEnvironment, name, 4, "logStatusFatal",
-                                     "cannot load pythonfmu-export.so next to the FMU binary");
+    report(&probe, 3, "fmi2Instantiate: cannot load pythonfmu-export.so next to the FMU binary (%s)", dlerror());
     return NULL;
   }
   comp_t *w = (comp_t *)calloc(1, sizeof(comp_t));
   if (!w) return NULL;
-  if (cb) w->cb = *cb;
-  snprintf(w->name, sizeof w->name, "%s", name ? name : "");
+  *w = probe;
   comp_t *prev = current;
   current = w; pending = 0;
   w->inner = inst(name, type, guid, resources, cb, visible, loggingOn);
   current = prev; pending = 0;
   if (!w->inner) { free(w); return NULL; }
+  w->state = S_INSTANTIATED;
   return w;
 }
 
@@ -101,53 +178,316 @@ API void fmi2FreeInstance(C c) {
   comp_t *w = (comp_t *)c;
   comp_t *prev = current;
   current = w;
+  St (*free_state)(void *, void **) = (St(*)(void *, void **))sym("fmi2FreeFMUstate");
+  for (handle_t *h = w->states, *next; h; h = next) {
+    next = h->next;
+    if (free_state && h->inner) free_state(w->inner, &h->inner);
+    free(h);
+  }
   ((void (*)(void *))sym("fmi2FreeInstance"))(w->inner);
   current = prev;
   free(w);
 }
 
-API St fmi2SetDebugLogging(C c, int on, size_t n, const char *const cats[]) { ENTER(c); LEAVE(INNER(fmi2SetDebugLogging, w_->inner, on, n, cats)); }
-API St fmi2SetupExperiment(C c, int tolDef, double tol, double t0, int stopDef, double t1) {
+/* the state table (FMI 2.0.4 section 4.2.4) for the calls pythonfmu would serve in any state: a call
+ * made in another state is refused, with the state it is in, where it is allowed and what to do */
+#define B(s) (1 << (s))
+static const char *const STATE_LONG[] = {"?", "Instantiated (after fmi2Instantiate or fmi2Reset)", "Initialization Mode",
+                                         "slaveInitialized (stepping)", "Terminated"};
+static int refused(comp_t *w, const char *call, int mask) {
+  if (mask & B(w->state)) return 0;
+  char where[160] = "";
+  for (int s = S_INSTANTIATED; s <= S_TERMINATED; ++s)
+    if (mask & B(s)) {
+      if (where[0]) strncat(where, " or ", sizeof where - strlen(where) - 1);
+      strncat(where, STATE_LONG[s], sizeof where - strlen(where) - 1);
+    }
+  const char *hint = w->state == S_TERMINATED ? "the instance was terminated: fmi2Reset returns it to Instantiated"
+                     : mask & B(S_STEP) ? "call fmi2SetupExperiment, fmi2EnterInitializationMode and fmi2ExitInitializationMode first"
+                     : mask & B(S_INIT) ? "call fmi2EnterInitializationMode first"
+                                        : "only fmi2Reset returns an instance to Instantiated";
+  report(w, 3, "%s is not allowed in state %s: it is allowed in %s only (%s); nothing was done", call,
+         STATE_LONG[w->state], where, hint);
+  return 1;
+}
+#define GUARD(call, mask) do { if (refused(w_, call, mask)) LEAVE(3); } while (0)
+#define SETTABLE (B(S_INSTANTIATED) | B(S_INIT) | B(S_STEP))
+
+/* the call's outcome moves the state machine: `to` if it succeeded (status <= fmi2Warning, including
+ * what the slave raised through miura_shim_status during the call) */
+static St moved(comp_t *w, St st, int to) {
+  if (st <= 1 && pending <= 1) w->state = to;
+  return st;
+}
+
+/* a declared log category? */
+static int known_category(const char *cat) {
+  size_t k = strlen(cat);
+  for (const char *p = MIURA_LOG_CATEGORIES; *p;) {
+    const char *e = strchr(p, ',');
+    size_t len = e ? (size_t)(e - p) : strlen(p);
+    if (len == k && strncmp(p, cat, k) == 0) return 1;
+    if (!e) break;
+    p = e + 1;
+  }
+  return 0;
+}
+
+/* the shim's messages (errors, discards) are on from fmi2Instantiate until the master switches them off:
+ * loggingOn = false for all categories (nCategories = 0), or for logStatusError or logAll */
+API St fmi2SetDebugLogging(C c, int on, size_t n, const char *const cats[]) {
+  NOINST(c);
   ENTER(c);
+  if (n && !cats) LEAVE(report(w_, 3, "fmi2SetDebugLogging: nCategories = %zu but categories is NULL; nothing was done", n));
+  int errors = n == 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!cats[i] || !known_category(cats[i]))
+      LEAVE(report(w_, 3, "fmi2SetDebugLogging: category %s is not one of this FMU's LogCategories (%s); nothing was done",
+                   cats[i] ? cats[i] : "(null)", MIURA_LOG_CATEGORIES));
+    if (!strcmp(cats[i], "logStatusError") || !strcmp(cats[i], "logAll")) errors = 1;
+  }
+  St st = INNER(fmi2SetDebugLogging, w_->inner, on, n, cats);
+  if (st <= 1 && errors) w_->quiet = !on;
+  LEAVE(st);
+}
+API St fmi2SetupExperiment(C c, int tolDef, double tol, double t0, int stopDef, double t1) {
+  NOINST(c);
+  ENTER(c);
+  GUARD("fmi2SetupExperiment", B(S_INSTANTIATED));
   LEAVE(((St(*)(void *, int, double, double, int, double))sym("fmi2SetupExperiment"))(w_->inner, tolDef, tol, t0, stopDef, t1));
 }
-API St fmi2EnterInitializationMode(C c) { ENTER(c); LEAVE(INNER(fmi2EnterInitializationMode, w_->inner)); }
-API St fmi2ExitInitializationMode(C c) { ENTER(c); LEAVE(INNER(fmi2ExitInitializationMode, w_->inner)); }
-API St fmi2Terminate(C c) { ENTER(c); LEAVE(INNER(fmi2Terminate, w_->inner)); }
-API St fmi2Reset(C c) { ENTER(c); LEAVE(INNER(fmi2Reset, w_->inner)); }
+API St fmi2EnterInitializationMode(C c) { NOINST(c); ENTER(c); GUARD("fmi2EnterInitializationMode", B(S_INSTANTIATED)); LEAVE(moved(w_, INNER(fmi2EnterInitializationMode, w_->inner), S_INIT)); }
+API St fmi2ExitInitializationMode(C c) { NOINST(c); ENTER(c); GUARD("fmi2ExitInitializationMode", B(S_INIT)); LEAVE(moved(w_, INNER(fmi2ExitInitializationMode, w_->inner), S_STEP)); }
+API St fmi2Terminate(C c) { NOINST(c); ENTER(c); GUARD("fmi2Terminate", B(S_STEP)); LEAVE(moved(w_, INNER(fmi2Terminate, w_->inner), S_TERMINATED)); }
+API St fmi2Reset(C c) { NOINST(c); ENTER(c); LEAVE(moved(w_, INNER(fmi2Reset, w_->inner), S_INSTANTIATED)); }
 
-API St fmi2GetReal(C c, const VR vr[], size_t n, double v[]) { ENTER(c); LEAVE(INNER(fmi2GetReal, w_->inner, vr, n, v)); }
-API St fmi2GetInteger(C c, const VR vr[], size_t n, int v[]) { ENTER(c); LEAVE(INNER(fmi2GetInteger, w_->inner, vr, n, v)); }
-API St fmi2GetBoolean(C c, const VR vr[], size_t n, int v[]) { ENTER(c); LEAVE(INNER(fmi2GetBoolean, w_->inner, vr, n, v)); }
-API St fmi2GetString(C c, const VR vr[], size_t n, const char *v[]) { ENTER(c); LEAVE(INNER(fmi2GetString, w_->inner, vr, n, v)); }
-API St fmi2SetReal(C c, const VR vr[], size_t n, const double v[]) { ENTER(c); LEAVE(INNER(fmi2SetReal, w_->inner, vr, n, v)); }
-API St fmi2SetInteger(C c, const VR vr[], size_t n, const int v[]) { ENTER(c); LEAVE(INNER(fmi2SetInteger, w_->inner, vr, n, v)); }
-API St fmi2SetBoolean(C c, const VR vr[], size_t n, const int v[]) { ENTER(c); LEAVE(INNER(fmi2SetBoolean, w_->inner, vr, n, v)); }
-API St fmi2SetString(C c, const VR vr[], size_t n, const char *const v[]) { ENTER(c); LEAVE(INNER(fmi2SetString, w_->inner, vr, n, v)); }
+/* variables are read from Initialization Mode on (4.2.4, row fmi2GetReal, ...) */
+#define READABLE(call) do { if (w_->state == S_INSTANTIATED) LEAVE(report(w_, 3, "%s: not allowed in state Instantiated: " \
+  "variables can be read from Initialization Mode on (call fmi2EnterInitializationMode first); nothing was done", call)); } while (0)
+API St fmi2GetReal(C c, const VR vr[], size_t n, double v[]) { NOINST(c); ENTER(c); READABLE("fmi2GetReal"); ARRAYS("fmi2GetReal", n, vr, v); LEAVE(INNER(fmi2GetReal, w_->inner, vr, n, v)); }
+API St fmi2GetInteger(C c, const VR vr[], size_t n, int v[]) { NOINST(c); ENTER(c); READABLE("fmi2GetInteger"); ARRAYS("fmi2GetInteger", n, vr, v); LEAVE(INNER(fmi2GetInteger, w_->inner, vr, n, v)); }
+API St fmi2GetBoolean(C c, const VR vr[], size_t n, int v[]) { NOINST(c); ENTER(c); READABLE("fmi2GetBoolean"); ARRAYS("fmi2GetBoolean", n, vr, v); LEAVE(INNER(fmi2GetBoolean, w_->inner, vr, n, v)); }
+API St fmi2GetString(C c, const VR vr[], size_t n, const char *v[]) { NOINST(c); ENTER(c); READABLE("fmi2GetString"); ARRAYS("fmi2GetString", n, vr, v); LEAVE(INNER(fmi2GetString, w_->inner, vr, n, v)); }
+API St fmi2SetReal(C c, const VR vr[], size_t n, const double v[]) { NOINST(c); ENTER(c); ARRAYS("fmi2SetReal", n, vr, v); GUARD("fmi2SetReal", SETTABLE); LEAVE(INNER(fmi2SetReal, w_->inner, vr, n, v)); }
+API St fmi2SetInteger(C c, const VR vr[], size_t n, const int v[]) { NOINST(c); ENTER(c); ARRAYS("fmi2SetInteger", n, vr, v); GUARD("fmi2SetInteger", SETTABLE); LEAVE(INNER(fmi2SetInteger, w_->inner, vr, n, v)); }
+API St fmi2SetBoolean(C c, const VR vr[], size_t n, const int v[]) { NOINST(c); ENTER(c); ARRAYS("fmi2SetBoolean", n, vr, v); GUARD("fmi2SetBoolean", SETTABLE); LEAVE(INNER(fmi2SetBoolean, w_->inner, vr, n, v)); }
+API St fmi2SetString(C c, const VR vr[], size_t n, const char *const v[]) { NOINST(c); ENTER(c); ARRAYS("fmi2SetString", n, vr, v); GUARD("fmi2SetString", SETTABLE); LEAVE(INNER(fmi2SetString, w_->inner, vr, n, v)); }
 
-API St fmi2GetFMUstate(C c, void **s) { ENTER(c); LEAVE(INNER(fmi2GetFMUstate, w_->inner, s)); }
-API St fmi2SetFMUstate(C c, void *s) { ENTER(c); LEAVE(INNER(fmi2SetFMUstate, w_->inner, s)); }
-API St fmi2FreeFMUstate(C c, void **s) { ENTER(c); LEAVE(INNER(fmi2FreeFMUstate, w_->inner, s)); }
-API St fmi2SerializedFMUstateSize(C c, void *s, size_t *n) { ENTER(c); LEAVE(INNER(fmi2SerializedFMUstateSize, w_->inner, s, n)); }
-API St fmi2SerializeFMUstate(C c, void *s, char b[], size_t n) { ENTER(c); LEAVE(INNER(fmi2SerializeFMUstate, w_->inner, s, b, n)); }
-API St fmi2DeSerializeFMUstate(C c, const char b[], size_t n, void **s) { ENTER(c); LEAVE(INNER(fmi2DeSerializeFMUstate, w_->inner, b, n, s)); }
+/* -- FMU states: handles of this shim, registered per instance ------------------------------------- */
+static handle_t *find(const comp_t *w, const void *s) {
+  for (handle_t *h = w->states; h; h = h->next)
+    if ((const void *)h->id == s) return h;
+  return NULL;
+}
 
+/* the next state's id: a serial number (odd, never 0), so a freed state's id is never a live one's */
+static uintptr_t next_id(void) {
+  static uintptr_t serial = 0;
+  return (__atomic_add_fetch(&serial, 1, __ATOMIC_RELAXED) << 4) | 0x9;
+}
+
+#define CAPABLE(call, flag, name) do { if (!(flag)) LEAVE(report(w_, 3, "%s: not provided by this FMU (" name \
+  " is false); nothing was done", call)); } while (0)
+#define STATES_OK(call) CAPABLE(call, MIURA_CAN_GET_AND_SET_STATE, "canGetAndSetFMUstate")
+#define BYTES_OK(call) CAPABLE(call, MIURA_CAN_SERIALIZE_STATE, "canSerializeFMUstate")
+
+#define LIVE(call, s) handle_t *h_ = find(w_, s); \
+  if (!h_) LEAVE(report(w_, 3, "%s: FMUstate %p is not a live FMU state of this instance (freed, of another instance, " \
+                        "or not an FMU state at all); nothing was done", call, (const void *)(s)))
+
+API St fmi2GetFMUstate(C c, void **s) {
+  NOINST(c);
+  ENTER(c);
+  STATES_OK("fmi2GetFMUstate");
+  if (!s) LEAVE(report(w_, 3, "fmi2GetFMUstate: the FMUstate argument is NULL: pass the address of an fmi2FMUstate"));
+  handle_t *h = NULL;
+  if (*s) {
+    h = find(w_, *s);
+    if (!h) LEAVE(report(w_, 3, "fmi2GetFMUstate: *FMUstate = %p is neither NULL nor a live FMU state of this instance "
+                         "(to update a state in place pass one of its own); nothing was done", *s));
+  }
+  void *inner = NULL;
+  St st = INNER(fmi2GetFMUstate, w_->inner, &inner);
+  if (st > 1 || pending > 1 || !inner) {
+    if (inner) ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &inner);
+    LEAVE(st > 1 ? st : 3);
+  }
+  if (h) {
+    ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &h->inner);
+  } else {
+    h = (handle_t *)calloc(1, sizeof(handle_t));
+    if (!h) { ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &inner); LEAVE(report(w_, 3, "fmi2GetFMUstate: out of memory")); }
+    h->next = w_->states;
+    h->id = next_id();
+    w_->states = h;
+  }
+  h->inner = inner;
+  h->fmi_state = w_->state;
+  *s = (void *)h->id;
+  LEAVE(st);
+}
+
+API St fmi2SetFMUstate(C c, void *s) {
+  NOINST(c);
+  ENTER(c);
+  STATES_OK("fmi2SetFMUstate");
+  LIVE("fmi2SetFMUstate", s);
+  St st = INNER(fmi2SetFMUstate, w_->inner, h_->inner);
+  LEAVE(moved(w_, st, h_->fmi_state));
+}
+
+API St fmi2FreeFMUstate(C c, void **s) {
+  NOINST(c);
+  ENTER(c);
+  STATES_OK("fmi2FreeFMUstate");
+  if (!s) LEAVE(report(w_, 3, "fmi2FreeFMUstate: the FMUstate argument is NULL: pass the address of an fmi2FMUstate"));
+  if (!*s) LEAVE(0); /* a NULL state: the call is ignored (FMI 2.0.4, 2.1.8) */
+  LIVE("fmi2FreeFMUstate", *s);
+  St st = INNER(fmi2FreeFMUstate, w_->inner, &h_->inner);
+  for (handle_t **p = &w_->states; *p; p = &(*p)->next)
+    if (*p == h_) { *p = h_->next; break; }
+  free(h_);
+  *s = NULL;
+  LEAVE(st);
+}
+
+/* the envelope of a serialized state */
+#define MAGIC "MIURAFS1"
+enum { ENV_VERSION = 1, GUID_BYTES = 64, HEADER = 8 + 4 + 4 + 8 + 8 + GUID_BYTES };
+
+static uint64_t fnv1a(const unsigned char *p, size_t n, uint64_t h) {
+  for (size_t i = 0; i < n; ++i) { h ^= p[i]; h *= 1099511628211ull; }
+  return h;
+}
+
+static uint64_t checksum(const unsigned char *payload, size_t n, int fmi_state) {
+  uint64_t h = fnv1a((const unsigned char *)MIURA_GUID, strlen(MIURA_GUID), 14695981039346656037ull);
+  h = fnv1a((const unsigned char *)&fmi_state, sizeof fmi_state, h);
+  return fnv1a(payload, n, h);
+}
+
+API St fmi2SerializedFMUstateSize(C c, void *s, size_t *size) {
+  NOINST(c);
+  ENTER(c);
+  BYTES_OK("fmi2SerializedFMUstateSize");
+  LIVE("fmi2SerializedFMUstateSize", s);
+  if (!size) LEAVE(report(w_, 3, "fmi2SerializedFMUstateSize: the size argument is NULL"));
+  size_t n = 0;
+  St st = INNER(fmi2SerializedFMUstateSize, w_->inner, h_->inner, &n);
+  if (st <= 1) *size = n + HEADER;
+  LEAVE(st);
+}
+
+API St fmi2SerializeFMUstate(C c, void *s, char b[], size_t size) {
+  NOINST(c);
+  ENTER(c);
+  BYTES_OK("fmi2SerializeFMUstate");
+  LIVE("fmi2SerializeFMUstate", s);
+  size_t n = 0;
+  St st = INNER(fmi2SerializedFMUstateSize, w_->inner, h_->inner, &n);
+  if (st > 1) LEAVE(st);
+  if (!b || size < n + HEADER)
+    LEAVE(report(w_, 3, "fmi2SerializeFMUstate: the buffer of %zu bytes is too small: this state takes %zu bytes "
+                 "(fmi2SerializedFMUstateSize); nothing was written", size, n + HEADER));
+  st = INNER(fmi2SerializeFMUstate, w_->inner, h_->inner, b + HEADER, n);
+  if (st > 1) LEAVE(st);
+  uint32_t version = ENV_VERSION, fs = (uint32_t)h_->fmi_state;
+  uint64_t len = n, sum = checksum((const unsigned char *)b + HEADER, n, h_->fmi_state);
+  char guid[GUID_BYTES] = {0};
+  strncpy(guid, MIURA_GUID, GUID_BYTES - 1);
+  memcpy(b, MAGIC, 8); memcpy(b + 8, &version, 4); memcpy(b + 12, &fs, 4); memcpy(b + 16, &len, 8);
+  memcpy(b + 24, &sum, 8); memcpy(b + 32, guid, GUID_BYTES);
+  LEAVE(st);
+}
+
+API St fmi2DeSerializeFMUstate(C c, const char b[], size_t size, void **s) {
+  NOINST(c);
+  ENTER(c);
+  BYTES_OK("fmi2DeSerializeFMUstate");
+  if (!s) LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the FMUstate argument is NULL: pass the address of an fmi2FMUstate"));
+  if (!b || size < HEADER || memcmp(b, MAGIC, 8) != 0)
+    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the %zu bytes are not a serialized state of this FMU (no " MAGIC
+                 " header); nothing was done", b ? size : (size_t)0));
+  uint32_t version, fs; uint64_t len, sum;
+  char guid[GUID_BYTES + 1] = {0};
+  memcpy(&version, b + 8, 4); memcpy(&fs, b + 12, 4); memcpy(&len, b + 16, 8); memcpy(&sum, b + 24, 8);
+  memcpy(guid, b + 32, GUID_BYTES);
+  if (strcmp(guid, MIURA_GUID) != 0)
+    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the state is of another build (GUID %.64s, this FMU's is %s); nothing was done",
+                 guid, MIURA_GUID));
+  if (version != ENV_VERSION || fs < S_INSTANTIATED || fs > S_TERMINATED || len != size - HEADER)
+    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the state's header is damaged or truncated (%zu bytes, %llu announced); "
+                 "nothing was done", size - HEADER, (unsigned long long)len));
+  if (checksum((const unsigned char *)b + HEADER, len, (int)fs) != sum)
+    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the state's bytes are corrupted (checksum mismatch); nothing was done"));
+  handle_t *h = (handle_t *)calloc(1, sizeof(handle_t));
+  if (!h) LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: out of memory"));
+  St st = INNER(fmi2DeSerializeFMUstate, w_->inner, b + HEADER, (size_t)len, &h->inner);
+  if (st > 1 || pending > 1 || !h->inner) {
+    if (h->inner) ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &h->inner);
+    free(h);
+    LEAVE(st > 1 ? st : 3);
+  }
+  h->fmi_state = (int)fs;
+  h->id = next_id();
+  h->next = w_->states;
+  w_->states = h;
+  *s = (void *)h->id;
+  LEAVE(st);
+}
+
+/* -- what the FMU does not provide -------------------------------------------------------------------- */
+#define INSPECTABLE (w_->state != S_INSTANTIATED)
 API St fmi2GetDirectionalDerivative(C c, const VR u[], size_t nu, const VR z[], size_t nz, const double du[], double dz[]) {
-  ENTER(c); LEAVE(INNER(fmi2GetDirectionalDerivative, w_->inner, u, nu, z, nz, du, dz));
+  (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz;
+  NOINST(c);
+  ENTER(c);
+  LEAVE(report(w_, 3, INSPECTABLE ? "fmi2GetDirectionalDerivative: not provided by this FMU (providesDirectionalDerivative "
+               "is false); nothing was done" : "fmi2GetDirectionalDerivative: not allowed in state Instantiated; and not "
+               "provided by this FMU (providesDirectionalDerivative is false); nothing was done"));
 }
 API St fmi2SetRealInputDerivatives(C c, const VR vr[], size_t n, const int order[], const double v[]) {
-  ENTER(c); LEAVE(INNER(fmi2SetRealInputDerivatives, w_->inner, vr, n, order, v));
+  (void)vr; (void)n; (void)order; (void)v;
+  NOINST(c);
+  ENTER(c);
+  LEAVE(report(w_, 3, "fmi2SetRealInputDerivatives in state %s: not provided by this FMU (canInterpolateInputs is false: "
+               "inputs are held constant over a step); nothing was done", STATE_NAME[w_->state]));
 }
 API St fmi2GetRealOutputDerivatives(C c, const VR vr[], size_t n, const int order[], double v[]) {
-  ENTER(c); LEAVE(INNER(fmi2GetRealOutputDerivatives, w_->inner, vr, n, order, v));
+  (void)vr; (void)n; (void)order; (void)v;
+  NOINST(c);
+  ENTER(c);
+  LEAVE(report(w_, 3, "fmi2GetRealOutputDerivatives in state %s: not provided by this FMU (maxOutputDerivativeOrder is 0); "
+               "nothing was done", STATE_NAME[w_->state]));
 }
 API St fmi2DoStep(C c, double t, double h, int noSetPrior) {
+  NOINST(c);
   ENTER(c);
+  GUARD("fmi2DoStep", B(S_STEP));
   LEAVE(((St(*)(void *, double, double, int))sym("fmi2DoStep"))(w_->inner, t, h, noSetPrior));
 }
-API St fmi2CancelStep(C c) { ENTER(c); LEAVE(INNER(fmi2CancelStep, w_->inner)); }
-API St fmi2GetStatus(C c, int kind, int *v) { ENTER(c); LEAVE(INNER(fmi2GetStatus, w_->inner, kind, v)); }
-API St fmi2GetRealStatus(C c, int kind, double *v) { ENTER(c); LEAVE(INNER(fmi2GetRealStatus, w_->inner, kind, v)); }
-API St fmi2GetIntegerStatus(C c, int kind, int *v) { ENTER(c); LEAVE(INNER(fmi2GetIntegerStatus, w_->inner, kind, v)); }
-API St fmi2GetBooleanStatus(C c, int kind, int *v) { ENTER(c); LEAVE(INNER(fmi2GetBooleanStatus, w_->inner, kind, v)); }
-API St fmi2GetStringStatus(C c, int kind, const char **v) { ENTER(c); LEAVE(INNER(fmi2GetStringStatus, w_->inner, kind, v)); }
+API St fmi2CancelStep(C c) {
+  NOINST(c);
+  ENTER(c);
+  LEAVE(report(w_, 3, "fmi2CancelStep: not allowed in state %s: it is allowed while an asynchronous step is in progress "
+               "only, and this FMU's fmi2DoStep never returns fmi2Pending (it steps synchronously); nothing was done",
+               STATE_NAME[w_->state]));
+}
+
+/* fmi2Get*Status (4.2.3): allowed in stepComplete and Terminated here; no status is ever available */
+static St status_inquiry(comp_t *w, const char *call, int kind, const void *value) {
+  if (w->state != S_STEP && w->state != S_TERMINATED)
+    return report(w, 3, "%s: not allowed in state %s: it is allowed after fmi2ExitInitializationMode only; nothing was done",
+                  call, STATE_NAME[w->state]);
+  if (!value) return report(w, 3, "%s: the value argument is NULL", call);
+  if (kind < 0 || kind > 3)
+    return report(w, 3, "%s: status kind %d is invalid: it must be fmi2DoStepStatus (0), fmi2PendingStatus (1), "
+                  "fmi2LastSuccessfulTime (2) or fmi2Terminated (3)", call, kind);
+  return report(w, 2, "%s: status kind %d is not available: this FMU steps synchronously (fmi2DoStep never returns "
+                "fmi2Pending or fmi2Discard)", call, kind);
+}
+API St fmi2GetStatus(C c, int kind, int *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetStatus", kind, v)); }
+API St fmi2GetRealStatus(C c, int kind, double *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetRealStatus", kind, v)); }
+API St fmi2GetIntegerStatus(C c, int kind, int *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetIntegerStatus", kind, v)); }
+API St fmi2GetBooleanStatus(C c, int kind, int *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetBooleanStatus", kind, v)); }
+API St fmi2GetStringStatus(C c, int kind, const char **v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetStringStatus", kind, v)); }

@@ -107,11 +107,12 @@ def build_bus_fmu(output: str | Path) -> Path:
         shutil.copy2(HERE / "bus.py", script)
         raw = run_pythonfmu(script, tmp / "raw.fmu", documentation_folder=None)
         shim = tmp / f"{bus.MODEL_IDENTIFIER}.so"
-        compile_shim(shim)
         output.parent.mkdir(parents=True, exist_ok=True)
         part = output.with_suffix(".fmu.part")
         with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
-            zout.writestr("modelDescription.xml", bus_model_description(zin.read("modelDescription.xml")))
+            md = bus_model_description(zin.read("modelDescription.xml"))
+            compile_shim(shim, md)
+            zout.writestr("modelDescription.xml", md)
             for info in zin.infolist():
                 if info.filename != "modelDescription.xml" and not info.filename.startswith("binaries/") \
                         and "__pycache__" not in info.filename:
