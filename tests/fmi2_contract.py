@@ -14,7 +14,7 @@ It runs in child processes (a crash or a hang is then a finding, not the end of 
 
     python tests/fmi2_contract.py batch FMU N TRACE      N sequences; prints one JSON summary line
     python tests/fmi2_contract.py replay FMU TRACE K     sequence K of a trace again, alone
-    python tests/fmi2_contract.py memory FMU N           N sequences; RSS growth per sequence
+    python tests/fmi2_contract.py memory FMU TRACE       the trace's sequences replayed in one process: memory
 
 Every call is appended to TRACE (a JSON line, flushed) before it is made, so the sequence a crashed
 batch was in can be named and replayed.
@@ -287,6 +287,16 @@ class ContractMachine(StateRules, RuleBasedStateMachine):
         if status == OK and (not cats or "logStatusError" in cats or "logAll" in cats):
             slot.quiet = not on
 
+    @rule()
+    def platform_and_version(self):
+        """fmi2GetTypesPlatform and fmi2GetVersion, allowed in every state, with or without an instance."""
+        self._log("platform_and_version")
+        for call, want in (("fmi2GetTypesPlatform", b"default"), ("fmi2GetVersion", b"2.0")):
+            TALLY.calls[call] += 1
+            got = self.t.binary.f[call]()
+            if got != want:
+                self._fail(f"{call} returned {got!r}, not {want!r}")
+
     @invariant()
     def instances_alive(self):
         for slot in self.slots:
@@ -340,25 +350,44 @@ def _rss_kb() -> float:
     return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024
 
 
-def memory(fmu: str, n: int) -> dict:
-    """Memory over n sequences in one process (after 100 to warm up): the resident set's growth per
-    instance made; then, over n // 4 more with tracemalloc on, the Python heap's."""
+def _replay_all(machine_cls, sequences: list[list]) -> None:
+    for steps in sequences:
+        m = machine_cls()
+        try:
+            for call, args in steps:
+                getattr(m, call)(*[float(x) if isinstance(x, str) and x in ("nan", "inf", "-inf") else x for x in args])
+        finally:
+            m.teardown()
+
+
+def memory(fmu: str, trace: str) -> dict:
+    """Memory over the sequences of a batch's trace, replayed one after another in this process (no
+    hypothesis, whose own records grow with every example): the resident set's growth per instance
+    made after the first 100 sequences, then the Python heap's (tracemalloc) over them once more."""
     import gc
     import tracemalloc
 
-    warm = run_batch(fmu, 100, None)
+    sequences: list[list] = []  # each "sequence" line starts one (the numbers restart in every batch)
+    for line in Path(trace).read_text().splitlines():
+        _, call, args = json.loads(line)
+        if call == "sequence":
+            sequences.append([])
+        elif sequences:
+            sequences[-1].append((call, args))
+    machine = configure(fmu)
+    _replay_all(machine, sequences[:100])
     gc.collect()
     r0, i0 = _rss_kb(), TALLY.instances
-    out = run_batch(fmu, n, None)
+    _replay_all(machine, sequences[100:])
     gc.collect()
     rss, inst = _rss_kb() - r0, TALLY.instances - i0
     tracemalloc.start()
     p0, i1 = tracemalloc.get_traced_memory()[0], TALLY.instances
-    heap = run_batch(fmu, max(n // 4, 1), None)
+    _replay_all(machine, sequences[100:])
     gc.collect()
-    out.update(rss_growth_kb=rss, instances=inst, python_growth_kb=(tracemalloc.get_traced_memory()[0] - p0) / 1024,
-               python_instances=TALLY.instances - i1, warm_failure=warm["failure"] or heap["failure"])
-    return out
+    return {"sequences": len(sequences) - 100, "calls": sum(TALLY.calls.values()), "rss_growth_kb": rss, "instances": inst,
+            "python_growth_kb": (tracemalloc.get_traced_memory()[0] - p0) / 1024, "python_instances": TALLY.instances - i1,
+            "failure": TALLY.mismatches[0] if TALLY.mismatches else None}
 
 
 if __name__ == "__main__":
@@ -368,7 +397,7 @@ if __name__ == "__main__":
     elif mode == "replay":
         result = replay(sys.argv[2], sys.argv[3], int(sys.argv[4]))
     elif mode == "memory":
-        result = memory(sys.argv[2], int(sys.argv[3]))
+        result = memory(sys.argv[2], sys.argv[3])
     else:
         raise SystemExit(f"unknown mode {mode}")
     print(json.dumps(result), flush=True)

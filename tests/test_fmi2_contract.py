@@ -90,18 +90,22 @@ def test_random_call_sequences_keep_the_contract(contract_fmus, name, tmp_path):
 
 
 @pytest.mark.slow
-def test_memory_stays_bounded_over_a_thousand_sequences(contract_fmus):
-    """1,000 sequences in one process (after 100 to warm up). Memory grows with the instances made, not
-    with the calls: pythonfmu 0.7.0 keeps each instance's class alive (7.9 kB of Python objects per
-    fmi2Instantiate, the same with and without FMU states, measured with tracemalloc: the floor of any
-    pythonfmu FMU). So the Python heap may grow by at most 10 kB per instance, and the resident set
-    (which adds the allocator's fragmentation of the freed states and steps) by at most 64 kB."""
-    r = child("memory", str(contract_fmus["tube"]), "1000", timeout=1800)
-    assert not r.get("crash") and r["failure"] is None and r["warm_failure"] is None, r
+def test_memory_stays_bounded_over_a_thousand_sequences(contract_fmus, tmp_path):
+    """1,100 random sequences, recorded, then replayed one after another in one process (hypothesis's own
+    records, which grow with every example, are not in it): after the first 100, memory grows with the
+    instances made, not with the calls. pythonfmu 0.7.0 keeps each instance's class alive (7.9 kB of
+    Python objects per fmi2Instantiate, with and without FMU states: the floor of any pythonfmu FMU).
+    So the Python heap may grow by at most 10 kB per instance, and the resident set by at most 32 kB."""
+    trace = tmp_path / "trace.jsonl"
+    for _ in range(8):  # batches appended to one trace until it holds 1,100 sequences
+        r = child("batch", str(contract_fmus["tube"]), str(BATCH), str(trace))
+        assert not r.get("crash") and r["failure"] is None, r
+    r = child("memory", str(contract_fmus["tube"]), str(trace), timeout=1800)
+    assert not r.get("crash") and r["failure"] is None and r["sequences"] >= 1000, r
     rss, heap = r["rss_growth_kb"] / max(r["instances"], 1), r["python_growth_kb"] / max(r["python_instances"], 1)
-    print(f"\nmemory: {r['sequences']} sequences, {r['calls']} calls, {r['instances']} instances: resident "
+    print(f"\nmemory: {r['sequences']} sequences replayed, {r['instances']} instances: resident "
           f"+{r['rss_growth_kb']:.0f} kB ({rss:.1f} kB per instance); Python heap {heap:.2f} kB per instance")
-    assert heap <= 10.0 and rss <= 64.0, r
+    assert heap <= 10.0 and rss <= 32.0, r
 
 
 #: sequences that failed once (each found by the random sequences), replayed as they were found
