@@ -33,7 +33,7 @@ from pathlib import Path
 from fmi2_binary import DISCARD, ERROR, FATAL, OK, Instance
 from fmi2_oracle import ALLOWED, NOT_PROVIDED, expected
 from fmi2_state_rules import StateRules
-from fmi2_target import TALLY, Slot, Target, set_validity, start_value
+from fmi2_target import TALLY, Slot, Target, replay_all, rss_kb, set_validity, start_value
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
@@ -346,20 +346,6 @@ def replay(fmu: str, trace: str, k: int) -> dict:
     return {"sequence": k, "calls": sum(1 for s in steps if s[0] == k) - 1, "failure": failure}
 
 
-def _rss_kb() -> float:
-    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024
-
-
-def _replay_all(machine_cls, sequences: list[list]) -> None:
-    for steps in sequences:
-        m = machine_cls()
-        try:
-            for call, args in steps:
-                getattr(m, call)(*[float(x) if isinstance(x, str) and x in ("nan", "inf", "-inf") else x for x in args])
-        finally:
-            m.teardown()
-
-
 def memory(fmu: str, trace: str) -> dict:
     """Memory over the sequences of a batch's trace, replayed one after another in this process (no
     hypothesis, whose own records grow with every example): the resident set's growth per instance
@@ -375,15 +361,15 @@ def memory(fmu: str, trace: str) -> dict:
         elif sequences:
             sequences[-1].append((call, args))
     machine = configure(fmu)
-    _replay_all(machine, sequences[:100])
+    replay_all(machine, sequences[:100])
     gc.collect()
-    r0, i0 = _rss_kb(), TALLY.instances
-    _replay_all(machine, sequences[100:])
+    r0, i0 = rss_kb(), TALLY.instances
+    replay_all(machine, sequences[100:])
     gc.collect()
-    rss, inst = _rss_kb() - r0, TALLY.instances - i0
+    rss, inst = rss_kb() - r0, TALLY.instances - i0
     tracemalloc.start()
     p0, i1 = tracemalloc.get_traced_memory()[0], TALLY.instances
-    _replay_all(machine, sequences[100:])
+    replay_all(machine, sequences[100:])
     gc.collect()
     return {"sequences": len(sequences) - 100, "calls": sum(TALLY.calls.values()), "rss_growth_kb": rss, "instances": inst,
             "python_growth_kb": (tracemalloc.get_traced_memory()[0] - p0) / 1024, "python_instances": TALLY.instances - i1,

@@ -3,6 +3,7 @@ the FMU's binary and variables, the project's rule for setting a variable, the t
 from __future__ import annotations
 
 import math
+import os
 from collections import Counter
 from pathlib import Path
 
@@ -76,4 +77,20 @@ class Slot:
         self.quiet = False  # the master switched the error messages off
 
 
-__all__ = ["OUTPUTS_READ", "Slot", "TALLY", "Tally", "Target", "set_validity", "start_value"]
+def rss_kb() -> float:
+    """The resident set of this process, kB."""
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024
+
+
+def replay_all(machine_cls, sequences: list[list]) -> None:
+    """Run recorded sequences ([(rule, args), ...] each) one after another, each in a new machine."""
+    for steps in sequences:
+        m = machine_cls()
+        try:
+            for call, args in steps:
+                getattr(m, call)(*[float(x) if isinstance(x, str) and x in ("nan", "inf", "-inf") else x for x in args])
+        finally:
+            m.teardown()
+
+
+__all__ = ["OUTPUTS_READ", "Slot", "TALLY", "Tally", "Target", "replay_all", "rss_kb", "set_validity", "start_value"]
