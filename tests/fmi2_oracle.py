@@ -49,56 +49,36 @@ def _row(name: str) -> str:
     return f"FMI 2.0.4 section 4.2.4, table row {name}"
 
 
-#: the states in which each fmi2 function may be called
-ALLOWED: dict[str, Rule] = {
-    "fmi2GetTypesPlatform": Rule(frozenset(STATES) - {"fatal"}, _row("fmi2GetTypesPlatform, fmi2GetVersion")),
-    "fmi2GetVersion": Rule(frozenset(STATES) - {"fatal"}, _row("fmi2GetTypesPlatform, fmi2GetVersion")),
-    "fmi2SetDebugLogging": Rule(_ALIVE | {"stepInProgress"}, _row("fmi2SetDebugLogging")),
-    "fmi2Instantiate": Rule(frozenset({"start"}), _row("fmi2Instantiate")),
-    "fmi2FreeInstance": Rule(_ALIVE, _row("fmi2FreeInstance")),
-    "fmi2SetupExperiment": Rule(frozenset({"instantiated"}), _row("fmi2SetupExperiment")),
-    "fmi2EnterInitializationMode": Rule(frozenset({"instantiated"}), _row("fmi2EnterInitializationMode")),
-    "fmi2ExitInitializationMode": Rule(frozenset({"initializationMode"}), _row("fmi2ExitInitializationMode")),
-    "fmi2Terminate": Rule(frozenset({"stepComplete", "stepFailed"}), _row("fmi2Terminate")),
-    "fmi2Reset": Rule(_ALIVE, _row("fmi2Reset")),
-    "fmi2GetReal": Rule(_INSPECT, _row("fmi2GetReal, fmi2GetInteger, fmi2GetBoolean, fmi2GetString")),
-    "fmi2GetInteger": Rule(_INSPECT, _row("fmi2GetReal, fmi2GetInteger, fmi2GetBoolean, fmi2GetString")),
-    "fmi2GetBoolean": Rule(_INSPECT, _row("fmi2GetReal, fmi2GetInteger, fmi2GetBoolean, fmi2GetString")),
-    "fmi2GetString": Rule(_INSPECT, _row("fmi2GetReal, fmi2GetInteger, fmi2GetBoolean, fmi2GetString")),
-    # "fmi2SetReal, ...": instantiated (variables with initial exact/approx), initializationMode,
-    # stepComplete (inputs and tunable parameters)
-    "fmi2SetReal": Rule(frozenset({"instantiated", "initializationMode", "stepComplete"}),
-                        _row("fmi2SetReal, fmi2SetInteger, fmi2SetBoolean, fmi2SetString")),
-    "fmi2SetInteger": Rule(frozenset({"instantiated", "initializationMode", "stepComplete"}),
-                           _row("fmi2SetReal, fmi2SetInteger, fmi2SetBoolean, fmi2SetString")),
-    "fmi2SetBoolean": Rule(frozenset({"instantiated", "initializationMode", "stepComplete"}),
-                           _row("fmi2SetReal, fmi2SetInteger, fmi2SetBoolean, fmi2SetString")),
-    "fmi2SetString": Rule(frozenset({"instantiated", "initializationMode", "stepComplete"}),
-                          _row("fmi2SetReal, fmi2SetInteger, fmi2SetBoolean, fmi2SetString")),
-    "fmi2GetFMUstate": Rule(_ALIVE, _row("fmi2GetFMUstate, fmi2SetFMUstate, fmi2FreeFMUstate")),
-    "fmi2SetFMUstate": Rule(_ALIVE, _row("fmi2GetFMUstate, fmi2SetFMUstate, fmi2FreeFMUstate")),
-    "fmi2FreeFMUstate": Rule(_ALIVE, _row("fmi2GetFMUstate, fmi2SetFMUstate, fmi2FreeFMUstate")),
-    "fmi2SerializedFMUstateSize": Rule(_ALIVE, _row("fmi2SerializedFMUstateSize, fmi2SerializeFMUstate, fmi2DeSerializeFMUstate")),
-    "fmi2SerializeFMUstate": Rule(_ALIVE, _row("fmi2SerializedFMUstateSize, fmi2SerializeFMUstate, fmi2DeSerializeFMUstate")),
-    "fmi2DeSerializeFMUstate": Rule(_ALIVE, _row("fmi2SerializedFMUstateSize, fmi2SerializeFMUstate, fmi2DeSerializeFMUstate")),
-    "fmi2GetDirectionalDerivative": Rule(_INSPECT, _row("fmi2GetDirectionalDerivative")),
-    "fmi2SetRealInputDerivatives": Rule(frozenset({"instantiated", "initializationMode", "stepComplete"}),
-                                        _row("fmi2SetRealInputDerivatives")),
-    "fmi2GetRealOutputDerivatives": Rule(frozenset({"stepComplete", "stepFailed", "stepCanceled", "terminated", "error"}),
-                                         _row("fmi2GetRealOutputDerivatives")),
-    "fmi2DoStep": Rule(frozenset({"stepComplete"}), _row("fmi2DoStep")),
-    "fmi2CancelStep": Rule(frozenset({"stepInProgress"}), _row("fmi2CancelStep")),
-    "fmi2GetStatus": Rule(frozenset({"stepComplete", "stepInProgress", "stepFailed", "terminated"}),
-                          _row("fmi2GetStatus, fmi2GetRealStatus, fmi2GetIntegerStatus, fmi2GetBooleanStatus, fmi2GetStringStatus")),
-    "fmi2GetRealStatus": Rule(frozenset({"stepComplete", "stepInProgress", "stepFailed", "terminated"}),
-                              _row("fmi2GetStatus, fmi2GetRealStatus, ...")),
-    "fmi2GetIntegerStatus": Rule(frozenset({"stepComplete", "stepInProgress", "stepFailed", "terminated"}),
-                                 _row("fmi2GetStatus, fmi2GetRealStatus, ...")),
-    "fmi2GetBooleanStatus": Rule(frozenset({"stepComplete", "stepInProgress", "stepFailed", "terminated"}),
-                                 _row("fmi2GetStatus, fmi2GetRealStatus, ...")),
-    "fmi2GetStringStatus": Rule(frozenset({"stepComplete", "stepInProgress", "stepFailed", "terminated"}),
-                                _row("fmi2GetStatus, fmi2GetRealStatus, ...")),
-}
+_SETTABLE = frozenset({"instantiated", "initializationMode", "stepComplete"})
+_STATUS = frozenset({"stepComplete", "stepInProgress", "stepFailed", "terminated"})
+
+#: the rows of the standard's table: (the functions of the row, the states in which they may be called)
+_ROWS: tuple[tuple[tuple[str, ...], frozenset], ...] = (
+    (("fmi2GetTypesPlatform", "fmi2GetVersion"), frozenset(STATES) - {"fatal"}),
+    (("fmi2SetDebugLogging",), _ALIVE | {"stepInProgress"}),
+    (("fmi2Instantiate",), frozenset({"start"})),
+    (("fmi2FreeInstance",), _ALIVE),
+    (("fmi2SetupExperiment",), frozenset({"instantiated"})),
+    (("fmi2EnterInitializationMode",), frozenset({"instantiated"})),
+    (("fmi2ExitInitializationMode",), frozenset({"initializationMode"})),
+    (("fmi2Terminate",), frozenset({"stepComplete", "stepFailed"})),
+    (("fmi2Reset",), _ALIVE),
+    (("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString"), _INSPECT),
+    # instantiated (variables with initial exact/approx), initializationMode, stepComplete (inputs and
+    # tunable parameters)
+    (("fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString"), _SETTABLE),
+    (("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate"), _ALIVE),
+    (("fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate"), _ALIVE),
+    (("fmi2GetDirectionalDerivative",), _INSPECT),
+    (("fmi2SetRealInputDerivatives",), _SETTABLE),
+    (("fmi2GetRealOutputDerivatives",), frozenset({"stepComplete", "stepFailed", "stepCanceled", "terminated", "error"})),
+    (("fmi2DoStep",), frozenset({"stepComplete"})),
+    (("fmi2CancelStep",), frozenset({"stepInProgress"})),
+    (("fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus", "fmi2GetBooleanStatus", "fmi2GetStringStatus"), _STATUS),
+)
+
+#: the states in which each fmi2 function may be called, with the row of the table that says so
+ALLOWED: dict[str, Rule] = {f: Rule(states, _row(", ".join(funcs))) for funcs, states in _ROWS for f in funcs}
 
 #: calls the FMU does not provide (capability flags false in its modelDescription): refused wherever
 #: they are allowed
