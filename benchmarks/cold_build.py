@@ -42,8 +42,19 @@ elif what == "jacobian":
     build_library(N, ("transverse", "damping"))
     t0 = time.perf_counter()
     folder = build_jacobian_library(N, ("transverse", "damping"))
-else:
+elif what == "fmu":
     folder = build_library(N, ("transverse", "damping"), jacobian=True)
+else:  # the native FMU, linux64: cold (model, its objects, the engine) then warm (everything cached)
+    import tempfile
+    from pathlib import Path
+    from miura_fmu.fmu.builder import build_fmu
+    out = Path(tempfile.mkdtemp()) / "Native.fmu"
+    build_fmu("paper-nominal", {"N": N, "t_end": 0.1}, out, native=True)
+    wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    build_fmu("paper-nominal", {"N": N, "t_end": 0.1}, out, native=True)
+    print(json.dumps({"wall": wall, "warm": time.perf_counter() - t0}))
+    sys.exit(0)
 wall = time.perf_counter() - t0
 meta = json.loads((folder / "meta.json").read_text())
 print(json.dumps({"wall": wall, **{k: meta.get(k) for k in ("time_symbolic", "time_codegen", "time_compile", "compile_seconds")}}))
@@ -86,8 +97,16 @@ def main(argv=None) -> int:
     for N in Ns:
         for what, item in (("model", "cold build: model library, no Jacobian (in process)"),
                            ("jacobian", "cold build: the Jacobian library (rodas4, first use)"),
-                           ("fmu", "cold build: model library with the Jacobian (the FMU's)")):
+                           ("fmu", "cold build: model library with the Jacobian (the FMU's)"),
+                           ("native", "cold build: the native FMU (linux64; model, objects, engine)")):
             r = cold(N, what)
+            if what == "native":
+                print(f"N = {N:2d} native  : {r['wall']:6.1f} s cold, {r['warm']:.1f} s warm (build_fmu --native, "
+                      "t_end 0.1 s)", flush=True)
+                rows += [{"item": item, "N": N, "seconds": round(r["wall"], 3)},
+                         {"item": "warm build: the native FMU (linux64, everything cached)", "N": N,
+                          "seconds": round(r["warm"], 3)}]
+                continue
             slowest = max((r.get("compile_seconds") or {}).items(), key=lambda kv: kv[1], default=("", 0.0))
             print(f"N = {N:2d} {what:8s}: {r['wall']:6.1f} s wall (symbolic {r['time_symbolic'] or 0:.1f} s, codegen "
                   f"{r['time_codegen'] or 0:.1f} s, compile {r['time_compile'] or 0:.1f} s; slowest unit {slowest[0]} "

@@ -18,12 +18,16 @@ Rows (paper-nominal, t_end 6 s, dopri5 rtol 1e-8; wall times are the minimum ove
   and tip_y (median of single timed pairs at t = 5..6 s, where the integrator's steps are about
   10 ms), and the same for a trivial pythonfmu FMU (two outputs, do_step sets one): the floor of any
   pythonfmu FMU;
-- RSS growth per fmi2Instantiate / 5 steps / fmi2FreeInstance cycle, for both FMUs in this process
+- the native FMU (the FMU engine in C, `build_fmu(..., native=True)`) under FMPy at 1 ms, its round trip,
+  and in a plain C host with no Python (tests/native_host.c, compiled here with gcc): the loop's time
+  against the dense baseline and per communication step beyond it;
+- RSS growth per fmi2Instantiate / 5 steps / fmi2FreeInstance cycle, for the FMUs in this process
   (after 20 warm-up cycles; /proc/self/statm).
 
 Work counts (solver steps, RHS evaluations) come from the FMU state's carry buffer and from
 `SimulationResult.stats`. Goals (issue 13): FMU at 1 ms <= 2x the dense baseline; round trip <= 8 us;
-boom with an input change every step <= 8 us per step beyond the integration. `--quick` (1 repeat,
+boom with an input change every step <= 8 us per step beyond the integration; (issue 20) the native FMU in
+the C host <= 1.1x the dense baseline with equal work counts, <= 0.5 us per step beyond the integration. `--quick` (1 repeat,
 the boom over 0.2 s) is what CI runs.
 """
 from __future__ import annotations
@@ -32,7 +36,6 @@ import argparse
 import csv
 import dataclasses
 import gc
-import json
 import math
 import os
 import statistics
@@ -48,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from miura_fmu.fmu.builder import build_fmu, run_pythonfmu, state_payload
+from miura_fmu.fmu.builder import build_fmu, run_pythonfmu, state_contents
 from miura_fmu.runtime import CompiledModel
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import initial_state, model_library, simulate
@@ -78,7 +81,7 @@ class Unpacked:
 def work(s: FMU2Slave) -> dict:
     """Solver steps and RHS evaluations so far, from the FMU state's carry buffer."""
     state = s.getFMUstate()
-    carry = json.loads(state_payload(s.serializeFMUstate(state)).decode())["carry"]
+    carry = state_contents(s.serializeFMUstate(state))["carry"]
     s.freeFMUstate(state)
     sc = load_scene("paper-nominal")  # the compiled solver's carry fields (one layout for every model)
     c = dict(zip(CompiledModel.load(model_library(sc.params.N, sc.effects)).layout.carry, carry))
@@ -186,6 +189,24 @@ def build_trivial(folder: Path) -> Path:
     return run_pythonfmu(script, folder)
 
 
+HOST_C = Path(__file__).resolve().parent.parent / "tests" / "native_host.c"
+
+
+def c_host_run(fmu: Unpacked, folder: Path, t_end: float, h: float) -> float:
+    """The stepping loop's seconds of the plain C host (tests/native_host.c, no Python in its process) on the
+    native FMU: fmi2DoStep + fmi2GetReal of tip_x and tip_y per step."""
+    import re
+    import subprocess
+
+    exe = folder / "native_host"
+    if not exe.exists():
+        subprocess.run(["gcc", "-O2", "-o", str(exe), str(HOST_C), "-ldl"], check=True)
+    lib = Path(fmu.dir) / "binaries" / "linux64" / "MiuraTube.so"
+    out = subprocess.run([str(exe), str(lib), fmu.md.guid, "file:///nowhere", repr(t_end), repr(h), str(fmu.vr["tip_x"]),
+                          str(fmu.vr["tip_y"])], capture_output=True, text=True, check=True, env={"PATH": "/usr/bin:/bin"})
+    return float(re.search(r"seconds (\S+)", out.stdout).group(1))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1 repeat, the boom over 0.2 s (CI)")
@@ -203,6 +224,7 @@ def main(argv=None) -> int:
         boom_scene = load_scene("boom-on-spacecraft")
         boom = Unpacked(build_fmu("boom-on-spacecraft", {"t_end": t_boom}, tmp / "Boom.fmu"))
         trivial = Unpacked(build_trivial(tmp))
+        native = Unpacked(build_fmu("paper-nominal", output=tmp / "Native.fmu", native=True))
         sc = load_scene("paper-nominal")
         best: dict[str, tuple] = {}
 
@@ -227,8 +249,13 @@ def main(argv=None) -> int:
             keep("boom_in", wall, w)
             keep("rt", round_trip(nominal, outputs, 5.0, 1000), {})
             keep("rt_trivial", round_trip(trivial, ["a", "b"], 0.0, 1000), {})
+            wall, w, Y = fmu_run(native, 1e-3, t_end, outputs)
+            keep("native", wall, w, Y)
+            keep("native_host", c_host_run(native, tmp, t_end, 1e-3), w)
+            keep("rt_native", round_trip(native, outputs, 5.0, 1000), {})
         cycles = 50 if args.quick else 200
-        rss = {"MiuraTube": rss_per_cycle(nominal, cycles), "trivial": rss_per_cycle(trivial, cycles)}
+        rss = {"MiuraTube": rss_per_cycle(nominal, cycles), "trivial": rss_per_cycle(trivial, cycles),
+               "native": rss_per_cycle(native, cycles)}
 
     ref = best["dense"][2]
     w_dense = best["dense"][0]
@@ -253,7 +280,14 @@ def main(argv=None) -> int:
     row(f"boom in process, stopping at every 1 ms ({t_boom:g} s)", "boom_in", n_comm=n_boom)
     row(f"boom FMU, base_acc_x new every 1 ms step ({t_boom:g} s)", "boom_fmu", "boom in process", best["boom_in"][0],
         n_boom, f"{per_step_boom * 1e6:.1f} us per step beyond the integration")
+    rn = row("native FMU via FMPy, 1 ms steps", "native", "dense", w_dense, 6000)
+    rh = row("native FMU in the C host (no Python), 1 ms steps", "native_host", "dense", w_dense, 6000,
+             "work counts: the native FMU's under FMPy (the same engine and steps)")
+    per_step_host = (rh["wall_s"] - w_dense) / 6000
     rt, rt0 = best["rt"][0], best["rt_trivial"][0]
+    rows.append({"run": "round trip of the native FMU via FMPy: doStep 1 ms + getReal", "wall_s": best["rt_native"][0],
+                 "steps": "", "rhs_evaluations": "", "communication_steps": "", "ratio": best["rt_native"][0] / rt0,
+                 "baseline": "trivial pythonfmu FMU", "note": ""})
     rows.append({"run": "round trip: doStep 1 ms (interpolant) + getReal tip_x, tip_y", "wall_s": rt, "steps": "",
                  "rhs_evaluations": "", "communication_steps": "", "ratio": rt / rt0, "baseline": "trivial FMU",
                  "note": ""})
@@ -278,9 +312,14 @@ def main(argv=None) -> int:
     print(f"FMU 1 ms beyond the dense baseline: {(r1['wall_s'] - w_dense) / 6000 * 1e6:.1f} us per communication step")
     goals = [("FMU at 1 ms <= 2x the dense baseline", r1["ratio"] <= 2.0),
              ("round trip <= 8 us", rt <= 8e-6),
-             ("boom, input new every step: <= 8 us per step beyond the integration", per_step_boom <= 8e-6)]
+             ("boom, input new every step: <= 8 us per step beyond the integration", per_step_boom <= 8e-6),
+             ("native FMU in the C host <= 1.1x the dense baseline, equal work counts", rh["ratio"] <= 1.1
+              and rn["steps"] == int(best["dense"][1]["steps"])),
+             ("native FMU in the C host: <= 0.5 us per step beyond the integration", per_step_host <= 0.5e-6)]
+    print(f"native FMU in the C host beyond the dense baseline: {per_step_host * 1e6:.2f} us per communication step")
     for text, ok in goals:
         print(f"goal {text}: {'met' if ok else 'NOT met'}")
+    err["native"] = float(np.max(np.abs(best["native"][2][:, 0] - ref.tip_x[1:])))
     if max(err.values()) > 1e-9:
         print(f"FMU and in-process dense differ by {max(err.values()):.3g} m (> 1e-9 m)")
         return 1

@@ -17,7 +17,6 @@ rows (through miura_fmu.tables, 6 significant digits).
 """
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 import time
@@ -234,7 +233,7 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from miura_fmu.fmu.builder import build_fmu, state_payload
+    from miura_fmu.fmu.builder import build_fmu, state_contents
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -270,7 +269,7 @@ def fmu_rows(scene_name, scene, ref, comm_steps, repeats, build_rows):
                     Y[k + 1] = s.getReal(outs)
                 w = time.perf_counter() - t1
                 state = s.getFMUstate()
-                carry = json.loads(state_payload(s.serializeFMUstate(state)).decode())["carry"]
+                carry = state_contents(s.serializeFMUstate(state))["carry"]
                 s.freeFMUstate(state)
                 s.terminate()
                 s.freeInstance()

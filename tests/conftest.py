@@ -47,3 +47,13 @@ def short_fmus(tmp_path_factory) -> dict[str, Path]:
                                                   effects=("transverse", "damping", "tip_load"),
                                                   inputs={"tip_force_x": ((0.0, 0.0),)}), output=d / "push.fmu"),
     }
+
+
+@pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The native FMUs (the FMU engine in C, no Python at run time) of the short nominal and boom scenes."""
+    from miura_fmu.fmu.builder import build_fmu
+
+    d = tmp_path_factory.mktemp("native")
+    return {"nominal": build_fmu("paper-nominal", {"t_end": 1.0}, d / "nominal.fmu", native=True),
+            "boom": build_fmu("boom-on-spacecraft", {"t_end": 1.0}, d / "boom.fmu", native=True)}

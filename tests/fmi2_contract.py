@@ -24,7 +24,6 @@ from __future__ import annotations
 import ctypes as C
 import json
 import math
-import os
 import sys
 import threading
 import traceback
@@ -387,6 +386,3 @@ if __name__ == "__main__":
     else:
         raise SystemExit(f"unknown mode {mode}")
     print(json.dumps(result), flush=True)
-    # leave without the exit handlers: pythonfmu 0.7.0's library finalizer can corrupt the heap at exit
-    # (docs/hard-cases.md); the result is printed already
-    os._exit(0)

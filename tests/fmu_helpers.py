@@ -149,7 +149,7 @@ def child_memory(paths: dict, cycles: int, warm: int) -> None:
         gc.collect()
         r1 = rss_mb()
         alive = sum(1 for o in gc.get_objects()
-                    if type(o).__name__ in ("MiuraTube", "MiuraTubeEngine", "Fmi2Adapter", "Stepper"))
+                    if type(o).__name__ in ("MiuraTube", "EngineSlave"))
         workspaces = sum(1 for o in gc.get_objects() if type(o).__name__ == "Instance" and getattr(o, "_ws", None))
         classes = sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__name__ == "MiuraTube")
         print(json.dumps({"fmu": output, "rss_before": r0, "rss_after": r1, "tips": len(tips), "alive": alive,

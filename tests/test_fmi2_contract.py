@@ -1,5 +1,5 @@
 """The FMI 2.0 contract under random call sequences, for every FMU the project builds (the tube's, with
-and without inputs, and the spacecraft bus of the SSP system).
+and without inputs, pythonfmu and native, and the spacecraft bus of the SSP system).
 
 Random sequences (tests/fmi2_contract.py, hypothesis stateful testing) run in batches in child
 processes; every call is checked against the oracle (tests/fmi2_oracle.py: the standard's state table
@@ -31,11 +31,12 @@ TIME_LIMIT = 600  # s per batch: longer is a hang
 
 
 @pytest.fixture(scope="session")
-def contract_fmus(short_fmus, tmp_path_factory) -> dict[str, Path]:
+def contract_fmus(short_fmus, native_fmus, tmp_path_factory) -> dict[str, Path]:
     from miura_fmu.fmu.ssp import build_bus_fmu
 
     return {"tube": short_fmus["nominal"], "tube with inputs": short_fmus["boom"],
-            "bus": build_bus_fmu(tmp_path_factory.mktemp("bus") / "BusBody.fmu")}
+            "bus": build_bus_fmu(tmp_path_factory.mktemp("bus") / "BusBody.fmu"),
+            "native tube": native_fmus["nominal"], "native tube with inputs": native_fmus["boom"]}
 
 
 def child(*args: str, timeout: float = TIME_LIMIT) -> dict:
@@ -69,7 +70,7 @@ def test_the_oracle_covers_every_function_of_a_co_simulation_fmu():
     assert {s for r in ALLOWED.values() for s in r.states} <= set(STATES)
 
 
-@pytest.mark.parametrize("name", ["tube", "tube with inputs", "bus"])
+@pytest.mark.parametrize("name", ["tube", "tube with inputs", "bus", "native tube", "native tube with inputs"])
 def test_random_call_sequences_keep_the_contract(contract_fmus, name, tmp_path):
     fmu = contract_fmus[name]
     done, calls, refused, n = 0, 0, {}, 0
@@ -147,9 +148,14 @@ REGRESSIONS = {
 }
 
 
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
 @pytest.mark.parametrize("name", sorted(REGRESSIONS))
-def test_regression_examples(contract_fmus, name, tmp_path):
+def test_regression_examples(contract_fmus, name, native, tmp_path):
     fmu, steps = REGRESSIONS[name]
+    if native:
+        if fmu != "tube":
+            pytest.skip("the example is of the bus")
+        fmu = "native tube"
     trace = tmp_path / "trace.jsonl"
     trace.write_text("".join(json.dumps([1, call, args]) + "\n" for call, args in steps))
     r = child("replay", str(contract_fmus[fmu]), str(trace), "1", timeout=120)

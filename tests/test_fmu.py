@@ -321,9 +321,9 @@ def test_fmu_contents(fmu_path, reference):
         names = set(z.namelist())
         assert {"documentation/index.html", "model.png", "documentation/model.png",
                 f"documentation/{MODEL_IDENTIFIER}_ref.csv", f"documentation/{MODEL_IDENTIFIER}_ref.opt",
-                "resources/model/libmiura.so", "resources/model/meta.json",
+                "resources/model/libmiura_fmu.so",
                 "resources/miura_fmu/__init__.py", "resources/miura_fmu/runtime/library.py",
-                "resources/miura_fmu/runtime/params.py", "resources/miura_fmu/runtime/tube_fmu.py",
+                "resources/miura_fmu/runtime/params.py", "resources/miura_fmu/runtime/fmu_engine.py",
                 f"binaries/linux64/{MODEL_IDENTIFIER}.so"} <= names
         assert z.read("model.png")[:8] == b"\x89PNG\r\n\x1a\n" and len(z.read("model.png")) > 20_000
         index = z.read("documentation/index.html").decode()
@@ -350,13 +350,8 @@ def test_runs_where_casadi_cannot_be_imported(fmu_path, reference, tmp_path):
         mod = sys.modules["miura_tube_slave"]
         assert mod.TubeParameters.__module__ == "miura_fmu.runtime.params", mod.TubeParameters.__module__
         # the run time the FMU ships, not the checkout's (which this interpreter cannot import)
-        assert "/resources/miura_fmu/runtime/" in sys.modules["miura_fmu.runtime.tube_fmu"].__file__
+        assert "/resources/miura_fmu/runtime/" in sys.modules["miura_fmu.runtime.fmu_engine"].__file__
         print(repr(float(r["tip_x"][-1])), len(r))
-        # leave without the exit handlers: pythonfmu 0.7.0's library finalizer can corrupt the heap at
-        # exit (docs/hard-cases.md); the result is printed already
-        import os
-        sys.stdout.flush()
-        os._exit(0)
     """)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     tip, n = proc.stdout.split()[-2:]

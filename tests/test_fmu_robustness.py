@@ -368,10 +368,3 @@ if __name__ == "__main__":
         child_memory(paths, int(sys.argv[3]), int(sys.argv[4]))
     else:
         raise SystemExit(f"unknown mode {mode}")
-    # Every result is printed: leave without the process's exit handlers. pythonfmu 0.7.0's library
-    # finalizer (finalizePythonInterpreter) reads its interpreter state after a static destructor has
-    # freed it (valgrind: invalid reads at exit, with this code as before it); with several FMUs loaded
-    # that can corrupt the heap and abort the process after the last case (docs/hard-cases.md). A crash
-    # during a case still kills the child before its result is printed, which fails the tests.
-    sys.stdout.flush()
-    os._exit(0)

@@ -21,7 +21,6 @@ rules tested here:
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 
 import numpy as np
@@ -30,7 +29,7 @@ import pytest
 from fmpy import read_model_description  # noqa: E402
 from fmu_helpers import carry_layout, close, open_slave  # noqa: E402
 
-from miura_fmu.fmu.builder import build_fmu, state_payload  # noqa: E402
+from miura_fmu.fmu.builder import build_fmu, state_contents  # noqa: E402
 from miura_fmu.runtime import SolverOptions  # noqa: E402
 from miura_fmu.runtime.library import monitor_columns  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
@@ -59,7 +58,7 @@ def fmus(tmp_path_factory):
 def solver_state(s) -> dict:
     """The FMU state as serialized: the integrator's carry (work counts, lead point, monitors)."""
     st = s.getFMUstate()
-    data = json.loads(state_payload(s.serializeFMUstate(st)).decode())
+    data = state_contents(s.serializeFMUstate(st))
     s.freeFMUstate(st)
     c = np.array(data["carry"])
     layout = carry_layout()  # the compiled solver's names of the carry fields and monitors

@@ -24,6 +24,7 @@ no casadi, no compiler. Linux x86-64 only (the model library is compiled for the
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -37,31 +38,12 @@ from xml.etree import ElementTree as ET
 from .. import runtime
 from ..scenes import Scene, load_scene
 from .documentation import MODEL_IDENTIFIER, draw_model_png, write_index_html, write_reference
-from ..runtime.variables import STATE_PARAMETERS
+from .model_description import FmuBuildError, fix_model_description, model_description, output_dependencies, variable_unit
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = HERE.parent
 ROOT = PACKAGE.parent
 SLAVE_MODULE = "miura_tube_slave"
-
-class FmuBuildError(RuntimeError):
-    """The FMU could not be built (the message says why and what to do)."""
-
-
-def variable_unit(name: str) -> str | None:
-    """The SI unit of an FMU variable by name (None: dimensionless), from the variable tables (the
-    model's and the effects' declarations); a unit string that does not parse is an error."""
-    from .units import base_exponents
-    from ..runtime.variables import variable_info
-
-    unit = variable_info(name)[0]
-    if unit is not None:
-        try:
-            base_exponents(unit)
-        except ValueError as e:
-            raise FmuBuildError(f"variable `{name}`: {e}") from None
-    return unit
-
 
 def schedule_value(schedule, t: float) -> float:
     """The value of a piecewise-constant input schedule ((t0, v0), (t1, v1), ...) at time t (0 before t0)."""
@@ -110,112 +92,10 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
     pkg.mkdir()
     shutil.copy2(PACKAGE / "__init__.py", pkg / "__init__.py")
     shutil.copytree(runtime.PACKAGE_DIR, pkg / "runtime", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    mdir = folder / "model"
-    mdir.mkdir()
-    meta = json.loads((library / "meta.json").read_text())
-    for name in ("meta.json", meta["library"]):
-        shutil.copy2(library / name, mdir / name)
+    (folder / "model").mkdir()  # the FMU engine's library goes here (`engine_binary`, once the GUID is known)
     cfg = folder / "miura_fmu.json"
     cfg.write_text(json.dumps({**scene_config(scene), "runtime_digest": runtime.digest()}, indent=1))
-    return [pkg, mdir, cfg]
-
-
-# -- modelDescription post-processing ----------------------------------------------------------
-def output_dependencies(meta: dict) -> dict[str, dict]:
-    """What each FMU output depends on, from the generated functions' structural sparsity in the
-    model's ``meta.json`` (``outputs`` and ``derived``): {output: {"inputs": [...] (direct
-    feedthrough), "initial": [...] (the parameters and inputs its start value depends on, through
-    the generated start state)}}. Of the start values, theta_init[i] is the FMU's parameter
-    theta_init; theta_dot_init is fixed at build time (not a variable). fold_through, the FMU's one
-    output not generated (an Integer count of |theta[i]| > pi/2), depends on what the theta do."""
-    start = set(meta["start_names"])
-
-    def fmu_names(names):  # a start value is its FMU parameter (STATE_PARAMETERS) or none
-        out: list[str] = []
-        for nm in names:
-            base = nm.partition("[")[0]
-            nm = base if nm in start and base in STATE_PARAMETERS else None if nm in start else nm
-            if nm is not None and nm not in out:
-                out.append(nm)
-        return out
-
-    out = {o["name"]: {"inputs": list(o["inputs"]), "initial": fmu_names(o["initial"])}
-           for o in [*meta["outputs"], *meta["derived"]]}
-    thetas = [o for o in meta["outputs"] if o["name"].startswith("theta[")]
-    out["fold_through"] = {"inputs": sorted({d for o in thetas for d in o["inputs"]}),
-                           "initial": fmu_names([d for o in thetas for d in o["initial"]])}
-    return out
-
-
-def fix_model_description(xml: bytes, cfg: dict, dependencies: dict[str, dict] | None = None
-                          ) -> tuple[bytes, list[dict]]:
-    """Units, UnitDefinitions, DefaultExperiment and a true ModelStructure from `dependencies`
-    (`output_dependencies`): an output lists the inputs it depends on directly (``dependencies=""``:
-    a function of the state only), and its InitialUnknown the parameters and inputs its start value
-    depends on (an output not in `dependencies` depends on all knowns)."""
-    from .units import DEFAULT_DISPLAY, unit_definitions
-    from ..runtime.variables import DISPLAY_UNITS
-
-    dependencies = dependencies or {}
-    root = ET.fromstring(xml)
-    root.set("description", f"Miura-origami tube, N = {cfg['N']}, effects {', '.join(cfg['effects'])}, "
-                            f"built from scene {cfg['scene']}")
-    cs = root.find("CoSimulation")
-    children = list(root)
-    # UnitDefinitions right after CoSimulation
-    used = [variable_unit(sv.get("name")) for sv in root.find("ModelVariables").findall("ScalarVariable")
-            if next(iter(sv)).tag == "Real"]
-    ud = ET.Element("UnitDefinitions")
-    for name, (base, displays) in unit_definitions(used, DISPLAY_UNITS).items():
-        u = ET.SubElement(ud, "Unit", name=name)
-        ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
-        for dn, factor, offset in displays:
-            ET.SubElement(u, "DisplayUnit", name=dn, factor=repr(factor), offset=repr(offset))
-    root.insert(children.index(cs) + 1, ud)
-    # DefaultExperiment after LogCategories (or after UnitDefinitions)
-    for old in root.findall("DefaultExperiment"):
-        root.remove(old)
-    de = ET.Element("DefaultExperiment", startTime="0.0", stopTime=repr(cfg["t_end"]),
-                    stepSize=repr(cfg["dt_out"]), tolerance=repr(cfg["solver"]["rtol"]))
-    children = list(root)
-    anchor = root.find("LogCategories")
-    root.insert(children.index(anchor if anchor is not None else ud) + 1, de)
-
-    mv = root.find("ModelVariables")
-    variables, index_of = [], {}
-    for i, sv in enumerate(mv.findall("ScalarVariable"), start=1):
-        name = sv.get("name")
-        index_of[name] = i
-        typ = next(iter(sv))
-        unit = variable_unit(name) if typ.tag == "Real" else None
-        if unit:
-            typ.set("unit", unit)
-            if unit in DEFAULT_DISPLAY:
-                typ.set("displayUnit", DEFAULT_DISPLAY[unit])
-        variables.append({"name": name, "index": i, "causality": sv.get("causality"),
-                          "variability": sv.get("variability"), "unit": unit, "start": typ.get("start"),
-                          "description": sv.get("description")})
-    inputs = [v["name"] for v in variables if v["causality"] == "input"]
-    for old in root.findall("ModelStructure"):
-        root.remove(old)
-    ms = ET.SubElement(root, "ModelStructure")
-    outs = [v for v in variables if v["causality"] == "output"]
-    o = ET.SubElement(ms, "Outputs")
-    for v in outs:
-        dep = dependencies.get(v["name"])
-        names = dep["inputs"] if dep else inputs
-        if any(n not in inputs for n in names):
-            raise FmuBuildError(f"output `{v['name']}` is said to depend on {names}, not all inputs")
-        ET.SubElement(o, "Unknown", index=str(v["index"]), dependencies=" ".join(str(index_of[n]) for n in names))
-    iu = ET.SubElement(ms, "InitialUnknowns")
-    for v in outs:
-        dep = dependencies.get(v["name"])
-        attrs = {}
-        if dep is not None:
-            attrs["dependencies"] = " ".join(str(index_of[n]) for n in dict.fromkeys(dep["initial"]) if n in index_of)
-        ET.SubElement(iu, "Unknown", index=str(v["index"]), **attrs)
-    ET.indent(root)
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True), variables
+    return [pkg, folder / "model", cfg]
 
 
 # -- shim ----------------------------------------------------------------------------------------
@@ -237,6 +117,7 @@ def compile_shim(out: Path, model_description: bytes) -> None:
     cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Werror", f'-DMIURA_GUID="{guid}"',
            *([f'-DMIURA_LOG_CATEGORIES="{",".join(categories)}"'] if categories else []),
            *(f"-D{k}={v}" for k, v in flags.items()),
+           f'-DPY_NEEDED="Python {sys.version_info.major}.{sys.version_info.minor}, with numpy, as the build used"',
            "-o", str(out), str(HERE / "shim.c"), "-ldl"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -254,6 +135,25 @@ def state_payload(data: bytes) -> bytes:
     if data[:8] != STATE_MAGIC or len(data) < STATE_HEADER_BYTES:
         raise ValueError(f"not a serialized FMU state of this project's FMUs (no {STATE_MAGIC.decode()} header)")
     return data[STATE_HEADER_BYTES:]
+
+
+#: the FMU engine's serialized state (engine/miura_engine.c): magic, then the same header as the shim's
+ENGINE_STATE_MAGIC = b"MIURAFS2"
+
+
+def state_contents(data: bytes) -> dict:
+    """The integrator's carry (work counts first: `SolverLayout.carry`), the state x and the time t in a serialized
+    FMU state of the tube FMU, native (the engine's bytes) or pythonfmu (the shim's envelope around them)."""
+    import struct
+
+    data = bytes(data)
+    if data[:8] == STATE_MAGIC:
+        data = state_payload(data)
+    if data[:8] != ENGINE_STATE_MAGIC or len(data) < STATE_HEADER_BYTES + 8:
+        raise ValueError(f"not a serialized state of the tube FMU (no {ENGINE_STATE_MAGIC.decode()} header)")
+    n_carry, n_x = struct.unpack_from("<II", data, STATE_HEADER_BYTES)
+    values = struct.unpack_from(f"<{n_carry + n_x + 1}d", data, STATE_HEADER_BYTES + 8)
+    return {"carry": list(values[:n_carry]), "x": list(values[n_carry:-1]), "t": values[-1]}
 
 
 def pythonfmu_library() -> Path:
@@ -275,9 +175,15 @@ def run_pythonfmu(script: Path, dest: Path, forget: tuple[str, ...] = (), **opti
 
     script = Path(script)
     saved_modules, saved_path = set(sys.modules), list(sys.path)
+    building = os.environ.get("MIURA_FMU_BUILDING")
+    os.environ["MIURA_FMU_BUILDING"] = "1"
     try:
         return Path(FmuBuilder.build_FMU(script, dest=dest, **options))
     finally:
+        if building is None:
+            os.environ.pop("MIURA_FMU_BUILDING", None)
+        else:
+            os.environ["MIURA_FMU_BUILDING"] = building
         for name in set(sys.modules) - saved_modules:
             if name == script.stem or name.startswith(forget or (script.stem,)):
                 del sys.modules[name]
@@ -285,12 +191,17 @@ def run_pythonfmu(script: Path, dest: Path, forget: tuple[str, ...] = (), **opti
 
 
 def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = None,
-              output: str | Path | None = None, *, quiet: bool = True) -> Path:
-    """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory)."""
+              output: str | Path | None = None, *, quiet: bool = True, native: bool = False,
+              platforms: tuple[str, ...] = ("linux64",)) -> Path:
+    """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory).
+
+    `native`: the native FMU (the FMU engine in C over the model, no Python at run time) for each of
+    `platforms` (linux64, win64); else the pythonfmu FMU (linux64 only)."""
     if sys.platform != "linux":
         raise FmuBuildError(f"building the FMU is supported on Linux only (this is {sys.platform})")
     from casadi_model.codegen import build_library
     from ..simulate import simulate
+    from . import native as engine
 
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
@@ -299,6 +210,13 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     output = Path(output) if output else Path.cwd() / f"{MODEL_IDENTIFIER}.fmu"
     if output.suffix != ".fmu":
         raise FmuBuildError(f"output file {output} must end in .fmu")
+    platforms = tuple(dict.fromkeys(platforms))
+    if not platforms or any(p not in engine.PLATFORMS for p in platforms):
+        raise FmuBuildError(f"platforms {', '.join(platforms) or '(none)'} are invalid: give one or more of "
+                            f"{', '.join(engine.PLATFORMS)}")
+    if not native and platforms != ("linux64",):
+        raise FmuBuildError(f"the pythonfmu FMU runs on linux64 only, not {', '.join(platforms)}: build the native FMU "
+                            "(--native) for other platforms")
     from ..runtime.methods import FMU_METHODS
 
     if scene.fmu_solver.method not in FMU_METHODS:
@@ -309,12 +227,15 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     # the FMU cannot compile at run time and its solver_method can change at instantiation: the
     # Jacobian is linked into its library
     library = build_library(scene.params.N, scene.effects, per_half_cell=scene.params.per_half_cell, jacobian=True)
+    for p in platforms if native else ():
+        engine.platform_compiler(p)  # say what is missing before the work
     cfg = scene_config(scene)
-    meta = json.loads((library / "meta.json").read_text())
-    dependencies = output_dependencies(meta)
-    from ..runtime.variables import declare_model
+    from ..runtime.library import CompiledModel
+    from .variable_table import variable_table
 
-    declare_model(meta)  # the units and meanings of its outputs
+    model = CompiledModel.load(library)
+    dependencies = output_dependencies(model.meta)
+    table = variable_table(model, cfg)  # declares the model's variables (units, meanings)
     result = simulate(scene, library=library)
     if not result.success:
         raise FmuBuildError(f"the reference simulation of scene {scene.name} failed: {result.message}")
@@ -324,42 +245,57 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         stage, doc = tmp / "stage", tmp / "doc"
         stage.mkdir()
         doc.mkdir()
-        project = stage_resources(scene, library, stage)
         n = result.t.size
-        from ..runtime.library import CompiledModel
         from ..simulate import initial_state
 
-        model = CompiledModel.load(library)
         x_final = initial_state(scene, model)
         x_final[:model.n_dof] = result.theta[n - 1] if model.n_dof > 1 else result.theta[n - 1, 0]
         x_final[model.n_dof:2 * model.n_dof] = (result.theta_dot[n - 1] if model.n_dof > 1
                                                  else result.theta_dot[n - 1, 0])
         draw_model_png(library, scene, x_final, doc / "model.png")
         ref_cols = write_reference(result, doc)
-        raw = tmp / "raw.fmu"
-        run_pythonfmu(stage / f"{SLAVE_MODULE}.py", raw, project_files=project,
-                      documentation_folder=None, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        shim = tmp / f"{MODEL_IDENTIFIER}.so"
-        with zipfile.ZipFile(raw) as zin:
-            xml, variables = fix_model_description(zin.read("modelDescription.xml"), cfg, dependencies)
-            compile_shim(shim, xml if isinstance(xml, bytes) else xml.encode())
-            write_index_html(doc, cfg, variables, result, ref_cols, {o: d['inputs'] for o, d in dependencies.items() if d['inputs']})
-            output.parent.mkdir(parents=True, exist_ok=True)
-            part = output.with_suffix(".fmu.part")
-            with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
-                zout.writestr("modelDescription.xml", xml)
+        binaries: dict[str, Path] = {}
+        members: dict[str, bytes] = {}
+        if native:
+            guid = engine.deterministic_guid("native", model.meta["key"], cfg)
+            for p in platforms:
+                binaries[f"binaries/{p}/{MODEL_IDENTIFIER}{engine.SUFFIX[p]}"] = engine.engine_binary(
+                    model, library, table, cfg, guid, p, tmp / f"{p}{engine.SUFFIX[p]}")
+            members["resources/miura_fmu.json"] = json.dumps(cfg, indent=1).encode()
+        else:
+            project = stage_resources(scene, library, stage)
+            raw = tmp / "raw.fmu"
+            run_pythonfmu(stage / f"{SLAVE_MODULE}.py", raw, project_files=project,
+                          documentation_folder=None, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+            with zipfile.ZipFile(raw) as zin:
+                guid = ET.fromstring(zin.read("modelDescription.xml")).get("guid")
                 for info in zin.infolist():
                     nm = info.filename
-                    if nm == "modelDescription.xml" or nm.startswith("binaries/") or "__pycache__" in nm:
-                        continue
-                    zout.writestr(nm, zin.read(nm))
-                zout.write(shim, f"binaries/linux64/{MODEL_IDENTIFIER}.so")
-                zout.write(pythonfmu_library(), "binaries/linux64/pythonfmu-export.so")
-                for f in sorted(doc.iterdir()):
-                    zout.write(f, f"documentation/{f.name}")
-                zout.write(doc / "model.png", "model.png")  # FMI 2.0: the icon at the archive root
-            part.replace(output)
+                    if not (nm == "modelDescription.xml" or nm.startswith("binaries/") or "__pycache__" in nm
+                            or info.is_dir()):
+                        members[nm] = zin.read(nm)
+        xml, variables = model_description(table, cfg, guid, native, dependencies)
+        if not native:  # the engine, as the library the slave calls (its own GUID: the shim checks the host's)
+            lib = engine.engine_binary(model, library, table, cfg, guid, "linux64", tmp / "libmiura_fmu.so", wrapper="engine")
+            binaries["resources/model/libmiura_fmu.so"] = lib
+            compile_shim(tmp / f"{MODEL_IDENTIFIER}.so", xml)
+            binaries[f"binaries/linux64/{MODEL_IDENTIFIER}.so"] = tmp / f"{MODEL_IDENTIFIER}.so"
+            binaries["binaries/linux64/pythonfmu-export.so"] = pythonfmu_library()
+        write_index_html(doc, cfg, variables, result, ref_cols, {o: d['inputs'] for o, d in dependencies.items() if d['inputs']})
+        output.parent.mkdir(parents=True, exist_ok=True)
+        part = output.with_suffix(".fmu.part")
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
+            zout.writestr("modelDescription.xml", xml)
+            for nm, data in members.items():
+                zout.writestr(nm, data)
+            for nm, path in binaries.items():
+                zout.write(path, nm)
+            for f in sorted(doc.iterdir()):
+                zout.write(f, f"documentation/{f.name}")
+            zout.write(doc / "model.png", "model.png")  # FMI 2.0: the icon at the archive root
+        part.replace(output)
     return output
 
 
-__all__ = ["build_fmu", "FmuBuildError", "MODEL_IDENTIFIER", "fix_model_description", "state_payload", "variable_unit"]
+__all__ = ["build_fmu", "FmuBuildError", "MODEL_IDENTIFIER", "fix_model_description", "state_contents", "state_payload",
+           "variable_unit"]

@@ -3,6 +3,12 @@ co-simulation FMU, or an SSP system of it on a spacecraft bus.
 
     miura build-fmu [--scene paper-nominal] [--set NAME=VALUE ...] [-o FILE.fmu]
     miura build-fmu --ssp boom-on-spacecraft [--set NAME=VALUE ...] [--step-size H] [-o DIR]
+    miura build-fmu --native [--platforms linux64,win64] [...]
+
+--native builds the native FMU: the FMU engine in C over the compiled model, with no Python at run time
+(any FMI host), for each of --platforms (default linux64; win64 needs Debian's gcc-mingw-w64-x86-64).
+Without it the pythonfmu FMU is built (linux64, needs Python with numpy and pythonfmu's library in the
+host). Both take every other option, --ssp included (with --native the bus is native as well).
 
 --set takes the names of `Scene.with_overrides` (N, k, mu, lambda, c0, rho, theta0, theta_init, a_A,
 b, gamma_A, gamma_B, t_end, dt_out, contact_*, gravity_*; SI units, angles in rad). N and the effects
@@ -33,6 +39,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                     help="override a scene value (repeatable); with --ssp also bus.NAME")
     ap.add_argument("--step-size", default=None, metavar="H", help="with --ssp: the base step size in s (default dt_out)")
+    ap.add_argument("--native", action="store_true",
+                    help="the native FMU: the FMU engine in C, no Python at run time (any FMI host)")
+    ap.add_argument("--platforms", default="linux64", metavar="P[,P]",
+                    help="with --native: linux64, win64 or both, comma-separated (default linux64)")
     ap.add_argument("-o", "--output", default=None,
                     help="FMU file (default MiuraTube.fmu); with --ssp the folder (default the working directory)")
     return ap
@@ -46,6 +56,10 @@ def run(args: argparse.Namespace, prog: str = "miura build-fmu") -> int:
 
     try:
         overrides = parse_set(args.sets)
+        platforms = tuple(p.strip() for p in args.platforms.split(",") if p.strip())
+        if platforms != ("linux64",) and not args.native:
+            raise ValueError(f"--platforms {args.platforms}: only the native FMU (--native) has other platforms than "
+                             "linux64")
         if args.ssp is not None:
             from .ssp import build_ssp
 
@@ -53,12 +67,14 @@ def run(args: argparse.Namespace, prog: str = "miura build-fmu") -> int:
                 raise ValueError(f"--scene {args.scene} and --ssp {args.ssp}: give one (--scene builds an FMU, "
                                  "--ssp a system)")
             h = None if args.step_size is None else parse_value("step size", args.step_size, f"--step-size {args.step_size}")
-            path = build_ssp(args.ssp, args.output, overrides, step_size=h, quiet=False)
+            path = build_ssp(args.ssp, args.output, overrides, step_size=h, quiet=False, native=args.native,
+                             platforms=platforms)
         elif args.step_size is not None:
             raise ValueError(f"--step-size {args.step_size}: the base step size is a property of a system; "
                              "it needs --ssp SCENE")
         else:
-            path = build_fmu(args.scene or "paper-nominal", overrides, args.output, quiet=False)
+            path = build_fmu(args.scene or "paper-nominal", overrides, args.output, quiet=False, native=args.native,
+                             platforms=platforms)
     except (SceneError, ValueError, TypeError) as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2

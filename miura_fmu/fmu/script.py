@@ -5,17 +5,18 @@
 pythonfmu 0.7.0 compiles and executes this script anew for each instance and keeps the class it
 finds alive, with its namespace; importing or subclassing a slave class from a packaged module
 crashed it (docs/hard-cases.md). So the script holds only this small class, and it delegates by
-composition: each instance owns one `MiuraTubeEngine` (`miura_fmu.runtime.tube_fmu`, imported once
-per process), whose `Fmi2Adapter` (the generic FMI 2.0 part, `miura_fmu.runtime.fmi2`) serves the
-FMI calls: its methods are set on the instance, so the host's calls reach them directly (``do_step``
+composition: each instance owns one `EngineSlave` (`miura_fmu.runtime.fmu_engine`, imported once
+per process), which forwards every FMI call to the FMU engine in C (the same engine the native FMU
+exports); its methods are set on the instance, so the host's calls reach them directly (``do_step``
 below is what `Fmi2Slave` requires of a class).
 
 Which `miura_fmu` runs: the one this FMU ships, unless the process has imported a `miura_fmu`
 already (a script that also simulates in process); that one is used only if its run-time package
-is the very code the FMU was built with (`miura_fmu.runtime.digest`, checked by the engine), else
+is the very code the FMU was built with (`miura_fmu.runtime.digest`, checked by `EngineSlave`), else
 fmi2Instantiate fails with a message that says so.
 """
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -34,22 +35,24 @@ if sys.modules.get("miura_fmu") is None:  # load the package shipped beside this
     _spec.loader.exec_module(sys.modules["miura_fmu"])
     del _spec
 
-from miura_fmu.runtime import tube_fmu as engine_module  # noqa: E402
+from miura_fmu.runtime import fmu_engine as engine_module  # noqa: E402
 from miura_fmu.runtime.params import TubeParameters  # noqa: E402
 
 
 class MiuraTube(Fmi2Slave):
-    author = engine_module.AUTHOR
-    description = engine_module.DESCRIPTION
+    author = "miura-fmu"
+    description = "Transient deployment dynamics of a Miura-origami tube (Wu, Fang, Chen, Xu)"
     _fmu_state_to_bytes = staticmethod(engine_module.state_to_bytes)
     _fmu_state_from_bytes = staticmethod(engine_module.state_from_bytes)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        folder = None if self.resources else Path(__file__).resolve().parent
-        self._fmi = fmi = engine_module.MiuraTubeEngine(self, folder).fmi
-        for name in engine_module.FMI_METHODS:
-            setattr(self, name, getattr(fmi, name))
+        # while pythonfmu's builder runs this class (MIURA_FMU_BUILDING) there is no engine yet: the FMU's
+        # modelDescription is written from the variable table instead (miura_fmu.fmu.model_description)
+        if os.environ.get("MIURA_FMU_BUILDING") != "1":
+            self._fmi = fmi = engine_module.EngineSlave(self)
+            for name in engine_module.FMI_METHODS:
+                setattr(self, name, getattr(fmi, name))
 
     def do_step(self, current_time, step_size):
         return self._fmi.do_step(current_time, step_size)

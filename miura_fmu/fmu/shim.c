@@ -15,6 +15,9 @@
  * tracking the co-simulation state from the calls' outcomes (FMI 2.0.4 section 4.2.4):
  *
  * - fmi2GetTypesPlatform, fmi2GetVersion answer without loading pythonfmu's library;
+ * - without Python in the process (a plain C host) fmi2Instantiate returns NULL with a message naming the
+ *   Python it needs and pointing to the native FMU, instead of failing to load pythonfmu's library;
+ * - pythonfmu's double release of its interpreter state at exit is avoided (see sym());
  * - fmi2Instantiate refuses a GUID that is not this build's (MIURA_GUID, compiled in) and a library
  *   that cannot be loaded, with a message, returning NULL;
  * - fmi2Get* is refused in Instantiated (variables are read from Initialization Mode on);
@@ -38,6 +41,9 @@
 #include <string.h>
 
 #define API __attribute__((visibility("default")))
+#ifndef PY_NEEDED
+#define PY_NEEDED "the Python the FMU was built with"
+#endif
 #ifndef MIURA_GUID
 #define MIURA_GUID ""
 #endif
@@ -84,6 +90,7 @@ typedef struct {
   char name[256];
   int state;
   int quiet;        /* the master switched the error messages off (fmi2SetDebugLogging) */
+  int events;       /* logEvents is on (loggingOn at fmi2Instantiate, or fmi2SetDebugLogging) */
   handle_t *states; /* the live FMU states of this instance */
 } comp_t;
 
@@ -91,17 +98,32 @@ static void *lib = NULL;
 static __thread comp_t *current = NULL;
 static __thread int pending = 0;
 
+/* Python in this process? pythonfmu's library takes the interpreter's symbols from the global scope (it
+ * links no libpython): a host without them (a plain C program) cannot load it */
+static int python_present(void) {
+  return dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL && dlsym(RTLD_DEFAULT, "_Py_NoneStruct") != NULL;
+}
+
+extern int __cxa_atexit(void (*)(void *), void *, void *);
+
 static void *sym(const char *name) {
   if (!lib) {
     Dl_info info;
     char path[4096];
-    if (!dladdr((void *)&sym, &info) || !info.dli_fname) return NULL;
+    if (!python_present() || !dladdr((void *)&sym, &info) || !info.dli_fname) return NULL;
     snprintf(path, sizeof path, "%s", info.dli_fname);
     char *slash = strrchr(path, '/');
     if (slash) slash[1] = '\0'; else path[0] = '\0';
     strncat(path, "pythonfmu-export.so", sizeof path - strlen(path) - 1);
-    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
     if (!lib) return NULL;
+    /* pythonfmu 0.7.0's teardown releases its static interpreter state twice at exit (a static destructor,
+     * then its library destructor on the freed block: a write into freed heap that can abort the host
+     * later, docs/fmu.md). Its own finalizePythonInterpreter, registered after its static's destructor,
+     * runs first at exit() and empties the state, so the second release finds nothing. The library is
+     * loaded NODELETE: the handler is only ever called at exit(). */
+    void (*finalize)(void *) = (void (*)(void *))dlsym(lib, "finalizePythonInterpreter");
+    if (finalize) __cxa_atexit(finalize, NULL, NULL);
   }
   return dlsym(lib, name);
 }
@@ -109,6 +131,16 @@ static void *sym(const char *name) {
 API void miura_shim_log(int status, const char *category, const char *message) {
   comp_t *c = current;
   if (c && c->cb.logger && !c->quiet) c->cb.logger(c->cb.componentEnvironment, c->name, status, category, message);
+}
+
+/* the engine's logger (fmi2CallbackLogger): its messages go to the host's logger of the instance whose call
+ * is being served; logEvents as the master switched it, the others unless it switched errors off */
+API void miura_shim_logger(void *env, const char *instance, int status, const char *category, const char *message, ...) {
+  (void)env; (void)instance;
+  comp_t *c = current;
+  if (!c || !c->cb.logger || !category) return;
+  if (strcmp(category, "logEvents") == 0 ? !c->events : c->quiet) return;
+  c->cb.logger(c->cb.componentEnvironment, c->name, status, category, message);
 }
 
 API void miura_shim_status(int status) {
@@ -158,7 +190,12 @@ API C fmi2Instantiate(const char *name, int type, const char *guid, const char *
   void *(*inst)(const char *, int, const char *, const char *, const callbacks_t *, int, int) =
       (void *(*)(const char *, int, const char *, const char *, const callbacks_t *, int, int))sym("fmi2Instantiate");
   if (!inst) {
-    report(&probe, 3, "fmi2Instantiate: cannot load pythonfmu-export.so next to the FMU binary (%s)", dlerror());
+    if (!python_present())
+      report(&probe, 3, "fmi2Instantiate: this is the pythonfmu FMU: it runs only in a process that already has Python in it ("
+             PY_NEEDED "), such as FMPy's, and this host has no Python interpreter; use the native FMU (build_fmu.py "
+             "--native), which needs no Python, in this host");
+    else
+      report(&probe, 3, "fmi2Instantiate: cannot load pythonfmu-export.so next to the FMU binary (%s)", dlerror());
     return NULL;
   }
   comp_t *w = (comp_t *)calloc(1, sizeof(comp_t));
@@ -170,6 +207,7 @@ API C fmi2Instantiate(const char *name, int type, const char *guid, const char *
   current = prev; pending = 0;
   if (!w->inner) { free(w); return NULL; }
   w->state = S_INSTANTIATED;
+  w->events = loggingOn != 0;
   return w;
 }
 
@@ -246,8 +284,12 @@ API St fmi2SetDebugLogging(C c, int on, size_t n, const char *const cats[]) {
                    cats[i] ? cats[i] : "(null)", MIURA_LOG_CATEGORIES));
     if (!strcmp(cats[i], "logStatusError") || !strcmp(cats[i], "logAll")) errors = 1;
   }
+  int events = n == 0;
+  for (size_t i = 0; i < n; ++i)
+    if (!strcmp(cats[i], "logEvents") || !strcmp(cats[i], "logAll")) events = 1;
   St st = INNER(fmi2SetDebugLogging, w_->inner, on, n, cats);
   if (st <= 1 && errors) w_->quiet = !on;
+  if (st <= 1 && events) w_->events = on != 0;
   LEAVE(st);
 }
 API St fmi2SetupExperiment(C c, int tolDef, double tol, double t0, int stopDef, double t1) {

@@ -10,7 +10,11 @@
   ``ssc:Annotation type="com.opensimulationplatform"`` / ``osp:Algorithm`` /
   ``osp:FixedStepAlgorithm baseStepSize``; `ssp_step_size` reads it back for other masters;
 - ``resources/MiuraTube.fmu`` (`builder.build_fmu` of the scene) and ``resources/BusBody.fmu``
-  (`build_bus_fmu`, from the pythonfmu script `miura_fmu/fmu/bus.py`);
+  (`build_bus_fmu`, from the pythonfmu script `miura_fmu/fmu/bus.py`); with ``native=True`` both
+  are native FMUs, with no Python at run time, for each of `platforms` (linux64, win64): the tube's
+  engine, and the bus in C (``engine/bus_native.c``, `miura_fmu.fmu.bus_native`: the same variables,
+  value references, rules and messages, and the same modelDescription but for needsExecutionTool,
+  the FMU-state capabilities, the memory functions and the generation tool);
 - ``resources/tube.ssv`` and ``resources/bus.ssv``: the parameter values, bound to their
   components, both named `PARAMETER_SET` (libcosim applies a component's first set by default;
   ecos applies the set it is given by name): every parameter of the tube FMU at the scene's value,
@@ -93,14 +97,22 @@ def bus_model_description(xml: bytes) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def build_bus_fmu(output: str | Path) -> Path:
+def build_bus_fmu(output: str | Path, native: bool = False, platforms: tuple[str, ...] = ("linux64",)) -> Path:
     """Build ``BusBody.fmu`` from `miura_fmu/fmu/bus.py` (pythonfmu, post-processed modelDescription,
-    the status shim as its binary); return its path."""
+    the status shim as its binary; linux64 only), or with `native` the C bus for each of `platforms`
+    (`miura_fmu.fmu.bus_native`); return its path."""
     from . import bus
 
+    if native:
+        from .bus_native import build_native_bus_fmu
+
+        return build_native_bus_fmu(output, platforms)
     output = Path(output)
     if output.suffix != ".fmu":
         raise FmuBuildError(f"output file {output} must end in .fmu")
+    if tuple(platforms) != ("linux64",):
+        raise FmuBuildError(f"the pythonfmu bus FMU runs on linux64 only, not {', '.join(platforms)}: build the native "
+                            "FMUs (--native) for other platforms")
     with tempfile.TemporaryDirectory(prefix="miura_bus_build_") as tmp:
         tmp = Path(tmp)
         script = tmp / f"{BUS_SCRIPT}.py"
@@ -290,11 +302,13 @@ def bus_parameters(values: dict) -> dict[str, float]:
 
 
 def build_ssp(scene: Scene | str = "boom-on-spacecraft", output_dir: str | Path | None = None,
-              overrides: dict | None = None, *, step_size: float | None = None, quiet: bool = True) -> Path:
+              overrides: dict | None = None, *, step_size: float | None = None, quiet: bool = True,
+              native: bool = False, platforms: tuple[str, ...] = ("linux64",)) -> Path:
     """Write ``output_dir/<scene name>.ssp`` (default: the working directory) and return its path.
 
     `overrides` holds `Scene.with_overrides` names for the tube and ``bus.NAME`` for the bus
-    (``bus.M_b``, ``bus.thrust_x``, ...); `step_size` is the base step size (default: dt_out)."""
+    (``bus.M_b``, ``bus.thrust_x``, ...); `step_size` is the base step size (default: dt_out);
+    `native`: both FMUs native (no Python at run time) for each of `platforms`."""
     overrides = dict(overrides or {})
     bus_values = {k[4:]: overrides.pop(k) for k in list(overrides) if k.startswith("bus.")}
     if not isinstance(scene, Scene):
@@ -316,8 +330,8 @@ def build_ssp(scene: Scene | str = "boom-on-spacecraft", output_dir: str | Path 
 
     with tempfile.TemporaryDirectory(prefix="miura_ssp_build_") as tmp:
         tmp = Path(tmp)
-        fmus = {TUBE: build_fmu(scene, output=tmp / "MiuraTube.fmu", quiet=quiet),
-                BUS: build_bus_fmu(tmp / "BusBody.fmu")}
+        fmus = {TUBE: build_fmu(scene, output=tmp / "MiuraTube.fmu", quiet=quiet, native=native, platforms=platforms),
+                BUS: build_bus_fmu(tmp / "BusBody.fmu", native=native, platforms=platforms)}
         variables = {k: fmu_variables(p) for k, p in fmus.items()}
         params = {k: [v for v in vs if v["causality"] == "parameter"] for k, vs in variables.items()}
         for p in params[BUS]:

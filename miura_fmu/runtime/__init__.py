@@ -1,6 +1,6 @@
 """The casadi-free run time of the Miura tube: everything that runs a compiled model.
 
-It imports numpy, ctypes and (for the FMU's slave) pythonfmu, never casadi nor any other part of
+It imports numpy and ctypes, never casadi nor any other part of
 the project; the pythonfmu FMU ships this package as it is (``resources/miura_fmu/runtime/``).
 
 - `declaration`: what an effect declares (parameters, inputs, outputs, energy accounts), as data;
@@ -8,8 +8,9 @@ the project; the pythonfmu FMU ships this package as it is (``resources/miura_fm
 - `methods`: the one table of solver methods; `solver_options`: `SolverOptions` and its rules;
 - `library`: `CompiledModel`, the ctypes loader of a compiled model (``libmiura.so`` + ``meta.json``);
 - `stepper`: one workspace stepped by communication intervals (the FMU's integrator);
-- `fmi2`, `fmi2_values`: a generic FMI 2.0 co-simulation slave (state machine, typed get/set, FMU state);
-- `variables`: the FMU's variable tables; `tube_fmu`: the tube's FMU model on a Stepper;
+- `variables`: the FMU's variable tables (units, descriptions, tunability);
+- `fmu_engine`: the pythonfmu FMU's slave side, every FMI call forwarded through ctypes to the FMU
+  engine in C (``miura_fmu/fmu/engine/``, the same engine the native FMU exports);
 - ``csrc/``: the C every binary shares (the integrators, the CVODE glue, ``miura_shared.h``).
 
 `casadi_model` (the symbolic model) imports `declaration`, `params` and `variables` from here, and

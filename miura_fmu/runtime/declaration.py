@@ -42,6 +42,10 @@ class Parameter:
         hi_bad = self.upper is not None and (value >= self.upper if self.upper_open else value > self.upper)
         if not (lo_bad or hi_bad) and math.isfinite(value):
             return None
+        return self.rule_text()
+
+    def rule_text(self) -> str:
+        """The range in words, as error messages say it ("> 0", "inside [0, 1] 1", or `rule`)."""
         if self.rule:
             return self.rule
         if self.lower is not None and self.upper is not None:

@@ -51,6 +51,21 @@ _CORE_INFO: dict[str, tuple[str, str]] = {
     "theta_init": ("rad", "initial fold angle theta_A of the half-cells"),
     "theta_dot_init": ("rad/s", "initial fold rate of the half-cells"),
 }
+_ANGLE_RULE = "strictly inside (-pi/2, pi/2) rad, i.e. (-90, 90) deg"
+_SECTOR_RULE = "inside (0, pi/2) rad, i.e. (0, 90) deg"
+#: the range of each core parameter (lower, upper, open?): TubeParameters checks them, the FMU declares
+#: them as min/max and its engine enforces them; `c0` holds for each c0[i]
+CORE_RANGES: dict[str, Parameter] = {
+    n: Parameter(n, "", "", math.nan, lower=lo, upper=hi, lower_open=lo_open, upper_open=hi_open, rule=rule)
+    for n, lo, hi, lo_open, hi_open, rule in (
+        ("a_A", 0.0, None, True, False, None), ("b", 0.0, None, True, False, None),
+        ("k", 0.0, None, True, False, None), ("rho", 0.0, None, True, False, None),
+        ("mu", 0.0, None, True, False, None), ("lambda", 0.0, None, True, False, None),
+        ("c0", 0.0, None, False, False, None),
+        ("gamma_A", 0.0, math.pi / 2, True, True, _SECTOR_RULE), ("gamma_B", 0.0, math.pi / 2, True, True, _SECTOR_RULE),
+        ("theta0", -math.pi / 2, math.pi / 2, True, True, _ANGLE_RULE),
+        ("theta_init", -math.pi / 2, math.pi / 2, True, True, _ANGLE_RULE))}
+
 #: parameters of the paper's model that effects declare but TubeParameters validates itself
 PAPER_EFFECT_PARAMETERS = ("lambda", "c0")
 
@@ -158,8 +173,8 @@ def _damping(value: Any, n: int) -> float | tuple[float, ...]:
             out.append(x)
         return tuple(out)
     c0 = _real("c0", value)
-    if c0 < 0:
-        raise _fail("c0", c0, ">= 0")
+    if (rule := CORE_RANGES["c0"].check(c0)) is not None:
+        raise _fail("c0", c0, rule)
     return c0
 
 
@@ -235,22 +250,14 @@ class TubeParameters:
         if N < 1:
             raise _fail("N", N, "a whole number >= 1")
         put("N", N)
-        for name in ("a_A", "b", "k", "rho", "mu"):
-            v = _real(name, getattr(self, name))
-            if v <= 0:
-                raise _fail(name, v, "> 0")
-            put(name, v)
-        lam = _real("lambda", self.lambda_)
-        if lam <= 0:
-            raise _fail("lambda", lam, "> 0")
-        put("lambda_", lam)
+        for name in ("a_A", "b", "k", "rho", "mu", "lambda", "gamma_A", "gamma_B", "theta0"):
+            attr = "lambda_" if name == "lambda" else name
+            v = _real(name, getattr(self, attr))
+            if (rule := CORE_RANGES[name].check(v)) is not None:
+                raise _fail(name, v, rule)
+            put(attr, v)
         put("c0", _damping(self.c0, 2 * N))
-        gA = _real("gamma_A", self.gamma_A)
-        gB = _real("gamma_B", self.gamma_B)
-        if not 0 < gA < math.pi / 2:
-            raise _fail("gamma_A", gA, "inside (0, pi/2) rad, i.e. (0, 90) deg")
-        if not 0 < gB < math.pi / 2:
-            raise _fail("gamma_B", gB, "inside (0, pi/2) rad, i.e. (0, 90) deg")
+        gA, gB = self.gamma_A, self.gamma_B
         if not gA < gB:
             raise ValueError(
                 f"parameters `gamma_A` = {gA!r} and `gamma_B` = {gB!r} are invalid: "
@@ -268,15 +275,11 @@ class TubeParameters:
                     "(leave a_B out: it is derived)"
                 )
         put("a_B", aB)
-        t0 = _real("theta0", self.theta0)
-        if not abs(t0) < math.pi / 2:
-            raise _fail("theta0", t0, "strictly inside (-pi/2, pi/2) rad, i.e. (-90, 90) deg")
-        put("theta0", t0)
         ti = _angles("theta_init", self.theta_init, 2 * N)
         for i, v in enumerate(ti):
-            if not abs(v) < math.pi / 2:
+            if (rule := CORE_RANGES["theta_init"].check(v)) is not None:
                 nm = "theta_init" if len(set(ti)) == 1 else f"theta_init[{i + 1}]"
-                raise _fail(nm, v, "strictly inside (-pi/2, pi/2) rad, i.e. (-90, 90) deg")
+                raise _fail(nm, v, rule)
         put("theta_init", ti)
         put("theta_dot_init", _angles("theta_dot_init", self.theta_dot_init, 2 * N))
         checked = []

@@ -1,0 +1,239 @@
+"""The FMU engine's binary: the engine (``engine/miura_engine.c``) over the compiled model, per platform.
+
+`engine_binary(model, table, cfg, guid, platform, wrapper)` writes the engine's header ``mfe_model.h``
+from the variable table (`miura_fmu.fmu.variable_table`: value references, levels, start values,
+ranges and their rules, the statuses' messages), compiles the engine and links it with the model's
+objects into one shared library that needs only the C library and libm:
+
+- ``linux64``: the system compiler (``CC``, default ``cc``), ``MiuraTube.so``;
+- ``win64``: mingw-w64 (``x86_64-w64-mingw32-gcc``, Debian's ``gcc-mingw-w64-x86-64``), linked
+  statically, ``MiuraTube.dll``.
+
+`sanitize` builds the engine, the integrators and the generated code with AddressSanitizer and
+UndefinedBehaviorSanitizer (for a C host built with them too: tests/test_native_fmu.py). `wrapper` "native" adds ``engine/fmi2_native.c`` (the fmi2 functions over the engine: the native FMU's
+binary); "engine" leaves the engine's own functions only (``mfe_fmi2*``: the library the pythonfmu FMU's
+slave calls through ctypes). The model's objects are compiled once per model and platform and cached
+(`casadi_model.codegen.cached_build`); the engine is compiled per FMU (its header holds the scene's start
+values and the build's GUID), in about a second.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from ..runtime.library import STATUS_INFO
+from ..runtime.methods import METHODS
+from ..runtime.solver_options import OPTION_RULES
+from .model_description import LOG_CATEGORIES, FmuBuildError
+
+ENGINE_DIR = Path(__file__).resolve().parent / "engine"
+ENGINE_SOURCES = ("miura_engine.c", "miura_engine.h", "fmi2_native.c")
+PLATFORMS = ("linux64", "win64")
+#: the compiler of each platform and how it is installed where it is missing
+CROSS = {"win64": ("x86_64-w64-mingw32-gcc", "gcc-mingw-w64-x86-64")}
+SUFFIX = {"linux64": ".so", "win64": ".dll"}
+KINDS = {"output": "K_OUT", "param": "K_PARAM", "input": "K_INPUT", "solver": "K_SOLVER", "fold": "K_FOLD",
+         "method": "K_METHOD", "max_steps": "K_MAXSTEPS"}
+
+
+class NativeBuildError(FmuBuildError):
+    """The engine could not be compiled (the message says why and what to install)."""
+
+
+def platform_compiler(platform: str) -> str:
+    """The C compiler for `platform`; NativeBuildError naming the Debian package if it is missing."""
+    from casadi_model.codegen import compiler
+
+    if platform not in PLATFORMS:
+        raise NativeBuildError(f"platform {platform!r} is not one of {', '.join(PLATFORMS)}")
+    cc = compiler() if platform == "linux64" else CROSS[platform][0]
+    if shutil.which(cc) is None:
+        hint = f"install Debian's {CROSS[platform][1]}" if platform in CROSS else "install gcc, or set CC"
+        raise NativeBuildError(f"the {platform} binary needs the C compiler `{cc}`, which is not installed ({hint})")
+    return cc
+
+
+def _c(s: str) -> str:
+    if "\n" in s:
+        raise NativeBuildError(f"a name or text for the engine has a line break: {s!r}")
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _d(v: float) -> str:
+    v = float(v)
+    return repr(v) if math.isfinite(v) else ("INFINITY" if v > 0 else "-INFINITY") if not math.isnan(v) else "NAN"
+
+
+def _array(ctype: str, name: str, values, fmt=_d) -> str:
+    values = list(values) or [0]
+    return f"static const {ctype} {name}[{len(values)}] = {{{', '.join(fmt(v) for v in values)}}};"
+
+
+def engine_header(model, table, cfg: dict, guid: str) -> str:
+    """``mfe_model.h``: what the engine knows of this FMU."""
+    lay = model.layout
+    reals = [v for v in table if v.type == "Real"]
+    params = [v for v in table if v.kind == "param"]
+    inputs = [v for v in table if v.kind == "input"]
+    pindex = {v.name: k for k, v in enumerate(params)}
+    options = list(lay.options)
+    solver = cfg["solver"]
+    opts = {"rtol": solver["rtol"], "atol": solver["atol"], "h": solver["h"], "h_max": solver["h_max"],
+            "max_steps": min(int(solver.get("max_steps", 10_000_000)), 2**31 - 1), "h_init": 0.0, "dense": 0.0}
+    start_names = list(model.meta["start_names"])
+    thd = list(cfg.get("theta_dot_init", [0.0] * 2 * model.N))
+    start_values = [0.0 if nm.startswith("theta_init[") else float(thd[i - sum(n.startswith("theta_init[") for n in start_names)])
+                    for i, nm in enumerate(start_names)]
+    decls = model.meta.get("declarations", [])
+    below = next(((d["start_below"], d.get("start_reason", "")) for d in decls if d.get("start_below")), (None, ""))
+    theta_slots = [v.slot for v in table if v.kind == "output" and v.name.startswith("theta[")]
+    stiff = " or ".join(f"{code} ({name})" for code, name in enumerate(lay.methods) if METHODS[name].stiff)
+    p_vec = [float(v.start) for v in params if v.index < model.n_param]
+
+    lines = [
+        "/* generated by miura_fmu.fmu.native from the FMU's variable table: do not edit */",
+        "#ifndef MFE_MODEL_H", "#define MFE_MODEL_H", "#include <math.h>",
+        f"#define MFE_GUID {_c(guid)}",
+        f"#define MFE_LOG_CATEGORIES {_c(','.join(LOG_CATEGORIES))}",
+        f"#define MFE_N_CATEGORIES {len(LOG_CATEGORIES)}",
+        f"static const char *const MFE_CATEGORY_NAMES[] = {{{', '.join(_c(c) for c in LOG_CATEGORIES)}}};",
+        "#define MFE_CAN_GET_AND_SET_STATE 1", "#define MFE_CAN_SERIALIZE_STATE 1", "#define MFE_HAS_EVENTS 1",
+        f"#define MFE_NX {model.n_state}", f"#define MFE_NP {model.n_param}", f"#define MFE_NU {model.n_input}",
+        f"#define MFE_NY {model.n_out}", f"#define MFE_ND {model.n_derived}", f"#define MFE_NS {model.n_start}",
+        f"#define MFE_NR {model.n_ref}", f"#define MFE_NOPT {len(options)}", f"#define MFE_NCARRY {model.n_carry}",
+        f"#define MFE_NDOF {model.n_dof}", f"#define MFE_NMON {len(lay.monitors)}", f"#define MFE_CARRY_HEAD {len(lay.carry)}",
+        f"#define MFE_MON_FOLD_N {lay.monitors.index('fold_count')}", f"#define MFE_MON_ZERO_N {lay.monitors.index('zero_count')}",
+        f"#define MFE_N_REAL {len(reals)}", f"#define MFE_N_VARS {len(table)}",
+        f"#define MFE_INPUT_VR0 {inputs[0].vr if inputs else len(reals)}",
+        f"#define MFE_N_STATUS {len(lay.statuses)}",
+        f"static const char *const MFE_STATUS_MESSAGES[] = {{{', '.join(_c(STATUS_INFO[s]) for s in lay.statuses)}}};",
+        f"#define MFE_ST_MAXSTEPS {lay.statuses.index('max_steps')}", f"#define MFE_ST_NONFINITE {lay.statuses.index('non_finite')}",
+        f"#define MFE_N_METHODS {len(lay.methods)}",
+        f"#define MFE_METHOD_CHOICES {_c(', '.join(f'{i} ({n})' for i, n in enumerate(lay.methods)))}",
+        f"#define MFE_STIFF_CHOICES {_c(stiff)}",
+        f"#define MFE_METHOD_START {lay.methods.index(solver['method'])}",
+        f"#define MFE_O_RTOL {options.index('rtol')}", f"#define MFE_O_HMAX {options.index('h_max')}",
+        f"#define MFE_O_MAXSTEPS {options.index('max_steps')}",
+        f"static const char *const MFE_OPTION_RULES[] = {{{', '.join(_c(OPTION_RULES[o]) for o in options)}}};",
+        _array("double", "MFE_OPTS_START", [opts[o] for o in options]),
+        _array("double", "MFE_P_START", p_vec),
+        _array("double", "MFE_U_START", [v.start for v in inputs] + [0.0]),  # MFE_NU + 1 values
+        f"#define MFE_THETA_INIT_START {_d(next(v.start for v in params if v.name == 'theta_init'))}",
+        _array("double", "MFE_START_VALUES", start_values),
+        _array("unsigned char", "MFE_START_IS_THETA", [int(n.startswith("theta_init[")) for n in start_names], str),
+        "enum { K_OUT, K_PARAM, K_INPUT, K_SOLVER, K_FOLD, K_METHOD, K_MAXSTEPS };",
+        "typedef struct { const char *name; char type; int kind, index, level, slot, tunable; const char *unit; } mfe_var_t;",
+        "static const mfe_var_t MFE_VARS[MFE_N_VARS] = {",
+        *(f"  {{{_c(v.name)}, '{v.type[0]}', {KINDS[v.kind]}, {v.index}, {v.level}, {v.slot}, "
+          f"{int(v.variability == 'tunable')}, {_c(v.unit or '1')}}}," for v in table),
+        "};",
+        "typedef struct { int vr, p_index, has_lo, has_hi, lo_open, hi_open; double lo, hi; const char *rule; } mfe_param_t;",
+        f"#define MFE_N_PARAMS {len(params)}",
+        "static const mfe_param_t MFE_PARAMS[MFE_N_PARAMS] = {",
+    ]
+    for v in params:
+        r = v.range
+        lo = r.lower if r is not None else None
+        hi = r.upper if r is not None else None
+        lines.append(f"  {{{v.vr}, {v.index if v.index < model.n_param else -1}, {int(lo is not None)}, {int(hi is not None)}, "
+                     f"{int(bool(r and r.lower_open))}, {int(bool(r and r.upper_open))}, {_d(lo or 0.0)}, {_d(hi or 0.0)}, "
+                     f"{_c(r.rule_text() if r is not None else 'a finite number')}}},")
+    lines += [
+        "};",
+        f"#define MFE_GAMMA_A {pindex.get('gamma_A', -1)}", f"#define MFE_GAMMA_B {pindex.get('gamma_B', -1)}",
+        f"#define MFE_THETA_INIT {pindex['theta_init']}",
+        f"#define MFE_START_BELOW {pindex.get(below[0], -1) if below[0] else -1}",
+        f"#define MFE_START_REASON {_c(below[1])}",
+        f"#define MFE_N_THETA {len(theta_slots)}",
+        _array("int", "MFE_THETA_SLOTS", theta_slots, str),
+        "#endif", ""]
+    return "\n".join(lines)
+
+
+def _compile(cmds: list[list[str]], cwd: Path, jobs: int = 2) -> None:
+    running: list = []
+    pending = list(cmds)
+    while pending or running:
+        while pending and len(running) < jobs:
+            cmd = pending.pop(0)
+            running.append((cmd, subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+        cmd, proc = running.pop(0)
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            for _, p in running:
+                p.kill()
+            raise NativeBuildError(f"compiling failed ({' '.join(cmd)}):\n{err[-3000:]}")
+
+
+SANITIZERS = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
+
+
+def model_objects(library: Path, platform: str, sanitize: bool = False) -> Path:
+    """The model's objects (generated units and the integrators) for `platform`, compiled once per model
+    and platform (cached beside the model); the folder that holds them."""
+    from casadi_model.codegen import CFLAGS, UNIT_OPTIMIZATION, cached_build
+
+    meta = json.loads((library / "meta.json").read_text())
+    cc = platform_compiler(platform)
+    flags = [f for f in CFLAGS if f not in ("-shared",) and not f.startswith("-O")]
+    if platform != "linux64":
+        flags = [f for f in flags if f not in ("-fPIC", "-fvisibility=hidden")]
+    if sanitize:
+        flags += SANITIZERS
+    key = "objects-" + hashlib.sha256(json.dumps([meta["key"], platform, cc, flags, UNIT_OPTIMIZATION]).encode()).hexdigest()[:20]
+    units = sorted(library.glob("unit_*.c")) + [library / "glue.c"]
+
+    def build(tmp: Path) -> None:
+        cmds = [[cc, *flags, UNIT_OPTIMIZATION.get(u.name, "-O2"), "-w", f"-I{library}", "-c", "-o",
+                 str(tmp / (u.stem + ".o")), str(u)] for u in units]
+        _compile(cmds, tmp)
+        (tmp / "meta.json").write_text(json.dumps({"key": key, "model": meta["key"], "platform": platform, "cc": cc,
+                                                   "objects": [u.stem + ".o" for u in units]}, indent=1))
+        (tmp / "objects.list").write_text("\n".join(u.stem + ".o" for u in units) + "\n")
+
+    return cached_build(key, "objects.list", False, build)
+
+
+def engine_binary(model, library: Path, table, cfg: dict, guid: str, platform: str, out: Path,
+                  wrapper: str = "native", sanitize: bool = False) -> Path:
+    """Compile the engine for this FMU and link it with the model's objects into `out`."""
+    cc = platform_compiler(platform)
+    objects = model_objects(library, platform, sanitize)
+    names = (objects / "objects.list").read_text().split()
+    with tempfile.TemporaryDirectory(prefix="miura_engine_") as tmp:
+        tmp = Path(tmp)
+        (tmp / "mfe_model.h").write_text(engine_header(model, table, cfg, guid))
+        warn = ["-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter"]
+        pic = ["-fPIC", "-fvisibility=hidden"] if platform == "linux64" else []
+        san = SANITIZERS if sanitize else []
+        sources = [ENGINE_DIR / "miura_engine.c"] + ([ENGINE_DIR / "fmi2_native.c"] if wrapper == "native" else [])
+        _compile([[cc, "-O2", "-fno-fast-math", *pic, *warn, *san, f"-I{tmp}", f"-I{ENGINE_DIR}", "-c", "-o",
+                   str(tmp / (s.stem + ".o")), str(s)] for s in sources], tmp)
+        link = [cc, "-shared", "-o", str(out), *(str(tmp / (s.stem + ".o")) for s in sources),
+                *(str(objects / n) for n in names), *san]
+        if platform == "linux64":
+            (tmp / "exports.map").write_text("{ global: fmi2*; mfe_*; local: *; };\n")
+            link += ["-Wl,--version-script=" + str(tmp / "exports.map"), "-Wl,-Bsymbolic", "-lm"]
+        else:
+            link += ["-static", "-static-libgcc", "-lm"]
+        _compile([link], tmp, 1)
+    return out
+
+
+def deterministic_guid(*parts) -> str:
+    """A GUID from what the build is made of (the same inputs give the same GUID and the same binary)."""
+    import uuid
+
+    h = hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode())
+    for name in ENGINE_SOURCES:
+        h.update((ENGINE_DIR / name).read_bytes())
+    return str(uuid.UUID(bytes=h.digest()[:16], version=4))
+
+
+__all__ = ["ENGINE_DIR", "NativeBuildError", "PLATFORMS", "deterministic_guid", "engine_binary", "engine_header",
+           "model_objects", "platform_compiler"]

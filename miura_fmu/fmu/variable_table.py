@@ -1,0 +1,128 @@
+"""The FMU's variables as one table, from the compiled model's meta.json and the scene's configuration.
+
+Both FMUs are made from it: the modelDescription.xml (`miura_fmu.fmu.model_description`) and the C
+header of the FMU engine (`miura_fmu.fmu.native`, ``mfe_model.h``: value references, levels, start
+values, ranges and their rules). Value references follow the table's order: the Real outputs (the
+model's outputs, then the derived ones), the parameters (the model's, then theta_init), the inputs,
+the solver's Real settings; then the Integers fold_through, solver_method and max_steps.
+
+Units and descriptions come from `miura_fmu.runtime.variables`; the ranges from the parameters'
+rules (`miura_fmu.runtime.params.CORE_RANGES`, the effects' declared ranges) and the solver options'
+(`miura_fmu.runtime.solver_options.OPTION_RULES`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..runtime.declaration import Parameter
+from ..runtime.params import CORE_RANGES, EFFECT_PARAMETERS, TubeParameters, split_index
+from ..runtime.solver_options import OPTION_RULES
+from ..runtime.variables import SOLVER_INFO, STATE_PARAMETERS, declare_model, is_tunable, variable_info
+
+INT_MAX = 2**31 - 1  # the largest FMI Integer
+#: the FMU's solver variables and the `SolverOptions` fields they are: the one place their names differ
+SOLVER_OPTION_OF = {"tolerance": "rtol", "abs_tolerance": "atol", "max_step": "h_max", "rk4_step": "h",
+                    "solver_method": "method", "max_steps": "max_steps"}
+#: the lazily evaluated output levels: kinematics (theta, omega, x[i], y[i]), every model output, derived
+KINEMATICS, OUTPUTS, DERIVED = 1, 2, 3
+#: the solver options' ranges, as min (and whether open) for the modelDescription
+OPTION_MIN = {"rtol": (1e-14, False), "atol": (0.0, True), "h_max": (0.0, False), "h": (0.0, True)}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable. `kind`: output, param, input, solver, fold, method, max_steps; `index`: its
+    position among its kind (the parameter table, the inputs, the options vector); `slot`: the value
+    table entry it reads (an output equal to another reads that one's); `level`: the lazy output level."""
+
+    name: str
+    vr: int
+    type: str
+    causality: str
+    variability: str
+    description: str
+    kind: str
+    index: int = 0
+    level: int = 0
+    slot: int = 0
+    start: Any = None
+    unit: str | None = None
+    min: float | None = None
+    max: float | None = None
+    range: Parameter | None = None
+
+    @property
+    def initial(self) -> str | None:
+        return "exact" if self.causality == "parameter" else None
+
+
+def parameter_range(name: str) -> Parameter | None:
+    """The rule a parameter's value must keep (c0[i] that of c0), or None (any finite number)."""
+    base, _ = split_index(name)
+    return CORE_RANGES.get(base) or EFFECT_PARAMETERS.get(base)
+
+
+def variable_table(model, cfg: dict) -> list[Variable]:
+    """The FMU's variables in value-reference order for `model` (a loaded
+    `miura_fmu.runtime.CompiledModel`) and the scene's configuration `cfg`
+    (`miura_fmu.fmu.builder.scene_config`)."""
+    meta = model.meta
+    declare_model(meta)
+    n2 = 2 * meta["N"]
+    out_names, derived = list(meta["output_names"]), list(meta["derived_names"])
+    n_out, n_kin = model.n_out, model.n_kin
+    col = {nm: j for j, nm in enumerate(out_names)}
+    alias = {o["name"]: col[o["same_as"]] for o in meta["derived"] if "same_as" in o}
+    params = TubeParameters.from_mapping(cfg["parameters"])
+    table: list[Variable] = []
+
+    def add(name, typ, causality, variability, description, kind, **kw):
+        table.append(Variable(name, len(table), typ, causality, variability, description, kind, **kw))
+
+    for j, nm in enumerate(out_names + derived):
+        desc = variable_info(nm)[1].replace("(2N,1)", f"({n2},1)").replace("x[2N]", f"x[{n2}]")
+        level = KINEMATICS if j < n_kin else OUTPUTS if j < n_out else DERIVED
+        slot = alias.get(nm, j)
+        if slot != j:
+            level = KINEMATICS if slot < n_kin else OUTPUTS
+        add(nm, "Real", "output", "continuous", desc, "output", level=level, slot=slot, unit=variable_info(nm)[0])
+    pnames = list(meta["param_names"]) + [n for n in STATE_PARAMETERS if n not in meta["param_names"]]
+    for k, nm in enumerate(pnames):
+        v = params.get(nm)
+        rng = parameter_range(nm)
+        add(nm, "Real", "parameter", "tunable" if is_tunable(nm) else "fixed", variable_info(nm)[1], "param", index=k,
+            slot=len(table), start=float(v[0] if isinstance(v, tuple) else v), unit=variable_info(nm)[0], range=rng,
+            min=None if rng is None else rng.lower, max=None if rng is None else rng.upper)
+    u0 = cfg.get("inputs", {})
+    for k, nm in enumerate(meta["input_names"]):
+        unit, d = variable_info(nm)
+        add(nm, "Real", "input", "continuous", d.replace("(2N,1)", f"({n2},1)") + " (held constant over each "
+            "communication step)", "input", index=k, slot=len(table), start=float(u0.get(nm, 0.0)), unit=unit or "1")
+    solver = cfg["solver"]
+    options = list(model.layout.options)
+    for nm in SOLVER_INFO:
+        field = SOLVER_OPTION_OF[nm]
+        lo, _ = OPTION_MIN[field]
+        add(nm, "Real", "parameter", "tunable", SOLVER_INFO[nm][1], "solver", index=options.index(field), slot=len(table),
+            start=float(solver[field]), unit=variable_info(nm)[0], min=lo)
+    contact = "contact" in meta["effects"]
+    add("fold_through", "Integer", "output", "discrete",
+        "number of half-cells with |theta| > pi/2 (folded through the flat-folded state: facets pass through each other"
+        + ("; with contact on, 0 unless contact is too soft)" if contact else ")"), "fold", level=KINEMATICS)
+    methods = list(model.layout.methods)
+    add("solver_method", "Integer", "parameter", "fixed", "integrator, by its code: " + ", ".join(
+        f"{code} {name}" for code, name in enumerate(methods)), "method", start=methods.index(solver["method"]),
+        min=0, max=len(methods) - 1)
+    add("max_steps", "Integer", "parameter", "tunable", "largest number of solver steps in one communication step",
+        "max_steps", index=options.index("max_steps"), start=min(int(solver.get("max_steps", 10_000_000)), INT_MAX),
+        min=1, max=INT_MAX)
+    return table
+
+
+def option_rule(field: str) -> str:
+    return OPTION_RULES[field]
+
+
+__all__ = ["DERIVED", "INT_MAX", "KINEMATICS", "OUTPUTS", "SOLVER_OPTION_OF", "Variable", "option_rule", "parameter_range",
+           "variable_table"]
