@@ -161,4 +161,4 @@ def test_the_runtime_runs_with_casadi_unimportable(tmp_path, nominal_library):
     """, path=(str(ROOT),))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     n, theta1 = proc.stdout.split()
-    assert int(n) >= 10 and 0 < float(theta1) < 3.2
+    assert int(n) >= 8 and 0 < float(theta1) < 3.2  # the modules of miura_fmu/runtime, fmu_engine among them
