@@ -149,8 +149,9 @@ class EngineSlave:
         return out[:n]
 
     def set_real(self, vrs, values):
-        n = len(vrs)
-        st = self._set_real(self._c, (_vr * max(n, 1))(*vrs), n, (_dp * max(n, 1))(*values))
+        refs, buf, n = self._vrs(vrs, _dp)  # the value array is get_real's too: each call fills it first
+        buf[:n] = values
+        st = self._set_real(self._c, refs, n, buf)
         if st:
             self._status(st)
 
