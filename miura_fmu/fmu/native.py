@@ -10,7 +10,8 @@ objects into one shared library that needs only the C library and libm:
   statically, ``MiuraTube.dll``.
 
 `sanitize` builds the engine, the integrators and the generated code with AddressSanitizer and
-UndefinedBehaviorSanitizer (for a C host built with them too: tests/test_native_fmu.py). `wrapper` "native" adds ``engine/fmi2_native.c`` (the fmi2 functions over the engine: the native FMU's
+UndefinedBehaviorSanitizer (for a C host built with them too: tests/test_native_fmu.py).
+`wrapper` "native" adds ``engine/fmi2_native.c`` (the fmi2 functions over the engine: the native FMU's
 binary); "engine" leaves the engine's own functions only (``mfe_fmi2*``: the library the pythonfmu FMU's
 slave calls through ctypes). The model's objects are compiled once per model and platform and cached
 (`casadi_model.codegen.cached_build`); the engine is compiled per FMU (its header holds the scene's start
