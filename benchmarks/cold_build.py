@@ -3,6 +3,7 @@
 
     python3 benchmarks/cold_build.py            # N = 6, 12, 32 and a cold `miura simulate` (a few minutes)
     python3 benchmarks/cold_build.py --quick    # N = 1 only (CI)
+    python3 benchmarks/cold_build.py --what native   # only the native FMU's rows
 
 Each build runs in a fresh cache folder ($MIURA_CACHE_DIR of a temporary directory), in a child
 process, so nothing is reused: the model library as a run without rodas4 builds it (no expanded
@@ -91,7 +92,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 1 only, no cold simulate (CI)")
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--what", default="model,jacobian,fmu,native",
+                    help="the builds to time, comma-separated (default all: model,jacobian,fmu,native)")
     a = ap.parse_args(argv)
+    whats = set(a.what.split(","))
     Ns = (1,) if a.quick else (6, 12, 32)
     rows = []
     for N in Ns:
@@ -99,6 +103,8 @@ def main(argv=None) -> int:
                            ("jacobian", "cold build: the Jacobian library (rodas4, first use)"),
                            ("fmu", "cold build: model library with the Jacobian (the FMU's)"),
                            ("native", "cold build: the native FMU (linux64; model, objects, engine)")):
+            if what not in whats:
+                continue
             r = cold(N, what)
             if what == "native":
                 print(f"N = {N:2d} native  : {r['wall']:6.1f} s cold, {r['warm']:.1f} s warm (build_fmu --native, "
@@ -112,7 +118,7 @@ def main(argv=None) -> int:
                   f"{r['time_codegen'] or 0:.1f} s, compile {r['time_compile'] or 0:.1f} s; slowest unit {slowest[0]} "
                   f"{slowest[1]:.1f} s)", flush=True)
             rows.append({"item": item, "N": N, "seconds": round(r["wall"], 3)})
-    if not a.quick:
+    if not a.quick and "model" in whats:
         c, w = cold_simulate("paper-nominal")
         print(f"miura simulate paper-nominal: {c:.2f} s with an empty cache, {w:.2f} s warm")
         rows += [{"item": "cold `miura simulate` (empty cache, wall)", "N": 6, "seconds": round(c, 3)},

@@ -25,10 +25,11 @@ Rows (paper-nominal, t_end 6 s, dopri5 rtol 1e-8; wall times are the minimum ove
   (after 20 warm-up cycles; /proc/self/statm).
 
 Work counts (solver steps, RHS evaluations) come from the FMU state's carry buffer and from
-`SimulationResult.stats`. Goals (issue 13): FMU at 1 ms <= 2x the dense baseline; round trip <= 8 us;
-boom with an input change every step <= 8 us per step beyond the integration; (issue 20) the native FMU in
-the C host <= 1.1x the dense baseline with equal work counts, <= 0.5 us per step beyond the integration. `--quick` (1 repeat,
-the boom over 0.2 s) is what CI runs.
+`SimulationResult.stats`. Goals: FMU at 1 ms <= 2x the dense baseline; round trip <= 8 us; boom with an
+input change every step <= 8 us per step beyond the integration; the native FMU in the C host <= 1.1x the
+dense baseline with equal work counts and <= 0.5 us per step beyond the integration, its round trip under
+FMPy <= 1.2x that of a trivial native FMU (benchmarks/trivial_native.c). `--quick` (1 repeat, the boom
+over 0.2 s) is what CI runs.
 """
 from __future__ import annotations
 
@@ -192,6 +193,34 @@ def build_trivial(folder: Path) -> Path:
 HOST_C = Path(__file__).resolve().parent.parent / "tests" / "native_host.c"
 
 
+TRIVIAL_NATIVE = Path(__file__).resolve().parent / "trivial_native.c"
+TRIVIAL_NATIVE_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="TrivialNative" guid="{guid}" generationTool="benchmarks/fmu_overhead.py"
+  variableNamingConvention="flat">
+  <CoSimulation modelIdentifier="TrivialNative" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true"/>
+  <ModelVariables>
+    <ScalarVariable name="a" valueReference="0" causality="output" variability="continuous"><Real/></ScalarVariable>
+    <ScalarVariable name="b" valueReference="1" causality="output" variability="continuous"><Real/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="1" dependencies=""/><Unknown index="2" dependencies=""/></Outputs></ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def build_trivial_native(folder: Path) -> Path:
+    """The trivial native FMU (benchmarks/trivial_native.c): the floor of a native FMU's round trip."""
+    import subprocess
+    import zipfile
+
+    lib = folder / "TrivialNative.so"
+    subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-o", str(lib), str(TRIVIAL_NATIVE)], check=True)
+    out = folder / "TrivialNative.fmu"
+    with zipfile.ZipFile(out, "w") as z:
+        z.writestr("modelDescription.xml", TRIVIAL_NATIVE_XML.format(guid="{8c4e810f-3df3-4a00-8276-176fa3c9f000}"))
+        z.write(lib, "binaries/linux64/TrivialNative.so")
+    return out
+
+
 def c_host_run(fmu: Unpacked, folder: Path, t_end: float, h: float) -> float:
     """The stepping loop's seconds of the plain C host (tests/native_host.c, no Python in its process) on the
     native FMU: fmi2DoStep + fmi2GetReal of tip_x and tip_y per step."""
@@ -225,6 +254,7 @@ def main(argv=None) -> int:
         boom = Unpacked(build_fmu("boom-on-spacecraft", {"t_end": t_boom}, tmp / "Boom.fmu"))
         trivial = Unpacked(build_trivial(tmp))
         native = Unpacked(build_fmu("paper-nominal", output=tmp / "Native.fmu", native=True))
+        trivial_native = Unpacked(build_trivial_native(tmp))
         sc = load_scene("paper-nominal")
         best: dict[str, tuple] = {}
 
@@ -253,6 +283,7 @@ def main(argv=None) -> int:
             keep("native", wall, w, Y)
             keep("native_host", c_host_run(native, tmp, t_end, 1e-3), w)
             keep("rt_native", round_trip(native, outputs, 5.0, 1000), {})
+            keep("rt_trivial_native", round_trip(trivial_native, ["a", "b"], 0.0, 1000), {})
         cycles = 50 if args.quick else 200
         rss = {"MiuraTube": rss_per_cycle(nominal, cycles), "trivial": rss_per_cycle(trivial, cycles),
                "native": rss_per_cycle(native, cycles)}
@@ -285,9 +316,12 @@ def main(argv=None) -> int:
              "work counts: the native FMU's under FMPy (the same engine and steps)")
     per_step_host = (rh["wall_s"] - w_dense) / 6000
     rt, rt0 = best["rt"][0], best["rt_trivial"][0]
-    rows.append({"run": "round trip of the native FMU via FMPy: doStep 1 ms + getReal", "wall_s": best["rt_native"][0],
-                 "steps": "", "rhs_evaluations": "", "communication_steps": "", "ratio": best["rt_native"][0] / rt0,
-                 "baseline": "trivial pythonfmu FMU", "note": ""})
+    rtn, rtn0 = best["rt_native"][0], best["rt_trivial_native"][0]
+    rows.append({"run": "round trip of the native FMU via FMPy: doStep 1 ms + getReal", "wall_s": rtn,
+                 "steps": "", "rhs_evaluations": "", "communication_steps": "", "ratio": rtn / rtn0,
+                 "baseline": "trivial native FMU", "note": ""})
+    rows.append({"run": "round trip of a trivial native FMU via FMPy (the floor)", "wall_s": rtn0, "steps": "",
+                 "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "", "note": ""})
     rows.append({"run": "round trip: doStep 1 ms (interpolant) + getReal tip_x, tip_y", "wall_s": rt, "steps": "",
                  "rhs_evaluations": "", "communication_steps": "", "ratio": rt / rt0, "baseline": "trivial FMU",
                  "note": ""})
@@ -315,7 +349,8 @@ def main(argv=None) -> int:
              ("boom, input new every step: <= 8 us per step beyond the integration", per_step_boom <= 8e-6),
              ("native FMU in the C host <= 1.1x the dense baseline, equal work counts", rh["ratio"] <= 1.1
               and rn["steps"] == int(best["dense"][1]["steps"])),
-             ("native FMU in the C host: <= 0.5 us per step beyond the integration", per_step_host <= 0.5e-6)]
+             ("native FMU in the C host: <= 0.5 us per step beyond the integration", per_step_host <= 0.5e-6),
+             ("native FMU's round trip under FMPy <= 1.2x the trivial native FMU's", rtn <= 1.2 * rtn0)]
     print(f"native FMU in the C host beyond the dense baseline: {per_step_host * 1e6:.2f} us per communication step")
     for text, ok in goals:
         print(f"goal {text}: {'met' if ok else 'NOT met'}")

@@ -34,10 +34,11 @@ def small_result(small_scene):
     return optimize_damping(small_scene, DesignSettings(**SMALL_SETTINGS))
 
 
-def test_design_integrates_the_models_own_equations(small_scene):
+@pytest.mark.parametrize("solver", ["cvodes", "casadi", "dopri5"])
+def test_design_integrates_the_models_own_equations(small_scene, solver):
     """The design's CVODES run is the equations of motion of build_model (per-half-cell damping build):
     its tip history equals simulate() of the same scene with `--set c0=[...]` (compiled model, dopri5)."""
-    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True)
+    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True, solver=solver)
     prob = problem_for_scene(small_scene, s)
     c = np.array([0.003, 0.0015])
     ev = prob.evaluate(c)
@@ -47,9 +48,10 @@ def test_design_integrates_the_models_own_equations(small_scene):
     assert np.max(np.abs(ev["tip_y"][1:] - sim.tip_y[k])) < 1e-8
 
 
-def test_objective_equals_the_quadrature_of_the_compiled_run(small_scene):
+@pytest.mark.parametrize("solver", ["cvodes", "casadi", "dopri5"])
+def test_objective_equals_the_quadrature_of_the_compiled_run(small_scene, solver):
     """J of the NLP equals int t e(t) dt over simulate()'s tip history (Simpson, 0.1 ms) to 1e-6 relative."""
-    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True)
+    s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True, solver=solver)
     prob = problem_for_scene(small_scene, s)
     c = [0.004, 0.002]
     J = prob.evaluate(c)["objective"]
@@ -62,13 +64,14 @@ def test_objective_equals_the_quadrature_of_the_compiled_run(small_scene):
     assert abs(J - J_sim) <= 1e-6 * abs(J_sim)
 
 
-def test_gradients_match_central_differences(small_scene):
+@pytest.mark.parametrize("solver", ["cvodes", "casadi", "dopri5"])
+def test_gradients_match_central_differences(small_scene, solver):
     """Adjoint gradients of J and of the KS overshoot aggregate against central differences (1e-4 relative).
     At rtol 1e-12: at 1e-10 the central difference of J itself is off by about 1e-7 on the smallest
     component (measured: -1.05010e-3 and -1.05079e-3 with two step sizes, against -1.04997e-3 from
     the adjoint and from the differences at 1e-12), the size of the tolerance there."""
     s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-12, atol=1e-14, per_half_cell=True, xhat_max=1e-4,
-                       vary=("c0", "k"))
+                       vary=("c0", "k"), solver=solver)
     prob = problem_for_scene(small_scene, s)
     rng = np.random.default_rng(3)
     for _ in range(2):
@@ -178,6 +181,22 @@ def test_cli_prints_c0(capsys):
     assert len(lines) == 1 and lines[0].endswith(" N s/rad")
     assert float(lines[0].split()[2]) > 0
     assert "Solve_Succeeded" in out and "Ts,x" in out
+
+
+def test_cli_shows_its_iterations_on_stderr_unless_told_not_to(capsys):
+    import json
+
+    argv = ["optimize-damping", "--set", "N=1", "--horizon", "1", "--intervals", "50", "--set", "t_end=2", "--json"]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)  # stdout stays one JSON object
+    lines = [ln for ln in cap.err.splitlines() if ln.startswith("design: iteration")]
+    assert len(lines) == doc["iterations"] + 1  # IPOPT's iterations 0 .. n
+    assert "objective" in lines[-1] and "constraint violation" in lines[-1] and "step" in lines[-1]
+    assert abs(float(lines[-1].split("objective")[1].split()[0]) - doc["objective"]) <= 1e-5 * abs(doc["objective"])
+    assert main(argv + ["--no-progress"]) == 0
+    cap = capsys.readouterr()
+    assert "design: iteration" not in cap.err and json.loads(cap.out)["status"] == doc["status"]
 
 
 @pytest.mark.slow

@@ -1,8 +1,9 @@
-"""ecos (ecospy) runs the nominal FMU alone: its tip history equals in-process `simulate` to 1e-9 m
-(the boom's SSP system in ecos: tests/test_ssp.py)."""
+"""ecos (ecospy) runs the nominal FMU alone, the pythonfmu and the native one: its tip history equals
+in-process `simulate` to 1e-9 m (the boom's SSP system in ecos: tests/test_ssp.py)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from miura_fmu.fmu.builder import build_fmu
 from miura_fmu.fmu.ssp import import_ecospy
@@ -11,10 +12,11 @@ from miura_fmu.simulate import simulate
 H = 1e-3  # s: the communication step
 
 
-def test_ecos_runs_the_nominal_fmu_as_simulate(tmp_path, nominal_scene):
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
+def test_ecos_runs_the_nominal_fmu_as_simulate(tmp_path, nominal_scene, native):
     """ecos's fixed 1 ms steps: the FMU steps continuously (dense output), so its tip at every
     communication point is in-process simulate()'s (the same solver steps, interpolated)."""
-    fmu = build_fmu("paper-nominal", output=tmp_path / "MiuraTube.fmu")
+    fmu = build_fmu("paper-nominal", output=tmp_path / "MiuraTube.fmu", native=native)
     ecospy = import_ecospy()
     ecospy.EcosLib.set_log_level("warn")
     ref = simulate(nominal_scene, options=nominal_scene.fmu_solver)  # the FMU's own method, in process

@@ -39,9 +39,10 @@ def contract_fmus(short_fmus, native_fmus, tmp_path_factory) -> dict[str, Path]:
             "native tube": native_fmus["nominal"], "native tube with inputs": native_fmus["boom"]}
 
 
-def child(*args: str, timeout: float = TIME_LIMIT) -> dict:
+def child(*args: str, timeout: float = TIME_LIMIT, extra_env: dict | None = None) -> dict:
     """Run tests/fmi2_contract.py in a child process: its JSON result, or what went wrong with it."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), str(HERE.parent), os.environ.get("PYTHONPATH", "")])}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), str(HERE.parent), os.environ.get("PYTHONPATH", "")]),
+           **(extra_env or {})}
     try:
         proc = subprocess.run([sys.executable, str(HERE / "fmi2_contract.py"), *args], capture_output=True, text=True,
                               timeout=timeout, env=env)
@@ -107,6 +108,27 @@ def test_memory_stays_bounded_over_a_thousand_sequences(contract_fmus, tmp_path)
     print(f"\nmemory: {r['sequences']} sequences replayed, {r['instances']} instances: resident "
           f"+{r['rss_growth_kb']:.0f} kB ({rss:.1f} kB per instance); Python heap {heap:.2f} kB per instance")
     assert heap <= 10.0 and rss <= 32.0, r
+
+
+@pytest.mark.slow
+def test_random_call_sequences_under_address_and_undefined_behaviour_sanitizers(tmp_path):
+    """300 random sequences on the native FMU whose engine, integrators and generated code are built with
+    AddressSanitizer and UndefinedBehaviorSanitizer (their run time preloaded into the child): a report
+    halts the child, which fails the test (leaks are the C-host test's: Python's own are not the FMU's)."""
+    import subprocess as sp
+
+    from miura_fmu.fmu.builder import build_fmu
+
+    fmu = build_fmu("paper-nominal", {"t_end": 1.0}, tmp_path / "sanitized.fmu", native=True, sanitize=True)
+    runtime = [sp.run(["gcc", f"-print-file-name={lib}"], capture_output=True, text=True).stdout.strip()
+               for lib in ("libasan.so", "libubsan.so")]
+    env = {"LD_PRELOAD": " ".join(runtime), "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1",
+           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
+    done = 0
+    while done < 300:
+        r = child("batch", str(fmu), str(BATCH), str(tmp_path / f"trace{done}.jsonl"), extra_env=env)
+        assert not r.get("crash") and r["failure"] is None, r
+        done += r["sequences"]
 
 
 #: sequences that failed once (each found by the random sequences), replayed as they were found

@@ -129,7 +129,12 @@ def check_scene(name: str, t_end: float | None, tmp: Path) -> None:
     nat = run_fmu(build_fmu(name, over, tmp / f"{name}-native.fmu", native=True), t_end)
     assert np.max(np.abs(py[0][:, :2] - nat[0][:, :2])) <= 1e-12, name
     assert np.array_equal(py[1], nat[1]) and py[2][:7] == nat[2][:7], name  # fold_through and the work counts
-    fmu_scene = dataclasses.replace(scene.with_overrides(over), solver=scene.fmu_solver, fmu_method=None)
+    # the FMU holds its inputs at the schedules' values at t = 0 (the master drives them): so does the
+    # in-process run it is compared with
+    from miura_fmu.fmu.builder import schedule_value
+
+    held = {n: ((0.0, schedule_value(scene.input_schedule(n), 0.0)),) for n in scene.inputs}
+    fmu_scene = dataclasses.replace(scene.with_overrides(over), solver=scene.fmu_solver, fmu_method=None, inputs=held)
     ref = simulate(fmu_scene)
     layout = CompiledModel.load(model_library(scene.params.N, scene.effects)).layout
     assert ref.t.size == nat[0].shape[0]

@@ -121,7 +121,7 @@ def test_linux64_host_matches_fmpy(native, host, linux_tip):
 
 
 def test_interleaved_instances_and_state_cycles(native, host, linux_tip):
-    cycles = 2000
+    cycles = 10_000
     proc = run([host, *host_args(native, "--instances", 3, "--cycles", cycles)])
     tip = parse_tip(proc)
     assert (tip.x, tip.y) == (linux_tip.x, linux_tip.y), "3 interleaved instances end elsewhere than 1 instance"
@@ -129,13 +129,14 @@ def test_interleaved_instances_and_state_cycles(native, host, linux_tip):
     assert m and int(m[1]) == cycles, proc.stdout
     growth = int(m[2])
     print(f"resident set growth over {cycles} instantiate / state / free cycles: {growth} kB")
-    assert 0 <= growth < 256, f"the resident set grew by {growth} kB over {cycles} cycles"
+    assert 0 <= growth <= 64, f"the resident set grew by {growth} kB over {cycles} cycles"
 
 
+@pytest.mark.slow
 def test_valgrind_no_leak_no_error(native, host):
     valgrind = tool("valgrind", package="valgrind")
     proc = run([valgrind, "--leak-check=full", "--error-exitcode=9", "--errors-for-leak-kinds=definite,indirect",
-                host, *host_args(native, "--instances", 2, "--cycles", 200, stop="0.01")], timeout=900)
+                host, *host_args(native, "--instances", 2, "--cycles", 1000, stop="0.01")], timeout=1200)
     report = proc.stderr
     summary = "\n".join(line for line in report.splitlines() if re.search(r"lost:|reachable:|ERROR SUMMARY", line))
     print(summary)

@@ -192,11 +192,13 @@ def run_pythonfmu(script: Path, dest: Path, forget: tuple[str, ...] = (), **opti
 
 def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = None,
               output: str | Path | None = None, *, quiet: bool = True, native: bool = False,
-              platforms: tuple[str, ...] = ("linux64",)) -> Path:
+              platforms: tuple[str, ...] = ("linux64",), sanitize: bool = False) -> Path:
     """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory).
 
     `native`: the native FMU (the FMU engine in C over the model, no Python at run time) for each of
-    `platforms` (linux64, win64); else the pythonfmu FMU (linux64 only)."""
+    `platforms` (linux64, win64); else the pythonfmu FMU (linux64 only). `sanitize` (native, linux64):
+    the binary built with AddressSanitizer and UndefinedBehaviorSanitizer, for tests (a host loads it
+    with the sanitizers' run time preloaded)."""
     if sys.platform != "linux":
         raise FmuBuildError(f"building the FMU is supported on Linux only (this is {sys.platform})")
     from casadi_model.codegen import build_library
@@ -260,7 +262,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
             guid = engine.deterministic_guid("native", model.meta["key"], cfg)
             for p in platforms:
                 binaries[f"binaries/{p}/{MODEL_IDENTIFIER}{engine.SUFFIX[p]}"] = engine.engine_binary(
-                    model, library, table, cfg, guid, p, tmp / f"{p}{engine.SUFFIX[p]}")
+                    model, library, table, cfg, guid, p, tmp / f"{p}{engine.SUFFIX[p]}", sanitize=sanitize and p == "linux64")
             members["resources/miura_fmu.json"] = json.dumps(cfg, indent=1).encode()
         else:
             project = stage_resources(scene, library, stage)

@@ -3,14 +3,16 @@
     miura optimize-damping [SCENE] [--per-half-cell] [--vary NAME ...] [--bounds NAME=LO:HI ...]
                            [--set NAME=VALUE ...] [--xhat-max M|none] [--horizon T] [--intervals K]
                            [--c-min C] [--c-max C] [--budget C] [--c0-start C] [--sweep a:b:n]
-                           [--json] [--ipopt-print L]
+                           [--json] [--no-progress] [--ipopt-print L]
 
 Prints the optimum as ``c0 = <value> N s/rad`` (and ``c0[i] = <value> N s/rad`` per half-cell,
 ``k = ...`` etc. for the other design variables), the IPOPT status, iterations and time, the
 active bounds and limits, and the settling times Ts,x, Ts,y at the start and at the optimum,
 simulated by `simulate` over the scene's t_end (a per-half-cell optimum runs as
 ``--set c0=[...]``, the model's per-half-cell build). ``--sweep`` adds a brute-force sweep of Ts,x
-over uniform c0. Exit codes: 0 solved, 1 IPOPT did not succeed, 2 bad input.
+over uniform c0. IPOPT's iterations (objective, constraint violation, step, time) go to stderr as they
+happen, one line each (``--no-progress``: none); stdout holds only the result (``--json``: one JSON
+object). Exit codes: 0 solved, 1 IPOPT did not succeed, 2 bad input.
 """
 from __future__ import annotations
 
@@ -70,6 +72,7 @@ def add_parser(sub) -> None:
     p.add_argument("--c0-start", type=float, metavar="C", help="start value (default: the best of a coarse sweep of J)")
     p.add_argument("--sweep", metavar="a:b:n", help="also simulate n uniform c0 in [a, b] and report the Ts,x minimum")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-progress", action="store_true", help="no iteration lines on stderr")
     p.add_argument("--ipopt-print", type=int, default=DEFAULTS.print_level, metavar="L",
                    help=f"IPOPT print_level (default {DEFAULTS.print_level})")
     p.set_defaults(func=cli_optimize_damping)
@@ -159,15 +162,16 @@ def brute_force_sweep(scene, c0_values) -> list[dict]:
     return rows
 
 
-def run(scene, settings, sweep=None) -> dict:
-    """Optimize, verify by simulation, optionally sweep; everything the command prints."""
+def run(scene, settings, sweep=None, progress: bool = False) -> dict:
+    """Optimize, verify by simulation, optionally sweep; everything the command prints. `progress`: IPOPT's
+    iterations on stderr."""
     from miura_fmu.studies.design.optimize import optimize_damping
     from ...simulate import simulate
 
     first = simulate(scene)  # the settled state of the scene (the equilibrium search starts there)
     if not first.success:
         raise RuntimeError(f"the scene's own simulation failed: {first.message}")
-    res = optimize_damping(scene, settings, q_final_guess=first.theta[-1])
+    res = optimize_damping(scene, settings, q_final_guess=first.theta[-1], progress=progress)
     out = {"result": res, "before": settling(scene, res.c_start), "after": settling(scene, res.c, res.values),
            "scene_c0": scene.params.c0, "sweep": None}
     if sweep is not None:
@@ -196,7 +200,7 @@ def cli_optimize_damping(args) -> int:
         scene = scene.with_overrides(parse_set(args.set))
     if settings.horizon > scene.t_end:
         raise ValueError(f"--horizon {settings.horizon} s is longer than the scene's t_end = {scene.t_end} s")
-    out = run(scene, settings, sweep)
+    out = run(scene, settings, sweep, progress=not args.no_progress)
     res = out["result"]
     if args.json:
         doc = {"scene": scene.name, "N": scene.params.N, **res.summary(),

@@ -6,11 +6,15 @@ It holds the right-hand side the design integrates, x' = F(x, p) = (q', M^-1 f),
 (`ode_functions`): CVODES's Newton matrices, and the products its adjoint sensitivities need, come
 from it, so no second derivatives are generated. Beside it mass(q, p), force(q, qd, p, u), tip(q, p)
 and base_force(q, qd, qdd, p) with their Jacobians (``jac_``; the rest state, the tip on the grid, the
-base force, the natural frequency), and the start state. One translation unit per function, compiled
-in parallel at -O1 and cached by a hash like the model library (`codegen`).
+base force, the natural frequency), and the start state. And the compiled forward run with its
+discrete adjoint (``csrc/design_adjoint.c``, its own small library over this one:
+`build_adjoint_library`) need (`adjoint_functions`: the objective's integrand and the products with
+the right-hand side's reverse derivative). One translation unit per function, compiled in parallel at
+-O1 and cached by a hash like the model library (`codegen`), of this file too.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import sys
@@ -27,6 +31,8 @@ from casadi_model.lagrangian import CSE, SymbolicModel, build_model
 #: them by name), and -O1 compiles its large Jacobians in a fraction of -O2's time
 DERIVATIVE_CFLAGS = ["-O1", "-fPIC", "-fno-fast-math"]
 DERIVATIVE_LIBRARY = "libmiura_derivatives.so" if sys.platform != "win32" else "miura_derivatives.dll"
+#: the compiled forward run and its discrete adjoint (compiled into this library)
+ADJOINT_SOURCE = Path(__file__).resolve().parent / "csrc" / "design_adjoint.c"
 #: the model functions the design evaluates beside the ode, each with its Jacobian
 DERIVATIVE_FUNCTIONS = ("mass", "force", "tip", "base_force")
 #: the derivatives generated of each (a path like "fwd.fwd", the forward derivative of the forward
@@ -56,7 +62,36 @@ def derivative_functions(model: SymbolicModel) -> list:
             for step in spec.split("."):
                 g = {"jac": lambda h: h.jacobian(), "fwd": lambda h: h.forward(1), "adj": lambda h: h.reverse(1)}[step](g)
             out.append(g)
-    return out + [model.functions["start"], *ode_functions(model)]  # the start state x0(s, p): no derivatives
+    return out + [model.functions["start"], *ode_functions(model), *adjoint_functions(model)]
+
+
+def adjoint_functions(model: SymbolicModel) -> list:
+    """What the compiled adjoint (``csrc/design_adjoint.c``) evaluates beside mass and force:
+
+    - ``mz_design_g(t, q, p, tf)``: the objective's integrand G = t [(x_tip - x_f)^2 / e_x^2 +
+      (y_tip - y_f)^2 / e_y^2] and its gradients in q, p and tf = (x_f, y_f);
+    - ``mz_design_vjp1``, ``mz_design_vjp2`` ``(q, qd, p, a, W)``: grad (W_s^T h(q, qd, a, p)) in (q, qd, p)
+      for one or two seeds W_s (columns of W), h = f - M a at a fixed: the products of the right-hand side's
+      derivatives with the adjoint (through W = M^-1 N), the seeds sharing one forward sweep."""
+    from ...reference import BAND_X, BAND_Y
+
+    e = model.expr
+    q, qd, p, a, u = e["q"], e["qd"], e["p"], e["a"], e["u"]
+    n = q.numel()
+    h = ca.substitute(e["h"], u, ca.DM.zeros(u.numel())) if u.numel() else e["h"]
+    t, tf = ca.SX.sym("t"), ca.SX.sym("tf", 2)
+    G = t * ((e["tip"][0] - tf[0]) ** 2 / BAND_X ** 2 + (e["tip"][1] - tf[1]) ** 2 / BAND_Y ** 2)
+    out = [ca.Function("mz_design_g", [t, q, p, tf], [G, *(ca.densify(ca.gradient(G, v)) for v in (q, p, tf))],
+                       ["t", "q", "p", "tf"], ["G", "dq", "dp", "dtf"], CSE)]
+    out.append(ca.Function("mz_design_jac", [q, qd, p, a], [ca.densify(ca.jacobian(h, q)), ca.densify(ca.jacobian(h, qd))],
+                           ["q", "qd", "p", "a"], ["A", "B"], CSE))
+    z = ca.vertcat(q, qd, p)
+    for seeds in (1, 2):
+        W = ca.SX.sym("w", n, seeds)
+        g = ca.horzcat(*(ca.gradient(ca.dot(W[:, k], h), z) for k in range(seeds)))
+        out.append(ca.Function(f"mz_design_vjp{seeds}", [q, qd, p, a, W], [ca.densify(g)], ["q", "qd", "p", "a", "w"],
+                               ["g"], CSE))
+    return out
 
 
 def ode_functions(model: SymbolicModel) -> list:
@@ -98,7 +133,8 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
     holds the function names, their instruction counts and compile times, and the parameter names.
     """
     effects = normalize_effects(effects)
-    key = model_key(N, effects, per_half_cell, kind="derivatives:" + ",".join(DERIVATIVE_TREE),
+    own = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+    key = model_key(N, effects, per_half_cell, kind="derivatives:" + ",".join(DERIVATIVE_TREE) + ":" + own,
                     cflags=DERIVATIVE_CFLAGS)
 
     def build(tmp: Path) -> None:
@@ -126,3 +162,40 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
         progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
 
     return cached_build(key, DERIVATIVE_LIBRARY, force, build)
+
+
+ADJOINT_LIBRARY = "libmiura_design_adjoint.so"
+#: the compiled runs: their source and what they link beyond the derivative library and libm
+ADJOINT_KINDS = {
+    "cvodes": ("design_cvodes.c", ["-lsundials_cvodes", "-lsundials_nvecserial", "-lsundials_sunlinsoldense",
+                                   "-lsundials_sunmatrixdense"]),
+    "dopri5": ("design_adjoint.c", []),
+}
+
+
+def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "cvodes") -> Path:
+    """The compiled forward run and its adjoint over the derivative library in `folder` (linked to it,
+    found by its rpath): ``kind`` "cvodes" (``csrc/design_cvodes.c``, CVODES's adjoint module, Debian's
+    libsundials-dev) or "dopri5" (``csrc/design_adjoint.c``, the discrete adjoint of Dormand-Prince);
+    compiled at -O2 and cached by a hash of the sources and that library; a second or two."""
+    meta = json.loads((folder / "meta.json").read_text())
+    source, libs = ADJOINT_KINDS[kind]
+    csrc = ADJOINT_SOURCE.parent
+    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h"))
+    key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler()]).encode()
+                                              ).hexdigest()[:20]
+
+    def build(tmp: Path) -> None:
+        cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fno-fast-math", "-Wall", "-Werror", f"-DMDA_N={n_dof}",
+               f"-DMDA_NP={n_param}", "-o", str(tmp / ADJOINT_LIBRARY), str(csrc / source), f"-L{folder}",
+               f"-l:{DERIVATIVE_LIBRARY}", f"-Wl,-rpath,{folder}", *libs, "-lm"]
+        import subprocess
+
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            hint = (" (the CVODES run needs SUNDIALS with CVODES: install Debian's libsundials-dev, or use "
+                    "solver='casadi')") if kind == "cvodes" and "sundials" in proc.stderr else ""
+            raise RuntimeError(f"compiling the design's adjoint failed{hint} ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
+        (tmp / "meta.json").write_text(json.dumps({"key": key, "derivatives": meta["key"], "library": ADJOINT_LIBRARY}))
+
+    return cached_build(key, ADJOINT_LIBRARY, False, build) / ADJOINT_LIBRARY

@@ -204,13 +204,57 @@ def _active(prob: DampingProblem, w, lbx, ubx, limits: dict, s: DesignSettings, 
     return act
 
 
-def optimize_damping(scene, settings: DesignSettings | None = None, q_final_guess=None) -> DesignResult:
+class IterationLog(ca.Callback):
+    """IPOPT's iterations on stderr, one line each: the objective, the constraint violation (the largest
+    excess over the bounds of g and x) and the step (the largest change of a variable), with the time;
+    IPOPT calls it through nlpsol's ``iteration_callback``."""
+
+    def __init__(self, name: str, nx: int, ng: int, bounds, scale: float, stream=None):
+        import sys
+
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.bounds, self.scale = nx, ng, bounds, scale
+        self.stream = stream or sys.stderr
+        self.k, self.t0, self.x = 0, time.perf_counter(), None
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        size = {"x": self.nx, "lam_x": self.nx, "g": self.ng, "lam_g": self.ng, "f": 1}.get(n, 0)
+        return ca.Sparsity.dense(size, 1)
+
+    def eval(self, args):
+        x, f, g = (np.array(args[ca.nlpsol_out().index(n)], dtype=float).ravel() for n in ("x", "f", "g"))
+        lbx, ubx, lbg, ubg = self.bounds
+        viol = max([0.0, *(lbg - g), *(g - ubg), *(lbx - x), *(x - ubx)]) if g.size or x.size else 0.0
+        step = float(np.max(np.abs(x - self.x))) if self.x is not None else 0.0
+        self.x = x
+        print(f"design: iteration {self.k:3d}  objective {float(f[0]) * self.scale:.6g}  constraint violation "
+              f"{viol:.2e}  step {step:.2e}  ({time.perf_counter() - self.t0:.1f} s)", file=self.stream, flush=True)
+        self.k += 1
+        return [ca.DM(0)]
+
+
+def optimize_damping(scene, settings: DesignSettings | None = None, q_final_guess=None,
+                     progress: bool = False) -> DesignResult:
     """Solve the design problem of ``scene`` with IPOPT (see the module doc).
 
     ``q_final_guess``: where to look for the settled state (default: the initial angles); a
     simulation's final theta is the safe choice when several equilibria exist. With
     ``settings.scenarios`` the objective is the worst case (or mean) over the scenarios, and the
-    overshoot limit holds in each.
+    overshoot limit holds in each. ``progress``: each IPOPT iteration on stderr (`IterationLog`).
     """
     s = settings or DesignSettings()
     t0 = time.perf_counter()
@@ -248,6 +292,11 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
     opts = {"ipopt": {"print_level": s.print_level, "tol": s.tol, "max_iter": s.max_iter,
                       "hessian_approximation": s.hessian, "sb": "yes", **IPOPT_OPTIONS},
             "print_time": False}
+    log = None
+    if progress:
+        log = IterationLog("iterations", x0.size, nlp.lbg.size, (nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg),
+                           comb0 if nlp.epigraph else 1.0)  # the worst case's tau is in units of the start's J
+        opts["iteration_callback"] = log
     solver = ca.nlpsol("damping_design", "ipopt", nlp.nlp, opts)
     setup = time.perf_counter() - t0
     t1 = time.perf_counter()

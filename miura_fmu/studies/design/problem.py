@@ -49,6 +49,7 @@ class DesignModel:
     n_dof: int
     folder: Path
     functions: dict = field(default_factory=dict)
+    library: str = ""
 
     @property
     def n_half_cells(self) -> int:
@@ -80,7 +81,7 @@ def design_model(N: int, effects=("transverse", "damping")) -> DesignModel:
     lib = str(folder / meta["library"])
     funcs = {k: ca.external(name, lib) for k, name in meta["functions"].items()}
     return DesignModel(N=N, effects=effects, param_names=tuple(meta["param_names"]), n_dof=int(meta["n_dof"]),
-                       folder=folder, functions=funcs)
+                       folder=folder, functions=funcs, library=meta["library"])
 
 
 def equilibrium_function(model: DesignModel) -> ca.Function:
@@ -268,16 +269,23 @@ class DampingProblem:
         tip = model.functions["tip"](x[:n], pp)
         ex, ey = tip[0] - tf[0], tip[1] - tf[1]
         self.ad_weight = AD_WEIGHT
-        dae = {"x": x, "p": ca.vertcat(pp, tf), "t": t, "ode": model.ode(x, pp),
-               "quad": t * (ex ** 2 / BAND_X ** 2 + ey ** 2 / BAND_Y ** 2)}
-        self.integrator = ca.integrator("tube", "cvodes", dae, 0.0, self.t[1:],
-                                        {"reltol": s.rtol, "abstol": s.atol, "max_num_steps": 200000, **INTEGRATOR_OPTIONS})
-        out = self.integrator(x0=ca.DM(self.x0), p=ca.vertcat(p_sym, tip_f))
-        X = out["xf"]
+        if s.solver == "casadi":  # CVODES through CasADi, J a quadrature, adjoint sensitivities
+            dae = {"x": x, "p": ca.vertcat(pp, tf), "t": t, "ode": model.ode(x, pp),
+                   "quad": t * (ex ** 2 / BAND_X ** 2 + ey ** 2 / BAND_Y ** 2)}
+            self.integrator = ca.integrator("tube", "cvodes", dae, 0.0, self.t[1:], {
+                "reltol": s.rtol, "abstol": s.atol, "max_num_steps": 200000, **INTEGRATOR_OPTIONS})
+            out = self.integrator(x0=ca.DM(self.x0), p=ca.vertcat(p_sym, tip_f))
+            X, J = out["xf"], out["qf"][-1]
+        else:  # the compiled forward run and its adjoint (trajectory.py): CVODES's, or Dormand-Prince's discrete one
+            from .derivative_library import build_adjoint_library
+            from .trajectory import CompiledTrajectory
+
+            lib = build_adjoint_library(model.folder, n, len(names), s.solver)
+            self.integrator = CompiledTrajectory("tube", str(lib), self.t, s.rtol, s.atol)
+            X, J = self.integrator(ca.DM(self.x0), p_sym, tip_f)
         tips = model.functions["tip"].map(K)(X[:n, :], ca.repmat(p_sym, 1, K))
         exk = (tips[0, :] - tip_f[0]).T
         eyk = (tips[1, :] - tip_f[1]).T
-        J = out["qf"][-1]
         g_ks = ks_max(exk, s.ks_resolution, s.xhat_max)
         # the limits beyond the overshoot: (name, expression, upper bound); each a scalar output of fg
         self.limits = [("overshoot", g_ks, s.xhat_max)]

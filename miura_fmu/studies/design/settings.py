@@ -16,6 +16,8 @@ VARIABLES = ("c0", "k", "mu", "lambda")
 #: default bounds of the design variables (SI); c0 per half-cell uses the same bounds for each
 DEFAULT_BOUNDS = {"c0": (1e-4, 0.1), "k": (0.005, 0.08), "mu": (2.0, 40.0), "lambda": (2e3, 2e6)}
 HESSIANS = ("exact", "limited-memory")
+#: how the trajectory and its gradients are computed (see DesignSettings)
+SOLVERS = ("cvodes", "casadi", "dopri5")
 #: how several scenarios make one objective
 ROBUST = ("worst", "mean")
 
@@ -30,7 +32,11 @@ class DesignSettings:
     horizon        t_h (s) of the objective and constraints
     intervals      K: the overshoot limit holds at t_k = k horizon / K, k = 1..K (aggregated by KS)
     ks_resolution  s (m) of the KS aggregate: conservative by at most s ln K
-    rtol, atol     CVODES tolerances (states; the adjoint uses the same)
+    rtol, atol     integration tolerances (states; the adjoint uses the same)
+    solver         how the trajectory and its gradients are computed: "cvodes", CVODES (BDF) in compiled C
+                   with its adjoint module (design_cvodes.c); "casadi", CVODES through CasADi with adjoint
+                   sensitivities; "dopri5", the compiled Dormand-Prince run and its discrete adjoint
+                   (design_adjoint.c); measured in docs/damping-design.md
     per_half_cell  one c0 per half-cell (2N variables) instead of one c0
     vary           design variables, from VARIABLES (c0 always designed: listed or not)
     bounds         {name: (lo, hi)} for the variables (default DEFAULT_BOUNDS; c_min/c_max for c0)
@@ -53,6 +59,7 @@ class DesignSettings:
     ks_resolution: float = 2e-6
     rtol: float = 1e-7
     atol: float = 1e-9
+    solver: str = "cvodes"
     per_half_cell: bool = False
     vary: tuple = ("c0",)
     bounds: tuple = ()
@@ -90,6 +97,8 @@ class DesignSettings:
                 raise ValueError(f"`{name}` = {v!r} is invalid: the limit must be a finite number > 0 (or None)")
         for name in ("intervals", "max_iter"):
             positive(name, integer=True)
+        if self.solver not in SOLVERS:
+            raise ValueError(f"`solver` = {self.solver!r} is invalid: it must be one of {', '.join(SOLVERS)}")
         if not (isinstance(self.c_min, (int, float)) and math.isfinite(self.c_min) and 0 <= self.c_min < self.c_max):
             raise ValueError(f"`c_min` = {self.c_min!r} is invalid: it must satisfy 0 <= c_min < c_max = {self.c_max!r}")
         if self.xhat_max is not None:

@@ -1,0 +1,165 @@
+/*
+ * What the design's compiled runs share (design_adjoint.c, design_cvodes.c): the generated functions of
+ * the derivative library they call, a workspace, and the model's right-hand side and its products:
+ *
+ *     x = (q, q'),  x' = F(x, p) = (q', a),  M(q, p) a = f(q, q', p)     (Cholesky of M)
+ *     G(t, q) = t [ (x_tip - x_f)^2 / e_x^2 + (y_tip - y_f)^2 / e_y^2 ]    (the objective's integrand)
+ *     (dF/dx)^T N = (g_q, N_q + g_q'),  (dF/dp)^T N = g_p,  (g_q, g_q', g_p) = grad (W^T h),  W = M^-1 N_v
+ *     dF/dx = [0, I; M^-1 A, M^-1 B],  A = dh/dq, B = dh/dq'              (h = f - M a, a fixed)
+ *
+ * Compiled with -DMDA_N (DOF) and -DMDA_NP (parameters).
+ */
+#ifndef DESIGN_COMMON_H
+#define DESIGN_COMMON_H
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define API __attribute__((visibility("default")))
+#define NQ MDA_N
+#define NX (2 * MDA_N)
+#define NPAR MDA_NP
+typedef long long int casadi_int;
+typedef double casadi_real;
+typedef int (*work_t)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+
+#define GENERATED(X) X(mz_mass) X(mz_force) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac)
+#define DECLARE(f) int f(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int); \
+  int f##_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+GENERATED(DECLARE)
+
+enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5 };
+
+typedef struct {
+  const casadi_real **arg;
+  casadi_real **res;
+  casadi_int *iw;
+  casadi_real *w;
+  double M[NQ * NQ], L[NQ * NQ];
+  double p[NPAR + 1], tf[2];
+  long n_rhs, n_vjp, n_jac;
+} ws_t;
+
+static void work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w, work_t fn) {
+  casadi_int sa, sr, si, sw;
+  fn(&sa, &sr, &si, &sw);
+  if (sa > *a) *a = sa;
+  if (sr > *r) *r = sr;
+  if (si > *i) *i = si;
+  if (sw > *w) *w = sw;
+}
+
+static int ws_init(ws_t *W, const double *p, const double *tf) {
+  casadi_int a = 0, r = 0, i = 0, w = 0;
+#define WORK(f) work_max(&a, &r, &i, &w, f##_work);
+  GENERATED(WORK)
+  W->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
+  W->res = (casadi_real **)calloc(r + 1, sizeof(void *));
+  W->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
+  W->w = (casadi_real *)calloc(w + 1, sizeof(casadi_real));
+  memcpy(W->p, p, sizeof(double) * NPAR);
+  memcpy(W->tf, tf, sizeof(double) * 2);
+  return !W->arg || !W->res || !W->iw || !W->w;
+}
+
+static void ws_free(ws_t *W) {
+  free(W->arg); free(W->res); free(W->iw); free(W->w);
+}
+
+/* Cholesky of M (column-major) into L; 1 if not positive definite */
+static int chol(ws_t *W) {
+  const double *M = W->M;
+  double *Lc = W->L;
+  for (int j = 0; j < NQ; ++j) {
+    double d = M[j + NQ * j];
+    for (int k = 0; k < j; ++k) d -= Lc[j + NQ * k] * Lc[j + NQ * k];
+    if (!(d > 0.0)) return 1;
+    d = sqrt(d);
+    Lc[j + NQ * j] = d;
+    for (int i = j + 1; i < NQ; ++i) {
+      double s = M[i + NQ * j];
+      for (int k = 0; k < j; ++k) s -= Lc[i + NQ * k] * Lc[j + NQ * k];
+      Lc[i + NQ * j] = s / d;
+    }
+  }
+  return 0;
+}
+
+/* b = M^-1 b with the factor of the last `mass` */
+static void chol_solve(const ws_t *W, double *b) {
+  const double *Lc = W->L;
+  for (int i = 0; i < NQ; ++i) {
+    double s = b[i];
+    for (int k = 0; k < i; ++k) s -= Lc[i + NQ * k] * b[k];
+    b[i] = s / Lc[i + NQ * i];
+  }
+  for (int i = NQ - 1; i >= 0; --i) {
+    double s = b[i];
+    for (int k = i + 1; k < NQ; ++k) s -= Lc[k + NQ * i] * b[k];
+    b[i] = s / Lc[i + NQ * i];
+  }
+}
+
+/* M(q) and its factor */
+static int mass(ws_t *W, const double *q) {
+  W->arg[0] = q; W->arg[1] = W->p; W->res[0] = W->M;
+  if (mz_mass(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
+  return chol(W) ? ST_SINGULAR : ST_OK;
+}
+
+/* K = F(x) = (q', a), M factored at q */
+static int rhs(ws_t *W, const double *x, double *K) {
+  int st = mass(W, x);
+  if (st) return st;
+  W->arg[0] = x; W->arg[1] = x + NQ; W->arg[2] = W->p; W->arg[3] = NULL; W->res[0] = K + NQ;
+  if (mz_force(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
+  chol_solve(W, K + NQ);
+  memcpy(K, x + NQ, sizeof(double) * NQ);
+  W->n_rhs++;
+  for (int i = 0; i < NX; ++i)
+    if (!isfinite(K[i])) return ST_NONFINITE;
+  return ST_OK;
+}
+
+/* G(t, q) and, where pointers are given, its gradients in q, p and tf */
+static inline double integrand(ws_t *W, double t, const double *q, double *dq, double *dp, double *dtf) {
+  double G = 0.0, gq[NQ], gp[NPAR + 1], gtf[2];
+  W->arg[0] = &t; W->arg[1] = q; W->arg[2] = W->p; W->arg[3] = W->tf;
+  W->res[0] = &G; W->res[1] = dq ? dq : gq; W->res[2] = dp ? dp : gp; W->res[3] = dtf ? dtf : gtf;
+  mz_design_g(W->arg, W->res, W->iw, W->w, 0);
+  return G;
+}
+
+/* for m = 1 or 2 seeds N (NX each, M factored at y): g = (g_q, g_q', g_p) per seed, NX + NPAR each */
+static inline int vjp_raw(ws_t *W, const double *y, const double *a, int m, const double *N, double *g) {
+  double Wv[2 * NQ];
+  for (int c = 0; c < m; ++c) {
+    memcpy(Wv + c * NQ, N + (long)c * NX + NQ, sizeof(double) * NQ);
+    chol_solve(W, Wv + c * NQ);
+  }
+  W->arg[0] = y; W->arg[1] = y + NQ; W->arg[2] = W->p; W->arg[3] = a; W->arg[4] = Wv; W->res[0] = g;
+  if ((m == 2 ? mz_design_vjp2 : mz_design_vjp1)(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
+  W->n_vjp += m;
+  return ST_OK;
+}
+
+/* J = dF/dx at x (NX x NX, column-major), with a = the acceleration there and M factored at x */
+static inline int jacobian(ws_t *W, const double *x, const double *a, double *J) {
+  double A[NQ * NQ], B[NQ * NQ];
+  W->arg[0] = x; W->arg[1] = x + NQ; W->arg[2] = W->p; W->arg[3] = a; W->res[0] = A; W->res[1] = B;
+  if (mz_design_jac(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
+  W->n_jac++;
+  memset(J, 0, sizeof(double) * NX * NX);
+  for (int j = 0; j < NQ; ++j) {
+    J[j + NX * (NQ + j)] = 1.0;  /* dq'/dq' */
+    chol_solve(W, A + NQ * j);   /* columns of M^-1 A, M^-1 B */
+    chol_solve(W, B + NQ * j);
+    for (int i = 0; i < NQ; ++i) {
+      J[NQ + i + NX * j] = A[i + NQ * j];
+      J[NQ + i + NX * (NQ + j)] = B[i + NQ * j];
+    }
+  }
+  return ST_OK;
+}
+
+#endif

@@ -1,0 +1,301 @@
+/*
+ * The damping design's trajectory and its adjoint by CVODES (SUNDIALS), in C over the generated model
+ * functions (design_common.h): the same entry points as design_adjoint.c, so the Python side
+ * (trajectory.py) takes either.
+ *
+ * Forward (CVodeF, BDF, dense Newton with the compiled Jacobian dF/dx, checkpoints with Hermite
+ * interpolation): x = (q, q') from x0, the states at the grid times t_1 .. t_K and the objective
+ * J = int G dt as a quadrature (not in the error test, as the CasADi path).
+ *
+ * Backward (CVodeB), one backward problem per seed s (the cotangent L_J of J and those of the grid
+ * states; measured: one problem for all seeds takes more steps, since every seed's grid cotangent
+ * restarts it), the adjoint equations and their quadratures
+ *     lambda' = -(dF/dx)^T lambda - L_J dG/dx,        lambda(t_K) = cotangent of x(t_K),
+ *     xi'     = -(dF/dp)^T lambda - L_J dG/d(p, tf),  xi(t_K) = 0,
+ * with lambda(t_k) += the cotangent of x(t_k) at each grid time where a seed has one (a restart of that
+ * problem only); at t_0: lambda = dJ/dx0 and xi = dJ/d(p, tf). The backward Newton matrices are
+ * -(dF/dx)^T from the same compiled Jacobian; the products with (dF/dx)^T and (dF/dp)^T are the
+ * generated reverse derivative (design_common.h). SUNDIALS is Debian's (libsundials-dev), whose CVODES
+ * has the adjoint module; the FMU does not use it.
+ */
+#include <cvodes/cvodes.h>
+#include <nvector/nvector_serial.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include "design_common.h"
+
+#define MAX_SEEDS 8
+/* steps between checkpoints (CVODES allocates the interpolation data of one interval up front, 2 NX doubles
+ * a step): the design's runs at rtol 1e-7 take 800 to 4000 steps, one interval, kept from the forward pass
+ * (no recomputation in the backward pass) */
+#define CHECKPOINT_STEPS 8000
+
+typedef struct {
+  ws_t ws;
+  SUNContext ctx;
+  void *mem;
+  N_Vector y, q;
+  SUNMatrix A;
+  SUNLinearSolver LS;
+  double rtol, atol;
+  int K, used;
+  double *tgrid;
+  /* the backward problems, one per seed (only a seed's own grid cotangents restart it) */
+  int S;
+  struct seed_t *seeds;
+} tape_t;
+
+typedef struct seed_t {
+  tape_t *T;
+  int which;
+  double adj_J;
+  N_Vector yB, qB;
+  SUNMatrix A;
+  SUNLinearSolver LS;
+  /* the last backward right-hand side's products, for its quadrature at the same point */
+  double t, y[NX], yB_in[NX], gp[NPAR], gG[NPAR + 2];
+  int valid;
+  struct accel_cache *cache;
+} seed_t;
+
+/* a = M^-1 f at y, with M factored at y; kept per backward problem (`c`) for its next call at the same y:
+ * its Newton iterations and quadrature evaluate the same interpolated forward state several times, and
+ * the problems of different seeds step at different times */
+typedef struct accel_cache { double a[NQ], y[NX], L[NQ * NQ]; int valid; } accel_cache_t;
+
+static int accel(tape_t *T, accel_cache_t *c, const double *y, double *a) {
+  if (c->valid && !memcmp(y, c->y, sizeof(c->y))) {
+    memcpy(a, c->a, sizeof(c->a));
+    memcpy(T->ws.L, c->L, sizeof(c->L)); /* the factor the products use */
+    return ST_OK;
+  }
+  double K[NX];
+  c->valid = 0;
+  int st = rhs(&T->ws, y, K);
+  if (st) return st;
+  memcpy(a, K + NQ, sizeof(double) * NQ);
+  memcpy(c->a, a, sizeof(c->a));
+  memcpy(c->y, y, sizeof(c->y));
+  memcpy(c->L, T->ws.L, sizeof(c->L));
+  c->valid = 1;
+  return ST_OK;
+}
+
+static int f_rhs(realtype t, N_Vector y, N_Vector ydot, void *user) {
+  (void)t;
+  tape_t *T = (tape_t *)user;
+  return rhs(&T->ws, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot)) ? 1 : 0;
+}
+
+static int f_quad(realtype t, N_Vector y, N_Vector qdot, void *user) {
+  tape_t *T = (tape_t *)user;
+  N_VGetArrayPointer(qdot)[0] = integrand(&T->ws, t, N_VGetArrayPointer(y), NULL, NULL, NULL);
+  return 0;
+}
+
+static int f_jac(realtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *user, N_Vector t1, N_Vector t2, N_Vector t3) {
+  (void)t; (void)t1; (void)t2; (void)t3;
+  tape_t *T = (tape_t *)user;
+  const double *x = N_VGetArrayPointer(y);
+  if (mass(&T->ws, x)) return 1;
+  return jacobian(&T->ws, x, N_VGetArrayPointer(fy) + NQ, SUNDenseMatrix_Data(J)) ? 1 : 0;
+}
+
+/* lambda' = -(dF/dx)^T lambda - L_J dG/dx; the quadrature's integrand kept for f_quadB */
+static int f_rhsB(realtype t, N_Vector y, N_Vector yB, N_Vector yBdot, void *user) {
+  seed_t *S = (seed_t *)user;
+  tape_t *T = S->T;
+  const double *x = N_VGetArrayPointer(y), *lam = N_VGetArrayPointer(yB);
+  double *out = N_VGetArrayPointer(yBdot), a[NQ], g[NX + NPAR], gq[NQ];
+  if (accel(T, S->cache, x, a) || vjp_raw(&T->ws, x, a, 1, lam, g)) return 1;
+  integrand(&T->ws, t, x, gq, S->gG, S->gG + NPAR);
+  for (int i = 0; i < NQ; ++i) {
+    out[i] = -(g[i] + S->adj_J * gq[i]);
+    out[NQ + i] = -(lam[i] + g[NQ + i]);
+  }
+  S->t = t;
+  memcpy(S->y, x, sizeof(S->y));
+  memcpy(S->yB_in, lam, sizeof(S->yB_in));
+  memcpy(S->gp, g + NX, sizeof(S->gp));
+  S->valid = 1;
+  return 0;
+}
+
+/* xi' = -(dF/dp)^T lambda - L_J dG/d(p, tf) */
+static int f_quadB(realtype t, N_Vector y, N_Vector yB, N_Vector qBdot, void *user) {
+  seed_t *S = (seed_t *)user;
+  const double *x = N_VGetArrayPointer(y), *lam = N_VGetArrayPointer(yB);
+  if (!(S->valid && S->t == t && !memcmp(S->y, x, sizeof(S->y)) && !memcmp(S->yB_in, lam, sizeof(S->yB_in)))) {
+    N_Vector tmp = N_VClone(yB);
+    int st = f_rhsB(t, y, yB, tmp, user);
+    N_VDestroy(tmp);
+    if (st) return st;
+  }
+  double *out = N_VGetArrayPointer(qBdot);
+  for (int i = 0; i < NPAR; ++i) out[i] = -(S->gp[i] + S->adj_J * S->gG[i]);
+  out[NPAR] = -S->adj_J * S->gG[NPAR];
+  out[NPAR + 1] = -S->adj_J * S->gG[NPAR + 1];
+  return 0;
+}
+
+/* d(lambda')/d(lambda) = -(dF/dx)^T */
+static int f_jacB(realtype t, N_Vector y, N_Vector yB, N_Vector fyB, SUNMatrix JB, void *user, N_Vector t1, N_Vector t2,
+                  N_Vector t3) {
+  (void)t; (void)yB; (void)fyB; (void)t1; (void)t2; (void)t3;
+  seed_t *S = (seed_t *)user;
+  const double *x = N_VGetArrayPointer(y);
+  double a[NQ], J[NX * NX];
+  if (accel(S->T, S->cache, x, a) || jacobian(&S->T->ws, x, a, J)) return 1;
+  double *D = SUNDenseMatrix_Data(JB);
+  for (int j = 0; j < NX; ++j)
+    for (int i = 0; i < NX; ++i) D[i + NX * j] = -J[j + NX * i];
+  return 0;
+}
+
+API void mda_free(void *tape) {
+  tape_t *T = (tape_t *)tape;
+  if (!T) return;
+  if (T->mem) CVodeFree(&T->mem); /* first: it refers to the vectors, matrices and solvers below */
+  for (int s = 0; s < T->S; ++s) {
+    seed_t *S = &T->seeds[s];
+    if (S->yB) N_VDestroy(S->yB);
+    if (S->qB) N_VDestroy(S->qB);
+    if (S->LS) SUNLinSolFree(S->LS);
+    if (S->A) SUNMatDestroy(S->A);
+    free(S->cache);
+  }
+  free(T->seeds);
+  if (T->LS) SUNLinSolFree(T->LS);
+  if (T->A) SUNMatDestroy(T->A);
+  if (T->y) N_VDestroy(T->y);
+  if (T->q) N_VDestroy(T->q);
+  if (T->ctx) SUNContext_Free(&T->ctx);
+  free(T->tgrid);
+  ws_free(&T->ws);
+  free(T);
+}
+
+static int status_of(int flag) {
+  return flag == CV_TOO_MUCH_WORK ? ST_MAXSTEPS : flag == CV_ERR_FAILURE || flag == CV_CONV_FAILURE ? ST_HMIN
+         : flag == CV_RHSFUNC_FAIL || flag == CV_UNREC_RHSFUNC_ERR ? ST_NONFINITE : ST_BADARG;
+}
+
+/* the forward run: see design_adjoint.c's mda_forward (the same arguments and results) */
+API int mda_forward(const double *x0, const double *p, const double *tf, int K, const double *tgrid, double rtol,
+                    double atol, long max_steps, double *X, double *J, void **tape, double *stats) {
+  *tape = NULL;
+  if (K < 1 || !(rtol > 0) || !(atol > 0)) return ST_BADARG;
+  tape_t *T = (tape_t *)calloc(1, sizeof(tape_t));
+  if (!T) return ST_BADARG;
+  *tape = T;
+  if (ws_init(&T->ws, p, tf) || SUNContext_Create(NULL, &T->ctx)) return ST_BADARG;
+  T->K = K;
+  T->rtol = rtol;
+  T->atol = atol;
+  T->tgrid = (double *)malloc(sizeof(double) * (K + 1));
+  if (!T->tgrid) return ST_BADARG;
+  memcpy(T->tgrid, tgrid, sizeof(double) * (K + 1));
+  T->y = N_VNew_Serial(NX, T->ctx);
+  T->q = N_VNew_Serial(1, T->ctx);
+  memcpy(N_VGetArrayPointer(T->y), x0, sizeof(double) * NX);
+  N_VConst(0.0, T->q);
+  T->mem = CVodeCreate(CV_BDF, T->ctx);
+  T->A = SUNDenseMatrix(NX, NX, T->ctx);
+  T->LS = SUNLinSol_Dense(T->y, T->A, T->ctx);
+  if (!T->mem || !T->A || !T->LS) return ST_BADARG;
+  if (CVodeInit(T->mem, f_rhs, tgrid[0], T->y) || CVodeSStolerances(T->mem, rtol, atol) ||
+      CVodeSetUserData(T->mem, T) || CVodeSetLinearSolver(T->mem, T->LS, T->A) || CVodeSetJacFn(T->mem, f_jac) ||
+      CVodeSetMaxNumSteps(T->mem, max_steps) || CVodeQuadInit(T->mem, f_quad, T->q) ||
+      CVodeSetQuadErrCon(T->mem, SUNFALSE) || CVodeAdjInit(T->mem, CHECKPOINT_STEPS, CV_HERMITE))
+    return ST_BADARG;
+  double tret;
+  int ncheck;
+  for (int k = 1; k <= K; ++k) {
+    int flag = CVodeF(T->mem, tgrid[k], T->y, &tret, CV_NORMAL, &ncheck);
+    if (flag < 0) return status_of(flag);
+    memcpy(X + (long)(k - 1) * NX, N_VGetArrayPointer(T->y), sizeof(double) * NX);
+  }
+  CVodeGetQuad(T->mem, &tret, T->q);
+  *J = N_VGetArrayPointer(T->q)[0];
+  long nst = 0, nfe = 0, netf = 0;
+  CVodeGetNumSteps(T->mem, &nst);
+  CVodeGetNumRhsEvals(T->mem, &nfe);
+  CVodeGetNumErrTestFails(T->mem, &netf);
+  if (stats) { stats[0] = (double)T->ws.n_rhs; stats[1] = (double)nst; stats[2] = (double)T->ws.n_jac; }
+  return isfinite(*J) ? ST_OK : ST_NONFINITE;
+}
+
+static int nonzero(const double *v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (v[i] != 0.0) return 1;
+  return 0;
+}
+
+/* the adjoint: see design_adjoint.c's mda_backward (the same arguments and results); once per forward run */
+API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const double *adj_X, double *adj_x0,
+                     double *adj_p, double *adj_tf, double *stats) {
+  tape_t *T = (tape_t *)tape;
+  if (!T || nadj < 1 || nadj > MAX_SEEDS || K != T->K || T->used) return ST_BADARG;
+  T->used = 1;
+  T->seeds = (seed_t *)calloc(nadj, sizeof(seed_t));
+  if (!T->seeds) return ST_BADARG;
+  T->S = nadj;
+  /* the backward steps at most one grid interval: where the objective's integrand and the adjoint are
+   * both near 0 (the tube settled), the error test alone lets a step grow over the whole transient before
+   * it (measured: a gradient 1e-16 of its size at a fast-settling co-design point) */
+  double hmax = INFINITY;
+  for (int k = 0; k < K; ++k) hmax = fmin(hmax, T->tgrid[k + 1] - T->tgrid[k]);
+  for (int s = 0; s < nadj; ++s) {
+    seed_t *S = &T->seeds[s];
+    S->T = T;
+    S->adj_J = adj_J[s];
+    S->cache = (accel_cache_t *)calloc(1, sizeof(accel_cache_t));
+    if (!S->cache) return ST_BADARG;
+    S->yB = N_VNew_Serial(NX, T->ctx);
+    S->qB = N_VNew_Serial(NPAR + 2, T->ctx);
+    S->A = SUNDenseMatrix(NX, NX, T->ctx);
+    if (!S->yB || !S->qB || !S->A) return ST_BADARG;
+    S->LS = SUNLinSol_Dense(S->yB, S->A, T->ctx);
+    memcpy(N_VGetArrayPointer(S->yB), adj_X + ((long)s * K + K - 1) * NX, sizeof(double) * NX);
+    N_VConst(0.0, S->qB);
+    if (!S->LS || CVodeCreateB(T->mem, CV_BDF, &S->which) || CVodeInitB(T->mem, S->which, f_rhsB, T->tgrid[K], S->yB) ||
+        CVodeSStolerancesB(T->mem, S->which, T->rtol, T->atol) || CVodeSetUserDataB(T->mem, S->which, S) ||
+        CVodeSetLinearSolverB(T->mem, S->which, S->LS, S->A) || CVodeSetJacFnB(T->mem, S->which, f_jacB) ||
+        CVodeSetMaxNumStepsB(T->mem, S->which, 1000000) || CVodeSetMaxStepB(T->mem, S->which, hmax) ||
+        CVodeQuadInitB(T->mem, S->which, f_quadB, S->qB) ||
+        CVodeSetQuadErrConB(T->mem, S->which, SUNFALSE))
+      return ST_BADARG;
+  }
+  double tret;
+  for (int k = K - 1; k >= 0; --k) {
+    int flag = CVodeB(T->mem, T->tgrid[k], CV_NORMAL);
+    if (flag < 0) return status_of(flag);
+    if (k == 0) break;
+    for (int s = 0; s < nadj; ++s) { /* the cotangent of x(t_k): a restart of the problems that have one */
+      seed_t *S = &T->seeds[s];
+      const double *jump = adj_X + ((long)s * K + k - 1) * NX;
+      if (!nonzero(jump, NX)) continue;
+      CVodeGetB(T->mem, S->which, &tret, S->yB);
+      double *yb = N_VGetArrayPointer(S->yB);
+      for (int i = 0; i < NX; ++i) yb[i] += jump[i];
+      CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
+      if (CVodeReInitB(T->mem, S->which, T->tgrid[k], S->yB) || CVodeQuadReInitB(T->mem, S->which, S->qB)) return ST_BADARG;
+      S->valid = 0;
+    }
+  }
+  for (int s = 0; s < nadj; ++s) {
+    seed_t *S = &T->seeds[s];
+    CVodeGetB(T->mem, S->which, &tret, S->yB);
+    CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
+    memcpy(adj_x0 + (long)s * NX, N_VGetArrayPointer(S->yB), sizeof(double) * NX);
+    const double *xi = N_VGetArrayPointer(S->qB);
+    memcpy(adj_p + (long)s * NPAR, xi, sizeof(double) * NPAR);
+    adj_tf[2 * s] = xi[NPAR];
+    adj_tf[2 * s + 1] = xi[NPAR + 1];
+  }
+  if (stats) { stats[0] = (double)T->ws.n_vjp; stats[1] = (double)T->ws.n_jac; stats[2] = (double)T->ws.n_rhs; }
+  return ST_OK;
+}
+
+API int mda_dims(int *out) { out[0] = NQ; out[1] = NPAR; return 0; }

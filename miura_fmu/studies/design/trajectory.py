@@ -1,0 +1,194 @@
+"""The design's trajectory on the C path: the compiled forward run and its discrete adjoint as one CasADi
+function.
+
+`CompiledTrajectory(name, library, t_grid, rtol, atol)` is a CasADi function ``(x0, p, tf) -> (X, J)``: the
+states at the grid times t_1 .. t_K (2n x K) and the objective J = int_0^t_K G dt of the problem,
+computed by a compiled run over the design's derivative library (`derivative_library.build_adjoint_library`:
+CVODES with its adjoint module, ``csrc/design_cvodes.c``, or Dormand-Prince with its discrete adjoint,
+``csrc/design_adjoint.c``); its reverse derivative (any number of seeds) is that run's compiled adjoint,
+one backward pass for all seeds. Everything the design builds on X and J (the tip on the
+grid, the KS aggregates, the base force) stays symbolic around it, so CasADi chains their derivatives
+through this one. Counts of the work (RHS evaluations, steps, adjoint products) accumulate in `work`.
+"""
+from __future__ import annotations
+
+import ctypes as C
+import os
+import time
+
+import casadi as ca
+import numpy as np
+
+_dp = C.POINTER(C.c_double)
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_dp)
+
+
+class _Library:
+    """The derivative library's forward and adjoint entry points (ctypes)."""
+
+    def __init__(self, path: str):
+        # RTLD_DEEPBIND: its SUNDIALS (Debian's) before any other SUNDIALS in the process (scikit-sundae's, which
+        # the in-process cvode method loads, has another ABI)
+        L = C.CDLL(path, mode=os.RTLD_NOW | os.RTLD_LOCAL | getattr(os, "RTLD_DEEPBIND", 0))
+        L.mda_forward.argtypes = [_dp, _dp, _dp, C.c_int, _dp, C.c_double, C.c_double, C.c_long, _dp, _dp,
+                                  C.POINTER(C.c_void_p), _dp]
+        L.mda_forward.restype = C.c_int
+        L.mda_backward.argtypes = [C.c_void_p, C.c_int, C.c_int, _dp, _dp, _dp, _dp, _dp, _dp]
+        L.mda_backward.restype = C.c_int
+        L.mda_free.argtypes = [C.c_void_p]
+        dims = (C.c_int * 2)()
+        L.mda_dims(dims)
+        self.n_dof, self.n_param = dims[0], dims[1]
+        self.lib = L
+
+
+STATUS = {1: "too many steps", 2: "step size underflow", 3: "a non-finite value", 4: "a singular mass matrix",
+          5: "a bad argument"}
+
+
+class CompiledTrajectory(ca.Callback):
+    """``(x0, p, tf) -> (X, J)`` by the compiled forward run; its reverse derivative the compiled adjoint."""
+
+    def __init__(self, name: str, library_path: str, t_grid, rtol: float, atol: float, max_steps: int = 1_000_000):
+        ca.Callback.__init__(self)
+        self._L = _Library(library_path)
+        self.nx, self.np = 2 * self._L.n_dof, self._L.n_param
+        self.t = np.ascontiguousarray(t_grid, dtype=float)
+        self.K = self.t.size - 1
+        self.rtol, self.atol, self.max_steps = float(rtol), float(atol), int(max_steps)
+        self.work = {"forward_runs": 0, "backward_runs": 0, "rhs_evaluations": 0, "steps": 0, "jacobians": 0,
+                     "adjoint_products": 0, "backward_rhs_evaluations": 0, "backward_jacobians": 0,
+                     "forward_seconds": 0.0, "backward_seconds": 0.0}
+        self._tape = None
+        self._key: bytes | None = None
+        self._last: tuple = (None, 0.0)
+        self._fresh = False
+        self._reverse: dict = {}
+        self.construct(name, {"enable_fd": False})
+
+    def __del__(self):
+        if getattr(self, "_tape", None):
+            self._L.lib.mda_free(self._tape)
+            self._tape = None
+
+    # -- the CasADi side ----------------------------------------------------------------------
+    def get_n_in(self):
+        return 3
+
+    def get_n_out(self):
+        return 2
+
+    def get_name_in(self, i):
+        return ("x0", "p", "tf")[i]
+
+    def get_name_out(self, i):
+        return ("X", "J")[i]
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense((self.nx, self.np, 2)[i], 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.nx, self.K) if i == 0 else ca.Sparsity.dense(1, 1)
+
+    def eval(self, args):
+        x0, p, tf = (np.ascontiguousarray(np.array(a, dtype=float).ravel()) for a in args)
+        if self._key != x0.tobytes() + p.tobytes() + tf.tobytes():  # the last run's, taped: not run again
+            self._last = self.forward(x0, p, tf)
+        X, J = self._last
+        return [ca.DM(X.reshape(self.K, self.nx).T), ca.DM(J)]
+
+    def has_reverse(self, nadj):
+        return True
+
+    def get_reverse(self, nadj, name, inames, onames, opts):
+        rev = _Reverse(name, self, nadj)
+        self._reverse[(nadj, name)] = rev  # CasADi keeps no Python reference: keep one
+        return rev
+
+    # -- the compiled runs ----------------------------------------------------------------------
+    def forward(self, x0: np.ndarray, p: np.ndarray, tf: np.ndarray) -> tuple[np.ndarray, float]:
+        """The run from x0 with parameters p and rest tip tf, taped for the adjoint."""
+        x0, p, tf = (np.ascontiguousarray(v, dtype=float) for v in (x0, p, tf))
+        if self._tape:
+            self._L.lib.mda_free(self._tape)
+            self._tape, self._key = None, None
+        X = np.zeros(self.K * self.nx)
+        J = np.zeros(1)
+        stats = np.zeros(3)
+        tape = C.c_void_p()
+        t0 = time.perf_counter()
+        st = self._L.lib.mda_forward(_ptr(x0), _ptr(p), _ptr(tf), self.K, _ptr(self.t), self.rtol, self.atol,
+                                     self.max_steps, _ptr(X), _ptr(J), C.byref(tape), _ptr(stats))
+        self.work["forward_seconds"] += time.perf_counter() - t0
+        self._tape = tape.value
+        self.work["forward_runs"] += 1
+        self.work["rhs_evaluations"] += int(stats[0])
+        self.work["steps"] += int(stats[1])
+        self.work["jacobians"] += int(stats[2])
+        if st:
+            raise RuntimeError(f"the compiled design run failed: {STATUS.get(st, f'status {st}')}")
+        self._key = x0.tobytes() + p.tobytes() + tf.tobytes()
+        self._fresh = True
+        return X, float(J[0])
+
+    def backward(self, x0, p, tf, adj_X: np.ndarray, adj_J: np.ndarray, nadj: int):
+        """(adj_x0, adj_p, adj_tf) for nadj seeds, from the tape of the run at (x0, p, tf) (run again if the
+        last run was elsewhere)."""
+        x0, p, tf = (np.ascontiguousarray(v, dtype=float) for v in (x0, p, tf))
+        if self._key != x0.tobytes() + p.tobytes() + tf.tobytes() or not self._fresh:  # a tape serves one backward pass
+            self._last = self.forward(x0, p, tf)
+        self._fresh = False
+        ax0, ap, atf = np.zeros(nadj * self.nx), np.zeros(nadj * self.np), np.zeros(nadj * 2)
+        stats = np.zeros(3)
+        t0 = time.perf_counter()
+        st = self._L.lib.mda_backward(self._tape, nadj, self.K, _ptr(np.ascontiguousarray(adj_J, dtype=float)),
+                                      _ptr(np.ascontiguousarray(adj_X, dtype=float)), _ptr(ax0), _ptr(ap), _ptr(atf),
+                                      _ptr(stats))
+        self.work["backward_seconds"] += time.perf_counter() - t0
+        self.work["backward_runs"] += 1
+        self.work["adjoint_products"] += int(stats[0])
+        self.work["backward_jacobians"] += int(stats[1])
+        self.work["backward_rhs_evaluations"] += int(stats[2])
+        if st:
+            raise RuntimeError(f"the compiled adjoint failed: {STATUS.get(st, f'status {st}')}")
+        return ax0, ap, atf
+
+
+class _Reverse(ca.Callback):
+    """The reverse derivative of a `CompiledTrajectory` for nadj seeds: inputs (x0, p, tf, X, J, adj_X,
+    adj_J), outputs (adj_x0, adj_p, adj_tf), each seed a block of columns."""
+
+    def __init__(self, name: str, parent: CompiledTrajectory, nadj: int):
+        ca.Callback.__init__(self)
+        self.parent, self.nadj = parent, nadj
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self):
+        return 7
+
+    def get_n_out(self):
+        return 3
+
+    def get_sparsity_in(self, i):
+        P, a = self.parent, self.nadj
+        return [ca.Sparsity.dense(P.nx, 1), ca.Sparsity.dense(P.np, 1), ca.Sparsity.dense(2, 1),
+                ca.Sparsity.dense(P.nx, P.K), ca.Sparsity.dense(1, 1), ca.Sparsity.dense(P.nx, P.K * a),
+                ca.Sparsity.dense(1, a)][i]
+
+    def get_sparsity_out(self, i):
+        P, a = self.parent, self.nadj
+        return [ca.Sparsity.dense(P.nx, a), ca.Sparsity.dense(P.np, a), ca.Sparsity.dense(2, a)][i]
+
+    def eval(self, args):
+        P, a = self.parent, self.nadj
+        x0, p, tf = (np.array(v, dtype=float).ravel() for v in args[:3])
+        adj_X = np.array(args[5], dtype=float).reshape(P.nx, P.K * a, order="F").ravel(order="F")
+        adj_J = np.array(args[6], dtype=float).ravel()
+        ax0, ap, atf = P.backward(x0, p, tf, adj_X, adj_J, a)
+        return [ca.DM(ax0.reshape(a, P.nx).T), ca.DM(ap.reshape(a, P.np).T), ca.DM(atf.reshape(a, 2).T)]
+
+
+__all__ = ["CompiledTrajectory"]
