@@ -3,7 +3,7 @@
 
     python3 benchmarks/cold_build.py            # N = 6, 12, 32 and a cold `miura simulate` (a few minutes)
     python3 benchmarks/cold_build.py --quick    # N = 1 only (CI)
-    python3 benchmarks/cold_build.py --what native   # only the native FMU's rows
+    python3 benchmarks/cold_build.py --what native --n 6,12   # only the native FMU's rows, N = 6 and 12
 
 Each build runs in a fresh cache folder ($MIURA_CACHE_DIR of a temporary directory), in a child
 process, so nothing is reused: the model library as a run without rodas4 builds it (no expanded
@@ -94,9 +94,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--what", default="model,jacobian,fmu,native",
                     help="the builds to time, comma-separated (default all: model,jacobian,fmu,native)")
+    ap.add_argument("--n", default="6,12,32", help="the tube sizes N, comma-separated (default 6,12,32; --quick: 1)")
     a = ap.parse_args(argv)
     whats = set(a.what.split(","))
-    Ns = (1,) if a.quick else (6, 12, 32)
+    Ns = (1,) if a.quick else tuple(int(v) for v in a.n.split(","))
     rows = []
     for N in Ns:
         for what, item in (("model", "cold build: model library, no Jacobian (in process)"),

@@ -40,3 +40,30 @@ API int fmi2DoStep(void *c, double t, double h, int noSetPrior) {
   ((inst_t *)c)->a = t + h;
   return 0;
 }
+/* the rest of the co-simulation API (a host loads every function): not provided */
+API int fmi2GetInteger(void *c, const unsigned vr[], size_t n, int v[]) { (void)c; (void)vr; (void)v; return n ? 3 : 0; }
+API int fmi2GetBoolean(void *c, const unsigned vr[], size_t n, int v[]) { (void)c; (void)vr; (void)v; return n ? 3 : 0; }
+API int fmi2GetString(void *c, const unsigned vr[], size_t n, const char *v[]) { (void)c; (void)vr; (void)v; return n ? 3 : 0; }
+API int fmi2SetInteger(void *c, const unsigned vr[], size_t n, const int v[]) { (void)c; (void)vr; (void)v; return n ? 3 : 0; }
+API int fmi2SetBoolean(void *c, const unsigned vr[], size_t n, const int v[]) { (void)c; (void)vr; (void)v; return n ? 3 : 0; }
+API int fmi2SetString(void *c, const unsigned vr[], size_t n, const char *const v[]) { (void)c; (void)vr; (void)v; return n ? 3 : 0; }
+API int fmi2GetFMUstate(void *c, void **s) { (void)c; (void)s; return 3; }
+API int fmi2SetFMUstate(void *c, void *s) { (void)c; (void)s; return 3; }
+API int fmi2FreeFMUstate(void *c, void **s) { (void)c; (void)s; return 3; }
+API int fmi2SerializedFMUstateSize(void *c, void *s, size_t *n) { (void)c; (void)s; (void)n; return 3; }
+API int fmi2SerializeFMUstate(void *c, void *s, char b[], size_t n) { (void)c; (void)s; (void)b; (void)n; return 3; }
+API int fmi2DeSerializeFMUstate(void *c, const char b[], size_t n, void **s) { (void)c; (void)b; (void)n; (void)s; return 3; }
+API int fmi2GetDirectionalDerivative(void *c, const unsigned u[], size_t nu, const unsigned z[], size_t nz, const double du[],
+                                     double dz[]) { (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz; return 3; }
+API int fmi2SetRealInputDerivatives(void *c, const unsigned vr[], size_t n, const int o[], const double v[]) {
+  (void)c; (void)vr; (void)n; (void)o; (void)v; return 3;
+}
+API int fmi2GetRealOutputDerivatives(void *c, const unsigned vr[], size_t n, const int o[], double v[]) {
+  (void)c; (void)vr; (void)n; (void)o; (void)v; return 3;
+}
+API int fmi2CancelStep(void *c) { (void)c; return 3; }
+API int fmi2GetStatus(void *c, int k, int *v) { (void)c; (void)k; (void)v; return 3; }
+API int fmi2GetRealStatus(void *c, int k, double *v) { (void)c; (void)k; (void)v; return 3; }
+API int fmi2GetIntegerStatus(void *c, int k, int *v) { (void)c; (void)k; (void)v; return 3; }
+API int fmi2GetBooleanStatus(void *c, int k, int *v) { (void)c; (void)k; (void)v; return 3; }
+API int fmi2GetStringStatus(void *c, int k, const char **v) { (void)c; (void)k; (void)v; return 3; }

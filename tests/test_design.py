@@ -21,6 +21,20 @@ from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import simulate
 
 SMALL = {"N": 1}
+
+
+def need(solver: str, model) -> None:
+    """The compiled CVODES path needs SUNDIALS with CVODES (Debian's libsundials-dev, which .ci/run installs):
+    missing, its tests fail under CI and are skipped elsewhere, naming the package."""
+    import os
+
+    from miura_fmu.studies.design.trajectory import resolved_solver
+
+    if solver == "cvodes" and resolved_solver(model, "auto") != "cvodes":
+        message = "the compiled CVODES adjoint needs SUNDIALS with CVODES: install Debian's libsundials-dev"
+        if os.environ.get("CI") == "true":
+            pytest.fail(message)
+        pytest.skip(message)
 SMALL_SETTINGS = dict(horizon=1.0, intervals=100, xhat_max=1e-4)
 
 
@@ -39,6 +53,7 @@ def test_design_integrates_the_models_own_equations(small_scene, solver):
     """The design's CVODES run is the equations of motion of build_model (per-half-cell damping build):
     its tip history equals simulate() of the same scene with `--set c0=[...]` (compiled model, dopri5)."""
     s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True, solver=solver)
+    need(solver, design_model(small_scene.params.N, small_scene.effects))
     prob = problem_for_scene(small_scene, s)
     c = np.array([0.003, 0.0015])
     ev = prob.evaluate(c)
@@ -52,6 +67,7 @@ def test_design_integrates_the_models_own_equations(small_scene, solver):
 def test_objective_equals_the_quadrature_of_the_compiled_run(small_scene, solver):
     """J of the NLP equals int t e(t) dt over simulate()'s tip history (Simpson, 0.1 ms) to 1e-6 relative."""
     s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-10, atol=1e-12, per_half_cell=True, solver=solver)
+    need(solver, design_model(small_scene.params.N, small_scene.effects))
     prob = problem_for_scene(small_scene, s)
     c = [0.004, 0.002]
     J = prob.evaluate(c)["objective"]
@@ -72,6 +88,7 @@ def test_gradients_match_central_differences(small_scene, solver):
     the adjoint and from the differences at 1e-12), the size of the tolerance there."""
     s = DesignSettings(horizon=1.0, intervals=100, rtol=1e-12, atol=1e-14, per_half_cell=True, xhat_max=1e-4,
                        vary=("c0", "k"), solver=solver)
+    need(solver, design_model(small_scene.params.N, small_scene.effects))
     prob = problem_for_scene(small_scene, s)
     rng = np.random.default_rng(3)
     for _ in range(2):
@@ -85,6 +102,22 @@ def test_gradients_match_central_differences(small_scene, solver):
             (Jp, kp), (Jm, km) = ([float(v) for v in prob.fg(x)] for x in (wp, wm))
             assert abs((Jp - Jm) / (2 * eps) - g["dJ"][i]) <= 1e-4 * max(abs(g["dJ"][i]), 1e-3 * np.abs(g["dJ"]).max())
             assert abs((kp - km) / (2 * eps) - g["dks"][i]) <= 1e-4 * max(abs(g["dks"][i]), 1e-3 * np.abs(g["dks"]).max())
+
+
+def test_two_models_in_one_process_each_run_their_own_compiled_library(small_scene):
+    """Every model's derivative library has the same file name; the compiled adjoint of each is linked to
+    its own by path, so a second model in the process runs its own functions (by name it would get the
+    first one's: the N = 12 design after the N = 6 one failed at its first right-hand side)."""
+    s = DesignSettings(**SMALL_SETTINGS, per_half_cell=True)
+    other = small_scene.with_overrides({"N": 2})
+    need("cvodes", design_model(2, other.effects))
+    first = problem_for_scene(small_scene, s)
+    second = problem_for_scene(other, s)
+    J = {sc.params.N: problem_for_scene(sc, replace(s, solver="casadi")).evaluate(0.004)["objective"]
+         for sc in (small_scene, other)}
+    assert first.solver == second.solver == "cvodes"
+    assert abs(first.evaluate(0.004)["objective"] - J[1]) <= 1e-5 * J[1]
+    assert abs(second.evaluate(0.004)["objective"] - J[2]) <= 1e-5 * J[2]
 
 
 def test_ks_aggregate_bounds_the_grid_maximum():

@@ -6,11 +6,11 @@ It holds the right-hand side the design integrates, x' = F(x, p) = (q', M^-1 f),
 (`ode_functions`): CVODES's Newton matrices, and the products its adjoint sensitivities need, come
 from it, so no second derivatives are generated. Beside it mass(q, p), force(q, qd, p, u), tip(q, p)
 and base_force(q, qd, qdd, p) with their Jacobians (``jac_``; the rest state, the tip on the grid, the
-base force, the natural frequency), and the start state. And the compiled forward run with its
-discrete adjoint (``csrc/design_adjoint.c``, its own small library over this one:
-`build_adjoint_library`) need (`adjoint_functions`: the objective's integrand and the products with
-the right-hand side's reverse derivative). One translation unit per function, compiled in parallel at
--O1 and cached by a hash like the model library (`codegen`), of this file too.
+base force, the natural frequency), and the start state. And what the compiled runs and their
+adjoints (their own small library over this one: `trajectory.build_adjoint_library`) evaluate
+(`adjoint_functions`: the objective's integrand, the products with the right-hand side's reverse
+derivative, its dense Jacobian). One translation unit per function, compiled in parallel at -O1 and
+cached by a hash like the model library (`codegen`), of this file too.
 """
 from __future__ import annotations
 
@@ -31,8 +31,6 @@ from casadi_model.lagrangian import CSE, SymbolicModel, build_model
 #: them by name), and -O1 compiles its large Jacobians in a fraction of -O2's time
 DERIVATIVE_CFLAGS = ["-O1", "-fPIC", "-fno-fast-math"]
 DERIVATIVE_LIBRARY = "libmiura_derivatives.so" if sys.platform != "win32" else "miura_derivatives.dll"
-#: the compiled forward run and its discrete adjoint (compiled into this library)
-ADJOINT_SOURCE = Path(__file__).resolve().parent / "csrc" / "design_adjoint.c"
 #: the model functions the design evaluates beside the ode, each with its Jacobian
 DERIVATIVE_FUNCTIONS = ("mass", "force", "tip", "base_force")
 #: the derivatives generated of each (a path like "fwd.fwd", the forward derivative of the forward
@@ -162,40 +160,3 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
         progress(f"compiled the derivatives {key} in {t3 - t0:.1f} s")
 
     return cached_build(key, DERIVATIVE_LIBRARY, force, build)
-
-
-ADJOINT_LIBRARY = "libmiura_design_adjoint.so"
-#: the compiled runs: their source and what they link beyond the derivative library and libm
-ADJOINT_KINDS = {
-    "cvodes": ("design_cvodes.c", ["-lsundials_cvodes", "-lsundials_nvecserial", "-lsundials_sunlinsoldense",
-                                   "-lsundials_sunmatrixdense"]),
-    "dopri5": ("design_adjoint.c", []),
-}
-
-
-def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "cvodes") -> Path:
-    """The compiled forward run and its adjoint over the derivative library in `folder` (linked to it,
-    found by its rpath): ``kind`` "cvodes" (``csrc/design_cvodes.c``, CVODES's adjoint module, Debian's
-    libsundials-dev) or "dopri5" (``csrc/design_adjoint.c``, the discrete adjoint of Dormand-Prince);
-    compiled at -O2 and cached by a hash of the sources and that library; a second or two."""
-    meta = json.loads((folder / "meta.json").read_text())
-    source, libs = ADJOINT_KINDS[kind]
-    csrc = ADJOINT_SOURCE.parent
-    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h"))
-    key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler()]).encode()
-                                              ).hexdigest()[:20]
-
-    def build(tmp: Path) -> None:
-        cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fno-fast-math", "-Wall", "-Werror", f"-DMDA_N={n_dof}",
-               f"-DMDA_NP={n_param}", "-o", str(tmp / ADJOINT_LIBRARY), str(csrc / source), f"-L{folder}",
-               f"-l:{DERIVATIVE_LIBRARY}", f"-Wl,-rpath,{folder}", *libs, "-lm"]
-        import subprocess
-
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            hint = (" (the CVODES run needs SUNDIALS with CVODES: install Debian's libsundials-dev, or use "
-                    "solver='casadi')") if kind == "cvodes" and "sundials" in proc.stderr else ""
-            raise RuntimeError(f"compiling the design's adjoint failed{hint} ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
-        (tmp / "meta.json").write_text(json.dumps({"key": key, "derivatives": meta["key"], "library": ADJOINT_LIBRARY}))
-
-    return cached_build(key, ADJOINT_LIBRARY, False, build) / ADJOINT_LIBRARY

@@ -25,13 +25,15 @@ defaults), and one constraint row instead of K, whatever the number of design va
 more than 40 s below the limit count as that floor (`design_problem.ks_max`): they cannot reach it,
 and their zero derivative spares the adjoint a restart at their grid times.
 
-Transcription: single shooting. CVODES (BDF) integrates the model's equations of motion as one
-generated, compiled function x' = F(x, p) with its compiled Jacobian (`derivative_library`, in a
-library with exported symbols called as CasADi externals); J is a CVODES quadrature. IPOPT gets
-gradients by CVODES adjoint sensitivities: one backward pass for J and the limits together, whose
-cost hardly grows with the number of design variables; its Newton matrices and products are the
-compiled Jacobian. The Hessian is IPOPT's limited-memory approximation. Measured alternatives are
-in docs/damping-design.md.
+Transcription: single shooting. By default (`DesignSettings.solver` "auto" -> "cvodes") CVODES (BDF)
+integrates the model's equations of motion in compiled C over the generated functions
+(`trajectory.CompiledTrajectory`, ``csrc/design_cvodes.c``): dense Newton matrices from the compiled
+Jacobian, J a quadrature, the states on the overshoot grid; IPOPT gets gradients from CVODES's adjoint
+module in the same C (one backward problem per output of J and the limits, the products with the
+right-hand side's generated reverse derivative), and CasADi chains them through the rest of the problem
+(the rest state, the tip on the grid, KS). "casadi" runs CVODES through CasADi instead (the former path,
+about 5x slower per design), "dopri5" an explicit Dormand-Prince run with its discrete adjoint. The
+Hessian is IPOPT's limited-memory approximation. Measured alternatives are in docs/damping-design.md.
 """
 from __future__ import annotations
 
@@ -52,6 +54,14 @@ from ...reference import BAND_X, BAND_Y
 IPOPT_OPTIONS: dict = {"constr_viol_tol": 1e-6, "acceptable_tol": 1.0, "acceptable_iter": 5,
                         "acceptable_obj_change_tol": 1e-3, "acceptable_constr_viol_tol": 1e-4,
                         "limited_memory_max_history": 20}
+
+
+#: how each `DesignSettings.solver` integrates and differentiates (the result's stats say it)
+TRANSCRIPTION = {
+    "cvodes": "CVODES in compiled C over the generated functions, its adjoint module for the gradients",
+    "casadi": "CVODES through CasADi over the compiled ode and its Jacobian, adjoint sensitivities",
+    "dopri5": "compiled Dormand-Prince over the generated functions, its discrete adjoint for the gradients",
+}
 
 
 class _Cached:
@@ -314,7 +324,9 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
              "intervals": s.intervals, "ks_overshoot": max(ks), "scenarios": len(probs),
              "limits": nlp.limit_values(w), "base_force_peak_grid": ev["base_force_peak"],
              "scenario_objectives": Js, "scenario_ks_overshoot": ks,
-             "transcription": "single shooting (CVODES over the compiled ode and its Jacobian, adjoint sensitivities)",
+             "transcription": "single shooting (" + TRANSCRIPTION[prob.solver] + ")", "solver": prob.solver,
+             **({"work": {k: sum(p.integrator.work[k] for p in probs) for k in prob.integrator.work}}
+                if prob.solver != "casadi" else {}),
              "hessian": s.hessian}
     return DesignResult(
         c=c, c_start=prob.c_of(w0), objective=comb, objective_start=comb0,

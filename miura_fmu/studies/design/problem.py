@@ -269,7 +269,10 @@ class DampingProblem:
         tip = model.functions["tip"](x[:n], pp)
         ex, ey = tip[0] - tf[0], tip[1] - tf[1]
         self.ad_weight = AD_WEIGHT
-        if s.solver == "casadi":  # CVODES through CasADi, J a quadrature, adjoint sensitivities
+        from .trajectory import resolved_solver
+
+        self.solver = solver = resolved_solver(model, s.solver)
+        if solver == "casadi":  # CVODES through CasADi, J a quadrature, adjoint sensitivities
             dae = {"x": x, "p": ca.vertcat(pp, tf), "t": t, "ode": model.ode(x, pp),
                    "quad": t * (ex ** 2 / BAND_X ** 2 + ey ** 2 / BAND_Y ** 2)}
             self.integrator = ca.integrator("tube", "cvodes", dae, 0.0, self.t[1:], {
@@ -277,10 +280,9 @@ class DampingProblem:
             out = self.integrator(x0=ca.DM(self.x0), p=ca.vertcat(p_sym, tip_f))
             X, J = out["xf"], out["qf"][-1]
         else:  # the compiled forward run and its adjoint (trajectory.py): CVODES's, or Dormand-Prince's discrete one
-            from .derivative_library import build_adjoint_library
-            from .trajectory import CompiledTrajectory
+            from .trajectory import CompiledTrajectory, build_adjoint_library
 
-            lib = build_adjoint_library(model.folder, n, len(names), s.solver)
+            lib = build_adjoint_library(model.folder, n, len(names), solver)
             self.integrator = CompiledTrajectory("tube", str(lib), self.t, s.rtol, s.atol)
             X, J = self.integrator(ca.DM(self.x0), p_sym, tip_f)
         tips = model.functions["tip"].map(K)(X[:n, :], ca.repmat(p_sym, 1, K))

@@ -17,7 +17,7 @@ VARIABLES = ("c0", "k", "mu", "lambda")
 DEFAULT_BOUNDS = {"c0": (1e-4, 0.1), "k": (0.005, 0.08), "mu": (2.0, 40.0), "lambda": (2e3, 2e6)}
 HESSIANS = ("exact", "limited-memory")
 #: how the trajectory and its gradients are computed (see DesignSettings)
-SOLVERS = ("cvodes", "casadi", "dopri5")
+SOLVERS = ("auto", "cvodes", "casadi", "dopri5")
 #: how several scenarios make one objective
 ROBUST = ("worst", "mean")
 
@@ -34,9 +34,10 @@ class DesignSettings:
     ks_resolution  s (m) of the KS aggregate: conservative by at most s ln K
     rtol, atol     integration tolerances (states; the adjoint uses the same)
     solver         how the trajectory and its gradients are computed: "cvodes", CVODES (BDF) in compiled C
-                   with its adjoint module (design_cvodes.c); "casadi", CVODES through CasADi with adjoint
-                   sensitivities; "dopri5", the compiled Dormand-Prince run and its discrete adjoint
-                   (design_adjoint.c); measured in docs/damping-design.md
+                   with its adjoint module (design_cvodes.c; needs Debian's libsundials-dev); "casadi",
+                   CVODES through CasADi with adjoint sensitivities; "dopri5", the compiled Dormand-Prince
+                   run and its discrete adjoint (design_adjoint.c); "auto" (default): "cvodes" where it
+                   builds, else "casadi" (said on stderr). Measured in docs/damping-design.md
     per_half_cell  one c0 per half-cell (2N variables) instead of one c0
     vary           design variables, from VARIABLES (c0 always designed: listed or not)
     bounds         {name: (lo, hi)} for the variables (default DEFAULT_BOUNDS; c_min/c_max for c0)
@@ -59,7 +60,7 @@ class DesignSettings:
     ks_resolution: float = 2e-6
     rtol: float = 1e-7
     atol: float = 1e-9
-    solver: str = "cvodes"
+    solver: str = "auto"
     per_half_cell: bool = False
     vary: tuple = ("c0",)
     bounds: tuple = ()

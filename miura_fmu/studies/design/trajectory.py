@@ -13,13 +13,59 @@ through this one. Counts of the work (RHS evaluations, steps, adjoint products) 
 from __future__ import annotations
 
 import ctypes as C
+import hashlib
+import json
 import os
+import subprocess
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from casadi_model.codegen import cached_build, compiler
+from .derivative_library import DERIVATIVE_LIBRARY
+
 _dp = C.POINTER(C.c_double)
+#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h)
+CSRC = Path(__file__).resolve().parent / "csrc"
+
+
+ADJOINT_LIBRARY = "libmiura_design_adjoint.so"
+#: the compiled runs: their source and what they link beyond the derivative library and libm
+ADJOINT_KINDS = {
+    "cvodes": ("design_cvodes.c", ["-lsundials_cvodes", "-lsundials_nvecserial", "-lsundials_sunlinsoldense",
+                                   "-lsundials_sunmatrixdense"]),
+    "dopri5": ("design_adjoint.c", []),
+}
+
+
+def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "cvodes") -> Path:
+    """The compiled forward run and its adjoint over the derivative library in `folder` (linked to it by its
+    path): ``kind`` "cvodes" (``csrc/design_cvodes.c``, CVODES's adjoint module, Debian's
+    libsundials-dev) or "dopri5" (``csrc/design_adjoint.c``, the discrete adjoint of Dormand-Prince);
+    compiled at -O2 and cached by a hash of the sources and that library; a second or two."""
+    meta = json.loads((folder / "meta.json").read_text())
+    source, libs = ADJOINT_KINDS[kind]
+    csrc = CSRC
+    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h"))
+    key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler(), libs,
+                                                                 "linked by path"]).encode()).hexdigest()[:20]
+
+    def build(tmp: Path) -> None:
+        cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fno-fast-math", "-Wall", "-Werror", f"-DMDA_N={n_dof}",
+               f"-DMDA_NP={n_param}", "-o", str(tmp / ADJOINT_LIBRARY), str(csrc / source),
+               # by its path: every model's derivative library has the same file name, and a library needed
+               # by name is the one of that name already loaded (another model's, in a process that has one)
+               str(folder / DERIVATIVE_LIBRARY), *libs, "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            hint = (" (the CVODES run needs SUNDIALS with CVODES: install Debian's libsundials-dev, or use "
+                    "solver='casadi')") if kind == "cvodes" and "sundials" in proc.stderr else ""
+            raise RuntimeError(f"compiling the design's adjoint failed{hint} ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
+        (tmp / "meta.json").write_text(json.dumps({"key": key, "derivatives": meta["key"], "library": ADJOINT_LIBRARY}))
+
+    return cached_build(key, ADJOINT_LIBRARY, False, build) / ADJOINT_LIBRARY
 
 
 def _ptr(a: np.ndarray):
@@ -191,4 +237,27 @@ class _Reverse(ca.Callback):
         return [ca.DM(ax0.reshape(a, P.nx).T), ca.DM(ap.reshape(a, P.np).T), ca.DM(atf.reshape(a, 2).T)]
 
 
-__all__ = ["CompiledTrajectory"]
+def resolved_solver(model, solver: str) -> str:
+    """`DesignSettings.solver` as run: "auto" is "cvodes" where its library builds (SUNDIALS with CVODES:
+    Debian's libsundials-dev), else "casadi", said once on stderr."""
+    if solver != "auto":
+        return solver
+    try:
+        build_adjoint_library(model.folder, model.n_dof, len(model.param_names), "cvodes")
+        return "cvodes"
+    except RuntimeError as e:
+        if "libsundials-dev" not in str(e):
+            raise
+        if not _FALLBACK_SAID:
+            import sys
+
+            print("miura: the compiled CVODES adjoint needs SUNDIALS with CVODES (Debian's libsundials-dev); the "
+                  "design runs CVODES through CasADi instead (slower gradients)", file=sys.stderr)
+            _FALLBACK_SAID.append(True)
+        return "casadi"
+
+
+_FALLBACK_SAID: list = []
+
+
+__all__ = ["ADJOINT_KINDS", "CompiledTrajectory", "build_adjoint_library", "resolved_solver"]
