@@ -170,13 +170,12 @@ REGRESSIONS = {
 }
 
 
-@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
-@pytest.mark.parametrize("name", sorted(REGRESSIONS))
+@pytest.mark.parametrize("name, native", [(n, False) for n in sorted(REGRESSIONS)]
+                         + [(n, True) for n in sorted(REGRESSIONS) if REGRESSIONS[n][0] == "tube"])
 def test_regression_examples(contract_fmus, name, native, tmp_path):
+    """Each example on the FMU it was found on; the tube's also on the native tube (one engine, one contract)."""
     fmu, steps = REGRESSIONS[name]
     if native:
-        if fmu != "tube":
-            pytest.skip("the example is of the bus")
         fmu = "native tube"
     trace = tmp_path / "trace.jsonl"
     trace.write_text("".join(json.dumps([1, call, args]) + "\n" for call, args in steps))

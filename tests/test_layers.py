@@ -147,18 +147,20 @@ def test_the_runtime_runs_with_casadi_unimportable(tmp_path, nominal_library):
         names = [m.name for m in pkgutil.walk_packages(rt.__path__, "miura_fmu.runtime.")]
         for n in names:
             importlib.import_module(n)
+        import numpy as np
         from miura_fmu.runtime.params import TubeParameters
-        from miura_fmu.runtime.stepper import Stepper
         model = rt.CompiledModel.load({str(nominal_library)!r})  # declares its effects' parameters
         P = TubeParameters()
-        st = Stepper(model, rt.SolverOptions("dopri5"))
-        st.p[:] = P.values_for(model.param_names)
-        st.start(P.start_values(model.n_dof))
+        inst = model.instance()
+        p = np.array(P.values_for(model.param_names))
+        x = inst.start_state(P.start_values(model.n_dof), p)
+        u, opts = np.zeros(max(model.n_input, 1)), rt.SolverOptions("dopri5").vector()
         for k in range(100):
-            assert st.advance(k * 1e-3, (k + 1) * 1e-3, 1.0, False) == 0
+            assert inst.advance(k * 1e-3, (k + 1) * 1e-3, x, p, u, opts, model.methods["dopri5"], 1.0) == 0
         assert not any(k.split(".")[0] in ("casadi", "casadi_model") for k, v in sys.modules.items() if v is not None)
-        print(len(names), float(st.x[0]))
+        print(",".join(sorted(names)), float(x[0]))
     """, path=(str(ROOT),))
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    n, theta1 = proc.stdout.split()
-    assert int(n) >= 8 and 0 < float(theta1) < 3.2  # the modules of miura_fmu/runtime, fmu_engine among them
+    names, theta1 = proc.stdout.split()
+    modules = {f"miura_fmu.runtime.{f.stem}" for f in (ROOT / "miura_fmu" / "runtime").glob("*.py") if f.stem != "__init__"}
+    assert set(names.split(",")) == modules and 0 < float(theta1) < 3.2  # every module of the package imported

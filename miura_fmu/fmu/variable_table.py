@@ -17,7 +17,6 @@ from typing import Any
 
 from ..runtime.declaration import Parameter
 from ..runtime.params import CORE_RANGES, EFFECT_PARAMETERS, TubeParameters, split_index
-from ..runtime.solver_options import OPTION_RULES
 from ..runtime.variables import SOLVER_INFO, STATE_PARAMETERS, declare_model, is_tunable, variable_info
 
 INT_MAX = 2**31 - 1  # the largest FMI Integer
@@ -120,9 +119,5 @@ def variable_table(model, cfg: dict) -> list[Variable]:
     return table
 
 
-def option_rule(field: str) -> str:
-    return OPTION_RULES[field]
-
-
-__all__ = ["DERIVED", "INT_MAX", "KINEMATICS", "OUTPUTS", "SOLVER_OPTION_OF", "Variable", "option_rule", "parameter_range",
+__all__ = ["DERIVED", "INT_MAX", "KINEMATICS", "OUTPUTS", "SOLVER_OPTION_OF", "Variable", "parameter_range",
            "variable_table"]

@@ -7,7 +7,6 @@ the project; the pythonfmu FMU ships this package as it is (``resources/miura_fm
 - `params`: `TubeParameters`, the one validated parameter object;
 - `methods`: the one table of solver methods; `solver_options`: `SolverOptions` and its rules;
 - `library`: `CompiledModel`, the ctypes loader of a compiled model (``libmiura.so`` + ``meta.json``);
-- `stepper`: one workspace stepped by communication intervals (the FMU's integrator);
 - `variables`: the FMU's variable tables (units, descriptions, tunability);
 - `fmu_engine`: the pythonfmu FMU's slave side, every FMI call forwarded through ctypes to the FMU
   engine in C (``miura_fmu/fmu/engine/``, the same engine the native FMU exports);

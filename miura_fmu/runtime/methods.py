@@ -2,7 +2,7 @@
 
 Every caller reads it: `SolverOptions` (which names are valid, the default settings), the scenes
 (`solver.method`, `solver.fmu_method`), the CLI's ``--method`` choices, `simulate` (which instance
-runs a method), the `Stepper` and the FMU's ``solver_method`` (the methods of the model library),
+runs a method), the FMU's ``solver_method`` (the methods of the model library),
 and the library loader (the compiled library must know exactly the methods listed as ``library``).
 
 A method runs in one of two places:

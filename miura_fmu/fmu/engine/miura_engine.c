@@ -711,16 +711,6 @@ MFE_EXPORT fmi2Status mfe_fmi2DoStep(fmi2Component c, fmi2Real tc, fmi2Real h, f
   return 0;
 }
 
-MFE_EXPORT int mfe_work(fmi2Component c, double *out, int n) {
-  eng_t *e = (eng_t *)c;
-  if (!e || !out) return 0;
-  static __thread double carry[MFE_NCARRY];
-  miura_carry_get(e->ws, carry);
-  int k = n < MFE_CARRY_HEAD ? n : MFE_CARRY_HEAD;
-  memcpy(out, carry, sizeof(double) * (size_t)k);
-  return k;
-}
-
 MFE_EXPORT fmi2Status mfe_fmi2CancelStep(fmi2Component c) {
   ENGINE(c);
   return report(e, 3, "fmi2CancelStep: not allowed in state %s: it is allowed while an asynchronous step is in progress only, "

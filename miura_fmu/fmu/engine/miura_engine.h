@@ -86,9 +86,7 @@ MFE_EXPORT const char *mfe_fmi2GetVersion(void);
 MFE_EXPORT fmi2Component mfe_fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                                              const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean loggingOn);
 MFE_EXPORT void mfe_fmi2FreeInstance(fmi2Component c);
-/* the build's GUID and the size of a serialized state (what the pythonfmu slave needs beyond fmi2) */
+/* the build's GUID (what the pythonfmu slave needs beyond fmi2) */
 MFE_EXPORT const char *mfe_guid(void);
-/* work counters of an instance: steps, RHS evaluations, ... (the carry's leading fields; n of them) */
-MFE_EXPORT int mfe_work(fmi2Component c, double *out, int n);
 
 #endif
