@@ -190,10 +190,17 @@ def test_objective_minimum_matches_a_grid_of_objective_values(small_scene, small
 
 
 @pytest.mark.slow
-def test_per_half_cell_small_problem(small_scene):
+def test_per_half_cell_small_problem(small_scene, monkeypatch):
+    from miura_fmu.studies.design import optimize as design
+
     s = DesignSettings(**SMALL_SETTINGS, per_half_cell=True, budget=0.004)
     r = optimize_damping(small_scene, s)
-    assert r.status == "Solve_Succeeded"
+    assert r.success and r.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    # IPOPT's acceptable stop (design.IPOPT_OPTIONS) costs less than 1e-4 of J against running on to `tol`
+    monkeypatch.setitem(design.IPOPT_OPTIONS, "acceptable_iter", 10 ** 6)
+    full = optimize_damping(small_scene, s)
+    assert full.status == "Solve_Succeeded"
+    assert full.objective <= r.objective <= full.objective * (1 + 1e-4)
     assert r.c.shape == (2,) and np.all(r.c >= s.c_min - 1e-12) and np.all(r.c <= s.c_max + 1e-12)
     assert r.c.sum() <= 2 * 0.004 * (1 + 1e-6)
     assert r.objective <= r.objective_start + 1e-9
@@ -332,6 +339,13 @@ def test_robust_design_over_three_scenarios(co_scene):
     mean = optimize_damping(co_scene, DesignSettings(**CO, per_half_cell=True, robust="mean",
                                                      scenarios=s.scenarios))
     assert mean.success and mean.objective <= r.objective * (1 + 1e-6)
+    # the scenarios ran in two processes (this one and a forked worker); in one they give the same design
+    assert r.stats["workers"] == 2
+    one = optimize_damping(co_scene, replace(s, workers=1))
+    assert one.stats["workers"] == 1
+    assert one.iterations == r.iterations and np.array_equal(one.c, r.c) and one.objective == r.objective
+    if "work" in r.stats:  # every scenario's runs counted, wherever they ran
+        assert one.stats["work"]["forward_runs"] == r.stats["work"]["forward_runs"] > 0
 
 
 @pytest.mark.parametrize("argv, needle, code", [

@@ -1,6 +1,7 @@
 """`miura optimize-damping`: optimal crease damping (miura_fmu.studies.design.optimize), checked by simulation.
 
     miura optimize-damping [SCENE] [--per-half-cell] [--vary NAME ...] [--bounds NAME=LO:HI ...]
+                           [--scenario NAME=VALUE ...] [--robust worst|mean] [--workers W]
                            [--set NAME=VALUE ...] [--xhat-max M|none] [--horizon T] [--intervals K]
                            [--c-min C] [--c-max C] [--budget C] [--c0-start C] [--sweep a:b:n]
                            [--json] [--no-progress] [--ipopt-print L]
@@ -55,6 +56,9 @@ def add_parser(sub) -> None:
                    help="a parameter set the design must serve (repeatable): robust design over the scenarios")
     p.add_argument("--robust", choices=("worst", "mean"), default="worst",
                    help="with --scenario: minimise the worst-case (default) or the mean objective")
+    p.add_argument("--workers", type=int, metavar="W",
+                   help="with --scenario: processes the scenarios run in (default: one per scenario up to the "
+                        "cores; 1: all in this one)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a scene parameter (SI units, angles in rad); repeatable")
     p.add_argument("--xhat-max", default=f"{XHAT_MAX_DEFAULT:g}", metavar="M|none",
@@ -192,7 +196,7 @@ def cli_optimize_damping(args) -> int:
                               xhat_max=_xhat(args.xhat_max), c_min=args.c_min, c_max=args.c_max,
                               budget=args.budget, c0_start=args.c0_start, print_level=args.ipopt_print,
                               vary=tuple(args.vary), bounds=tuple(_bounds(args.bounds).items()),
-                              scenarios=_scenarios(args.scenario), robust=args.robust,
+                              scenarios=_scenarios(args.scenario), robust=args.robust, workers=args.workers,
                               base_force_max=args.base_force_max, frequency_min=args.frequency_min)
     sweep = _sweep_spec(args.sweep) if args.sweep else None
     scene = load_scene(args.scene)

@@ -33,7 +33,8 @@ module in the same C (one backward problem per output of J and the limits, the p
 right-hand side's generated reverse derivative), and CasADi chains them through the rest of the problem
 (the rest state, the tip on the grid, KS). "casadi" runs CVODES through CasADi instead (the former path,
 about 5x slower per design), "dopri5" an explicit Dormand-Prince run with its discrete adjoint. The
-Hessian is IPOPT's limited-memory approximation. Measured alternatives are in docs/damping-design.md.
+Hessian is IPOPT's limited-memory approximation. The scenarios of a robust design run on separate cores
+(`scenarios.Scenarios`, `DesignSettings.workers`). Measured alternatives are in docs/damping-design.md.
 """
 from __future__ import annotations
 
@@ -43,17 +44,29 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
+from .scenarios import Scenarios, default_workers
 from .problem import DampingProblem, ScalarOutputs, design_model, equilibrium, ks_max, problem_for_scene
 from .settings import DEFAULT_BOUNDS, VARIABLES, DesignResult, DesignSettings
 from ...reference import BAND_X, BAND_Y
 
 #: further IPOPT options: the constraint (mm) is met to 1e-6 mm; a simulation-based J is noisy at the level of
-#: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-3 relative over 5 iterations
-#: (nominal, 12 dampers: the same J to 1e-5 as with 1e-4, in 44 iterations instead of 56)
-#: A limited-memory history of 20 pairs (IPOPT's default is 6): 12 dampers in 38 iterations instead of 44.
-IPOPT_OPTIONS: dict = {"constr_viol_tol": 1e-6, "acceptable_tol": 1.0, "acceptable_iter": 5,
-                        "acceptable_obj_change_tol": 1e-3, "acceptable_constr_viol_tol": 1e-4,
-                        "limited_memory_max_history": 20}
+#: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-3 relative over 3 iterations
+#: with the constraint rows met to their resolution (`acceptable_violation`) and the scaled error below 3.
+#: Measured (nominal, 12 dampers / robust over lambda 2e3 and 2e5 / N = 12, 24 dampers): 42 / 32 / 78 iterations
+#: against 46 / 58 / over 100 with 5 iterations, 1e-4 and 1, J 19.65424 against 19.65416 (4e-6 relative); near
+#: its optimum IPOPT's iterates jump over the sharp KS aggregate by 1e-3 mm, and 5 acceptable iterations in a row
+#: came seldom. A limited-memory history of 20 pairs (IPOPT's default is 6): 12 dampers in 38 iterations instead of 44.
+IPOPT_OPTIONS: dict = {"constr_viol_tol": 1e-6, "acceptable_tol": 3.0, "acceptable_iter": 3,
+                       "acceptable_obj_change_tol": 1e-3, "limited_memory_max_history": 20}
+
+
+def acceptable_violation(s: DesignSettings) -> float:
+    """IPOPT's acceptable constraint violation: the resolution of the limit rows, in their units (the overshoot's
+    KS aggregate resolves the grid maximum to `ks_resolution`, its rows are in mm; the base force's to
+    `force_resolution`, in N); 1e-4 without either."""
+    res = ([s.ks_resolution * 1e3] if s.xhat_max is not None else []) + \
+        ([s.force_resolution] if s.base_force_max is not None else [])
+    return min(res) if res else 1e-4
 
 
 #: how each `DesignSettings.solver` integrates and differentiates (the result's stats say it)
@@ -67,13 +80,15 @@ TRANSCRIPTION = {
 class _Cached:
     """The problem's scalar outputs (J_i and the limits of every scenario) for IPOPT with a one-point
     cache: IPOPT asks for f and g, and for grad f and jac g, at the same point; each pair then costs
-    one integration per scenario (a forward pass; a forward and an adjoint pass for the derivatives).
-    Calling it with the MX variables gives those outputs as a CasADi function (`ScalarOutputs`)."""
+    one integration per scenario (a forward pass; a forward and an adjoint pass for the derivatives),
+    by `scenarios.Scenarios` (spread over worker processes when it has them). Calling it with the MX
+    variables gives those outputs as a CasADi function (`ScalarOutputs`)."""
 
-    def __init__(self, name: str, fg: ca.Function, counts: dict):
-        self.fg, self.jac, self.counts = fg, fg.jacobian(), counts
+    def __init__(self, name: str, n: int, evaluator: Scenarios, counts: dict):
+        self.evaluator, self.counts = evaluator, counts
         self._x = self._y = self._jx = self._j = None
-        self.function = ScalarOutputs(name, fg.size1_in(0), fg.n_out(), self.values, self.jacobian_at)
+        m = evaluator.S * (1 + evaluator.L)
+        self.function = ScalarOutputs(name, n, m, self.values, self.jacobian_at)
 
     def __call__(self, w):
         return self.function(w)
@@ -82,7 +97,7 @@ class _Cached:
         w = np.array(w).ravel()
         if self._x is None or not np.array_equal(w, self._x):
             t0 = time.perf_counter()
-            self._y, self._x = [float(v) for v in self.fg(w)], w.copy()
+            self._y, self._x = self.evaluator.values(w), w.copy()
             self.counts["integrations"] += 1
             self.counts["integration_seconds"] += time.perf_counter() - t0
         return self._y
@@ -90,9 +105,9 @@ class _Cached:
     def jacobian_at(self, w):
         w = np.array(w).ravel()
         if self._jx is None or not np.array_equal(w, self._jx):
-            y = self.values(w)
+            self.values(w)
             t0 = time.perf_counter()
-            self._j, self._jx = [np.array(v) for v in self.jac(w, *y)], w.copy()
+            self._j, self._jx = self.evaluator.jacobian(w), w.copy()
             self.counts["gradients"] += 1
             self.counts["gradient_seconds"] += time.perf_counter() - t0
         return self._j
@@ -118,21 +133,18 @@ def scenario_scenes(scene, settings: DesignSettings) -> list:
 class DesignNLP:
     """The NLP over the scaled design variables w (and the epigraph variable tau of a worst case)."""
 
-    def __init__(self, probs: list[DampingProblem], s: DesignSettings):
+    def __init__(self, probs: list[DampingProblem], s: DesignSettings, workers: int = 1):
         self.probs, self.s = probs, s
         #: the worst case's objective unit (the start's worst J; an NLP parameter): IPOPT's absolute
         #: tolerances on tau and on the rows J_i / J_ref - tau are then relative ones
         self.J_ref = ca.MX.sym("J_ref")
         first = probs[0]
         w = first.w
-        outs = [prob.fg(w) for prob in probs]  # one problem per scenario, the same w layout
-        outs = [list(o) if isinstance(o, (list, tuple)) else [o] for o in outs]
-        L = len(first.limits)
-        self.fg = ca.Function("design_fg", [w], [o[0] for o in outs] + [o[1 + j] for o in outs for j in range(L)],
-                              {"ad_weight": first.ad_weight, "ad_weight_sp": first.ad_weight})
         self.counts = {"integrations": 0, "gradients": 0, "integration_seconds": 0.0, "gradient_seconds": 0.0}
-        self.callback = _Cached("design_fg", self.fg, self.counts)
-        S = len(probs)
+        #: one problem per scenario, the same w layout; the scenarios on `workers` cores
+        self.scenarios = Scenarios(probs, workers)
+        self.callback = _Cached("design_fg", w.numel(), self.scenarios, self.counts)
+        S, L = len(probs), len(first.limits)
         vals = self.callback(w)
         vals = list(vals) if isinstance(vals, (list, tuple)) else [vals]
         Js = vals[:S]
@@ -269,8 +281,18 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
     s = settings or DesignSettings()
     t0 = time.perf_counter()
     probs = [problem_for_scene(sc, s, q_final_guess) for sc in scenario_scenes(scene, s)]
+    workers = s.workers if s.workers is not None else default_workers(len(probs))
+    nlp = DesignNLP(probs, s, workers)
+    try:
+        return _solve(nlp, s, t0, progress)
+    finally:
+        nlp.scenarios.close()
+
+
+def _solve(nlp: DesignNLP, s: DesignSettings, t0: float, progress: bool) -> DesignResult:
+    """`optimize_damping` on its NLP: the start, IPOPT, the result."""
+    probs = nlp.probs
     prob = probs[0]
-    nlp = DesignNLP(probs, s)
     # start: a coarse sweep of the objective over uniform c0 (feasible points first), unless given
     sweep = []
     lo_c, hi_c = s.bounds_of("c0")
@@ -300,7 +322,8 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
         raise ValueError(f"the start c0 = {c0s:g} N s/rad does not simulate (non-finite objective)")
     x0 = np.concatenate([w0, [1.001]]) if nlp.epigraph else w0  # tau in units of comb0 (nlp.J_ref)
     opts = {"ipopt": {"print_level": s.print_level, "tol": s.tol, "max_iter": s.max_iter,
-                      "hessian_approximation": s.hessian, "sb": "yes", **IPOPT_OPTIONS},
+                      "hessian_approximation": s.hessian, "sb": "yes", **IPOPT_OPTIONS,
+                      "acceptable_constr_viol_tol": acceptable_violation(s)},
             "print_time": False}
     log = None
     if progress:
@@ -317,6 +340,7 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
     c, others = prob.c_of(w), prob.others_of(w)
     comb, Js, ks = nlp.objective(w)
     ev = prob.evaluate(c, others)
+    work = nlp.scenarios.work()  # each scenario's compiled runs' counts, from the process that ran it
     stats = {"n_variables": int(w0.size), "n_constraints": int(nlp.lbg.size),
              "n_eval_f": int(st.get("n_call_nlp_f", 0)), "n_eval_grad_f": int(st.get("n_call_nlp_grad_f", 0)),
              "n_eval_jac_g": int(st.get("n_call_nlp_jac_g", 0)),
@@ -325,8 +349,8 @@ def optimize_damping(scene, settings: DesignSettings | None = None, q_final_gues
              "limits": nlp.limit_values(w), "base_force_peak_grid": ev["base_force_peak"],
              "scenario_objectives": Js, "scenario_ks_overshoot": ks,
              "transcription": "single shooting (" + TRANSCRIPTION[prob.solver] + ")", "solver": prob.solver,
-             **({"work": {k: sum(p.integrator.work[k] for p in probs) for k in prob.integrator.work}}
-                if prob.solver != "casadi" else {}),
+             **({"work": {k: sum(wk[k] for wk in work) for k in work[0]}} if work[0] else {}),
+             "workers": nlp.scenarios.workers,
              "hessian": s.hessian}
     return DesignResult(
         c=c, c_start=prob.c_of(w0), objective=comb, objective_start=comb0,

@@ -43,6 +43,8 @@ class DesignSettings:
     bounds         {name: (lo, hi)} for the variables (default DEFAULT_BOUNDS; c_min/c_max for c0)
     scenarios      parameter sets ({name: value} overrides of the scene, e.g. lambda = 2e3, 2e4, 2e5)
     robust         "worst" (minimise the largest J over the scenarios) or "mean"
+    workers        processes the scenarios run in (this one and workers - 1 forked ones, a scenario each in
+                   turn); None (default): one per scenario up to the cores; 1: all in this process
     xhat_max       overshoot limit x_tip(t_k) - x_f <= xhat_max (m), or None (no limit)
     base_force_max limit of the peak force on the base |F(t_k)| <= F (N), t_k = 0..horizon (KS, resolution
                    `force_resolution` N), or None; F = applied forces - m r_cm'' (the base_motion output)
@@ -66,6 +68,7 @@ class DesignSettings:
     bounds: tuple = ()
     scenarios: tuple = ()
     robust: str = "worst"
+    workers: int | None = None
     xhat_max: float | None = None
     base_force_max: float | None = None
     force_resolution: float = 1e-3
@@ -98,6 +101,8 @@ class DesignSettings:
                 raise ValueError(f"`{name}` = {v!r} is invalid: the limit must be a finite number > 0 (or None)")
         for name in ("intervals", "max_iter"):
             positive(name, integer=True)
+        if self.workers is not None:
+            positive("workers", integer=True)
         if self.solver not in SOLVERS:
             raise ValueError(f"`solver` = {self.solver!r} is invalid: it must be one of {', '.join(SOLVERS)}")
         if not (isinstance(self.c_min, (int, float)) and math.isfinite(self.c_min) and 0 <= self.c_min < self.c_max):

@@ -56,6 +56,10 @@ typedef struct seed_t {
   /* the last backward right-hand side's products, for its quadrature at the same point */
   double t, y[NX], yB_in[NX], gp[NPAR], gG[NPAR + 2];
   int valid;
+  /* no cotangent yet (adj_J = 0 and none at the grid times passed): lambda = xi = 0 exactly until the first,
+   * so the right-hand sides are 0 without evaluating anything (a limit's seed sleeps from t_K to its last
+   * grid entry above the floor) */
+  int dormant;
   struct accel_cache *cache;
 } seed_t;
 
@@ -108,6 +112,10 @@ static int f_rhsB(realtype t, N_Vector y, N_Vector yB, N_Vector yBdot, void *use
   tape_t *T = S->T;
   const double *x = N_VGetArrayPointer(y), *lam = N_VGetArrayPointer(yB);
   double *out = N_VGetArrayPointer(yBdot), a[NQ], g[NX + NPAR], gq[NQ];
+  if (S->dormant) {
+    N_VConst(0.0, yBdot);
+    return 0;
+  }
   if (accel(T, S->cache, x, a) || vjp_raw(&T->ws, x, a, 1, lam, g)) return 1;
   integrand(&T->ws, t, x, gq, S->gG, S->gG + NPAR);
   for (int i = 0; i < NQ; ++i) {
@@ -126,6 +134,10 @@ static int f_rhsB(realtype t, N_Vector y, N_Vector yB, N_Vector yBdot, void *use
 static int f_quadB(realtype t, N_Vector y, N_Vector yB, N_Vector qBdot, void *user) {
   seed_t *S = (seed_t *)user;
   const double *x = N_VGetArrayPointer(y), *lam = N_VGetArrayPointer(yB);
+  if (S->dormant) {
+    N_VConst(0.0, qBdot);
+    return 0;
+  }
   if (!(S->valid && S->t == t && !memcmp(S->y, x, sizeof(S->y)) && !memcmp(S->yB_in, lam, sizeof(S->yB_in)))) {
     N_Vector tmp = N_VClone(yB);
     int st = f_rhsB(t, y, yB, tmp, user);
@@ -146,6 +158,10 @@ static int f_jacB(realtype t, N_Vector y, N_Vector yB, N_Vector fyB, SUNMatrix J
   seed_t *S = (seed_t *)user;
   const double *x = N_VGetArrayPointer(y);
   double a[NQ], J[NX * NX];
+  if (S->dormant) { /* the right-hand side is 0 while it sleeps; the wake-up (CVodeReInitB) sets up anew */
+    SUNMatZero(JB);
+    return 0;
+  }
   if (accel(S->T, S->cache, x, a) || jacobian(&S->T->ws, x, a, J)) return 1;
   double *D = SUNDenseMatrix_Data(JB);
   for (int j = 0; j < NX; ++j)
@@ -259,6 +275,7 @@ API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const dou
     S->LS = SUNLinSol_Dense(S->yB, S->A, T->ctx);
     memcpy(N_VGetArrayPointer(S->yB), adj_X + ((long)s * K + K - 1) * NX, sizeof(double) * NX);
     N_VConst(0.0, S->qB);
+    S->dormant = S->adj_J == 0.0 && !nonzero(N_VGetArrayPointer(S->yB), NX);
     if (!S->LS || CVodeCreateB(T->mem, CV_BDF, &S->which) || CVodeInitB(T->mem, S->which, f_rhsB, T->tgrid[K], S->yB) ||
         CVodeSStolerancesB(T->mem, S->which, T->rtol, T->atol) || CVodeSetUserDataB(T->mem, S->which, S) ||
         CVodeSetLinearSolverB(T->mem, S->which, S->LS, S->A) || CVodeSetJacFnB(T->mem, S->which, f_jacB) ||
@@ -282,6 +299,7 @@ API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const dou
       CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
       if (CVodeReInitB(T->mem, S->which, T->tgrid[k], S->yB) || CVodeQuadReInitB(T->mem, S->which, S->qB)) return ST_BADARG;
       S->valid = 0;
+      S->dormant = 0;
     }
   }
   for (int s = 0; s < nadj; ++s) {
