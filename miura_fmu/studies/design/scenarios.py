@@ -23,7 +23,10 @@ import numpy as np
 
 
 def default_workers(n_scenarios: int) -> int:
-    """One slot per scenario, up to the machine's cores (this process is one of them)."""
+    """One slot per scenario, up to the machine's cores (this process is one of them); 1 where processes
+    cannot fork (Windows)."""
+    if "fork" not in mp.get_all_start_methods():
+        return 1
     return max(1, min(n_scenarios, os.cpu_count() or 1))
 
 
@@ -33,13 +36,19 @@ class _Local:
     def __init__(self, probs: list):
         self.probs = probs
         self.jacs = [p.fg.jacobian() for p in probs]
+        self._w: np.ndarray | None = None
+        self._values: list = []
 
     def values(self, w: np.ndarray) -> list[list[float]]:
-        out = []
-        for p in self.probs:
-            v = p.fg(w)
-            out.append([float(x) for x in (v if isinstance(v, (list, tuple)) else [v])])
-        return out
+        """The outputs at w (the last point's kept: the gradient there takes them as its inputs, and the
+        CasADi path would integrate again)."""
+        if self._w is None or not np.array_equal(w, self._w):
+            out = []
+            for p in self.probs:
+                v = p.fg(w)
+                out.append([float(x) for x in (v if isinstance(v, (list, tuple)) else [v])])
+            self._w, self._values = np.array(w, dtype=float), out
+        return self._values
 
     def jacobian(self, w: np.ndarray) -> list[list[np.ndarray]]:
         out = []
@@ -80,6 +89,9 @@ class Scenarios:
         self._local = _Local([probs[i] for i in self.slots[0]])
         self._remote: list = []  # (process, pipe) of slots 1 .. W-1
         if self.workers > 1:
+            if "fork" not in mp.get_all_start_methods():
+                raise ValueError(f"`workers` = {workers}: the scenario workers are forked processes, which this "
+                                 "platform does not have; use workers=1")
             ctx = mp.get_context("fork")  # the workers inherit the built problems
             for k in range(1, self.workers):
                 mine, theirs = ctx.Pipe()
