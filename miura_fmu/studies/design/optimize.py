@@ -50,14 +50,14 @@ from .settings import DEFAULT_BOUNDS, VARIABLES, DesignResult, DesignSettings
 from ...reference import BAND_X, BAND_Y
 
 #: further IPOPT options: the constraint (mm) is met to 1e-6 mm; a simulation-based J is noisy at the level of
-#: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-3 relative over 3 iterations
-#: with the constraint rows met to their resolution (`acceptable_violation`) and the scaled error below 3.
-#: Measured (nominal, 12 dampers / robust over lambda 2e3 and 2e5 / N = 12, 24 dampers): 42 / 32 / 78 iterations
-#: against 46 / 58 / over 100 with 5 iterations, 1e-4 and 1, J 19.65424 against 19.65416 (4e-6 relative); near
-#: its optimum IPOPT's iterates jump over the sharp KS aggregate by 1e-3 mm, and 5 acceptable iterations in a row
-#: came seldom. A limited-memory history of 20 pairs (IPOPT's default is 6): 12 dampers in 38 iterations instead of 44.
+#: the integration tolerance, so IPOPT also stops ("acceptable") once J changes by < 1e-4 relative (the accuracy the
+#: design's J is checked to) over 3 iterations, with the limit rows met to their resolution (`acceptable_violation`)
+#: and the scaled error below 3; a limited-memory history of 30 pairs, more than N = 12's 24 variables. Near an
+#: optimum IPOPT's iterates jump over the sharp KS aggregate by about 1e-3 mm, and 5 acceptable iterations in a row
+#: came seldom. The path moves chaotically with these options; the measured alternatives are in
+#: docs/damping-design.md.
 IPOPT_OPTIONS: dict = {"constr_viol_tol": 1e-6, "acceptable_tol": 3.0, "acceptable_iter": 3,
-                       "acceptable_obj_change_tol": 1e-3, "limited_memory_max_history": 20}
+                       "acceptable_obj_change_tol": 1e-4, "limited_memory_max_history": 30}
 
 
 def acceptable_violation(s: DesignSettings) -> float:

@@ -54,7 +54,7 @@ typedef struct seed_t {
   SUNMatrix A;
   SUNLinearSolver LS;
   /* the last backward right-hand side's products, for its quadrature at the same point */
-  double t, y[NX], yB_in[NX], gp[NPAR], gG[NPAR + 2];
+  double t, y[NX], gp[NPAR], gG[NPAR + 2];
   int valid;
   /* no cotangent yet (adj_J = 0 and none at the grid times passed): lambda = xi = 0 exactly until the first,
    * so the right-hand sides are 0 without evaluating anything (a limit's seed sleeps from t_K to its last
@@ -124,21 +124,24 @@ static int f_rhsB(realtype t, N_Vector y, N_Vector yB, N_Vector yBdot, void *use
   }
   S->t = t;
   memcpy(S->y, x, sizeof(S->y));
-  memcpy(S->yB_in, lam, sizeof(S->yB_in));
   memcpy(S->gp, g + NX, sizeof(S->gp));
   S->valid = 1;
   return 0;
 }
 
-/* xi' = -(dF/dp)^T lambda - L_J dG/d(p, tf) */
+/* xi' = -(dF/dp)^T lambda - L_J dG/d(p, tf), with lambda the step's last Newton iterate (below) */
 static int f_quadB(realtype t, N_Vector y, N_Vector yB, N_Vector qBdot, void *user) {
   seed_t *S = (seed_t *)user;
-  const double *x = N_VGetArrayPointer(y), *lam = N_VGetArrayPointer(yB);
+  const double *x = N_VGetArrayPointer(y);
   if (S->dormant) {
     N_VConst(0.0, qBdot);
     return 0;
   }
-  if (!(S->valid && S->t == t && !memcmp(S->y, x, sizeof(S->y)) && !memcmp(S->yB_in, lam, sizeof(S->yB_in)))) {
+  /* the products of the last right-hand side at this (t, y), the step's last Newton iterate: the corrected
+   * lambda differs from it by the last Newton correction (within CVODES's convergence test, a tenth of the
+   * error test's), and another product there would double the backward pass's work (measured: half the
+   * products, the gradients against a run at rtol 1e-10 unchanged to two digits of their error) */
+  if (!(S->valid && S->t == t && !memcmp(S->y, x, sizeof(S->y)))) {
     N_Vector tmp = N_VClone(yB);
     int st = f_rhsB(t, y, yB, tmp, user);
     N_VDestroy(tmp);
