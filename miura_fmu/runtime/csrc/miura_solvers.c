@@ -44,6 +44,7 @@
 #include <string.h>
 
 #include "miura_shared.h" /* the statuses, the monitors (MIURA_MONITORS, NMON), the fold-angle thresholds */
+#include "miura_chol.h"   /* chol, chol_solve */
 
 #define API __attribute__((visibility("default")))
 
@@ -171,37 +172,6 @@ API int miura_carry_set(ws_t *ws, const double *buf) { memcpy(ws->carry, buf, si
 static int all_finite(const double *v, int n) {
   for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
   return 1;
-}
-
-/* Cholesky M = L L^T in place (lower, column-major); 0 on success */
-static int chol(double *Lc, const double *M, int n) {
-  memcpy(Lc, M, sizeof(double) * n * n);
-  for (int j = 0; j < n; ++j) {
-    double d = Lc[j + j * n];
-    for (int k = 0; k < j; ++k) d -= Lc[j + k * n] * Lc[j + k * n];
-    if (!(d > 0.0)) return 1;
-    d = sqrt(d);
-    Lc[j + j * n] = d;
-    for (int i = j + 1; i < n; ++i) {
-      double s = Lc[i + j * n];
-      for (int k = 0; k < j; ++k) s -= Lc[i + k * n] * Lc[j + k * n];
-      Lc[i + j * n] = s / d;
-    }
-  }
-  return 0;
-}
-
-static void chol_solve(const double *Lc, double *b, int n) {
-  for (int i = 0; i < n; ++i) {
-    double s = b[i];
-    for (int k = 0; k < i; ++k) s -= Lc[i + k * n] * b[k];
-    b[i] = s / Lc[i + i * n];
-  }
-  for (int i = n - 1; i >= 0; --i) {
-    double s = b[i];
-    for (int k = i + 1; k < n; ++k) s -= Lc[k + i * n] * b[k];
-    b[i] = s / Lc[i + i * n];
-  }
 }
 
 /* LU with partial pivoting in place (column-major); 0 on success */

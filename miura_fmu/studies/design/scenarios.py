@@ -57,7 +57,8 @@ class _Local:
             out.append([np.array(v, dtype=float) for v in (d if isinstance(d, (list, tuple)) else [d])])
         return out
 
-    def work(self) -> list[dict]:
+    def work(self, w=None) -> list[dict]:
+        """Each problem's work counts (``w`` unused: every request carries a point)."""
         return [dict(getattr(p.integrator, "work", {})) for p in self.probs]
 
 
@@ -72,7 +73,7 @@ def _serve(conn, local: _Local) -> None:
             return
         op, w = msg
         try:
-            conn.send(("ok", getattr(local, op)(w) if w is not None else getattr(local, op)()))
+            conn.send(("ok", getattr(local, op)(w)))
         except RuntimeError as e:  # a failed run: IPOPT treats the point as one it cannot evaluate
             conn.send(("error", str(e)))
         except Exception:
@@ -107,7 +108,7 @@ class Scenarios:
             conn.send((op, w))
         errors: list = []
         try:
-            per_slot = [self._local_call(op, w)]
+            per_slot = [getattr(self._local, op)(w)]
         except RuntimeError as e:  # the workers' answers are still read: the next request must find none waiting
             errors.append(str(e))
             per_slot = [None]
@@ -128,16 +129,16 @@ class Scenarios:
                 out[i] = a
         return out
 
-    def _local_call(self, op: str, w):
-        return getattr(self._local, op)(w) if w is not None else getattr(self._local, op)()
+    def _rows(self, op: str, w) -> list:
+        """op's answers in the NLP's row order: every scenario's J, then every scenario's limits."""
+        per = self._gather(op, np.asarray(w, dtype=float))
+        return [o[0] for o in per] + [o[1 + j] for o in per for j in range(self.L)]
 
     def values(self, w: np.ndarray) -> list[float]:
-        per = self._gather("values", np.asarray(w, dtype=float))
-        return [o[0] for o in per] + [o[1 + j] for o in per for j in range(self.L)]
+        return self._rows("values", w)
 
     def jacobian(self, w: np.ndarray) -> list[np.ndarray]:
-        per = self._gather("jacobian", np.asarray(w, dtype=float))
-        return [o[0] for o in per] + [o[1 + j] for o in per for j in range(self.L)]
+        return self._rows("jacobian", w)
 
     def work(self) -> list[dict]:
         """Each scenario's work counts (its compiled runs'; empty for CasADi's integrator)."""

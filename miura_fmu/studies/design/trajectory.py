@@ -24,10 +24,12 @@ import casadi as ca
 import numpy as np
 
 from casadi_model.codegen import cached_build, compiler
+from ...runtime import CSRC as RUNTIME_CSRC
 from .derivative_library import DERIVATIVE_LIBRARY
 
 _dp = C.POINTER(C.c_double)
-#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h)
+#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h; the Cholesky is the runtime's
+#: csrc/miura_chol.h)
 CSRC = Path(__file__).resolve().parent / "csrc"
 
 
@@ -48,13 +50,13 @@ def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "c
     meta = json.loads((folder / "meta.json").read_text())
     source, libs = ADJOINT_KINDS[kind]
     csrc = CSRC
-    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h"))
+    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h")) + (RUNTIME_CSRC / "miura_chol.h").read_bytes()
     key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler(), libs,
                                                                  "linked by path"]).encode()).hexdigest()[:20]
 
     def build(tmp: Path) -> None:
         cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fno-fast-math", "-Wall", "-Werror", f"-DMDA_N={n_dof}",
-               f"-DMDA_NP={n_param}", "-o", str(tmp / ADJOINT_LIBRARY), str(csrc / source),
+               f"-DMDA_NP={n_param}", f"-I{RUNTIME_CSRC}", "-o", str(tmp / ADJOINT_LIBRARY), str(csrc / source),
                # by its path: every model's derivative library has the same file name, and a library needed
                # by name is the one of that name already loaded (another model's, in a process that has one)
                str(folder / DERIVATIVE_LIBRARY), *libs, "-lm"]

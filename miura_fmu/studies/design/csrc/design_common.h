@@ -2,7 +2,7 @@
  * What the design's compiled runs share (design_adjoint.c, design_cvodes.c): the generated functions of
  * the derivative library they call, a workspace, and the model's right-hand side and its products:
  *
- *     x = (q, q'),  x' = F(x, p) = (q', a),  M(q, p) a = f(q, q', p)     (Cholesky of M)
+ *     x = (q, q'),  x' = F(x, p) = (q', a),  M(q, p) a = f(q, q', p)     (Cholesky of M, miura_chol.h)
  *     G(t, q) = t [ (x_tip - x_f)^2 / e_x^2 + (y_tip - y_f)^2 / e_y^2 ]    (the objective's integrand)
  *     (dF/dx)^T N = (g_q, N_q + g_q'),  (dF/dp)^T N = g_p,  (g_q, g_q', g_p) = grad (W^T h),  W = M^-1 N_v
  *     dF/dx = [0, I; M^-1 A, M^-1 B],  A = dh/dq, B = dh/dq'              (h = f - M a, a fixed)
@@ -14,6 +14,8 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "miura_chol.h" /* chol, chol_solve: the model library's (miura_fmu/runtime/csrc, on the include path) */
 
 #define API __attribute__((visibility("default")))
 #define NQ MDA_N
@@ -66,45 +68,11 @@ static void ws_free(ws_t *W) {
   free(W->arg); free(W->res); free(W->iw); free(W->w);
 }
 
-/* Cholesky of M (column-major) into L; 1 if not positive definite */
-static int chol(ws_t *W) {
-  const double *M = W->M;
-  double *Lc = W->L;
-  for (int j = 0; j < NQ; ++j) {
-    double d = M[j + NQ * j];
-    for (int k = 0; k < j; ++k) d -= Lc[j + NQ * k] * Lc[j + NQ * k];
-    if (!(d > 0.0)) return 1;
-    d = sqrt(d);
-    Lc[j + NQ * j] = d;
-    for (int i = j + 1; i < NQ; ++i) {
-      double s = M[i + NQ * j];
-      for (int k = 0; k < j; ++k) s -= Lc[i + NQ * k] * Lc[j + NQ * k];
-      Lc[i + NQ * j] = s / d;
-    }
-  }
-  return 0;
-}
-
-/* b = M^-1 b with the factor of the last `mass` */
-static void chol_solve(const ws_t *W, double *b) {
-  const double *Lc = W->L;
-  for (int i = 0; i < NQ; ++i) {
-    double s = b[i];
-    for (int k = 0; k < i; ++k) s -= Lc[i + NQ * k] * b[k];
-    b[i] = s / Lc[i + NQ * i];
-  }
-  for (int i = NQ - 1; i >= 0; --i) {
-    double s = b[i];
-    for (int k = i + 1; k < NQ; ++k) s -= Lc[k + NQ * i] * b[k];
-    b[i] = s / Lc[i + NQ * i];
-  }
-}
-
 /* M(q) and its factor */
 static int mass(ws_t *W, const double *q) {
   W->arg[0] = q; W->arg[1] = W->p; W->res[0] = W->M;
   if (mz_mass(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
-  return chol(W) ? ST_SINGULAR : ST_OK;
+  return chol(W->L, W->M, NQ) ? ST_SINGULAR : ST_OK;
 }
 
 /* K = F(x) = (q', a), M factored at q */
@@ -113,7 +81,7 @@ static int rhs(ws_t *W, const double *x, double *K) {
   if (st) return st;
   W->arg[0] = x; W->arg[1] = x + NQ; W->arg[2] = W->p; W->arg[3] = NULL; W->res[0] = K + NQ;
   if (mz_force(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
-  chol_solve(W, K + NQ);
+  chol_solve(W->L, K + NQ, NQ);
   memcpy(K, x + NQ, sizeof(double) * NQ);
   W->n_rhs++;
   for (int i = 0; i < NX; ++i)
@@ -135,7 +103,7 @@ static inline int vjp_raw(ws_t *W, const double *y, const double *a, int m, cons
   double Wv[2 * NQ];
   for (int c = 0; c < m; ++c) {
     memcpy(Wv + c * NQ, N + (long)c * NX + NQ, sizeof(double) * NQ);
-    chol_solve(W, Wv + c * NQ);
+    chol_solve(W->L, Wv + c * NQ, NQ);
   }
   W->arg[0] = y; W->arg[1] = y + NQ; W->arg[2] = W->p; W->arg[3] = a; W->arg[4] = Wv; W->res[0] = g;
   if ((m == 2 ? mz_design_vjp2 : mz_design_vjp1)(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
@@ -152,8 +120,8 @@ static inline int jacobian(ws_t *W, const double *x, const double *a, double *J)
   memset(J, 0, sizeof(double) * NX * NX);
   for (int j = 0; j < NQ; ++j) {
     J[j + NX * (NQ + j)] = 1.0;  /* dq'/dq' */
-    chol_solve(W, A + NQ * j);   /* columns of M^-1 A, M^-1 B */
-    chol_solve(W, B + NQ * j);
+    chol_solve(W->L, A + NQ * j, NQ);   /* columns of M^-1 A, M^-1 B */
+    chol_solve(W->L, B + NQ * j, NQ);
     for (int i = 0; i < NQ; ++i) {
       J[NQ + i + NX * j] = A[i + NQ * j];
       J[NQ + i + NX * (NQ + j)] = B[i + NQ * j];
