@@ -8,6 +8,8 @@
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -329,12 +331,15 @@ def test_codesign_frequency_limit(co_scene):
     assert r.stats["limits"]["frequency"] >= 0.95 * f1 * np.sqrt(0.015 / 0.02) * (1 - 1e-6)
 
 
-def test_robust_design_over_three_scenarios(co_scene):
+def test_robust_design_over_three_scenarios(co_scene, capsys):
     s = DesignSettings(**CO, per_half_cell=True, scenarios=({"lambda": 2e3}, {"lambda": 2e4}, {"lambda": 2e5}))
-    r = optimize_damping(co_scene, s)
+    r = optimize_damping(co_scene, s, progress=True)
     assert r.success, r.status
     Js = r.stats["scenario_objectives"]
     assert len(Js) == 3 and abs(r.objective - max(Js)) <= 1e-9 * max(Js)
+    # IPOPT's objective is in J's units, as a single design's (J_ref tau, not tau): its last iterate's is the worst J
+    last = float(re.findall(r"objective (\S+)", capsys.readouterr().err)[-1])
+    assert abs(last - r.objective) <= 1e-3 * r.objective, (last, r.objective)
     assert max(r.stats["scenario_ks_overshoot"]) <= 1e-4 * (1 + 1e-6)
     mean = optimize_damping(co_scene, DesignSettings(**CO, per_half_cell=True, robust="mean",
                                                      scenarios=s.scenarios))

@@ -135,8 +135,8 @@ class DesignNLP:
 
     def __init__(self, probs: list[DampingProblem], s: DesignSettings, workers: int = 1):
         self.probs, self.s = probs, s
-        #: the worst case's objective unit (the start's worst J; an NLP parameter): IPOPT's absolute
-        #: tolerances on tau and on the rows J_i / J_ref - tau are then relative ones
+        #: the worst case's unit of tau (the start's worst J; an NLP parameter): IPOPT's absolute tolerances
+        #: on tau and on the rows J_i / J_ref - tau are then relative ones
         self.J_ref = ca.MX.sym("J_ref")
         first = probs[0]
         w = first.w
@@ -154,10 +154,14 @@ class DesignNLP:
             f = Js[0]
         elif s.robust == "mean":
             f = sum(Js) / S
-        else:  # worst case: min tau s.t. J_i <= tau, in units of the start's worst J (a parameter J_ref)
+        else:  # worst case: min tau s.t. J_i <= tau, tau in units of the start's worst J (a parameter J_ref)
             tau = ca.MX.sym("tau")
             x = ca.vertcat(w, tau)
-            f = tau
+            # the objective in J's units (s^2), as a single design's and the mean's: IPOPT's barrier term, filter
+            # and dual tolerances then weigh it against the limit rows as they do there. With tau alone, J_ref
+            # (about 55) times smaller, the robust design over lambda = 2e3, 2e5 took 56 iterations, 27 with it
+            # (docs/damping-design.md)
+            f = self.J_ref * tau
             for J in Js:
                 g.append(J / self.J_ref - tau)
                 lbg.append(-np.inf)
@@ -231,11 +235,11 @@ class IterationLog(ca.Callback):
     excess over the bounds of g and x) and the step (the largest change of a variable), with the time;
     IPOPT calls it through nlpsol's ``iteration_callback``."""
 
-    def __init__(self, name: str, nx: int, ng: int, bounds, scale: float, stream=None):
+    def __init__(self, name: str, nx: int, ng: int, bounds, stream=None):
         import sys
 
         ca.Callback.__init__(self)
-        self.nx, self.ng, self.bounds, self.scale = nx, ng, bounds, scale
+        self.nx, self.ng, self.bounds = nx, ng, bounds
         self.stream = stream or sys.stderr
         self.k, self.t0, self.x = 0, time.perf_counter(), None
         self.construct(name, {})
@@ -263,7 +267,7 @@ class IterationLog(ca.Callback):
         viol = max([0.0, *(lbg - g), *(g - ubg), *(lbx - x), *(x - ubx)]) if g.size or x.size else 0.0
         step = float(np.max(np.abs(x - self.x))) if self.x is not None else 0.0
         self.x = x
-        print(f"design: iteration {self.k:3d}  objective {float(f[0]) * self.scale:.6g}  constraint violation "
+        print(f"design: iteration {self.k:3d}  objective {float(f[0]):.6g}  constraint violation "
               f"{viol:.2e}  step {step:.2e}  ({time.perf_counter() - self.t0:.1f} s)", file=self.stream, flush=True)
         self.k += 1
         return [ca.DM(0)]
@@ -327,8 +331,7 @@ def _solve(nlp: DesignNLP, s: DesignSettings, t0: float, progress: bool) -> Desi
             "print_time": False}
     log = None
     if progress:
-        log = IterationLog("iterations", x0.size, nlp.lbg.size, (nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg),
-                           comb0 if nlp.epigraph else 1.0)  # the worst case's tau is in units of the start's J
+        log = IterationLog("iterations", x0.size, nlp.lbg.size, (nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg))
         opts["iteration_callback"] = log
     solver = ca.nlpsol("damping_design", "ipopt", nlp.nlp, opts)
     setup = time.perf_counter() - t0
