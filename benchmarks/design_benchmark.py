@@ -11,7 +11,8 @@ Measures on paper-nominal (N = 6; ``--quick``: N = 1 and a 1 s horizon, the smok
 - one gradient of J and the KS overshoot aggregate with 2N dampers against one forward evaluation of J
   at the same point and tolerances, at a uniform point, a random one and the per-half-cell optimum, for
   the designs' solver and for ``--compare`` (default the former path, CVODES through CasADi), with the
-  compiled run's work (forward and backward seconds, adjoint products);
+  compiled run's work (forward and backward seconds, adjoint products); each timed GRADIENT_REPEATS
+  times in turn, the best of each the figure, the ratio of the medians beside it;
 - the per-half-cell optimum's J recomputed by simulate() (0.1 ms, Simpson);
 - with ``--robust``: the robust per-half-cell designs over lambda = 2e3 and 2e5, and over 2e3, 2e4, 2e5
   (worst case), with their IPOPT iterations;
@@ -81,16 +82,25 @@ def j_by_simulate(scene, c, horizon: float, x_f: float, y_f: float) -> float:
     return float(dt / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum()))
 
 
-def gradient_row(prob, w) -> dict:
-    """One forward evaluation of J (and the limits) and one gradient of J and KS at w, each timed alone;
-    the compiled run's work counts beside them."""
-    prob.fg(w * (1 + 1e-9))  # elsewhere: the next evaluation runs
-    _, t_J = timed(prob.fg, w)
-    prob.fg(w * (1 + 1e-9))
-    work0 = dict(getattr(prob.integrator, "work", {}))
-    g, t_g = timed(prob.gradient, w)
-    work = {k: v - work0.get(k, 0) for k, v in getattr(prob.integrator, "work", {}).items()}
-    return {"J_seconds": t_J, "gradient_seconds": t_g, "ratio": t_g / t_J, "J": g["J"], "work": work}
+#: timings of one J and one gradient, interleaved; the best of each is the figure (tens of milliseconds, where
+#: this machine's one-shot times scatter by 20%)
+GRADIENT_REPEATS = 5
+
+
+def gradient_row(prob, w, repeats: int = GRADIENT_REPEATS) -> dict:
+    """One forward evaluation of J (and the limits) and one gradient of J and KS at w, each timed alone,
+    ``repeats`` times in turn (the best of each, the median beside it); the work counts of one gradient."""
+    t_J, t_g = [], []
+    for _ in range(repeats):
+        prob.fg(w * (1 + 1e-9))  # elsewhere: the next evaluation runs
+        t_J.append(timed(prob.fg, w)[1])
+        prob.fg(w * (1 + 1e-9))
+        work0 = dict(getattr(prob.integrator, "work", {}))
+        g, t = timed(prob.gradient, w)
+        t_g.append(t)
+        work = {k: v - work0.get(k, 0) for k, v in getattr(prob.integrator, "work", {}).items()}
+    return {"J_seconds": min(t_J), "gradient_seconds": min(t_g), "ratio": min(t_g) / min(t_J),
+            "median_ratio": float(np.median(t_g) / np.median(t_J)), "repeats": repeats, "J": g["J"], "work": work}
 
 
 def main(argv=None) -> int:
@@ -217,7 +227,7 @@ def report(rows: dict, args, scene, grid, best, t_model, t_model_phc, t_deriv) -
                     f"{w['adjoint_products']} adjoint products" if w.get("backward_runs") else "")
             lines.append(f"| J ({solver}, {label}) | {e['J_seconds']:.4f} | one forward run |")
             lines.append(f"| J, KS and their gradients, {2 * N} dampers ({solver}, {label}) | {e['gradient_seconds']:.4f} | "
-                         f"{e['ratio']:.2f}x J{work} |")
+                         f"{e['ratio']:.2f}x J (best of {e['repeats']}; medians {e['median_ratio']:.2f}x){work} |")
     u = rows["uniform"]
     lines.append(f"| uniform c0 design | {t1:.2f} | {u['status']}, {u['iterations']} iterations, {u['integrations']} integrations, "
                  f"{u['gradients']} gradients ({u['gradient_seconds']:.2f} s) |")

@@ -106,6 +106,27 @@ def test_gradients_match_central_differences(small_scene, solver):
             assert abs((kp - km) / (2 * eps) - g["dks"][i]) <= 1e-4 * max(abs(g["dks"][i]), 1e-3 * np.abs(g["dks"]).max())
 
 
+def test_checkpoint_interval_follows_the_last_run(small_scene):
+    """CVODES's interval between checkpoints is twice the last run's steps (at least CHECKPOINTS[1]); a run
+    longer than one interval is counted, and its backward pass, which computes the run again interval by
+    interval, gives the gradient of the one-interval run to the integration's accuracy."""
+    from miura_fmu.studies.design.trajectory import CHECKPOINTS
+
+    s = DesignSettings(**SMALL_SETTINGS, per_half_cell=True)
+    need("cvodes", design_model(small_scene.params.N, small_scene.effects))
+    prob = problem_for_scene(small_scene, s)
+    traj, w = prob.integrator, prob.w_of(0.004)
+    assert traj.checkpoint_steps == CHECKPOINTS[0]
+    one = prob.gradient(w)
+    steps = traj.work["steps"]
+    assert traj.checkpoint_steps == max(CHECKPOINTS[1], 2 * steps) and traj.work["runs_over_one_interval"] == 0
+    traj.checkpoint_steps = steps // 4
+    many = prob.gradient(w * (1 + 1e-12))
+    assert traj.work["runs_over_one_interval"] == 1
+    for k in ("dJ", "dks"):
+        assert np.allclose(many[k], one[k], rtol=1e-4, atol=1e-4 * np.abs(one[k]).max())
+
+
 def test_two_models_in_one_process_each_run_their_own_compiled_library(small_scene):
     """Every model's derivative library has the same file name; the compiled adjoint of each is linked to
     its own by path, so a second model in the process runs its own functions (by name it would get the

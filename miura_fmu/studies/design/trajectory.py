@@ -33,6 +33,13 @@ _dp = C.POINTER(C.c_double)
 CSRC = Path(__file__).resolve().parent / "csrc"
 
 
+#: CVODES's steps between checkpoints: (the first run's, the least), then twice the last run's steps. CVODES
+#: allocates the interpolation data of one interval up front, two vectors a step, and computes a run longer
+#: than one interval again in the backward pass, interval by interval. Measured at N = 6, a uniform point (742
+#: steps): one J 0.0190 s with 8000 steps an interval (the former fixed size), 0.0157 s with 4000, 0.0141 s
+#: with 2000; with 1000 the optimum's 3700-step runs were computed again in the backward pass (0.45 s per
+#: gradient against 0.18 s)
+CHECKPOINTS = (8000, 1000)
 ADJOINT_LIBRARY = "libmiura_design_adjoint.so"
 #: the compiled runs: their source and what they link beyond the derivative library and libm
 ADJOINT_KINDS = {
@@ -81,8 +88,8 @@ class _Library:
         # RTLD_DEEPBIND: its SUNDIALS (Debian's) before any other SUNDIALS in the process (scikit-sundae's, which
         # the in-process cvode method loads, has another ABI)
         L = C.CDLL(path, mode=os.RTLD_NOW | os.RTLD_LOCAL | getattr(os, "RTLD_DEEPBIND", 0))
-        L.mda_forward.argtypes = [_dp, _dp, _dp, C.c_int, _dp, C.c_double, C.c_double, C.c_long, _dp, _dp,
-                                  C.POINTER(C.c_void_p), _dp]
+        L.mda_forward.argtypes = [_dp, _dp, _dp, C.c_int, _dp, C.c_double, C.c_double, C.c_long, C.c_long, _dp,
+                                  _dp, C.POINTER(C.c_void_p), _dp]
         L.mda_forward.restype = C.c_int
         L.mda_backward.argtypes = [C.c_void_p, C.c_int, C.c_int, _dp, _dp, _dp, _dp, _dp, _dp]
         L.mda_backward.restype = C.c_int
@@ -107,8 +114,11 @@ class CompiledTrajectory(ca.Callback):
         self.t = np.ascontiguousarray(t_grid, dtype=float)
         self.K = self.t.size - 1
         self.rtol, self.atol, self.max_steps = float(rtol), float(atol), int(max_steps)
+        #: CVODES's steps between checkpoints, sized to the last run (`CHECKPOINTS`)
+        self.checkpoint_steps = min(self.max_steps, CHECKPOINTS[0])
         self.work = {"forward_runs": 0, "backward_runs": 0, "rhs_evaluations": 0, "steps": 0, "jacobians": 0,
                      "adjoint_products": 0, "backward_rhs_evaluations": 0, "backward_jacobians": 0,
+                     "runs_over_one_interval": 0,
                      "forward_seconds": 0.0, "backward_seconds": 0.0}
         self._tape = None
         self._key: bytes | None = None
@@ -165,16 +175,20 @@ class CompiledTrajectory(ca.Callback):
             self._tape, self._key = None, None
         X = np.zeros(self.K * self.nx)
         J = np.zeros(1)
-        stats = np.zeros(3)
+        stats = np.zeros(4)
         tape = C.c_void_p()
         t0 = time.perf_counter()
         st = self._L.lib.mda_forward(_ptr(x0), _ptr(p), _ptr(tf), self.K, _ptr(self.t), self.rtol, self.atol,
-                                     self.max_steps, _ptr(X), _ptr(J), C.byref(tape), _ptr(stats))
+                                     self.max_steps, self.checkpoint_steps, _ptr(X), _ptr(J), C.byref(tape),
+                                     _ptr(stats))
         self.work["forward_seconds"] += time.perf_counter() - t0
         self._tape = tape.value
         self.work["forward_runs"] += 1
         self.work["rhs_evaluations"] += int(stats[0])
         self.work["steps"] += int(stats[1])
+        self.work["runs_over_one_interval"] += int(stats[3] > 1)  # its backward pass computes it again
+        if not st:
+            self.checkpoint_steps = min(self.max_steps, max(CHECKPOINTS[1], 2 * int(stats[1])))
         self.work["jacobians"] += int(stats[2])
         if st:
             raise RuntimeError(f"the compiled design run failed: {STATUS.get(st, f'status {st}')}")

@@ -86,10 +86,13 @@ API void mda_free(void *tape) {
 /*
  * The forward run from x0 over the grid t[0..K] (t[0] the start): the states at t[1..K] into X (NX per
  * time), J (the quadrature up to t[K]), and the tape for mda_backward (freed by mda_free). stats: rhs
- * evaluations, accepted steps, rejected steps. Returns the status.
+ * evaluations, accepted steps, rejected steps, checkpoint intervals (1). Returns the status. checkpoint_steps: CVODES's steps
+ * between checkpoints (design_cvodes.c); this run tapes every step and does not use it.
  */
 API int mda_forward(const double *x0, const double *p, const double *tf, int K, const double *tgrid, double rtol,
-                    double atol, long max_steps, double *X, double *J, void **tape, double *stats) {
+                    double atol, long max_steps, long checkpoint_steps, double *X, double *J, void **tape,
+                    double *stats) {
+  (void)checkpoint_steps;
   *tape = NULL;
   if (K < 1 || !(rtol > 0) || !(atol > 0)) return ST_BADARG;
   tape_t *T = tape_new(p, tf);
@@ -174,7 +177,7 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
     memcpy(X + (long)(k - 1) * NX, x, sizeof x);
   }
   *J = E_acc;
-  if (stats) { stats[0] = (double)T->ws.n_rhs; stats[1] = (double)T->n_steps; stats[2] = 0.0; }
+  if (stats) { stats[0] = (double)T->ws.n_rhs; stats[1] = (double)T->n_steps; stats[2] = 0.0; stats[3] = 1.0; }
   return isfinite(E_acc) ? ST_OK : ST_NONFINITE;
 }
 

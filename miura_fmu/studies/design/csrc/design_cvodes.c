@@ -26,10 +26,6 @@
 #include "design_common.h"
 
 #define MAX_SEEDS 8
-/* steps between checkpoints (CVODES allocates the interpolation data of one interval up front, 2 NX doubles
- * a step): the design's runs at rtol 1e-7 take 800 to 4000 steps, one interval, kept from the forward pass
- * (no recomputation in the backward pass) */
-#define CHECKPOINT_STEPS 8000
 
 typedef struct {
   ws_t ws;
@@ -200,11 +196,15 @@ static int status_of(int flag) {
          : flag == CV_RHSFUNC_FAIL || flag == CV_UNREC_RHSFUNC_ERR ? ST_NONFINITE : ST_BADARG;
 }
 
-/* the forward run: see design_adjoint.c's mda_forward (the same arguments and results) */
+/* the forward run: see design_adjoint.c's mda_forward (the same arguments and results). checkpoint_steps: the
+ * steps between checkpoints. CVODES allocates the interpolation data of one interval up front (two vectors
+ * a step), and a run longer than one interval is computed again, interval by interval, in the backward
+ * pass; the caller sizes it to the last run (trajectory.py) */
 API int mda_forward(const double *x0, const double *p, const double *tf, int K, const double *tgrid, double rtol,
-                    double atol, long max_steps, double *X, double *J, void **tape, double *stats) {
+                    double atol, long max_steps, long checkpoint_steps, double *X, double *J, void **tape,
+                    double *stats) {
   *tape = NULL;
-  if (K < 1 || !(rtol > 0) || !(atol > 0)) return ST_BADARG;
+  if (K < 1 || !(rtol > 0) || !(atol > 0) || checkpoint_steps < 1) return ST_BADARG;
   tape_t *T = (tape_t *)calloc(1, sizeof(tape_t));
   if (!T) return ST_BADARG;
   *tape = T;
@@ -226,7 +226,7 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
   if (CVodeInit(T->mem, f_rhs, tgrid[0], T->y) || CVodeSStolerances(T->mem, rtol, atol) ||
       CVodeSetUserData(T->mem, T) || CVodeSetLinearSolver(T->mem, T->LS, T->A) || CVodeSetJacFn(T->mem, f_jac) ||
       CVodeSetMaxNumSteps(T->mem, max_steps) || CVodeQuadInit(T->mem, f_quad, T->q) ||
-      CVodeSetQuadErrCon(T->mem, SUNFALSE) || CVodeAdjInit(T->mem, CHECKPOINT_STEPS, CV_HERMITE))
+      CVodeSetQuadErrCon(T->mem, SUNFALSE) || CVodeAdjInit(T->mem, checkpoint_steps, CV_HERMITE))
     return ST_BADARG;
   double tret;
   int ncheck;
@@ -241,7 +241,7 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
   CVodeGetNumSteps(T->mem, &nst);
   CVodeGetNumRhsEvals(T->mem, &nfe);
   CVodeGetNumErrTestFails(T->mem, &netf);
-  if (stats) { stats[0] = (double)T->ws.n_rhs; stats[1] = (double)nst; stats[2] = (double)T->ws.n_jac; }
+  if (stats) { stats[0] = (double)T->ws.n_rhs; stats[1] = (double)nst; stats[2] = (double)T->ws.n_jac; stats[3] = ncheck; }
   return isfinite(*J) ? ST_OK : ST_NONFINITE;
 }
 
