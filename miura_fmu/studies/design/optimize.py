@@ -159,7 +159,7 @@ class DesignNLP:
             x = ca.vertcat(w, tau)
             # the objective in J's units (s^2), as a single design's and the mean's: IPOPT's barrier term, filter
             # and dual tolerances then weigh it against the limit rows as they do there. With tau alone, J_ref
-            # (about 55) times smaller, the robust design over lambda = 2e3, 2e5 took 56 iterations, 27 with it
+            # (about 55) times smaller, the robust design over lambda = 2e3, 2e5 took 56 iterations, 34 with it
             # (docs/damping-design.md)
             f = self.J_ref * tau
             for J in Js:

@@ -86,8 +86,9 @@ API void mda_free(void *tape) {
 /*
  * The forward run from x0 over the grid t[0..K] (t[0] the start): the states at t[1..K] into X (NX per
  * time), J (the quadrature up to t[K]), and the tape for mda_backward (freed by mda_free). stats: rhs
- * evaluations, accepted steps, rejected steps, checkpoint intervals (1). Returns the status. checkpoint_steps: CVODES's steps
- * between checkpoints (design_cvodes.c); this run tapes every step and does not use it.
+ * evaluations, accepted steps, rejected steps, checkpoint intervals (1). Returns the status.
+ * checkpoint_steps: CVODES's steps between checkpoints (design_cvodes.c); this run tapes every step and
+ * does not use it.
  */
 API int mda_forward(const double *x0, const double *p, const double *tf, int K, const double *tgrid, double rtol,
                     double atol, long max_steps, long checkpoint_steps, double *X, double *J, void **tape,

@@ -237,10 +237,8 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
   }
   CVodeGetQuad(T->mem, &tret, T->q);
   *J = N_VGetArrayPointer(T->q)[0];
-  long nst = 0, nfe = 0, netf = 0;
+  long nst = 0;
   CVodeGetNumSteps(T->mem, &nst);
-  CVodeGetNumRhsEvals(T->mem, &nfe);
-  CVodeGetNumErrTestFails(T->mem, &netf);
   if (stats) { stats[0] = (double)T->ws.n_rhs; stats[1] = (double)nst; stats[2] = (double)T->ws.n_jac; stats[3] = ncheck; }
   return isfinite(*J) ? ST_OK : ST_NONFINITE;
 }
