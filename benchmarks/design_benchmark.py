@@ -223,8 +223,9 @@ def report(rows: dict, args, scene, grid, best, t_model, t_model_phc, t_deriv) -
     for solver, g in rows["gradients"].items():
         for label, e in g.items():
             w = e["work"]
-            work = (f"; forward {w['forward_seconds']:.4f} s, backward {w['backward_seconds']:.4f} s, "
-                    f"{w['adjoint_products']} adjoint products" if w.get("backward_runs") else "")
+            work = (f"; forward {w['steps']} steps, {w['forward_seconds']:.4f} s; backward {w.get('backward_steps', '-')} "
+                    f"steps, {w['backward_seconds']:.4f} s, {w['adjoint_products']} adjoint products"
+                    if w.get("backward_runs") else "")
             lines.append(f"| J ({solver}, {label}) | {e['J_seconds']:.4f} | one forward run |")
             lines.append(f"| J, KS and their gradients, {2 * N} dampers ({solver}, {label}) | {e['gradient_seconds']:.4f} | "
                          f"{e['ratio']:.2f}x J (best of {e['repeats']}; medians {e['median_ratio']:.2f}x){work} |")

@@ -70,7 +70,10 @@ def adjoint_functions(model: SymbolicModel) -> list:
       (y_tip - y_f)^2 / e_y^2] and its gradients in q, p and tf = (x_f, y_f);
     - ``mz_design_vjp1``, ``mz_design_vjp2`` ``(q, qd, p, a, W)``: grad (W_s^T h(q, qd, a, p)) in (q, qd, p)
       for one or two seeds W_s (columns of W), h = f - M a at a fixed: the products of the right-hand side's
-      derivatives with the adjoint (through W = M^-1 N), the seeds sharing one forward sweep."""
+      derivatives with the adjoint (through W = M^-1 N), the seeds sharing one forward sweep;
+    - ``mz_design_bwd(q, qd, p, n_v)``: the same product for one seed at a state whose acceleration is not
+      known (CVODES's backward problems: their states are interpolated), M, f, a = M^-1 f and W = M^-1 n_v
+      in the same function (`chol_solve_sx`), which shares the model's forward sweep among them."""
     from ...reference import BAND_X, BAND_Y
 
     e = model.expr
@@ -89,7 +92,48 @@ def adjoint_functions(model: SymbolicModel) -> list:
         g = ca.horzcat(*(ca.gradient(ca.dot(W[:, k], h), z) for k in range(seeds)))
         out.append(ca.Function(f"mz_design_vjp{seeds}", [q, qd, p, a, W], [ca.densify(g)], ["q", "qd", "p", "a", "w"],
                                ["g"], CSE))
+    # the same product where the acceleration is not known: M, f, a = M^-1 f, W = M^-1 N_v and the reverse
+    # sweep in one function, which shares the model's forward sweep (its trigonometry) among them
+    Nv, W1 = ca.SX.sym("n_v", n), ca.SX.sym("w", n)
+    f = ca.substitute(e["f"], u, ca.DM.zeros(u.numel())) if u.numel() else e["f"]
+    aw = chol_solve_sx(e["M"], ca.horzcat(f, Nv))
+    g1 = ca.substitute(ca.gradient(ca.dot(W1, h), z), ca.vertcat(a, W1), ca.vertcat(aw[:, 0], aw[:, 1]))
+    out.append(ca.Function("mz_design_bwd", [q, qd, p, Nv], [ca.densify(g1)], ["q", "qd", "p", "n_v"], ["g"], CSE))
     return out
+
+
+def chol_solve_sx(M: ca.SX, B: ca.SX) -> ca.SX:
+    """M^-1 B by the Cholesky factor M = L L^T, operation for operation as the compiled runs' ``chol`` and
+    ``chol_solve`` (miura_fmu/runtime/csrc/miura_chol.h), so a generated function that solves with the
+    mass matrix gives the values the compiled runs' factor gives."""
+    n = M.shape[0]
+    L = [[ca.SX(0)] * n for _ in range(n)]
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d = d - L[j][k] * L[j][k]
+        d = ca.sqrt(d)
+        L[j][j] = d
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s = s - L[i][k] * L[j][k]
+            L[i][j] = s / d
+    cols = []
+    for c in range(B.shape[1]):
+        b = [B[i, c] for i in range(n)]
+        for i in range(n):
+            s = b[i]
+            for k in range(i):
+                s = s - L[i][k] * b[k]
+            b[i] = s / L[i][i]
+        for i in reversed(range(n)):
+            s = b[i]
+            for k in range(i + 1, n):
+                s = s - L[k][i] * b[k]
+            b[i] = s / L[i][i]
+        cols.append(ca.vertcat(*b))
+    return ca.horzcat(*cols)
 
 
 def ode_functions(model: SymbolicModel) -> list:

@@ -81,6 +81,11 @@ def _ptr(a: np.ndarray):
     return a.ctypes.data_as(_dp)
 
 
+def _array(buffer, n: int) -> np.ndarray:
+    """A CasADi input buffer as an array (read only, valid during the call); an absent input is zeros."""
+    return np.zeros(n) if buffer is None else np.frombuffer(buffer, dtype=float)
+
+
 class _Library:
     """The derivative library's forward and adjoint entry points (ctypes)."""
 
@@ -117,7 +122,8 @@ class CompiledTrajectory(ca.Callback):
         #: CVODES's steps between checkpoints, sized to the last run (`CHECKPOINTS`)
         self.checkpoint_steps = min(self.max_steps, CHECKPOINTS[0])
         self.work = {"forward_runs": 0, "backward_runs": 0, "rhs_evaluations": 0, "steps": 0, "jacobians": 0,
-                     "adjoint_products": 0, "backward_rhs_evaluations": 0, "backward_jacobians": 0,
+                     "adjoint_products": 0, "backward_rhs_evaluations": 0, "backward_jacobians": 0, "backward_steps": 0,
+                     "backward_restarts": 0,
                      "runs_over_one_interval": 0,
                      "forward_seconds": 0.0, "backward_seconds": 0.0}
         self._tape = None
@@ -151,12 +157,21 @@ class CompiledTrajectory(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.nx, self.K) if i == 0 else ca.Sparsity.dense(1, 1)
 
-    def eval(self, args):
-        x0, p, tf = (np.ascontiguousarray(np.array(a, dtype=float).ravel()) for a in args)
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        """CasADi's buffers as they are (no copies into DM): X is column-major, a column per grid time, as
+        the compiled run writes it."""
+        x0, p, tf = (_array(a, n) for a, n in zip(arg, (self.nx, self.np, 2)))
         if self._key != x0.tobytes() + p.tobytes() + tf.tobytes():  # the last run's, taped: not run again
             self._last = self.forward(x0, p, tf)
         X, J = self._last
-        return [ca.DM(X.reshape(self.K, self.nx).T), ca.DM(J)]
+        if res[0] is not None:
+            np.frombuffer(res[0], dtype=float)[:] = X
+        if res[1] is not None:
+            np.frombuffer(res[1], dtype=float)[0] = J
+        return 0
 
     def has_reverse(self, nadj):
         return True
@@ -204,7 +219,7 @@ class CompiledTrajectory(ca.Callback):
             self._last = self.forward(x0, p, tf)
         self._fresh = False
         ax0, ap, atf = np.zeros(nadj * self.nx), np.zeros(nadj * self.np), np.zeros(nadj * 2)
-        stats = np.zeros(3)
+        stats = np.zeros(5)
         t0 = time.perf_counter()
         st = self._L.lib.mda_backward(self._tape, nadj, self.K, _ptr(np.ascontiguousarray(adj_J, dtype=float)),
                                       _ptr(np.ascontiguousarray(adj_X, dtype=float)), _ptr(ax0), _ptr(ap), _ptr(atf),
@@ -214,6 +229,8 @@ class CompiledTrajectory(ca.Callback):
         self.work["adjoint_products"] += int(stats[0])
         self.work["backward_jacobians"] += int(stats[1])
         self.work["backward_rhs_evaluations"] += int(stats[2])
+        self.work["backward_steps"] += int(stats[3])
+        self.work["backward_restarts"] += int(stats[4])  # CVODES's, at grid cotangents
         if st:
             raise RuntimeError(f"the compiled adjoint failed: {STATUS.get(st, f'status {st}')}")
         return ax0, ap, atf
@@ -244,13 +261,19 @@ class _Reverse(ca.Callback):
         P, a = self.parent, self.nadj
         return [ca.Sparsity.dense(P.nx, a), ca.Sparsity.dense(P.np, a), ca.Sparsity.dense(2, a)][i]
 
-    def eval(self, args):
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        """CasADi's buffers as they are: the seeds' columns (adj_X: K per seed) in the compiled adjoint's
+        layout."""
         P, a = self.parent, self.nadj
-        x0, p, tf = (np.array(v, dtype=float).ravel() for v in args[:3])
-        adj_X = np.array(args[5], dtype=float).reshape(P.nx, P.K * a, order="F").ravel(order="F")
-        adj_J = np.array(args[6], dtype=float).ravel()
-        ax0, ap, atf = P.backward(x0, p, tf, adj_X, adj_J, a)
-        return [ca.DM(ax0.reshape(a, P.nx).T), ca.DM(ap.reshape(a, P.np).T), ca.DM(atf.reshape(a, 2).T)]
+        x0, p, tf = (_array(v, n) for v, n in zip(arg[:3], (P.nx, P.np, 2)))
+        adj_X, adj_J = _array(arg[5], P.nx * P.K * a), _array(arg[6], a)
+        for out, value in zip(res, P.backward(x0, p, tf, adj_X, adj_J, a)):
+            if out is not None:
+                np.frombuffer(out, dtype=float)[:] = value
+        return 0
 
 
 def resolved_solver(model, solver: str) -> str:

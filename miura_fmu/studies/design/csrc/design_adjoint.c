@@ -207,7 +207,9 @@ static int vjp(ws_t *W, const double *y, const double *a, int S, const double *N
 /*
  * The adjoint of the forward run of `tape` for nadj seeds: adj_J[s] (the cotangent of J) and adj_X
  * (NX x K per seed, the cotangents of the grid states); out: adj_x0 (NX per seed), adj_p (NPAR per seed),
- * adj_tf (2 per seed). stats[0]: the products with the model's reverse derivative. Returns the status.
+ * adj_tf (2 per seed). stats: the products with the model's reverse derivative, the Jacobians and the
+ * right-hand sides evaluated (none here: the tape holds the stages), the backward steps and restarts (none:
+ * a cotangent is added where its step ends). Returns the status.
  */
 API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const double *adj_X, double *adj_x0,
                      double *adj_p, double *adj_tf, double *stats) {
@@ -258,7 +260,7 @@ API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const dou
       }
   }
   if (!st) memcpy(adj_x0, Lam, sizeof(double) * S * NX);
-  if (stats) { stats[0] = (double)T->ws.n_vjp; stats[1] = 0.0; stats[2] = (double)T->ws.n_rhs; }
+  if (stats) { stats[0] = (double)T->ws.n_vjp; stats[1] = 0.0; stats[2] = 0.0; stats[3] = (double)T->n_steps; stats[4] = 0.0; }
   free(Lam); free(N); free(U);
   return st;
 }

@@ -6,6 +6,7 @@
  *     G(t, q) = t [ (x_tip - x_f)^2 / e_x^2 + (y_tip - y_f)^2 / e_y^2 ]    (the objective's integrand)
  *     (dF/dx)^T N = (g_q, N_q + g_q'),  (dF/dp)^T N = g_p,  (g_q, g_q', g_p) = grad (W^T h),  W = M^-1 N_v
  *     dF/dx = [0, I; M^-1 A, M^-1 B],  A = dh/dq, B = dh/dq'              (h = f - M a, a fixed)
+ * (the products given a and the factor of M: mz_design_vjp1/2; given only the state: mz_design_bwd)
  *
  * Compiled with -DMDA_N (DOF) and -DMDA_NP (parameters).
  */
@@ -25,7 +26,8 @@ typedef long long int casadi_int;
 typedef double casadi_real;
 typedef int (*work_t)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
 
-#define GENERATED(X) X(mz_mass) X(mz_force) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac)
+#define GENERATED(X) X(mz_mass) X(mz_force) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac) \
+  X(mz_design_bwd)
 #define DECLARE(f) int f(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int); \
   int f##_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
 GENERATED(DECLARE)
@@ -108,6 +110,18 @@ static inline int vjp_raw(ws_t *W, const double *y, const double *a, int m, cons
   W->arg[0] = y; W->arg[1] = y + NQ; W->arg[2] = W->p; W->arg[3] = a; W->arg[4] = Wv; W->res[0] = g;
   if ((m == 2 ? mz_design_vjp2 : mz_design_vjp1)(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
   W->n_vjp += m;
+  return ST_OK;
+}
+
+/* g = (g_q, g_q', g_p) for one seed N (NX) at y where neither a nor the factor of M is known: the
+ * generated ``mz_design_bwd`` computes M, f, a = M^-1 f, W = M^-1 N_v (the Cholesky of miura_chol.h, the
+ * same operations) and the product in one forward and one reverse sweep */
+static inline int vjp_fused(ws_t *W, const double *y, const double *N, double *g) {
+  W->arg[0] = y; W->arg[1] = y + NQ; W->arg[2] = W->p; W->arg[3] = N + NQ; W->res[0] = g;
+  if (mz_design_bwd(W->arg, W->res, W->iw, W->w, 0)) return ST_NONFINITE;
+  W->n_vjp++;
+  for (int i = 0; i < NX + NPAR; ++i)
+    if (!isfinite(g[i])) return ST_NONFINITE; /* M not positive definite gives NaN there */
   return ST_OK;
 }
 

@@ -15,7 +15,10 @@
  * with lambda(t_k) += the cotangent of x(t_k) at each grid time where a seed has one (a restart of that
  * problem only); at t_0: lambda = dJ/dx0 and xi = dJ/d(p, tf). The backward Newton matrices are
  * -(dF/dx)^T from the same compiled Jacobian; the products with (dF/dx)^T and (dF/dp)^T are the
- * generated reverse derivative (design_common.h). SUNDIALS is Debian's (libsundials-dev), whose CVODES
+ * generated reverse derivative with the mass matrix, the acceleration and the solves with M in the same
+ * generated function (``mz_design_bwd``, design_common.h: one forward sweep of the model for all of them;
+ * measured at N = 6, the uniform point, a gradient 0.058 s -> 0.049 s, the same to the last digit).
+ * SUNDIALS is Debian's (libsundials-dev), whose CVODES
  * has the adjoint module; the FMU does not use it.
  */
 #include <cvodes/cvodes.h>
@@ -52,34 +55,19 @@ typedef struct seed_t {
   /* the last backward right-hand side's products, for its quadrature at the same point */
   double t, y[NX], gp[NPAR], gG[NPAR + 2];
   int valid;
-  /* no cotangent yet (adj_J = 0 and none at the grid times passed): lambda = xi = 0 exactly until the first,
-   * so the right-hand sides are 0 without evaluating anything (a limit's seed sleeps from t_K to its last
-   * grid entry above the floor) */
-  int dormant;
-  struct accel_cache *cache;
+  /* its backward problem is made (`start`) at its first cotangent: before it lambda = xi = 0 exactly (a
+   * limit's seed from t_K to its last grid entry above the floor). Stepping the zero solution there took
+   * 259 of the backward pass's 1331 steps at the uniform point (N = 6) and 301 of 878 at a random one */
+  int started;
+  long steps_before; /* the steps before the last restart (CVodeReInitB sets CVODES's count to 0) */
 } seed_t;
 
-/* a = M^-1 f at y, with M factored at y; kept per backward problem (`c`) for its next call at the same y:
- * its Newton iterations and quadrature evaluate the same interpolated forward state several times, and
- * the problems of different seeds step at different times */
-typedef struct accel_cache { double a[NQ], y[NX], L[NQ * NQ]; int valid; } accel_cache_t;
-
-static int accel(tape_t *T, accel_cache_t *c, const double *y, double *a) {
-  if (c->valid && !memcmp(y, c->y, sizeof(c->y))) {
-    memcpy(a, c->a, sizeof(c->a));
-    memcpy(T->ws.L, c->L, sizeof(c->L)); /* the factor the products use */
-    return ST_OK;
-  }
-  double K[NX];
-  c->valid = 0;
-  int st = rhs(&T->ws, y, K);
-  if (st) return st;
-  memcpy(a, K + NQ, sizeof(double) * NQ);
-  memcpy(c->a, a, sizeof(c->a));
-  memcpy(c->y, y, sizeof(c->y));
-  memcpy(c->L, T->ws.L, sizeof(c->L));
-  c->valid = 1;
-  return ST_OK;
+/* the steps of a seed's backward problem, over its restarts */
+static long seed_steps(tape_t *T, seed_t *S) {
+  long n = 0;
+  void *mB = S->started ? CVodeGetAdjCVodeBmem(T->mem, S->which) : NULL;
+  if (mB) CVodeGetNumSteps(mB, &n);
+  return S->steps_before + n;
 }
 
 static int f_rhs(realtype t, N_Vector y, N_Vector ydot, void *user) {
@@ -107,13 +95,14 @@ static int f_rhsB(realtype t, N_Vector y, N_Vector yB, N_Vector yBdot, void *use
   seed_t *S = (seed_t *)user;
   tape_t *T = S->T;
   const double *x = N_VGetArrayPointer(y), *lam = N_VGetArrayPointer(yB);
-  double *out = N_VGetArrayPointer(yBdot), a[NQ], g[NX + NPAR], gq[NQ];
-  if (S->dormant) {
-    N_VConst(0.0, yBdot);
-    return 0;
+  double *out = N_VGetArrayPointer(yBdot), g[NX + NPAR], gq[NQ];
+  if (vjp_fused(&T->ws, x, lam, g)) return 1; /* M, a and the product in one generated function */
+  if (S->adj_J != 0.0) {
+    integrand(&T->ws, t, x, gq, S->gG, S->gG + NPAR);
+  } else { /* a limit's seed: the objective's integrand does not enter */
+    memset(gq, 0, sizeof gq);
+    memset(S->gG, 0, sizeof S->gG);
   }
-  if (accel(T, S->cache, x, a) || vjp_raw(&T->ws, x, a, 1, lam, g)) return 1;
-  integrand(&T->ws, t, x, gq, S->gG, S->gG + NPAR);
   for (int i = 0; i < NQ; ++i) {
     out[i] = -(g[i] + S->adj_J * gq[i]);
     out[NQ + i] = -(lam[i] + g[NQ + i]);
@@ -129,10 +118,6 @@ static int f_rhsB(realtype t, N_Vector y, N_Vector yB, N_Vector yBdot, void *use
 static int f_quadB(realtype t, N_Vector y, N_Vector yB, N_Vector qBdot, void *user) {
   seed_t *S = (seed_t *)user;
   const double *x = N_VGetArrayPointer(y);
-  if (S->dormant) {
-    N_VConst(0.0, qBdot);
-    return 0;
-  }
   /* the products of the last right-hand side at this (t, y), the step's last Newton iterate: the corrected
    * lambda differs from it by the last Newton correction (within CVODES's convergence test, a tenth of the
    * error test's), and another product there would double the backward pass's work (measured: half the
@@ -156,12 +141,8 @@ static int f_jacB(realtype t, N_Vector y, N_Vector yB, N_Vector fyB, SUNMatrix J
   (void)t; (void)yB; (void)fyB; (void)t1; (void)t2; (void)t3;
   seed_t *S = (seed_t *)user;
   const double *x = N_VGetArrayPointer(y);
-  double a[NQ], J[NX * NX];
-  if (S->dormant) { /* the right-hand side is 0 while it sleeps; the wake-up (CVodeReInitB) sets up anew */
-    SUNMatZero(JB);
-    return 0;
-  }
-  if (accel(S->T, S->cache, x, a) || jacobian(&S->T->ws, x, a, J)) return 1;
+  double K[NX], J[NX * NX];
+  if (rhs(&S->T->ws, x, K) || jacobian(&S->T->ws, x, K + NQ, J)) return 1;
   double *D = SUNDenseMatrix_Data(JB);
   for (int j = 0; j < NX; ++j)
     for (int i = 0; i < NX; ++i) D[i + NX * j] = -J[j + NX * i];
@@ -178,7 +159,6 @@ API void mda_free(void *tape) {
     if (S->qB) N_VDestroy(S->qB);
     if (S->LS) SUNLinSolFree(S->LS);
     if (S->A) SUNMatDestroy(S->A);
-    free(S->cache);
   }
   free(T->seeds);
   if (T->LS) SUNLinSolFree(T->LS);
@@ -249,12 +229,25 @@ static int nonzero(const double *v, int n) {
   return 0;
 }
 
+/* a seed's backward problem from tB0 with lambda = S->yB, xi = S->qB (CVODES's memory for it made here) */
+static int start(tape_t *T, seed_t *S, double tB0, double hmax) {
+  if (CVodeCreateB(T->mem, CV_BDF, &S->which) || CVodeInitB(T->mem, S->which, f_rhsB, tB0, S->yB) ||
+      CVodeSStolerancesB(T->mem, S->which, T->rtol, T->atol) || CVodeSetUserDataB(T->mem, S->which, S) ||
+      CVodeSetLinearSolverB(T->mem, S->which, S->LS, S->A) || CVodeSetJacFnB(T->mem, S->which, f_jacB) ||
+      CVodeSetMaxNumStepsB(T->mem, S->which, 1000000) || CVodeSetMaxStepB(T->mem, S->which, hmax) ||
+      CVodeQuadInitB(T->mem, S->which, f_quadB, S->qB) || CVodeSetQuadErrConB(T->mem, S->which, SUNFALSE))
+    return 1;
+  S->started = 1;
+  return 0;
+}
+
 /* the adjoint: see design_adjoint.c's mda_backward (the same arguments and results); once per forward run */
 API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const double *adj_X, double *adj_x0,
                      double *adj_p, double *adj_tf, double *stats) {
   tape_t *T = (tape_t *)tape;
   if (!T || nadj < 1 || nadj > MAX_SEEDS || K != T->K || T->used) return ST_BADARG;
   T->used = 1;
+  long rhs0 = T->ws.n_rhs, jac0 = T->ws.n_jac; /* the forward run's, on the same workspace */
   T->seeds = (seed_t *)calloc(nadj, sizeof(seed_t));
   if (!T->seeds) return ST_BADARG;
   T->S = nadj;
@@ -267,53 +260,64 @@ API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const dou
     seed_t *S = &T->seeds[s];
     S->T = T;
     S->adj_J = adj_J[s];
-    S->cache = (accel_cache_t *)calloc(1, sizeof(accel_cache_t));
-    if (!S->cache) return ST_BADARG;
     S->yB = N_VNew_Serial(NX, T->ctx);
     S->qB = N_VNew_Serial(NPAR + 2, T->ctx);
     S->A = SUNDenseMatrix(NX, NX, T->ctx);
     if (!S->yB || !S->qB || !S->A) return ST_BADARG;
     S->LS = SUNLinSol_Dense(S->yB, S->A, T->ctx);
+    if (!S->LS) return ST_BADARG;
     memcpy(N_VGetArrayPointer(S->yB), adj_X + ((long)s * K + K - 1) * NX, sizeof(double) * NX);
     N_VConst(0.0, S->qB);
-    S->dormant = S->adj_J == 0.0 && !nonzero(N_VGetArrayPointer(S->yB), NX);
-    if (!S->LS || CVodeCreateB(T->mem, CV_BDF, &S->which) || CVodeInitB(T->mem, S->which, f_rhsB, T->tgrid[K], S->yB) ||
-        CVodeSStolerancesB(T->mem, S->which, T->rtol, T->atol) || CVodeSetUserDataB(T->mem, S->which, S) ||
-        CVodeSetLinearSolverB(T->mem, S->which, S->LS, S->A) || CVodeSetJacFnB(T->mem, S->which, f_jacB) ||
-        CVodeSetMaxNumStepsB(T->mem, S->which, 1000000) || CVodeSetMaxStepB(T->mem, S->which, hmax) ||
-        CVodeQuadInitB(T->mem, S->which, f_quadB, S->qB) ||
-        CVodeSetQuadErrConB(T->mem, S->which, SUNFALSE))
-      return ST_BADARG;
+    if ((S->adj_J != 0.0 || nonzero(N_VGetArrayPointer(S->yB), NX)) && start(T, S, T->tgrid[K], hmax)) return ST_BADARG;
   }
   double tret;
+  long n_restarts = 0;
   for (int k = K - 1; k >= 0; --k) {
-    int flag = CVodeB(T->mem, T->tgrid[k], CV_NORMAL);
-    if (flag < 0) return status_of(flag);
+    int started = 0;
+    for (int s = 0; s < nadj; ++s) started |= T->seeds[s].started;
+    if (started) {
+      int flag = CVodeB(T->mem, T->tgrid[k], CV_NORMAL);
+      if (flag < 0) return status_of(flag);
+    }
     if (k == 0) break;
     for (int s = 0; s < nadj; ++s) { /* the cotangent of x(t_k): a restart of the problems that have one */
       seed_t *S = &T->seeds[s];
       const double *jump = adj_X + ((long)s * K + k - 1) * NX;
       if (!nonzero(jump, NX)) continue;
+      if (!S->started) { /* its first: lambda = the cotangent, xi = 0 */
+        memcpy(N_VGetArrayPointer(S->yB), jump, sizeof(double) * NX);
+        if (start(T, S, T->tgrid[k], hmax)) return ST_BADARG;
+        continue;
+      }
       CVodeGetB(T->mem, S->which, &tret, S->yB);
       double *yb = N_VGetArrayPointer(S->yB);
       for (int i = 0; i < NX; ++i) yb[i] += jump[i];
+      n_restarts++;
       CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
+      S->steps_before = seed_steps(T, S);
       if (CVodeReInitB(T->mem, S->which, T->tgrid[k], S->yB) || CVodeQuadReInitB(T->mem, S->which, S->qB)) return ST_BADARG;
       S->valid = 0;
-      S->dormant = 0;
     }
   }
   for (int s = 0; s < nadj; ++s) {
     seed_t *S = &T->seeds[s];
-    CVodeGetB(T->mem, S->which, &tret, S->yB);
-    CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
+    if (S->started) { /* else lambda = xi = 0 throughout */
+      CVodeGetB(T->mem, S->which, &tret, S->yB);
+      CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
+    }
     memcpy(adj_x0 + (long)s * NX, N_VGetArrayPointer(S->yB), sizeof(double) * NX);
     const double *xi = N_VGetArrayPointer(S->qB);
     memcpy(adj_p + (long)s * NPAR, xi, sizeof(double) * NPAR);
     adj_tf[2 * s] = xi[NPAR];
     adj_tf[2 * s + 1] = xi[NPAR + 1];
   }
-  if (stats) { stats[0] = (double)T->ws.n_vjp; stats[1] = (double)T->ws.n_jac; stats[2] = (double)T->ws.n_rhs; }
+  if (stats) {
+    long steps = 0;
+    for (int s = 0; s < nadj; ++s) steps += seed_steps(T, &T->seeds[s]);
+    stats[0] = (double)T->ws.n_vjp; stats[1] = (double)(T->ws.n_jac - jac0); stats[2] = (double)(T->ws.n_rhs - rhs0);
+    stats[3] = (double)steps;
+    stats[4] = (double)n_restarts;
+  }
   return ST_OK;
 }
 
