@@ -79,7 +79,10 @@ def adjoint_functions(model: SymbolicModel) -> list:
     e = model.expr
     q, qd, p, a, u = e["q"], e["qd"], e["p"], e["a"], e["u"]
     n = q.numel()
-    h = ca.substitute(e["h"], u, ca.DM.zeros(u.numel())) if u.numel() else e["h"]
+    def at_zero_input(x):  # the design's runs have no inputs (design_model refuses effects with them)
+        return ca.substitute(x, u, ca.DM.zeros(u.numel())) if u.numel() else x
+
+    h = at_zero_input(e["h"])
     t, tf = ca.SX.sym("t"), ca.SX.sym("tf", 2)
     G = t * ((e["tip"][0] - tf[0]) ** 2 / BAND_X ** 2 + (e["tip"][1] - tf[1]) ** 2 / BAND_Y ** 2)
     out = [ca.Function("mz_design_g", [t, q, p, tf], [G, *(ca.densify(ca.gradient(G, v)) for v in (q, p, tf))],
@@ -95,8 +98,7 @@ def adjoint_functions(model: SymbolicModel) -> list:
     # the same product where the acceleration is not known: M, f, a = M^-1 f, W = M^-1 N_v and the reverse
     # sweep in one function, which shares the model's forward sweep (its trigonometry) among them
     Nv, W1 = ca.SX.sym("n_v", n), ca.SX.sym("w", n)
-    f = ca.substitute(e["f"], u, ca.DM.zeros(u.numel())) if u.numel() else e["f"]
-    aw = chol_solve_sx(e["M"], ca.horzcat(f, Nv))
+    aw = chol_solve_sx(e["M"], ca.horzcat(at_zero_input(e["f"]), Nv))
     g1 = ca.substitute(ca.gradient(ca.dot(W1, h), z), ca.vertcat(a, W1), ca.vertcat(aw[:, 0], aw[:, 1]))
     out.append(ca.Function("mz_design_bwd", [q, qd, p, Nv], [ca.densify(g1)], ["q", "qd", "p", "n_v"], ["g"], CSE))
     return out

@@ -122,9 +122,8 @@ class CompiledTrajectory(ca.Callback):
         #: CVODES's steps between checkpoints, sized to the last run (`CHECKPOINTS`)
         self.checkpoint_steps = min(self.max_steps, CHECKPOINTS[0])
         self.work = {"forward_runs": 0, "backward_runs": 0, "rhs_evaluations": 0, "steps": 0, "jacobians": 0,
-                     "adjoint_products": 0, "backward_rhs_evaluations": 0, "backward_jacobians": 0, "backward_steps": 0,
-                     "backward_restarts": 0,
-                     "runs_over_one_interval": 0,
+                     "runs_over_one_interval": 0, "adjoint_products": 0, "backward_rhs_evaluations": 0,
+                     "backward_jacobians": 0, "backward_steps": 0, "backward_restarts": 0,
                      "forward_seconds": 0.0, "backward_seconds": 0.0}
         self._tape = None
         self._key: bytes | None = None
