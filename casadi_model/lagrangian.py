@@ -202,6 +202,32 @@ def assemble(N: int, effects, pnames, unames):
     return ctx, psym, usym, T
 
 
+def fmu_sensitivity(q, qd, qdd, psym, usym, f, P, outputs, derived_fun: ca.Function, n_quad: int,
+                    n_ref: int) -> ca.Function:
+    """The FMU's directional derivatives (Model Exchange) in one SX function of (x, a, p, u, r), a = qdd:
+
+        Hu = df/du, Pu = dP/du          (the inputs' part of x' = (qd, M^-1 f, P); M^-1 is applied in C)
+        Gx = dg/dx, Ga = dg/da, Gu = dg/du   (the outputs y = g(q, qd, a, p, u) of mz_outputs; C adds the
+                                         accelerations' part, Ga da/dx and Ga da/du, from the Jacobian)
+        Dx = dd/dx                      (the derived outputs d of mz_derived: accounts, balance, displacements)
+
+    from the same graph as the right-hand side and the outputs (CasADi's AD), dense."""
+    n, nu = q.numel(), usym.numel()
+    E = ca.SX.sym("E", n_quad)
+    x = ca.vertcat(q, qd, E)
+    r = ca.SX.sym("r", n_ref)
+    zero = lambda rows, cols: ca.SX(rows, cols)  # noqa: E731
+    hu = ca.jacobian(f, usym) if nu else zero(n, 0)
+    pu = ca.jacobian(P, usym) if nu and n_quad else zero(n_quad, nu)
+    gx = ca.jacobian(outputs, x)
+    ga = ca.jacobian(outputs, qdd)
+    gu = ca.jacobian(outputs, usym) if nu else zero(outputs.numel(), 0)
+    d = derived_fun(x, psym, r)
+    dx = ca.jacobian(d, x)
+    return ca.Function("mz_sensitivity", [x, qdd, psym, usym, r], [ca.densify(o) for o in (hu, pu, gx, ga, gu, dx)],
+                       ["x", "a", "p", "u", "r"], ["Hu", "Pu", "Gx", "Ga", "Gu", "Dx"], CSE)
+
+
 def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> SymbolicModel:
     """Assemble the symbolic model of an N-cell tube with the given effects.
 
@@ -313,6 +339,8 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
                             [(a.name, a.sign) for a in accounts(effects) if a.name in quad_names], CSE)
     ins4 = [q, qd, psym, usym]
     names4 = ["q", "qd", "p", "u"]
+    sensitivity = fmu_sensitivity(q, qd, ctx.qdd, psym, usym, f, P, outputs, derived["functions"]["derived"],
+                                  len(quad_names), derived["functions"]["reference"].size1_out(0))
     F = {
         "mass": ca.Function("mz_mass", [q, psym], [M], ["q", "p"], ["M"], CSE),
         "force": ca.Function("mz_force", ins4, [f], names4, ["f"], CSE),
@@ -323,6 +351,7 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
         "kinematics": ca.Function("mz_kinematics", [q, qd, psym], [kinematics], ["q", "qd", "p"], ["y"], CSE),
         "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"], CSE),
         "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"], CSE),
+        "sensitivity": sensitivity,
         **derived["functions"],
     }
     return SymbolicModel(

@@ -57,9 +57,24 @@ def pair(tmp_path_factory, short_fmus, native_fmus):
     return short_fmus["nominal"], native_fmus["nominal"]
 
 
+def co_simulation_part(xml: bytes) -> bytes:
+    """The description without what Model Exchange adds (its element and the number of event indicators)."""
+    root = ET.fromstring(xml)
+    for me in root.findall("ModelExchange"):
+        root.remove(me)
+    root.attrib.pop("numberOfEventIndicators", None)
+    return ET.tostring(root)
+
+
 def test_one_description_for_both(pair):
+    """The pythonfmu FMU's description is the native one's without Model Exchange, which pythonfmu has not."""
     py, nat = (zipfile.ZipFile(f).read("modelDescription.xml") for f in pair)
-    a, b = attributes(py), attributes(nat)
+    me = ET.fromstring(nat).find("ModelExchange")
+    assert me is not None and me.get("providesDirectionalDerivative") == "true"
+    assert ET.fromstring(py).find("ModelExchange") is None
+    n_dof = sum(sv.get("name").startswith("der(theta[") for sv in ET.fromstring(nat).iter("ScalarVariable"))
+    assert ET.fromstring(nat).get("numberOfEventIndicators") == str(2 * n_dof) and n_dof == 12
+    a, b = attributes(py), attributes(co_simulation_part(nat))
     assert a.keys() == b.keys()
     differ = {key[2] for key in a if a[key] != b[key]}
     assert differ == DIFFERENT, differ

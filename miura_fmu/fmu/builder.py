@@ -118,7 +118,7 @@ def compile_shim(out: Path, model_description: bytes) -> None:
            *([f'-DMIURA_LOG_CATEGORIES="{",".join(categories)}"'] if categories else []),
            *(f"-D{k}={v}" for k, v in flags.items()),
            f'-DPY_NEEDED="Python {sys.version_info.major}.{sys.version_info.minor}, with numpy, as the build used"',
-           "-o", str(out), str(HERE / "shim.c"), "-ldl"]
+           f"-I{HERE / 'engine'}", "-o", str(out), str(HERE / "shim.c"), "-ldl"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise FmuBuildError(f"compiling the FMU status shim failed ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
@@ -137,8 +137,10 @@ def state_payload(data: bytes) -> bytes:
     return data[STATE_HEADER_BYTES:]
 
 
-#: the FMU engine's serialized state (engine/miura_engine.c): magic, then the same header as the shim's
+#: the FMI layer's serialized state (engine/fmi2_layer.c): magic, then the same header as the shim's; the
+#: payload is the model's snapshot followed by the layer's (t, t0, t_stop as doubles, two 32-bit integers)
 ENGINE_STATE_MAGIC = b"MIURAFS2"
+LAYER_STATE_BYTES = 32
 
 
 def state_contents(data: bytes) -> dict:
@@ -152,8 +154,9 @@ def state_contents(data: bytes) -> dict:
     if data[:8] != ENGINE_STATE_MAGIC or len(data) < STATE_HEADER_BYTES + 8:
         raise ValueError(f"not a serialized state of the tube FMU (no {ENGINE_STATE_MAGIC.decode()} header)")
     n_carry, n_x = struct.unpack_from("<II", data, STATE_HEADER_BYTES)
-    values = struct.unpack_from(f"<{n_carry + n_x + 1}d", data, STATE_HEADER_BYTES + 8)
-    return {"carry": list(values[:n_carry]), "x": list(values[n_carry:-1]), "t": values[-1]}
+    values = struct.unpack_from(f"<{n_carry + n_x}d", data, STATE_HEADER_BYTES + 8)
+    t = struct.unpack_from("<d", data, len(data) - LAYER_STATE_BYTES)[0]
+    return {"carry": list(values[:n_carry]), "x": list(values[n_carry:]), "t": t}
 
 
 def pythonfmu_library() -> Path:
@@ -278,7 +281,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
                         members[nm] = zin.read(nm)
         xml, variables = model_description(table, cfg, guid, native, dependencies)
         if not native:  # the engine, as the library the slave calls (its own GUID: the shim checks the host's)
-            lib = engine.engine_binary(model, library, table, cfg, guid, "linux64", tmp / "libmiura_fmu.so", wrapper="engine")
+            lib = engine.engine_binary(model, library, table, cfg, guid, "linux64", tmp / "libmiura_fmu.so")
             binaries["resources/model/libmiura_fmu.so"] = lib
             compile_shim(tmp / f"{MODEL_IDENTIFIER}.so", xml)
             binaries[f"binaries/linux64/{MODEL_IDENTIFIER}.so"] = tmp / f"{MODEL_IDENTIFIER}.so"

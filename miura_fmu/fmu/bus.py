@@ -157,6 +157,8 @@ class BusBody(Fmi2Slave):
                          "seconds; nothing was done")
             return
         self._t = float(start_time)
+        stop = math.inf if stop_time is None else float(stop_time)
+        self._stop = stop if stop > self._t else math.inf  # NaN, or not after the start: no limit
 
     def do_step(self, current_time, step_size):
         t = getattr(self, "_t", 0.0)
@@ -164,11 +166,17 @@ class BusBody(Fmi2Slave):
             self._report(f"fmi2DoStep: communicationStepSize = {step_size!r} is invalid: FMI 2.0 requires a finite number "
                          f"of seconds > 0; nothing was done (the FMU stays at t = {t!r} s)")
             return True
-        if not math.isfinite(current_time) or abs(current_time - t) > 1e-9 * max(1.0, abs(t)):
+        if not abs(current_time - t) <= 1e-9 * max(1.0, abs(t)):
             self._report(f"fmi2DoStep: currentCommunicationPoint = {current_time!r} s does not match the FMU's time "
-                         f"t = {t!r} s; call fmi2DoStep from the FMU's time; nothing was done")
+                         f"t = {t!r} s (the end of the last step, or the time of a state set with fmi2SetFMUstate): the "
+                         "FMU cannot jump in time; call fmi2DoStep from the FMU's time (to 1e-9 relative), or restore an "
+                         "FMU state; nothing was done")
             return True
-        self._t = t + step_size
+        # the FMU's time: the communication point plus the step, ending at stopTime within 1e-9 of it (the FMI
+        # layer's rule, engine/fmi2_layer.c)
+        t1, stop = current_time + step_size, getattr(self, "_stop", math.inf)
+        tol = 1e-9 * max(1.0, abs(stop)) if math.isfinite(stop) else 0.0
+        self._t = stop if stop - tol <= t1 <= stop + tol and t < stop else t1
         x = self._values
         on = x["thrust_t0"] <= current_time + 1e-12 < x["thrust_t1"]
         tx, ty = (x["thrust_x"], x["thrust_y"]) if on else (0.0, 0.0)

@@ -14,6 +14,7 @@ from xml.etree import ElementTree as ET
 
 from ..runtime.variables import STATE_PARAMETERS
 from .documentation import MODEL_IDENTIFIER
+from .variable_table import derivative_unit, state_nominals, state_variables
 
 AUTHOR = "miura-fmu"
 
@@ -37,7 +38,9 @@ def variable_unit(name: str) -> str | None:
     model's and the effects' declarations); a unit string that does not parse is an error."""
     from .units import base_exponents
     from ..runtime.variables import variable_info
-
+    if name.startswith("der(") and name.endswith(")"):
+        unit = derivative_unit(variable_unit(name[4:-1]))
+        return unit
     unit = variable_info(name)[0]
     if unit is not None:
         try:
@@ -70,6 +73,16 @@ def output_dependencies(meta: dict) -> dict[str, dict]:
     thetas = [o for o in meta["outputs"] if o["name"].startswith("theta[")]
     out["fold_through"] = {"inputs": sorted({d for o in thetas for d in o["inputs"]}),
                            "initial": fmu_names([d for o in thetas for d in o["initial"]])}
+    # the state derivatives (ModelStructure/Derivatives): der(theta[i]) = omega[i]; M(theta) omega' = f(theta, omega,
+    # p, u) with M dense, and the accounts' rates, depend on every angle and rate and on the inputs
+    states = state_variables(meta)
+    rates = [n for n in states if n.startswith(("theta[", "omega["))]
+    for name in states:
+        if name.startswith("theta["):
+            deps = {"inputs": [], "states": ["omega" + name[len("theta"):]]}
+        else:
+            deps = {"inputs": list(meta["input_names"]), "states": rates}
+        out[f"der({name})"] = {**deps, "initial": None}
     return out
 
 
@@ -120,7 +133,7 @@ def fix_model_description(xml: bytes, cfg: dict, dependencies: dict[str, dict] |
                 typ.set("displayUnit", DEFAULT_DISPLAY[unit])
         variables.append({"name": name, "index": i, "causality": sv.get("causality"),
                           "variability": sv.get("variability"), "unit": unit, "start": typ.get("start"),
-                          "description": sv.get("description")})
+                          "description": sv.get("description"), "derivative": typ.get("derivative")})
     inputs = [v["name"] for v in variables if v["causality"] == "input"]
     for old in root.findall("ModelStructure"):
         root.remove(old)
@@ -133,11 +146,18 @@ def fix_model_description(xml: bytes, cfg: dict, dependencies: dict[str, dict] |
         if any(n not in inputs for n in names):
             raise FmuBuildError(f"output `{v['name']}` is said to depend on {names}, not all inputs")
         ET.SubElement(o, "Unknown", index=str(v["index"]), dependencies=" ".join(str(index_of[n]) for n in names))
+    ders = [v for v in variables if v["derivative"]]
+    if ders:
+        d = ET.SubElement(ms, "Derivatives")
+        for v in ders:
+            dep = dependencies.get(v["name"])
+            attrs = {} if dep is None else {"dependencies": " ".join(str(index_of[n]) for n in [*dep["states"], *dep["inputs"]])}
+            ET.SubElement(d, "Unknown", index=str(v["index"]), **attrs)
     iu = ET.SubElement(ms, "InitialUnknowns")
-    for v in outs:
+    for v in sorted(outs + ders, key=lambda v: v["index"]):
         dep = dependencies.get(v["name"])
         attrs = {}
-        if dep is not None:
+        if dep is not None and dep.get("initial") is not None:
             attrs["dependencies"] = " ".join(str(index_of[n]) for n in dict.fromkeys(dep["initial"]) if n in index_of)
         ET.SubElement(iu, "Unknown", index=str(v["index"]), **attrs)
     ET.indent(root)
@@ -154,6 +174,14 @@ def skeleton(table, cfg: dict, guid: str, native: bool) -> bytes:
         "fmiVersion": "2.0", "modelName": MODEL_IDENTIFIER, "guid": guid,
         "generationTool": "miura-fmu (native FMU engine)" if native else "PythonFMU 0.7.0",
         "variableNamingConvention": "structured", "description": "", "author": AUTHOR})
+    if native:  # Model Exchange: the host's solver integrates the continuous states (the native FMU only)
+        ET.SubElement(root, "ModelExchange", {
+            "modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
+            "completedIntegratorStepNotNeeded": "true", "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canNotUseMemoryManagementFunctions": "false", "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+            "providesDirectionalDerivative": "true"})
+        n_dof = sum(v.kind == "rate" and table[v.state].name.startswith("theta[") for v in table)
+        root.set("numberOfEventIndicators", str(2 * n_dof))  # fold- and snap-through of each half-cell
     ET.SubElement(root, "CoSimulation", {
         "needsExecutionTool": "false" if native else "true", "canHandleVariableCommunicationStepSize": "true",
         "canInterpolateInputs": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
@@ -163,6 +191,10 @@ def skeleton(table, cfg: dict, guid: str, native: bool) -> bytes:
     for name, description in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", name=name, description=description)
     mv = ET.SubElement(root, "ModelVariables")
+    rates = [v for v in table if v.kind == "rate"]
+    nominals = {v.state: x for v, x in zip(rates, state_nominals(table)) if x != 1.0}
+    if any(v.vr != k for k, v in enumerate(table)):
+        raise FmuBuildError("the variable table is not in value-reference order")
     for v in table:
         attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description, "causality": v.causality,
                  "variability": v.variability}
@@ -176,6 +208,10 @@ def skeleton(table, cfg: dict, guid: str, native: bool) -> bytes:
             typ["min"] = _number(v.min)
         if v.max is not None:
             typ["max"] = _number(v.max)
+        if v.kind == "rate":  # index of its state: state variables come first in value-reference order
+            typ["derivative"] = str(v.state + 1)
+        if v.vr in nominals:
+            typ["nominal"] = _number(nominals[v.vr])
         ET.SubElement(sv, v.type, typ)
     ET.SubElement(root, "ModelStructure")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)

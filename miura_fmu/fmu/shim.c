@@ -40,6 +40,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fmi2_common.h" /* the FMI layer's states, refusals, handle registry and serialized envelope */
+
 #define API __attribute__((visibility("default")))
 #ifndef PY_NEEDED
 #define PY_NEEDED "the Python the FMU was built with"
@@ -72,17 +74,13 @@ typedef struct {
   void *componentEnvironment;
 } callbacks_t;
 
-/* the co-simulation states the FMU can be in (it never enters stepInProgress, stepFailed, stepCanceled,
- * error or fatal: a refused call leaves the state as it was) */
-enum { S_INSTANTIATED = 1, S_INIT = 2, S_STEP = 3, S_TERMINATED = 4 };
-static const char *const STATE_NAME[] = {"?", "Instantiated", "Initialization Mode", "stepComplete", "Terminated"};
+/* the co-simulation states the FMU can be in (fmi2_common.h; it never enters stepInProgress, stepFailed,
+ * stepCanceled, error or fatal: a refused call leaves the state as it was) */
+enum { S_INSTANTIATED = FMU_INSTANTIATED, S_INIT = FMU_INIT, S_STEP = FMU_STEP, S_TERMINATED = FMU_TERMINATED };
+#define STATE_NAME FMU_STATE_NAME
 
-typedef struct handle_t {
-  struct handle_t *next;
-  uintptr_t id;  /* what the master holds as its fmi2FMUstate: a serial number, never reused */
-  void *inner;   /* pythonfmu's state */
-  int fmi_state; /* the co-simulation state saved with it */
-} handle_t;
+/* an FMU state: the layer's handle, its data pythonfmu's state */
+typedef fmu_handle_t handle_t;
 
 typedef struct {
   void *inner;
@@ -154,10 +152,7 @@ static St report(const comp_t *w, St status, const char *fmt, ...) {
   va_start(ap, fmt);
   vsnprintf(raw, sizeof raw, fmt, ap);
   va_end(ap);
-  /* the message is the logger's format string (many hosts do not format it): no '%' in it */
-  size_t k = 0;
-  for (const char *q = raw; *q && k + 1 < sizeof msg; ++q) msg[k++] = *q == '%' ? '#' : *q;
-  msg[k] = '\0';
+  fmu_no_percent(msg, sizeof msg, raw);
   if (w && w->cb.logger && !w->quiet)
     w->cb.logger(w->cb.componentEnvironment, w->name, status, status == 2 ? "logStatusDiscard" : "logStatusError", msg);
   return status;
@@ -167,8 +162,8 @@ static St report(const comp_t *w, St status, const char *fmt, ...) {
 #define LEAVE(st) do { St s_ = (st); current = prev_; if (pending > s_) s_ = pending; pending = 0; return s_; } while (0)
 #define INNER(name, ...) ((St(*)())sym(#name))(__VA_ARGS__)
 #define NOINST(c) do { if (!(c)) return 3; } while (0)
-#define ARRAYS(call, n, vr, v) do { if ((n) && (!(vr) || !(v))) LEAVE(report(w_, 3, "%s: nvr = %zu but the value " \
-  "reference or value array is NULL; nothing was done", call, (size_t)(n))); } while (0)
+#define ARRAYS(call, n, vr, v) do { if ((n) && (!(vr) || !(v))) LEAVE(report(w_, 3, FMU_ARRAYS_MESSAGE, call, (size_t)(n))); \
+  } while (0)
 
 API const char *fmi2GetTypesPlatform(void) { return "default"; }
 API const char *fmi2GetVersion(void) { return "2.0"; }
@@ -219,7 +214,7 @@ API void fmi2FreeInstance(C c) {
   St (*free_state)(void *, void **) = (St(*)(void *, void **))sym("fmi2FreeFMUstate");
   for (handle_t *h = w->states, *next; h; h = next) {
     next = h->next;
-    if (free_state && h->inner) free_state(w->inner, &h->inner);
+    if (free_state && h->data) free_state(w->inner, &h->data);
     free(h);
   }
   ((void (*)(void *))sym("fmi2FreeInstance"))(w->inner);
@@ -229,23 +224,11 @@ API void fmi2FreeInstance(C c) {
 
 /* the state table (FMI 2.0.4 section 4.2.4) for the calls pythonfmu would serve in any state: a call
  * made in another state is refused, with the state it is in, where it is allowed and what to do */
-#define B(s) (1 << (s))
-static const char *const STATE_LONG[] = {"?", "Instantiated (after fmi2Instantiate or fmi2Reset)", "Initialization Mode",
-                                         "slaveInitialized (stepping)", "Terminated"};
+#define B(s) FMU_B(s)
 static int refused(comp_t *w, const char *call, int mask) {
-  if (mask & B(w->state)) return 0;
-  char where[160] = "";
-  for (int s = S_INSTANTIATED; s <= S_TERMINATED; ++s)
-    if (mask & B(s)) {
-      if (where[0]) strncat(where, " or ", sizeof where - strlen(where) - 1);
-      strncat(where, STATE_LONG[s], sizeof where - strlen(where) - 1);
-    }
-  const char *hint = w->state == S_TERMINATED ? "the instance was terminated: fmi2Reset returns it to Instantiated"
-                     : mask & B(S_STEP) ? "call fmi2SetupExperiment, fmi2EnterInitializationMode and fmi2ExitInitializationMode first"
-                     : mask & B(S_INIT) ? "call fmi2EnterInitializationMode first"
-                                        : "only fmi2Reset returns an instance to Instantiated";
-  report(w, 3, "%s is not allowed in state %s: it is allowed in %s only (%s); nothing was done", call,
-         STATE_LONG[w->state], where, hint);
+  char msg[1024];
+  if (!fmu_refusal(msg, sizeof msg, call, w->state, mask)) return 0;
+  report(w, 3, "%s", msg);
   return 1;
 }
 #define GUARD(call, mask) do { if (refused(w_, call, mask)) LEAVE(3); } while (0)
@@ -304,8 +287,7 @@ API St fmi2Terminate(C c) { NOINST(c); ENTER(c); GUARD("fmi2Terminate", B(S_STEP
 API St fmi2Reset(C c) { NOINST(c); ENTER(c); LEAVE(moved(w_, INNER(fmi2Reset, w_->inner), S_INSTANTIATED)); }
 
 /* variables are read from Initialization Mode on (4.2.4, row fmi2GetReal, ...) */
-#define READABLE(call) do { if (w_->state == S_INSTANTIATED) LEAVE(report(w_, 3, "%s: not allowed in state Instantiated: " \
-  "variables can be read from Initialization Mode on (call fmi2EnterInitializationMode first); nothing was done", call)); } while (0)
+#define READABLE(call) do { if (w_->state == S_INSTANTIATED) LEAVE(report(w_, 3, FMU_READABLE_MESSAGE, call)); } while (0)
 API St fmi2GetReal(C c, const VR vr[], size_t n, double v[]) { NOINST(c); ENTER(c); READABLE("fmi2GetReal"); ARRAYS("fmi2GetReal", n, vr, v); LEAVE(INNER(fmi2GetReal, w_->inner, vr, n, v)); }
 API St fmi2GetInteger(C c, const VR vr[], size_t n, int v[]) { NOINST(c); ENTER(c); READABLE("fmi2GetInteger"); ARRAYS("fmi2GetInteger", n, vr, v); LEAVE(INNER(fmi2GetInteger, w_->inner, vr, n, v)); }
 API St fmi2GetBoolean(C c, const VR vr[], size_t n, int v[]) { NOINST(c); ENTER(c); READABLE("fmi2GetBoolean"); ARRAYS("fmi2GetBoolean", n, vr, v); LEAVE(INNER(fmi2GetBoolean, w_->inner, vr, n, v)); }
@@ -315,18 +297,9 @@ API St fmi2SetInteger(C c, const VR vr[], size_t n, const int v[]) { NOINST(c); 
 API St fmi2SetBoolean(C c, const VR vr[], size_t n, const int v[]) { NOINST(c); ENTER(c); ARRAYS("fmi2SetBoolean", n, vr, v); GUARD("fmi2SetBoolean", SETTABLE); LEAVE(INNER(fmi2SetBoolean, w_->inner, vr, n, v)); }
 API St fmi2SetString(C c, const VR vr[], size_t n, const char *const v[]) { NOINST(c); ENTER(c); ARRAYS("fmi2SetString", n, vr, v); GUARD("fmi2SetString", SETTABLE); LEAVE(INNER(fmi2SetString, w_->inner, vr, n, v)); }
 
-/* -- FMU states: handles of this shim, registered per instance ------------------------------------- */
-static handle_t *find(const comp_t *w, const void *s) {
-  for (handle_t *h = w->states; h; h = h->next)
-    if ((const void *)h->id == s) return h;
-  return NULL;
-}
-
-/* the next state's id: a serial number (odd, never 0), so a freed state's id is never a live one's */
-static uintptr_t next_id(void) {
-  static uintptr_t serial = 0;
-  return (__atomic_add_fetch(&serial, 1, __ATOMIC_RELAXED) << 4) | 0x9;
-}
+/* -- FMU states: handles of this shim, registered per instance (fmi2_common.h) ------------------------ */
+#define find(w, s) fmu_find((w)->states, s)
+#define next_id fmu_next_id
 
 #define CAPABLE(call, flag, name) do { if (!(flag)) LEAVE(report(w_, 3, "%s: not provided by this FMU (" name \
   " is false); nothing was done", call)); } while (0)
@@ -334,8 +307,7 @@ static uintptr_t next_id(void) {
 #define BYTES_OK(call) CAPABLE(call, MIURA_CAN_SERIALIZE_STATE, "canSerializeFMUstate")
 
 #define LIVE(call, s) handle_t *h_ = find(w_, s); \
-  if (!h_) LEAVE(report(w_, 3, "%s: FMUstate %p is not a live FMU state of this instance (freed, of another instance, " \
-                        "or not an FMU state at all); nothing was done", call, (const void *)(s)))
+  if (!h_) LEAVE(report(w_, 3, FMU_LIVE_MESSAGE, call, (const void *)(s)))
 
 API St fmi2GetFMUstate(C c, void **s) {
   NOINST(c);
@@ -355,7 +327,7 @@ API St fmi2GetFMUstate(C c, void **s) {
     LEAVE(st > 1 ? st : 3);
   }
   if (h) {
-    ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &h->inner);
+    ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &h->data);
   } else {
     h = (handle_t *)calloc(1, sizeof(handle_t));
     if (!h) { ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &inner); LEAVE(report(w_, 3, "fmi2GetFMUstate: out of memory")); }
@@ -363,7 +335,7 @@ API St fmi2GetFMUstate(C c, void **s) {
     h->id = next_id();
     w_->states = h;
   }
-  h->inner = inner;
+  h->data = inner;
   h->fmi_state = w_->state;
   *s = (void *)h->id;
   LEAVE(st);
@@ -374,7 +346,7 @@ API St fmi2SetFMUstate(C c, void *s) {
   ENTER(c);
   STATES_OK("fmi2SetFMUstate");
   LIVE("fmi2SetFMUstate", s);
-  St st = INNER(fmi2SetFMUstate, w_->inner, h_->inner);
+  St st = INNER(fmi2SetFMUstate, w_->inner, h_->data);
   LEAVE(moved(w_, st, h_->fmi_state));
 }
 
@@ -385,28 +357,16 @@ API St fmi2FreeFMUstate(C c, void **s) {
   if (!s) LEAVE(report(w_, 3, "fmi2FreeFMUstate: the FMUstate argument is NULL: pass the address of an fmi2FMUstate"));
   if (!*s) LEAVE(0); /* a NULL state: the call is ignored (FMI 2.0.4, 2.1.8) */
   LIVE("fmi2FreeFMUstate", *s);
-  St st = INNER(fmi2FreeFMUstate, w_->inner, &h_->inner);
-  for (handle_t **p = &w_->states; *p; p = &(*p)->next)
-    if (*p == h_) { *p = h_->next; break; }
+  St st = INNER(fmi2FreeFMUstate, w_->inner, &h_->data);
+  fmu_unlink(&w_->states, h_);
   free(h_);
   *s = NULL;
   LEAVE(st);
 }
 
-/* the envelope of a serialized state */
+/* the envelope of a serialized state (fmi2_common.h) */
 #define MAGIC "MIURAFS1"
-enum { ENV_VERSION = 1, GUID_BYTES = 64, HEADER = 8 + 4 + 4 + 8 + 8 + GUID_BYTES };
-
-static uint64_t fnv1a(const unsigned char *p, size_t n, uint64_t h) {
-  for (size_t i = 0; i < n; ++i) { h ^= p[i]; h *= 1099511628211ull; }
-  return h;
-}
-
-static uint64_t checksum(const unsigned char *payload, size_t n, int fmi_state) {
-  uint64_t h = fnv1a((const unsigned char *)MIURA_GUID, strlen(MIURA_GUID), 14695981039346656037ull);
-  h = fnv1a((const unsigned char *)&fmi_state, sizeof fmi_state, h);
-  return fnv1a(payload, n, h);
-}
+#define HEADER FMU_HEADER
 
 API St fmi2SerializedFMUstateSize(C c, void *s, size_t *size) {
   NOINST(c);
@@ -415,7 +375,7 @@ API St fmi2SerializedFMUstateSize(C c, void *s, size_t *size) {
   LIVE("fmi2SerializedFMUstateSize", s);
   if (!size) LEAVE(report(w_, 3, "fmi2SerializedFMUstateSize: the size argument is NULL"));
   size_t n = 0;
-  St st = INNER(fmi2SerializedFMUstateSize, w_->inner, h_->inner, &n);
+  St st = INNER(fmi2SerializedFMUstateSize, w_->inner, h_->data, &n);
   if (st <= 1) *size = n + HEADER;
   LEAVE(st);
 }
@@ -426,19 +386,14 @@ API St fmi2SerializeFMUstate(C c, void *s, char b[], size_t size) {
   BYTES_OK("fmi2SerializeFMUstate");
   LIVE("fmi2SerializeFMUstate", s);
   size_t n = 0;
-  St st = INNER(fmi2SerializedFMUstateSize, w_->inner, h_->inner, &n);
+  St st = INNER(fmi2SerializedFMUstateSize, w_->inner, h_->data, &n);
   if (st > 1) LEAVE(st);
   if (!b || size < n + HEADER)
     LEAVE(report(w_, 3, "fmi2SerializeFMUstate: the buffer of %zu bytes is too small: this state takes %zu bytes "
                  "(fmi2SerializedFMUstateSize); nothing was written", size, n + HEADER));
-  st = INNER(fmi2SerializeFMUstate, w_->inner, h_->inner, b + HEADER, n);
+  st = INNER(fmi2SerializeFMUstate, w_->inner, h_->data, b + HEADER, n);
   if (st > 1) LEAVE(st);
-  uint32_t version = ENV_VERSION, fs = (uint32_t)h_->fmi_state;
-  uint64_t len = n, sum = checksum((const unsigned char *)b + HEADER, n, h_->fmi_state);
-  char guid[GUID_BYTES] = {0};
-  strncpy(guid, MIURA_GUID, GUID_BYTES - 1);
-  memcpy(b, MAGIC, 8); memcpy(b + 8, &version, 4); memcpy(b + 12, &fs, 4); memcpy(b + 16, &len, 8);
-  memcpy(b + 24, &sum, 8); memcpy(b + 32, guid, GUID_BYTES);
+  fmu_seal(b, MAGIC, MIURA_GUID, (uint32_t)h_->fmi_state, n);
   LEAVE(st);
 }
 
@@ -447,26 +402,15 @@ API St fmi2DeSerializeFMUstate(C c, const char b[], size_t size, void **s) {
   ENTER(c);
   BYTES_OK("fmi2DeSerializeFMUstate");
   if (!s) LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the FMUstate argument is NULL: pass the address of an fmi2FMUstate"));
-  if (!b || size < HEADER || memcmp(b, MAGIC, 8) != 0)
-    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the %zu bytes are not a serialized state of this FMU (no " MAGIC
-                 " header); nothing was done", b ? size : (size_t)0));
-  uint32_t version, fs; uint64_t len, sum;
-  char guid[GUID_BYTES + 1] = {0};
-  memcpy(&version, b + 8, 4); memcpy(&fs, b + 12, 4); memcpy(&len, b + 16, 8); memcpy(&sum, b + 24, 8);
-  memcpy(guid, b + 32, GUID_BYTES);
-  if (strcmp(guid, MIURA_GUID) != 0)
-    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the state is of another build (GUID %.64s, this FMU's is %s); nothing was done",
-                 guid, MIURA_GUID));
-  if (version != ENV_VERSION || fs < S_INSTANTIATED || fs > S_TERMINATED || len != size - HEADER)
-    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the state's header is damaged or truncated (%zu bytes, %llu announced); "
-                 "nothing was done", size - HEADER, (unsigned long long)len));
-  if (checksum((const unsigned char *)b + HEADER, len, (int)fs) != sum)
-    LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: the state's bytes are corrupted (checksum mismatch); nothing was done"));
+  char why[512];
+  uint32_t fs;
+  size_t len;
+  if (fmu_unseal(b, size, MAGIC, MIURA_GUID, 0, S_TERMINATED, &fs, &len, why, sizeof why)) LEAVE(report(w_, 3, "%s", why));
   handle_t *h = (handle_t *)calloc(1, sizeof(handle_t));
   if (!h) LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: out of memory"));
-  St st = INNER(fmi2DeSerializeFMUstate, w_->inner, b + HEADER, (size_t)len, &h->inner);
-  if (st > 1 || pending > 1 || !h->inner) {
-    if (h->inner) ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &h->inner);
+  St st = INNER(fmi2DeSerializeFMUstate, w_->inner, b + HEADER, (size_t)len, &h->data);
+  if (st > 1 || pending > 1 || !h->data) {
+    if (h->data) ((St(*)(void *, void **))sym("fmi2FreeFMUstate"))(w_->inner, &h->data);
     free(h);
     LEAVE(st > 1 ? st : 3);
   }
@@ -492,15 +436,13 @@ API St fmi2SetRealInputDerivatives(C c, const VR vr[], size_t n, const int order
   (void)vr; (void)n; (void)order; (void)v;
   NOINST(c);
   ENTER(c);
-  LEAVE(report(w_, 3, "fmi2SetRealInputDerivatives in state %s: not provided by this FMU (canInterpolateInputs is false: "
-               "inputs are held constant over a step); nothing was done", STATE_NAME[w_->state]));
+  LEAVE(report(w_, 3, FMU_INPUT_DERIVATIVES_MESSAGE, STATE_NAME[w_->state]));
 }
 API St fmi2GetRealOutputDerivatives(C c, const VR vr[], size_t n, const int order[], double v[]) {
   (void)vr; (void)n; (void)order; (void)v;
   NOINST(c);
   ENTER(c);
-  LEAVE(report(w_, 3, "fmi2GetRealOutputDerivatives in state %s: not provided by this FMU (maxOutputDerivativeOrder is 0); "
-               "nothing was done", STATE_NAME[w_->state]));
+  LEAVE(report(w_, 3, FMU_OUTPUT_DERIVATIVES_MESSAGE, STATE_NAME[w_->state]));
 }
 API St fmi2DoStep(C c, double t, double h, int noSetPrior) {
   NOINST(c);
@@ -511,22 +453,14 @@ API St fmi2DoStep(C c, double t, double h, int noSetPrior) {
 API St fmi2CancelStep(C c) {
   NOINST(c);
   ENTER(c);
-  LEAVE(report(w_, 3, "fmi2CancelStep: not allowed in state %s: it is allowed while an asynchronous step is in progress "
-               "only, and this FMU's fmi2DoStep never returns fmi2Pending (it steps synchronously); nothing was done",
-               STATE_NAME[w_->state]));
+  LEAVE(report(w_, 3, FMU_CANCEL_MESSAGE, STATE_NAME[w_->state]));
 }
 
 /* fmi2Get*Status (4.2.3): allowed in stepComplete and Terminated here; no status is ever available */
 static St status_inquiry(comp_t *w, const char *call, int kind, const void *value) {
-  if (w->state != S_STEP && w->state != S_TERMINATED)
-    return report(w, 3, "%s: not allowed in state %s: it is allowed after fmi2ExitInitializationMode only; nothing was done",
-                  call, STATE_NAME[w->state]);
-  if (!value) return report(w, 3, "%s: the value argument is NULL", call);
-  if (kind < 0 || kind > 3)
-    return report(w, 3, "%s: status kind %d is invalid: it must be fmi2DoStepStatus (0), fmi2PendingStatus (1), "
-                  "fmi2LastSuccessfulTime (2) or fmi2Terminated (3)", call, kind);
-  return report(w, 2, "%s: status kind %d is not available: this FMU steps synchronously (fmi2DoStep never returns "
-                "fmi2Pending or fmi2Discard)", call, kind);
+  char msg[512];
+  St st = fmu_status_inquiry(msg, sizeof msg, call, w->state, kind, value);
+  return report(w, st, "%s", msg);
 }
 API St fmi2GetStatus(C c, int kind, int *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetStatus", kind, v)); }
 API St fmi2GetRealStatus(C c, int kind, double *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetRealStatus", kind, v)); }

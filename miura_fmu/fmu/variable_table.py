@@ -24,16 +24,17 @@ INT_MAX = 2**31 - 1  # the largest FMI Integer
 SOLVER_OPTION_OF = {"tolerance": "rtol", "abs_tolerance": "atol", "max_step": "h_max", "rk4_step": "h",
                     "solver_method": "method", "max_steps": "max_steps"}
 #: the lazily evaluated output levels: kinematics (theta, omega, x[i], y[i]), every model output, derived
-KINEMATICS, OUTPUTS, DERIVED = 1, 2, 3
+KINEMATICS, OUTPUTS, DERIVED, RATES = 1, 2, 3, 4
 #: the solver options' ranges, as min (and whether open) for the modelDescription
 OPTION_MIN = {"rtol": (1e-14, False), "atol": (0.0, True), "h_max": (0.0, False), "h": (0.0, True)}
 
 
 @dataclass(frozen=True)
 class Variable:
-    """One FMU variable. `kind`: output, param, input, solver, fold, method, max_steps; `index`: its
-    position among its kind (the parameter table, the inputs, the options vector); `slot`: the value
-    table entry it reads (an output equal to another reads that one's); `level`: the lazy output level."""
+    """One FMU variable. `kind`: output, param, input, solver, fold, method, max_steps, rate (a state's
+    derivative); `index`: its position among its kind (the parameter table, the inputs, the options
+    vector, the state); `slot`: the value table entry it reads (an output equal to another reads that
+    one's); `level`: the lazy output level."""
 
     name: str
     vr: int
@@ -50,6 +51,7 @@ class Variable:
     min: float | None = None
     max: float | None = None
     range: Parameter | None = None
+    state: int | None = None  # a derivative's state variable (its value reference)
 
     @property
     def initial(self) -> str | None:
@@ -116,8 +118,58 @@ def variable_table(model, cfg: dict) -> list[Variable]:
     add("max_steps", "Integer", "parameter", "tunable", "largest number of solver steps in one communication step",
         "max_steps", index=options.index("max_steps"), start=min(int(solver.get("max_steps", 10_000_000)), INT_MAX),
         min=1, max=INT_MAX)
+    # the derivatives of the continuous states x = (theta, omega, the energy accounts), in the Real slots
+    # after the other Reals: Model Exchange's derivatives (and readable in co-simulation)
+    n_real = sum(v.type == "Real" for v in table)
+    by_name = {v.name: v for v in table}
+    for k, state in enumerate(state_variables(meta)):
+        unit = derivative_unit(by_name[state].unit)
+        add(f"der({state})", "Real", "local", "continuous", f"time derivative of {state}", "rate", index=k, level=RATES,
+            slot=n_real + k, unit=unit, state=by_name[state].vr)
     return table
 
 
-__all__ = ["DERIVED", "INT_MAX", "KINEMATICS", "OUTPUTS", "SOLVER_OPTION_OF", "Variable", "parameter_range",
-           "variable_table"]
+def state_variables(meta: dict) -> list[str]:
+    """The FMU variables that are the integrated state x = (theta, omega, the energy accounts), in x's order."""
+    names = []
+    for nm in meta["state_names"]:
+        rate = nm.startswith("d/dt(") and nm.endswith(")")
+        nm = nm[5:-1] if rate else nm
+        if nm == "q":  # the rigid-folding model: one angle for every half-cell, theta[1] = ... = theta[2N]
+            nm = "theta[1]"
+        names.append("omega" + nm[len("theta"):] if rate else nm)
+    derived = {o["name"] for o in meta["derived"]}
+    missing = [nm for nm in meta["quad_names"] if nm not in derived]
+    if missing:
+        raise ValueError(f"the energy accounts {missing} are integrated states but not FMU outputs")
+    return names
+
+
+#: the continuous states' nominal values (Model Exchange): theta (rad), omega (rad/s), the energy accounts (J)
+NOMINALS = {"theta": 1.0, "omega": 10.0, "account": 0.1}
+
+
+def state_nominals(table) -> list[float]:
+    """The nominal of each continuous state, in x's order."""
+    by_vr = {v.vr: v for v in table}
+    out = []
+    for v in (v for v in table if v.kind == "rate"):
+        name = by_vr[v.state].name
+        out.append(NOMINALS["theta" if name.startswith("theta[") else "omega" if name.startswith("omega[") else "account"])
+    return out
+
+
+def derivative_unit(unit: str | None) -> str | None:
+    """The unit of the time derivative of a variable in `unit` (None: dimensionless): rad -> rad/s, rad/s -> rad/s2,
+    J -> W."""
+    if unit is None:
+        return "1/s"
+    if unit == "J":
+        return "W"
+    if unit.endswith("/s"):
+        return unit + "2"
+    return unit + "/s" if "/" not in unit else unit + ".s"
+
+
+__all__ = ["DERIVED", "INT_MAX", "KINEMATICS", "OUTPUTS", "RATES", "SOLVER_OPTION_OF", "Variable", "derivative_unit",
+           "parameter_range", "state_nominals", "state_variables", "variable_table", "NOMINALS"]

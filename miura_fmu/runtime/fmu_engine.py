@@ -1,11 +1,11 @@
 """The pythonfmu FMU's side of the FMU engine: every FMI call forwarded to the engine in C, through ctypes.
 
 The Miura tube's FMI rules (the state machine, typed get/set with their checks, continuous stepping,
-events, the FMU state) are the FMU engine's (``miura_fmu/fmu/engine/miura_engine.c``), compiled with
-the model into ``resources/model/libmiura_fmu.so``: the native FMU exports the same functions as its
-fmi2 functions. This module holds no rule of its own. Each `EngineSlave` owns one engine instance;
-pythonfmu's callbacks (``setup_experiment``, ``do_step``, ``get_real``, ...) become one foreign call
-each, and the status each returns reaches the host through the FMU's status shim
+events, the FMU state) are the FMU engine's (the FMI layer ``miura_fmu/fmu/engine/fmi2_layer.c`` over
+the tube model ``tube_model.c``), compiled with the model into ``resources/model/libmiura_fmu.so``: the
+same fmi2 functions the native FMU exports, loaded here privately (ctypes, RTLD_LOCAL). This module
+holds no rule of its own. Each `EngineSlave` owns one engine instance; pythonfmu's callbacks
+(``setup_experiment``, ``do_step``, ``get_real``, ...) become one foreign call each, and the status each returns reaches the host through the FMU's status shim
 (``miura_fmu/fmu/shim.c``: ``miura_shim_status``), whose logger (``miura_shim_logger``) the engine
 logs to (errors, and events under logEvents as the master switched it). FMU states are the engine's
 serialized bytes (its GUID and checksum inside), which pythonfmu keeps and hands back.
@@ -46,10 +46,9 @@ def _load(resources: Path, identifier: str):
         shim.miura_shim_status.argtypes = [_int]
         shim.miura_shim_log.argtypes = [_int, C.c_char_p, C.c_char_p]
         comp = C.c_void_p
-        lib.mfe_fmi2Instantiate.restype = comp
-        lib.mfe_fmi2Instantiate.argtypes = [C.c_char_p, _int, C.c_char_p, C.c_char_p, C.POINTER(_Callbacks), _int, _int]
-        lib.mfe_guid.restype = C.c_char_p
-        lib.mfe_fmi2FreeInstance.argtypes = [comp]
+        lib.fmi2Instantiate.restype = comp
+        lib.fmi2Instantiate.argtypes = [C.c_char_p, _int, C.c_char_p, C.c_char_p, C.POINTER(_Callbacks), _int, _int]
+        lib.fmi2FreeInstance.argtypes = [comp]
         for name, args in (("SetupExperiment", [comp, _int, _dp, _dp, _int, _dp]), ("EnterInitializationMode", [comp]),
                            ("ExitInitializationMode", [comp]), ("Terminate", [comp]),
                            ("DoStep", [comp, _dp, _dp, _int]),
@@ -65,10 +64,20 @@ def _load(resources: Path, identifier: str):
                            ("SerializedFMUstateSize", [comp, C.c_void_p, C.POINTER(_size)]),
                            ("SerializeFMUstate", [comp, C.c_void_p, C.c_char_p, _size]),
                            ("DeSerializeFMUstate", [comp, C.c_char_p, _size, C.POINTER(C.c_void_p)])):
-            f = getattr(lib, f"mfe_fmi2{name}")
+            f = getattr(lib, f"fmi2{name}")
             f.argtypes, f.restype = args, _int
         _LIBS[key] = (lib, shim)
     return _LIBS[key]
+
+
+def _guid(description: Path) -> str | None:
+    """The guid attribute of the FMU's modelDescription.xml (the engine checks it as a host's), or None."""
+    from xml.etree import ElementTree as ET
+
+    try:
+        return ET.parse(description).getroot().get("guid")
+    except (OSError, ET.ParseError):
+        return None
 
 
 class EngineSlave:
@@ -88,24 +97,28 @@ class EngineSlave:
                          "with the miura_fmu this process has")
         # the engine logs through the shim, which knows the host's logger and what the master switched on
         self._cb = _Callbacks(C.cast(shim.miura_shim_logger, C.c_void_p), None, None, None, None)
-        self._c = lib.mfe_fmi2Instantiate(slave.instance_name.encode(), 1, lib.mfe_guid(), None, C.byref(self._cb), 0, 1)
+        guid = _guid(res.parent / "modelDescription.xml")
+        if guid is None:
+            self._refuse(f"cannot read the FMU's GUID from {res.parent / 'modelDescription.xml'}: the FMU's files are "
+                         "incomplete; extract the FMU again")
+        self._c = lib.fmi2Instantiate(slave.instance_name.encode(), 1, guid.encode(), None, C.byref(self._cb), 0, 1)
         if not self._c:
             raise RuntimeError("fmi2Instantiate: the FMU engine refused the instance (see the message before)")
         c = self._c
-        self._step = lib.mfe_fmi2DoStep
-        self._get_real, self._set_real = lib.mfe_fmi2GetReal, lib.mfe_fmi2SetReal
+        self._step = lib.fmi2DoStep
+        self._get_real, self._set_real = lib.fmi2GetReal, lib.fmi2SetReal
         self._status = shim.miura_shim_status
         self._arrays: dict = {}
-        for name, fn in (("enter_initialization_mode", lib.mfe_fmi2EnterInitializationMode),
-                         ("exit_initialization_mode", lib.mfe_fmi2ExitInitializationMode),
-                         ("terminate", lib.mfe_fmi2Terminate)):
+        for name, fn in (("enter_initialization_mode", lib.fmi2EnterInitializationMode),
+                         ("exit_initialization_mode", lib.fmi2ExitInitializationMode),
+                         ("terminate", lib.fmi2Terminate)):
             setattr(self, name, lambda fn=fn: self._done(fn(c)))
-        self.get_integer = self._getter(lib.mfe_fmi2GetInteger, C.c_int, int)
-        self.get_boolean = self._getter(lib.mfe_fmi2GetBoolean, C.c_int, bool)
-        self.get_string = self._getter(lib.mfe_fmi2GetString, C.c_char_p, lambda b: (b or b"").decode())
-        self.set_integer = self._setter(lib.mfe_fmi2SetInteger, C.c_int, int)
-        self.set_boolean = self._setter(lib.mfe_fmi2SetBoolean, C.c_int, int)
-        self.set_string = self._setter(lib.mfe_fmi2SetString, C.c_char_p, lambda s: str(s).encode())
+        self.get_integer = self._getter(lib.fmi2GetInteger, C.c_int, int)
+        self.get_boolean = self._getter(lib.fmi2GetBoolean, C.c_int, bool)
+        self.get_string = self._getter(lib.fmi2GetString, C.c_char_p, lambda b: (b or b"").decode())
+        self.set_integer = self._setter(lib.fmi2SetInteger, C.c_int, int)
+        self.set_boolean = self._setter(lib.fmi2SetBoolean, C.c_int, int)
+        self.set_string = self._setter(lib.fmi2SetString, C.c_char_p, lambda s: str(s).encode())
 
     def _refuse(self, message: str) -> None:
         self._shim.miura_shim_log(3, b"logStatusError", f"fmi2Instantiate: {message}".replace("%", " percent").encode())
@@ -117,12 +130,12 @@ class EngineSlave:
 
     def __del__(self):
         if getattr(self, "_c", None):
-            self._lib.mfe_fmi2FreeInstance(self._c)
+            self._lib.fmi2FreeInstance(self._c)
             self._c = None
 
     # -- the per-step calls: one foreign call each ---------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._done(self._lib.mfe_fmi2SetupExperiment(self._c, tolerance is not None, tolerance or 0.0, start_time,
+        self._done(self._lib.fmi2SetupExperiment(self._c, tolerance is not None, tolerance or 0.0, start_time,
                                                      stop_time is not None, 0.0 if stop_time is None else stop_time))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -172,25 +185,25 @@ class EngineSlave:
     # -- the FMU state: the engine's bytes ------------------------------------------------------------
     def _get_fmu_state(self):
         lib, h = self._lib, C.c_void_p()
-        st = lib.mfe_fmi2GetFMUstate(self._c, C.byref(h))
+        st = lib.fmi2GetFMUstate(self._c, C.byref(h))
         if st:
             self._status(st)
             return b""
         n = _size()
-        lib.mfe_fmi2SerializedFMUstateSize(self._c, h, C.byref(n))
+        lib.fmi2SerializedFMUstateSize(self._c, h, C.byref(n))
         buf = C.create_string_buffer(n.value)
-        st = lib.mfe_fmi2SerializeFMUstate(self._c, h, buf, n.value)
-        lib.mfe_fmi2FreeFMUstate(self._c, C.byref(h))
+        st = lib.fmi2SerializeFMUstate(self._c, h, buf, n.value)
+        lib.fmi2FreeFMUstate(self._c, C.byref(h))
         self._done(st)
         return buf.raw
 
     def _set_fmu_state(self, state):
         lib, h = self._lib, C.c_void_p()
         data = bytes(state)
-        st = lib.mfe_fmi2DeSerializeFMUstate(self._c, data, len(data), C.byref(h))
+        st = lib.fmi2DeSerializeFMUstate(self._c, data, len(data), C.byref(h))
         if not st:
-            st = lib.mfe_fmi2SetFMUstate(self._c, h)
-            lib.mfe_fmi2FreeFMUstate(self._c, C.byref(h))
+            st = lib.fmi2SetFMUstate(self._c, h)
+            lib.fmi2FreeFMUstate(self._c, C.byref(h))
         self._done(st)
 
 

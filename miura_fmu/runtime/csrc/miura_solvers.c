@@ -89,6 +89,8 @@ typedef struct {
   double f[MIURA_N], A[MIURA_N * MIURA_N], B[MIURA_N * MIURA_N];
   double Pq[MIURA_NQ * MIURA_N + 1], Pqd[MIURA_NQ * MIURA_N + 1];
   double J[NX * NX], E[NX * NX];
+  /* miura_sensitivity's df/du, dP/du and the outputs' dg/da, dg/du */
+  double Hu[MIURA_N * MIURA_NU + 1], Pu[MIURA_NQ * MIURA_NU + 1], Ga[MIURA_NY * MIURA_N], Gu[MIURA_NY * MIURA_NU + 1];
   int piv[NX];
   double k[7][NX];
   double y1[NX], yt[NX], fx[NX], f1[NX];
@@ -152,6 +154,7 @@ API ws_t *miura_new(void) {
   work_max(&a, &r, &i, &w, mz_start_work);
   work_max(&a, &r, &i, &w, mz_reference_work);
   work_max(&a, &r, &i, &w, mz_derived_work);
+  work_max(&a, &r, &i, &w, mz_sensitivity_work);
   ws->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
   ws->res = (casadi_real **)calloc(r + 1, sizeof(void *));
   ws->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
@@ -874,6 +877,47 @@ API int miura_reference(ws_t *ws, const double *x, const double *p, double *r) {
   ws->arg[0] = x; ws->arg[1] = p; ws->res[0] = r;
   if (mz_reference(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
   return all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
+}
+
+/*
+ * The FMU's sensitivities at x (Model Exchange's directional derivatives), column-major:
+ *     Ju (NX x NU) = dF/du = [0; M^-1 df/du; dP/du]
+ *     Yx (NY x NX) = dg/dx + dg/da da/dx,  Yu (NY x NU) = dg/du + dg/da da/du   (the outputs y = g(q, qd, a, p, u),
+ *                                                  da/dx and da/du the acceleration rows of dF/dx and dF/du)
+ *     Dx (ND x NX): the derived outputs' Jacobian (against the start reference r)
+ * from the generated mz_sensitivity and mz_jacobian (the same graph as the right-hand side and the outputs).
+ */
+API int miura_sensitivity(ws_t *ws, const double *x, const double *p, const double *u, const double *r, double *Ju,
+                          double *Yx, double *Yu, double *Dx) {
+  const int n = MIURA_N;
+  ws->p = p; ws->u = u;
+  int st = rhs(ws, x, ws->fx);  /* the accelerations a = fx[n .. 2n), and M's factor */
+  if (!st) st = jacobian(ws, x, ws->fx);
+  if (st) return st;
+  ws->arg[0] = x; ws->arg[1] = ws->fx + n; ws->arg[2] = p; ws->arg[3] = u; ws->arg[4] = r;
+  ws->res[0] = ws->Hu; ws->res[1] = ws->Pu; ws->res[2] = Yx; ws->res[3] = ws->Ga; ws->res[4] = ws->Gu; ws->res[5] = Dx;
+  if (mz_sensitivity(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  for (int k = 0; k < MIURA_NU; ++k) {
+    double *col = Ju + (long)k * NX;
+    memset(col, 0, sizeof(double) * n);
+    memcpy(col + n, ws->Hu + (long)k * n, sizeof(double) * n);
+    chol_solve(ws->Lc, col + n, n);
+    for (int i = 0; i < MIURA_NQ; ++i) col[2 * n + i] = ws->Pu[i + (long)k * MIURA_NQ];
+  }
+  /* the outputs through the accelerations: Yx += Ga J[n .. 2n, :], Yu = Gu + Ga Ju[n .. 2n, :] */
+  for (int c = 0; c < NX; ++c)
+    for (int j = 0; j < n; ++j) {
+      double d = ws->J[(n + j) + (long)c * NX];
+      if (d != 0.0) for (int i = 0; i < MIURA_NY; ++i) Yx[i + (long)c * MIURA_NY] += ws->Ga[i + (long)j * MIURA_NY] * d;
+    }
+  for (int k = 0; k < MIURA_NU; ++k)
+    for (int i = 0; i < MIURA_NY; ++i) {
+      double s = ws->Gu[i + (long)k * MIURA_NY];
+      for (int j = 0; j < n; ++j) s += ws->Ga[i + (long)j * MIURA_NY] * Ju[(n + j) + (long)k * NX];
+      Yu[i + (long)k * MIURA_NY] = s;
+    }
+  return all_finite(Ju, NX * MIURA_NU) && all_finite(Yx, MIURA_NY * NX) && all_finite(Yu, MIURA_NY * MIURA_NU) &&
+         all_finite(Dx, MIURA_ND * NX) ? ST_OK : ST_NONFINITE;
 }
 
 /* the MIURA_ND derived outputs at the states X[k*NX], k < n, against the start reference r, into D[k*ND] */
