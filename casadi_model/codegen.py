@@ -49,7 +49,7 @@ LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 
 GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices", "start", "reference",
-             "derived", "sensitivity")
+             "derived", "sensitivity", "jtimes")
 
 
 def cache_root() -> Path:

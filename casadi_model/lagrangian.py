@@ -292,6 +292,10 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     dh = ca.jtimes(h, z, dz)
     dP = ca.jtimes(P, z, dz) if powers else ca.SX(0, 1)
     column = ca.Function("jac_column", [q, qd, a, psym, usym, dz], [ca.densify(dh), ca.densify(dP)], CSE)
+    # the same product as a generated function of its own: the FMU's directional derivative dF/dx v (one forward
+    # sweep, about the cost of a right-hand side, where the whole Jacobian costs 2n of them)
+    jtimes = ca.Function("mz_jtimes", [q, qd, a, psym, usym, dz], [ca.densify(dh), ca.densify(dP)],
+                         ["q", "qd", "a", "p", "u", "dz"], ["dh", "dP"], CSE)
     if n <= EXPANDED_JACOBIAN_MAX_DOF:
         Jh = ca.densify(ca.jacobian(h, z))
         JP = ca.densify(ca.jacobian(P, z)) if powers else ca.SX(0, 2 * n)
@@ -347,6 +351,7 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
         "power": ca.Function("mz_power", ins4, [ca.densify(P)], names4, ["P"], CSE),
         "jacobian": jac_fun,
         "jac_column": column,
+        "jtimes": jtimes,
         "outputs": outputs_fun,
         "kinematics": ca.Function("mz_kinematics", [q, qd, psym], [kinematics], ["q", "qd", "p"], ["y"], CSE),
         "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"], CSE),

@@ -279,6 +279,9 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
                     if not (nm == "modelDescription.xml" or nm.startswith("binaries/") or "__pycache__" in nm
                             or info.is_dir()):
                         members[nm] = zin.read(nm)
+            # the slave instantiates the engine with the FMU's GUID (a host need not extract modelDescription.xml)
+            staged = json.loads(members["resources/miura_fmu.json"])
+            members["resources/miura_fmu.json"] = json.dumps({**staged, "guid": guid}, indent=1).encode()
         xml, variables = model_description(table, cfg, guid, native, dependencies)
         if not native:  # the engine, as the library the slave calls (its own GUID: the shim checks the host's)
             lib = engine.engine_binary(model, library, table, cfg, guid, "linux64", tmp / "libmiura_fmu.so")

@@ -70,16 +70,6 @@ def _load(resources: Path, identifier: str):
     return _LIBS[key]
 
 
-def _guid(description: Path) -> str | None:
-    """The guid attribute of the FMU's modelDescription.xml (the engine checks it as a host's), or None."""
-    from xml.etree import ElementTree as ET
-
-    try:
-        return ET.parse(description).getroot().get("guid")
-    except (OSError, ET.ParseError):
-        return None
-
-
 class EngineSlave:
     """One FMU instance: an engine instance, and pythonfmu's callbacks as calls of it. `slave` is the
     pythonfmu `Fmi2Slave` of the FMU's script (its resources and instance name)."""
@@ -97,10 +87,9 @@ class EngineSlave:
                          "with the miura_fmu this process has")
         # the engine logs through the shim, which knows the host's logger and what the master switched on
         self._cb = _Callbacks(C.cast(shim.miura_shim_logger, C.c_void_p), None, None, None, None)
-        guid = _guid(res.parent / "modelDescription.xml")
-        if guid is None:
-            self._refuse(f"cannot read the FMU's GUID from {res.parent / 'modelDescription.xml'}: the FMU's files are "
-                         "incomplete; extract the FMU again")
+        guid = cfg.get("guid")
+        if not guid:
+            self._refuse(f"{res / CONFIG_NAME} has no GUID: the FMU was not built by miura_fmu.fmu.builder; rebuild it")
         self._c = lib.fmi2Instantiate(slave.instance_name.encode(), 1, guid.encode(), None, C.byref(self._cb), 0, 1)
         if not self._c:
             raise RuntimeError("fmi2Instantiate: the FMU engine refused the instance (see the message before)")

@@ -57,7 +57,8 @@ int miura_start(void *ws, const double *s, const double *p, double *x);
 int miura_reference(void *ws, const double *x, const double *p, double *r);
 int miura_derived(void *ws, int n, const double *X, const double *p, const double *r, double *D);
 int miura_rhs(void *ws, const double *x, const double *p, const double *u, double *xd);
-int miura_jac(void *ws, const double *x, const double *p, const double *u, double *J);
+int miura_jtimes(void *ws, const double *x, const double *p, const double *u, const double *xd, const double *v,
+                 double *out, int factored);
 int miura_sensitivity(void *ws, const double *x, const double *p, const double *u, const double *r, double *Ju, double *Yx,
                       double *Yu, double *Dx);
 
@@ -82,10 +83,9 @@ struct model {
   snapshot_t s;  /* the live values (s.carry is used only when saving) */
   int fresh;      /* the lazy outputs are current up to this level */
   int rate_fresh; /* the derivatives in R are those at x */
-  int jac_fresh;  /* J is the Jacobian at x */
   int sens_fresh; /* Ju, Yx, Yu, Dx are the sensitivities at x */
   double events[2 * MFE_NDOF]; /* fold and snap counts at the last look (logEvents) */
-  double J[MFE_NX * MFE_NX];                    /* dF/dx */
+  double v[MFE_NX], Jv[MFE_NX];                 /* a direction in x and dF/dx times it */
   double Ju[MFE_NX * MFE_NU + 1];               /* dF/du */
   double Yx[MFE_NY * MFE_NX], Yu[MFE_NY * MFE_NU + 1]; /* the outputs' Jacobians */
   double Dx[MFE_ND * MFE_NX + 1];               /* the derived outputs' Jacobian */
@@ -170,7 +170,6 @@ static int update_folded(model_t *m) {
 static void stale(model_t *m) {
   m->fresh = 0;
   m->rate_fresh = 0;
-  m->jac_fresh = 0;
   m->sens_fresh = 0;
 }
 
@@ -355,7 +354,6 @@ static void changed(model_t *m, int keep) {
   m->s.changed = 1;
   if (m->fresh > keep) m->fresh = keep;
   m->rate_fresh = 0;
-  m->jac_fresh = 0;
   m->sens_fresh = 0;
 }
 
@@ -616,12 +614,11 @@ fmi2Status model_event_update(fmu_t *f, model_t *m, fmi2EventInfo *info) {
 /* -- directional derivatives ---------------------------------------------------------------------------- */
 /*
  * dz = (dz/du) du for unknowns z (the state derivatives der(x), the Real outputs) and knowns u (the
- * continuous states, the inputs), from the generated Jacobian dF/dx (the same as the integrators') and
- * the generated sensitivities (miura_sensitivity: dF/du and the outputs' Jacobians), both at the current
- * state and reused until it changes.
+ * continuous states, the inputs): der(x) against the states is one forward sweep dF/dx v (miura_jtimes) at
+ * the factor of M the last fmi2GetDerivatives left at this state; the inputs' part and the outputs come
+ * from the generated sensitivities (miura_sensitivity: dF/du and the outputs' Jacobians), evaluated once
+ * per state and reused until it changes. A known that appears twice adds its seeds.
  */
-enum { ROW_RATE, ROW_OUT, ROW_DERIVED };
-
 static int state_of(fmi2ValueReference vr) {
   for (int i = 0; i < MFE_NX; ++i)
     if (MFE_STATE_VRS[i] == (int)vr) return i;
@@ -630,7 +627,9 @@ static int state_of(fmi2ValueReference vr) {
 
 fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueReference z[], size_t nz,
                                         const fmi2ValueReference u[], size_t nu, const fmi2Real du[], fmi2Real dz[]) {
-  int need_jac = 0, need_sens = 0;
+  double w[MFE_NU + 1] = {0}; /* the direction: v over the states (m->v), w over the inputs */
+  int any_v = 0, any_w = 0, rate_rows = 0, output_rows = 0;
+  memset(m->v, 0, sizeof m->v);
   for (size_t i = 0; i < nz; ++i) {
     const mfe_var_t *var = z[i] < MFE_N_VARS ? &MFE_VARS[z[i]] : NULL;
     if (!var || (var->kind != K_RATE && var->kind != K_OUT))
@@ -638,54 +637,53 @@ fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueRef
                         "derivative or a Real output: this FMU provides the directional derivatives of der(...) and of "
                         "its Real outputs (ModelStructure/Derivatives and Outputs); nothing was done",
                         var ? var->name : "(no such variable)", z[i]);
+    if (var->kind == K_RATE) rate_rows = 1;
+    else output_rows = 1;
   }
   for (size_t j = 0; j < nu; ++j) {
     const mfe_var_t *var = u[j] < MFE_N_VARS ? &MFE_VARS[u[j]] : NULL;
-    if (!var || (state_of(u[j]) < 0 && var->kind != K_INPUT))
+    int c = var ? state_of(u[j]) : -1;
+    if (!var || (c < 0 && var->kind != K_INPUT))
       return fmu_report(f, fmi2Error, "fmi2GetDirectionalDerivative: known %s (value reference %u) is not a continuous state "
                         "or an input: this FMU provides the directional derivatives with respect to the states (theta[i], "
                         "omega[i], the energy accounts) and the inputs; nothing was done",
                         var ? var->name : "(no such variable)", u[j]);
-    for (size_t i = 0; i < nz; ++i) {
-      int rate = MFE_VARS[z[i]].kind == K_RATE;
-      if (rate && state_of(u[j]) >= 0) need_jac = 1;
-      else need_sens = 1;
-    }
+    if (c >= 0) m->v[c] += du[j], any_v = 1;
+    else w[var->index] += du[j], any_w = 1;
   }
   int i = outside_domain(m->s.x);
-  if (i && (need_jac || need_sens))
+  if (i && (any_v || any_w))
     return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: theta[%d] is outside the model's domain "
                       "|theta| < pi; retry with a smaller step", fmu_time(f), i);
-  if ((need_jac || need_sens) && !m->jac_fresh) { /* the sensitivities need the Jacobian too */
-    int st = miura_jac(m->ws, m->s.x, m->s.p, m->s.u, m->J);
-    if (st)
-      return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: the Jacobian cannot be evaluated at this "
-                        "state: %s", fmu_time(f), status_message(st));
-    m->jac_fresh = 1;
+  if (rate_rows && any_v) { /* dF/dx v: one forward sweep at the last derivatives' state and factor */
+    fmi2Status st = rates(f, m, "fmi2GetDirectionalDerivative"); /* leaves M's factor at x (nothing else factors M) */
+    if (st) return st;
+    int code = miura_jtimes(m->ws, m->s.x, m->s.p, m->s.u, m->s.R + MFE_RATE_SLOT0, m->v, m->Jv, 1);
+    if (code)
+      return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: the Jacobian's product cannot be "
+                        "evaluated at this state: %s", fmu_time(f), status_message(code));
   }
-  if (need_sens && !m->sens_fresh) {
-    int st = miura_sensitivity(m->ws, m->s.x, m->s.p, m->s.u, m->s.r, m->Ju, m->Yx, m->Yu, m->Dx);
-    if (st)
-      return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: the sensitivities cannot be evaluated at "
-                        "this state: %s", fmu_time(f), status_message(st));
+  if (((rate_rows && any_w) || output_rows) && (any_v || any_w) && !m->sens_fresh) {
+    int code = miura_sensitivity(m->ws, m->s.x, m->s.p, m->s.u, m->s.r, m->Ju, m->Yx, m->Yu, m->Dx);
+    if (code)
+      return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: the sensitivities cannot be evaluated "
+                        "at this state: %s", fmu_time(f), status_message(code));
     m->sens_fresh = 1;
   }
   for (size_t r = 0; r < nz; ++r) {
     const mfe_var_t *var = &MFE_VARS[z[r]];
-    int kind = var->kind == K_RATE ? ROW_RATE : var->slot < MFE_NY ? ROW_OUT : ROW_DERIVED;
-    int row = kind == ROW_RATE ? var->index : kind == ROW_OUT ? var->slot : var->slot - MFE_NY;
     double sum = 0.0;
-    for (size_t j = 0; j < nu; ++j) {
-      int c = state_of(u[j]);
-      double d;
-      if (c >= 0)
-        d = kind == ROW_RATE ? m->J[row + (size_t)c * MFE_NX] : kind == ROW_OUT ? m->Yx[row + (size_t)c * MFE_NY]
-                                                                               : m->Dx[row + (size_t)c * MFE_ND];
-      else {
-        size_t k = (size_t)MFE_VARS[u[j]].index;
-        d = kind == ROW_RATE ? m->Ju[row + k * MFE_NX] : kind == ROW_OUT ? m->Yu[row + k * MFE_NY] : 0.0;
-      }
-      sum += d * du[j];
+    if (var->kind == K_RATE) {
+      int row = var->index;
+      if (any_v) sum = m->Jv[row];
+      if (any_w) for (int k = 0; k < MFE_NU; ++k) sum += m->Ju[row + (size_t)k * MFE_NX] * w[k];
+    } else if (var->slot < MFE_NY) {
+      int row = var->slot;
+      if (any_v) for (int c = 0; c < MFE_NX; ++c) sum += m->Yx[row + (size_t)c * MFE_NY] * m->v[c];
+      if (any_w) for (int k = 0; k < MFE_NU; ++k) sum += m->Yu[row + (size_t)k * MFE_NY] * w[k];
+    } else {
+      int row = var->slot - MFE_NY;
+      if (any_v) for (int c = 0; c < MFE_NX; ++c) sum += m->Dx[row + (size_t)c * MFE_ND] * m->v[c];
     }
     dz[r] = sum;
   }

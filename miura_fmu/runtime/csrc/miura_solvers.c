@@ -155,6 +155,7 @@ API ws_t *miura_new(void) {
   work_max(&a, &r, &i, &w, mz_reference_work);
   work_max(&a, &r, &i, &w, mz_derived_work);
   work_max(&a, &r, &i, &w, mz_sensitivity_work);
+  work_max(&a, &r, &i, &w, mz_jtimes_work);
   ws->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
   ws->res = (casadi_real **)calloc(r + 1, sizeof(void *));
   ws->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
@@ -877,6 +878,28 @@ API int miura_reference(ws_t *ws, const double *x, const double *p, double *r) {
   ws->arg[0] = x; ws->arg[1] = p; ws->res[0] = r;
   if (mz_reference(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
   return all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
+}
+
+/*
+ * The product of the Jacobian with a direction v (NX values): out = dF/dx v = [v_qd; M^-1 (A v_q + B v_qd);
+ * dP/dq v_q + dP/dqd v_qd] (the energies do not enter F), from the generated forward sweep mz_jtimes. xd = F(x)
+ * (its accelerations); `factored`: M's factor at x is the one the last right-hand side at x left (else it is
+ * evaluated again).
+ */
+API int miura_jtimes(ws_t *ws, const double *x, const double *p, const double *u, const double *xd, const double *v,
+                     double *out, int factored) {
+  const int n = MIURA_N;
+  ws->p = p; ws->u = u;
+  if (!factored) {
+    int st = eval_mass(ws, x);
+    if (st) return st;
+  }
+  ws->arg[0] = x; ws->arg[1] = x + n; ws->arg[2] = xd + n; ws->arg[3] = p; ws->arg[4] = u; ws->arg[5] = v;
+  ws->res[0] = out + n; ws->res[1] = out + 2 * n;
+  if (mz_jtimes(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  chol_solve(ws->Lc, out + n, n);
+  memcpy(out, v + n, sizeof(double) * n);
+  return all_finite(out, NX) ? ST_OK : ST_NONFINITE;
 }
 
 /*
