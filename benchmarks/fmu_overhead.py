@@ -22,14 +22,22 @@ Rows (paper-nominal, t_end 6 s, dopri5 rtol 1e-8; wall times are the minimum ove
   and in a plain C host with no Python (tests/native_host.c, compiled here with gcc): the loop's time
   against the dense baseline and per communication step beyond it;
 - RSS growth per fmi2Instantiate / 5 steps / fmi2FreeInstance cycle, for the FMUs in this process
-  (after 20 warm-up cycles; /proc/self/statm).
+  (after 20 warm-up cycles; /proc/self/statm);
+- Model Exchange (the native FMU): in a C host (benchmarks/me_bench.c, no Python), interleaved loops with a
+  new state before every call, the best of the repeats: fmi2SetContinuousStates + fmi2GetDerivatives
+  against one compiled right-hand side (miura_rhs of the same model library), one directional derivative
+  (a column of df/dx after the derivatives at that state) against one fmi2GetDerivatives, and the full
+  Jacobian by directional derivatives against the generated Jacobian (miura_jac); and FMPy's Model Exchange
+  run (CVode, rtol 1e-8, to 6 s) against in-process `cvode` at the same tolerance, with the right-hand
+  sides the FMU computed (fmi2GetDerivatives calls, counted in a second run).
 
 Work counts (solver steps, RHS evaluations) come from the FMU state's carry buffer and from
 `SimulationResult.stats`. Goals: FMU at 1 ms <= 2x the dense baseline; round trip <= 8 us; boom with an
 input change every step <= 8 us per step beyond the integration; the native FMU in the C host <= 1.1x the
 dense baseline with equal work counts and <= 0.5 us per step beyond the integration, its round trip under
-FMPy <= 1.2x that of a trivial native FMU (benchmarks/trivial_native.c). `--quick` (1 repeat, the boom
-over 0.2 s) is what CI runs.
+FMPy <= 1.2x that of a trivial native FMU (benchmarks/trivial_native.c); Model Exchange: set states + get
+derivatives <= 0.3 us beyond one compiled RHS, one directional derivative <= 3x one fmi2GetDerivatives.
+`--quick` (1 repeat, the boom over 0.2 s, fewer calls in the C host) is what CI runs.
 """
 from __future__ import annotations
 
@@ -236,6 +244,56 @@ def c_host_run(fmu: Unpacked, folder: Path, t_end: float, h: float) -> float:
     return float(re.search(r"seconds (\S+)", out.stdout).group(1))
 
 
+ME_BENCH_C = Path(__file__).resolve().parent / "me_bench.c"
+
+
+def me_bench(fmu: Unpacked, folder: Path, repeats: int, calls: int) -> dict:
+    """benchmarks/me_bench.c on the native FMU's linux64 binary and the model library it was built from:
+    seconds per call of each loop (rhs, set_get, dd, jac, jac_dd)."""
+    import subprocess
+
+    from casadi_model.codegen import build_library
+    from miura_fmu.fmu.native import fmi_headers
+
+    exe = folder / "me_bench"
+    if not exe.exists():
+        subprocess.run(["gcc", "-O2", f"-I{fmi_headers()}", "-o", str(exe), str(ME_BENCH_C), "-ldl", "-lm"], check=True)
+    sc = load_scene("paper-nominal")
+    library = build_library(sc.params.N, sc.effects, jacobian=True)  # the FMU's own model library
+    model = CompiledModel.load(library)
+    p = sc.params.values_for(model.param_names)
+    x = initial_state(sc, model)
+    md = fmu.md
+    states = [v for v in md.modelVariables if v.derivative is not None]
+    xs = [v.derivative.valueReference for v in states]
+    ds = [v.valueReference for v in states]
+    out = subprocess.run([str(exe), str(Path(fmu.dir) / "binaries" / "linux64" / "MiuraTube.so"), md.guid,
+                          str(library / model.meta["library"]), ",".join(map(repr, p)), ",".join(map(repr, map(float, x))),
+                          ",".join(map(str, xs)), ",".join(map(str, ds)), str(repeats), str(calls)],
+                         capture_output=True, text=True, check=True, env={"PATH": "/usr/bin:/bin"})
+    return {k: float(v) for k, v in (line.split() for line in out.stdout.splitlines())}
+
+
+def fmpy_model_exchange(fmu: Unpacked, t_end: float) -> tuple[float, int]:
+    """FMPy's Model Exchange run (CVode, rtol 1e-8): (wall time, the FMU's right-hand sides: fmi2GetDerivatives
+    calls, counted in a second, logged run)."""
+    from fmpy import simulate_fmu
+
+    kw = dict(fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-8, output_interval=1e-3, stop_time=t_end,
+              output=["tip_x", "tip_y"])
+    t0 = time.perf_counter()
+    simulate_fmu(fmu.dir, model_description=fmu.md, **kw)
+    wall = time.perf_counter() - t0
+    calls = [0]
+
+    def count(line: str) -> None:
+        if line.startswith("fmi2GetDerivatives"):
+            calls[0] += 1
+
+    simulate_fmu(fmu.dir, model_description=fmu.md, fmi_call_logger=count, **kw)
+    return wall, calls[0]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1 repeat, the boom over 0.2 s (CI)")
@@ -284,6 +342,12 @@ def main(argv=None) -> int:
             keep("native_host", c_host_run(native, tmp, t_end, 1e-3), w)
             keep("rt_native", round_trip(native, outputs, 5.0, 1000), {})
             keep("rt_trivial_native", round_trip(trivial_native, ["a", "b"], 0.0, 1000), {})
+            wall, calls = fmpy_model_exchange(native, t_end)
+            keep("fmpy_me", wall, {"rhs_evaluations": calls})
+            cv = simulate(sc.with_overrides({"dt_out": 1e-3}),
+                          options=dataclasses.replace(sc.solver, method="cvode", rtol=1e-8))
+            keep("cvode", cv.wall_time, cv.stats)
+        keep("me_bench", 0.0, {}, me_bench(native, tmp, 3 if args.quick else 5, 2000 if args.quick else 20000))
         cycles = 50 if args.quick else 200
         rss = {"MiuraTube": rss_per_cycle(nominal, cycles), "trivial": rss_per_cycle(trivial, cycles),
                "native": rss_per_cycle(native, cycles)}
@@ -327,6 +391,23 @@ def main(argv=None) -> int:
                  "note": ""})
     rows.append({"run": "round trip of a trivial pythonfmu FMU (the floor)", "wall_s": rt0, "steps": "",
                  "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "", "note": ""})
+    mb = best["me_bench"][2]
+    me_over = mb["set_get"] - mb["rhs"]
+    dd = mb["dd"] - mb["set_get"]
+    me_rows = [("Model Exchange in a C host: one compiled RHS (miura_rhs)", mb["rhs"], "", ""),
+               ("  fmi2SetContinuousStates + fmi2GetDerivatives", mb["set_get"], mb["set_get"] / mb["rhs"],
+                f"compiled RHS; {me_over * 1e6:.2f} us beyond it"),
+               ("  one directional derivative (a column of df/dx)", dd, dd / mb["set_get"], "fmi2GetDerivatives"),
+               ("  the full Jacobian by directional derivatives", mb["jac_dd"] - mb["set_get"],
+                (mb["jac_dd"] - mb["set_get"]) / mb["jac"], "the generated Jacobian (miura_jac)"),
+               ("  the generated Jacobian (miura_jac)", mb["jac"], mb["jac"] / mb["rhs"], "compiled RHS")]
+    for run, wall, ratio, base in me_rows:
+        rows.append({"run": run, "wall_s": wall, "steps": "", "rhs_evaluations": "", "communication_steps": "",
+                     "ratio": ratio, "baseline": base, "note": ""})
+    cv = best["cvode"]
+    row("in process, cvode rtol 1e-8 (the Model Exchange baseline)", "cvode")
+    row("native FMU, Model Exchange under FMPy (CVode rtol 1e-8)", "fmpy_me", "in process, cvode", cv[0],
+        note="RHS: the FMU's fmi2GetDerivatives calls")
     for name, b in rss.items():
         rows.append({"run": f"RSS per instantiate / 5 steps / free cycle, {name} ({cycles} cycles)", "wall_s": "",
                      "steps": "", "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "",
@@ -339,7 +420,8 @@ def main(argv=None) -> int:
         if r["run"].startswith("RSS"):
             print(f"{r['run']:62s} {r['note']:>10s}")
             continue
-        wall = f"{r['wall_s'] * 1e6:8.2f} us" if r["run"].startswith("round trip") else f"{r['wall_s']:10.4f}"
+        micro = r["run"].startswith(("round trip", "Model Exchange in", "  "))
+        wall = f"{r['wall_s'] * 1e6:8.2f} us" if micro else f"{r['wall_s']:10.4f}"
         ratio = f"{r['ratio']:6.2f}" if r["ratio"] != "" else ""
         print(f"{r['run']:62s} {wall:>10s} {r['steps']!s:>6s} {r['rhs_evaluations']!s:>9s} {ratio:>6s}  "
               f"{r['baseline']}{'; ' + r['note'] if r['note'] else ''}")
@@ -350,7 +432,9 @@ def main(argv=None) -> int:
              ("native FMU in the C host <= 1.1x the dense baseline, equal work counts", rh["ratio"] <= 1.1
               and rn["steps"] == int(best["dense"][1]["steps"])),
              ("native FMU in the C host: <= 0.5 us per step beyond the integration", per_step_host <= 0.5e-6),
-             ("native FMU's round trip under FMPy <= 1.2x the trivial native FMU's", rtn <= 1.2 * rtn0)]
+             ("native FMU's round trip under FMPy <= 1.2x the trivial native FMU's", rtn <= 1.2 * rtn0),
+             ("Model Exchange: set states + get derivatives <= 0.3 us beyond one compiled RHS", me_over <= 0.3e-6),
+             ("Model Exchange: one directional derivative <= 3x one fmi2GetDerivatives", dd <= 3 * mb["set_get"])]
     print(f"native FMU in the C host beyond the dense baseline: {per_step_host * 1e6:.2f} us per communication step")
     for text, ok in goals:
         print(f"goal {text}: {'met' if ok else 'NOT met'}")

@@ -2,14 +2,11 @@
 
 `build_native_bus_fmu(output, platforms)` compiles the FMI layer (``engine/fmi2_layer.c``) over the bus
 model ``engine/bus_model.c`` (the bus of `miura_fmu/fmu/bus.py` in C: the same variables, value
-references, start values, units, rules and messages) for each of `platforms` -- ``linux64`` with the system compiler, ``win64`` with mingw-w64,
-linked statically -- and writes the FMU: ``binaries/<platform>/BusBody.so`` / ``.dll`` and the
-modelDescription.xml of the pythonfmu bus after `miura_fmu.fmu.ssp.bus_model_description`, built
-here from the script's tables the way pythonfmu writes it (`raw_description`), with what differs:
-needsExecutionTool="false", canGetAndSetFMUstate and canSerializeFMUstate "true" (the C bus saves,
-restores and serializes its state), canNotUseMemoryManagementFunctions="false" (it allocates with the
-host's allocateMemory/freeMemory), generationTool naming miura-fmu, no generationDateAndTime, and a
-GUID that is a hash of the source and the description (the same inputs give the same FMU).
+references, start values, units, rules and messages) for each of `platforms` -- ``linux64`` with the
+system compiler, ``win64`` with mingw-w64, linked statically -- and writes the FMU:
+``binaries/<platform>/BusBody.so`` / ``.dll`` and the modelDescription.xml from the same rows as the
+pythonfmu bus's (`miura_fmu.fmu.bus_description`), with the native build's capabilities and a GUID that
+is a hash of the sources and the description (the same inputs give the same FMU).
 """
 from __future__ import annotations
 
@@ -19,55 +16,20 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .model_description import LOG_CATEGORIES, FmuBuildError
+from .bus_description import BUS_CATEGORIES, bus_model_description, raw_description
+from .model_description import FmuBuildError
 from .native import (ENGINE_DIR, FLOAT, LAYER_SOURCES, PLATFORMS, SUFFIX, WARNINGS, NativeBuildError, deterministic_guid,
                      link_fmu, platform_compiler)
 
 SOURCE = ENGINE_DIR / "bus_model.c"
-GENERATION_TOOL = "miura-fmu (native bus FMU)"
-#: the bus's LogCategories (the tube's but logEvents: the bus has no events)
-BUS_CATEGORIES = [name for name in LOG_CATEGORIES if name != "logEvents"]
-#: the CoSimulation attributes, in pythonfmu's order
-OPTIONS = {"needsExecutionTool": "false", "canHandleVariableCommunicationStepSize": "true",
-           "canInterpolateInputs": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
-           "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
-
-
-def raw_description(guid: str) -> bytes:
-    """The description of the bus as pythonfmu's ``to_xml`` writes it for `miura_fmu/fmu/bus.py`
-    (variables in registration order, start values as ``%.16g``), before the post-processing."""
-    from . import bus
-
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": bus.MODEL_IDENTIFIER, "guid": guid, "generationTool": GENERATION_TOOL,
-        "variableNamingConvention": "structured",
-        "description": "Rigid spacecraft bus in the plane: M_b v' = force + thrust", "author": "miura-fmu"})
-    ET.SubElement(root, "CoSimulation", {**OPTIONS, "modelIdentifier": bus.MODEL_IDENTIFIER,
-                                         "canNotUseMemoryManagementFunctions": "false"})
-    cats = ET.SubElement(root, "LogCategories")
-    for name in BUS_CATEGORIES:
-        ET.SubElement(cats, "Category", name=name, description=LOG_CATEGORIES[name])
-    mv = ET.SubElement(root, "ModelVariables")
-    rows = [(n, text, "parameter", "tunable", "exact", start) for n, (start, _, text) in bus.PARAMETERS.items()]
-    rows += [(n, text, "input", "continuous", None, 0.0) for n, (_, text) in bus.INPUTS.items()]
-    rows += [(n, text, "output", "continuous", None, None) for n, (_, text) in bus.OUTPUTS.items()]
-    for vr, (name, text, causality, variability, initial, start) in enumerate(rows):
-        attrs = {"name": name, "valueReference": str(vr), "description": text, "causality": causality,
-                 "variability": variability, **({"initial": initial} if initial else {})}
-        ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), "Real",
-                      {} if start is None else {"start": f"{start:.16g}"})
-    ET.SubElement(root, "ModelStructure")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
 def native_bus_description() -> bytes:
     """The native bus's modelDescription.xml (its GUID from the C source and the description)."""
-    from .ssp import bus_model_description
-
     sources = [SOURCE.read_bytes(), *((ENGINE_DIR / n).read_bytes() for n in LAYER_SOURCES)]
     guid = deterministic_guid("BusBody native", [hashlib.sha256(b).hexdigest() for b in sources],
-                              raw_description("").decode(), WARNINGS, FLOAT)
-    return bus_model_description(raw_description(guid))
+                              raw_description("", True).decode(), WARNINGS, FLOAT)
+    return bus_model_description(raw_description(guid, True))
 
 
 def bus_config(guid: str) -> str:
@@ -121,4 +83,4 @@ def build_native_bus_fmu(output: str | Path, platforms: tuple[str, ...] = ("linu
     return output
 
 
-__all__ = ["build_native_bus_fmu", "compile_bus", "native_bus_description", "raw_description"]
+__all__ = ["build_native_bus_fmu", "bus_config", "compile_bus", "native_bus_description"]

@@ -14,7 +14,7 @@ from xml.etree import ElementTree as ET
 
 from ..runtime.variables import STATE_PARAMETERS
 from .documentation import MODEL_IDENTIFIER
-from .variable_table import derivative_unit, state_nominals, state_variables
+from .variable_table import derivative_unit, event_indicators, state_nominals, state_variables
 
 AUTHOR = "miura-fmu"
 
@@ -180,8 +180,7 @@ def skeleton(table, cfg: dict, guid: str, native: bool) -> bytes:
             "completedIntegratorStepNotNeeded": "true", "canBeInstantiatedOnlyOncePerProcess": "false",
             "canNotUseMemoryManagementFunctions": "false", "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
             "providesDirectionalDerivative": "true"})
-        n_dof = sum(v.kind == "rate" and table[v.state].name.startswith("theta[") for v in table)
-        root.set("numberOfEventIndicators", str(2 * n_dof))  # fold- and snap-through of each half-cell
+        root.set("numberOfEventIndicators", str(event_indicators(table)))
     ET.SubElement(root, "CoSimulation", {
         "needsExecutionTool": "false" if native else "true", "canHandleVariableCommunicationStepSize": "true",
         "canInterpolateInputs": "false", "canBeInstantiatedOnlyOncePerProcess": "false",

@@ -31,7 +31,7 @@ from ..runtime.library import STATUS_INFO
 from ..runtime.methods import METHODS
 from ..runtime.solver_options import OPTION_RULES
 from .model_description import LOG_CATEGORIES, FmuBuildError
-from .variable_table import state_nominals
+from .variable_table import event_indicators, state_nominals
 
 ENGINE_DIR = Path(__file__).resolve().parent / "engine"
 #: the FMI 2.0 layer, its shared rules and the model interface; the two models
@@ -118,7 +118,8 @@ def engine_header(model, table, cfg: dict, guid: str) -> str:
         f"#define MODEL_N_CATEGORIES {len(LOG_CATEGORIES)}",
         f"static const char *const MODEL_CATEGORY_NAMES[] = {{{', '.join(_c(c) for c in LOG_CATEGORIES)}}};",
         '#define MODEL_STATE_MAGIC "MIURAFS2"', "#define MODEL_MODEL_EXCHANGE 1", "#define MODEL_DIRECTIONAL 1",
-        f"#define MODEL_NX {model.n_state}", f"#define MODEL_NZ {2 * model.n_dof}",
+        f"#define MODEL_NX {model.n_state}", f"#define MODEL_NZ {event_indicators(table)}",
+        f"#define MFE_CONTACT_ANGLE {pindex.get('contact_angle', -1)}",
         f"#define MFE_NX {model.n_state}", f"#define MFE_NP {model.n_param}", f"#define MFE_NU {model.n_input}",
         f"#define MFE_NY {model.n_out}", f"#define MFE_ND {model.n_derived}", f"#define MFE_NS {model.n_start}",
         f"#define MFE_NR {model.n_ref}", f"#define MFE_NOPT {len(options)}", f"#define MFE_NCARRY {model.n_carry}",
@@ -204,11 +205,15 @@ def model_objects(library: Path, platform: str, sanitize: bool = False) -> Path:
         flags = [f for f in flags if f not in ("-fPIC", "-fvisibility=hidden")]
     if sanitize:
         flags += SANITIZERS
-    key = "objects-" + hashlib.sha256(json.dumps([meta["key"], platform, cc, flags, UNIT_OPTIMIZATION]).encode()).hexdigest()[:20]
+    key = "objects-" + hashlib.sha256(json.dumps([meta["key"], platform, cc, flags, UNIT_OPTIMIZATION, WARNINGS]).encode()
+                                      ).hexdigest()[:20]
     units = sorted(library.glob("unit_*.c")) + [library / "glue.c"]
 
     def build(tmp: Path) -> None:
-        cmds = [[cc, *flags, UNIT_OPTIMIZATION.get(u.name, "-O2"), "-w", f"-I{library}", "-c", "-o",
+        # warnings are errors: the integrators (glue.c includes them) as the layer; CasADi's units beside
+        # them leave parameters unused (mem, the work arrays of functions that need none)
+        cmds = [[cc, *flags, UNIT_OPTIMIZATION.get(u.name, "-O2"), *WARNINGS,
+                 *([] if u.name == "glue.c" else ["-Wno-unused-parameter"]), f"-I{library}", "-c", "-o",
                  str(tmp / (u.stem + ".o")), str(u)] for u in units]
         _compile(cmds, tmp)
         (tmp / "meta.json").write_text(json.dumps({"key": key, "model": meta["key"], "platform": platform, "cc": cc,

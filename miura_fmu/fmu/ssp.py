@@ -36,6 +36,8 @@ from xml.etree import ElementTree as ET
 
 from ..scenes import Scene, load_scene
 from .builder import FmuBuildError, build_fmu, compile_shim, pythonfmu_library, run_pythonfmu
+from .bus_description import bus_model_description, raw_description
+from .bus_native import build_native_bus_fmu
 from .units import unit_definitions
 
 NS = {
@@ -64,39 +66,6 @@ def _q(prefix: str, tag: str) -> str:
 
 
 # -- the bus FMU ---------------------------------------------------------------------------------
-def bus_model_description(xml: bytes) -> bytes:
-    """pythonfmu's modelDescription of the bus, with units, UnitDefinitions and a true ModelStructure:
-    no output depends directly on an input (``acc_*`` is the acceleration of the last step), and the
-    outputs start at 0 whatever the parameters (InitialUnknowns with ``dependencies=""``)."""
-    from . import bus
-
-    units = {n: u for n, (_, u, _) in bus.PARAMETERS.items()}
-    units.update({n: u for n, (u, _) in {**bus.INPUTS, **bus.OUTPUTS}.items()})
-    root = ET.fromstring(xml)
-    root.set("description", "Rigid spacecraft bus in the plane: M_b v' = force + thrust, inputs held over a step")
-    ud = ET.Element("UnitDefinitions")
-    for name, (base, displays) in unit_definitions(sorted(set(units.values()) - {None})).items():
-        u = ET.SubElement(ud, "Unit", name=name)
-        ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in base.items()})
-        for dn, factor, offset in displays:
-            ET.SubElement(u, "DisplayUnit", name=dn, factor=repr(factor), offset=repr(offset))
-    root.insert(list(root).index(root.find("CoSimulation")) + 1, ud)
-    outputs = []
-    for i, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
-        sv.find("Real").set("unit", units[sv.get("name")])
-        if sv.get("causality") == "output":
-            outputs.append(i)
-    for old in root.findall("ModelStructure"):
-        root.remove(old)
-    ms = ET.SubElement(root, "ModelStructure")
-    for tag in ("Outputs", "InitialUnknowns"):
-        e = ET.SubElement(ms, tag)
-        for i in outputs:
-            ET.SubElement(e, "Unknown", index=str(i), dependencies="")
-    ET.indent(root)
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
-
 def build_bus_fmu(output: str | Path, native: bool = False, platforms: tuple[str, ...] = ("linux64",)) -> Path:
     """Build ``BusBody.fmu`` from `miura_fmu/fmu/bus.py` (pythonfmu, post-processed modelDescription,
     the status shim as its binary; linux64 only), or with `native` the C bus for each of `platforms`
@@ -104,8 +73,6 @@ def build_bus_fmu(output: str | Path, native: bool = False, platforms: tuple[str
     from . import bus
 
     if native:
-        from .bus_native import build_native_bus_fmu
-
         return build_native_bus_fmu(output, platforms)
     output = Path(output)
     if output.suffix != ".fmu":
@@ -122,7 +89,8 @@ def build_bus_fmu(output: str | Path, native: bool = False, platforms: tuple[str
         output.parent.mkdir(parents=True, exist_ok=True)
         part = output.with_suffix(".fmu.part")
         with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
-            md = bus_model_description(zin.read("modelDescription.xml"))
+            guid = ET.fromstring(zin.read("modelDescription.xml")).get("guid")  # pythonfmu's, which its library checks
+            md = bus_model_description(raw_description(guid, False))
             compile_shim(shim, md)
             zout.writestr("modelDescription.xml", md)
             for info in zin.infolist():

@@ -159,6 +159,14 @@ def state_nominals(table) -> list[float]:
     return out
 
 
+def event_indicators(table) -> int:
+    """The number of Model Exchange's event indicators: fold- and snap-through of each half-cell (its angle
+    a state), and first contact where the model has contact."""
+    n_dof = sum(v.kind == "rate" and table[v.state].name.startswith("theta[") for v in table)
+    contact = any(v.name == "contact_angle" for v in table)
+    return (3 if contact else 2) * n_dof
+
+
 def derivative_unit(unit: str | None) -> str | None:
     """The unit of the time derivative of a variable in `unit` (None: dimensionless): rad -> rad/s, rad/s -> rad/s2,
     J -> W."""
@@ -172,4 +180,4 @@ def derivative_unit(unit: str | None) -> str | None:
 
 
 __all__ = ["DERIVED", "INT_MAX", "KINEMATICS", "OUTPUTS", "RATES", "SOLVER_OPTION_OF", "Variable", "derivative_unit",
-           "parameter_range", "state_nominals", "state_variables", "variable_table", "NOMINALS"]
+           "event_indicators", "parameter_range", "state_nominals", "state_variables", "variable_table", "NOMINALS"]

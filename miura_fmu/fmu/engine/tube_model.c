@@ -590,6 +590,10 @@ fmi2Status model_event_indicators(fmu_t *f, model_t *m, fmi2Real z[]) {
     z[2 * i] = fabs(m->s.x[i]) - HALF_PI; /* fold-through: > 0 beyond the flat-folded state */
     z[2 * i + 1] = m->s.x[i];             /* snap-through: theta_i changes sign */
   }
+#if MFE_CONTACT_ANGLE >= 0
+  double angle = param_value(m, MFE_CONTACT_ANGLE);
+  for (int i = 0; i < MFE_NDOF; ++i) z[2 * MFE_NDOF + i] = fabs(m->s.x[i]) - angle; /* contact: > 0 while in it */
+#endif
   return fmi2OK;
 }
 
