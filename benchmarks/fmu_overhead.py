@@ -359,7 +359,8 @@ def main(argv=None) -> int:
 
     def row(run, key, baseline=None, ratio_to=None, n_comm=None, note=""):
         wall, w, _ = best[key]
-        r = {"run": run, "wall_s": wall, "steps": int(w.get("steps", 0)), "rhs_evaluations": int(w.get("rhs_evaluations", 0)),
+        r = {"run": run, "wall_s": wall, "steps": int(w["steps"]) if "steps" in w else "",
+             "rhs_evaluations": int(w.get("rhs_evaluations", 0)),
              "communication_steps": n_comm or "", "ratio": wall / ratio_to if ratio_to else "",
              "baseline": baseline or "", "note": note}
         rows.append(r)

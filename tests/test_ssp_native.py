@@ -1,5 +1,5 @@
 """The boom on a spacecraft bus as an SSP 1.0 system of native FMUs (`build_fmu.py --ssp ... --native`):
-the tube's FMU engine and the bus in C (miura_fmu/fmu/engine/bus_native.c), no Python at run time.
+the tube's FMU engine and the bus in C (the FMI layer over miura_fmu/fmu/engine/bus_model.c), no Python at run time.
 
 - the archive: both FMUs validate (FMPy), say needsExecutionTool="false" and hold no pythonfmu binary;
   the native bus's modelDescription is the pythonfmu bus's but for what the brief of the native FMU

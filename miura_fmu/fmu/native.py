@@ -1,21 +1,25 @@
-"""The FMU engine's binary: the engine (``engine/miura_engine.c``) over the compiled model, per platform.
+"""The native FMU's binary per platform: the FMI 2.0 layer (``engine/fmi2_layer.c``) over the tube model
+(``engine/tube_model.c``) and the compiled model.
 
-`engine_binary(model, table, cfg, guid, platform, wrapper)` writes the engine's header ``mfe_model.h``
-from the variable table (`miura_fmu.fmu.variable_table`: value references, levels, start values,
-ranges and their rules, the statuses' messages), compiles the engine and links it with the model's
-objects into one shared library that needs only the C library and libm:
+`engine_binary(model, library, table, cfg, guid, platform, out)` writes the tube model's configuration
+``model_config.h`` from the variable table (`miura_fmu.fmu.variable_table`: value references, levels,
+start values, ranges and their rules, the statuses' messages, the continuous states and their nominals,
+the event indicators), compiles the layer and the model with the standard's FMI headers (FMPy's
+``fmpy/c-code``) and links them with the model's objects into one shared library that needs only the C
+library and libm and exports the fmi2 functions and nothing else:
 
 - ``linux64``: the system compiler (``CC``, default ``cc``), ``MiuraTube.so``;
 - ``win64``: mingw-w64 (``x86_64-w64-mingw32-gcc``, Debian's ``gcc-mingw-w64-x86-64``), linked
   statically, ``MiuraTube.dll``.
 
-`sanitize` builds the engine, the integrators and the generated code with AddressSanitizer and
-UndefinedBehaviorSanitizer (for a C host built with them too: tests/test_native_fmu.py).
-`wrapper` "native" adds ``engine/fmi2_native.c`` (the fmi2 functions over the engine: the native FMU's
-binary); "engine" leaves the engine's own functions only (``mfe_fmi2*``: the library the pythonfmu FMU's
-slave calls through ctypes). The model's objects are compiled once per model and platform and cached
-(`casadi_model.codegen.cached_build`); the engine is compiled per FMU (its header holds the scene's start
-values and the build's GUID), in about a second.
+The same library is the native FMU's binary and the pythonfmu FMU's ``resources/model/libmiura_fmu.so``
+(its slave calls the fmi2 functions through ctypes). `link_fmu` serves the bus too (`bus_native`).
+`sanitize` builds the layer, the integrators and the generated code with AddressSanitizer and
+UndefinedBehaviorSanitizer (for a C host built with them too: tests/test_native_fmu.py). Everything
+compiles with -Wall -Wextra -Werror (CasADi's units with -Wno-unused-parameter besides). The model's
+objects are compiled once per model and platform and cached (`casadi_model.codegen.cached_build`); the
+layer and the model are compiled per FMU (the header holds the scene's start values and the build's
+GUID), in about a second.
 """
 from __future__ import annotations
 

@@ -11,8 +11,9 @@
   ``osp:FixedStepAlgorithm baseStepSize``; `ssp_step_size` reads it back for other masters;
 - ``resources/MiuraTube.fmu`` (`builder.build_fmu` of the scene) and ``resources/BusBody.fmu``
   (`build_bus_fmu`, from the pythonfmu script `miura_fmu/fmu/bus.py`); with ``native=True`` both
-  are native FMUs, with no Python at run time, for each of `platforms` (linux64, win64): the tube's
-  engine, and the bus in C (``engine/bus_native.c``, `miura_fmu.fmu.bus_native`: the same variables,
+  are native FMUs, with no Python at run time, for each of `platforms` (linux64, win64): the FMI
+  layer over the tube model, and over the bus model (``engine/bus_model.c``, `miura_fmu.fmu.bus_native`:
+  the same variables,
   value references, rules and messages, and the same modelDescription but for needsExecutionTool,
   the FMU-state capabilities, the memory functions and the generation tool);
 - ``resources/tube.ssv`` and ``resources/bus.ssv``: the parameter values, bound to their

@@ -1,7 +1,7 @@
 """The FMU's variables as one table, from the compiled model's meta.json and the scene's configuration.
 
 Both FMUs are made from it: the modelDescription.xml (`miura_fmu.fmu.model_description`) and the C
-header of the FMU engine (`miura_fmu.fmu.native`, ``mfe_model.h``: value references, levels, start
+header of the tube model (`miura_fmu.fmu.native`, ``model_config.h``: value references, levels, start
 values, ranges and their rules). Value references follow the table's order: the Real outputs (the
 model's outputs, then the derived ones), the parameters (the model's, then theta_init), the inputs,
 the solver's Real settings; then the Integers fold_through, solver_method and max_steps.

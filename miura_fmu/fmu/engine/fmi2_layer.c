@@ -480,7 +480,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
-  ME("fmi2GetDerivatives", ME_STATES | FMU_B(FMU_TERMINATED) | FMU_B(FMU_INIT));
+  ME("fmi2GetDerivatives", ME_STATES | FMU_B(FMU_TERMINATED));
   fmi2Status st = state_vector(f, "fmi2GetDerivatives", dx, nx);
   if (st) return st;
   return model_derivatives(f, f->m, dx);
