@@ -52,6 +52,28 @@ GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "ver
              "derived", "sensitivity", "jtimes")
 
 
+def rate_dependencies(model: SymbolicModel) -> list[list[str]]:
+    """What each state derivative x' = (qd, M^-1 f, P) depends on, by name (the state's names of
+    `SymbolicModel.state_names` and the inputs), from CasADi's structural sparsity: d(q_i)/dt = qd_i; the
+    accelerations on everything M and f depend on (M^-1 couples them all); each power P_k on its own."""
+    e = model.expr
+    q, qd, u = e["q"], e["qd"], e["u"]
+    known = ca.vertcat(q, qd, u)
+    names = model.state_names()[:2 * model.n_dof] + list(model.input_names)
+
+    def deps(expr) -> list[int]:
+        if expr.numel() == 0:
+            return []
+        sp = ca.jacobian(expr, known).sparsity()
+        return sorted({int(c) for c in sp.get_col()})
+
+    acc = deps(ca.vertcat(ca.vec(e["M"]), e["f"]))
+    out = [[names[model.n_dof + i]] for i in range(model.n_dof)]
+    out += [[names[j] for j in acc] for _ in range(model.n_dof)]
+    out += [[names[j] for j in deps(e["P"][k])] for k in range(e["P"].numel())]
+    return out
+
+
 def cache_root() -> Path:
     root = os.environ.get("MIURA_CACHE_DIR")
     return Path(root) if root else Path.home() / ".cache" / "miura-fmu"
@@ -258,6 +280,7 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
             "input_names": list(model.input_names), "quad_names": list(model.quad_names),
             "output_names": list(model.output_names), "state_names": model.state_names(),
             "derived_names": list(model.derived_names), **output_layout(model),
+            "rate_dependencies": rate_dependencies(model),
             "declarations": [d.as_dict() for d in declarations(effects)],
             "accounts": [{"name": a.name, "sign": a.sign, "description": a.description, "unit": a.unit}
                          for a in accounts(effects) if a.name in model.quad_names],

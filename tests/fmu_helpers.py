@@ -18,6 +18,24 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+def tool(*names: str, package: str, packages: str = "") -> str:
+    """The path of the first of the tools `names` on PATH; missing, the test fails under CI (CI=true) and
+    is skipped elsewhere, naming the Debian package that has it."""
+    import shutil
+
+    import pytest
+
+    for name in names:
+        path = shutil.which(name)
+        if path:
+            return path
+    also = f" (the tools of these tests: {packages})" if packages else ""
+    message = f"{' / '.join(names)} not found: install the Debian package {package}{also}"
+    if os.environ.get("CI") == "true":
+        pytest.fail(message)
+    pytest.skip(message)
+
+
 #: a trivial pythonfmu FMU (two outputs; do_step sets one): the floor of any pythonfmu FMU
 TRIVIAL = (Path(__file__).resolve().parent.parent / "benchmarks" / "trivial_slave.py").read_text()
 

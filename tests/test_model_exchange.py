@@ -1,7 +1,7 @@
 """Model Exchange of the native tube FMU: the host's solver integrates the continuous states.
 
-- FMPy's Model Exchange run (CVode, rtol 1e-8) of the nominal and boom scenes matches in-process cvode at
-  the same tolerance (tip within 1e-6 m), and FMPy's Euler at h = 1e-4 s runs the nominal scene to 6 s;
+- FMPy's Model Exchange run (CVode, rtol 1e-8) of the nominal, boom and contact scenes matches in-process
+  cvode at the same tolerance (tip within 1e-6 m), and FMPy's Euler at h = 1e-4 s runs the nominal scene to 6 s;
 - fmi2GetDerivatives is the in-process right-hand side bit for bit at random states and parameters, and
   every directional derivative is the product with the in-process Jacobian (1e-10 of the column's
   largest entry) and central differences of fmi2GetDerivatives (1e-6 of the column's largest entry);
@@ -25,6 +25,7 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
+from fmu_helpers import tool
 
 from miura_fmu.fmu.builder import build_fmu, schedule_value
 from miura_fmu.runtime import CompiledModel
@@ -33,17 +34,6 @@ from miura_fmu.simulate import simulate
 
 HOST_C = Path(__file__).resolve().parent / "native_me_host.c"
 OK, DISCARD, ERROR = 0, 2, 3
-
-
-def tool(*names: str, package: str) -> str:
-    for name in names:
-        path = shutil.which(name)
-        if path:
-            return path
-    message = f"{' / '.join(names)} not found: install the Debian package {package}"
-    if os.environ.get("CI") == "true":
-        pytest.fail(message)
-    pytest.skip(message)
 
 
 def describe(fmu: Path, folder: Path) -> SimpleNamespace:
@@ -64,7 +54,9 @@ def me(tmp_path_factory) -> dict[str, SimpleNamespace]:
     platforms = ("linux64", "win64") if shutil.which("x86_64-w64-mingw32-gcc") else ("linux64",)
     return {"nominal": describe(build_fmu("paper-nominal", None, d / "nominal.fmu", native=True, platforms=platforms),
                                 d / "nominal"),
-            "boom": describe(build_fmu("boom-on-spacecraft", {"t_end": 2.0}, d / "boom.fmu", native=True), d / "boom")}
+            "boom": describe(build_fmu("boom-on-spacecraft", {"t_end": 2.0}, d / "boom.fmu", native=True), d / "boom"),
+            "contact": describe(build_fmu("physical-deployment", {"t_end": 1.0}, d / "contact.fmu", native=True),
+                                d / "contact")}
 
 
 def reference(name: str, t_end: float | None = None, rtol: float = 1e-8):
@@ -81,6 +73,8 @@ def test_description_validates_and_declares_model_exchange(me):
 
     for d in me.values():
         assert validate_fmu(str(d.fmu)) == []
+        n_dof = sum(1 for v in d.states if 0 <= v < d.vr["omega[1]"])
+        assert d.nz == (3 if "contact_angle" in d.vr else 2) * n_dof  # fold, snap (and contact) per half-cell
         mex = d.root.find("ModelExchange")
         assert mex is not None and mex.get("providesDirectionalDerivative") == "true"
         assert d.root.find("CoSimulation").get("providesDirectionalDerivative") in (None, "false")
@@ -90,7 +84,10 @@ def test_description_validates_and_declares_model_exchange(me):
         assert [names[s] for s in d.states[:2]] == ["theta[1]", "theta[2]"] and names[d.states[-1]].startswith(("E_", "W_"))
 
 
-@pytest.mark.parametrize("name", ["nominal", "boom"])
+SCENES = {"nominal": "paper-nominal", "boom": "boom-on-spacecraft", "contact": "physical-deployment"}
+
+
+@pytest.mark.parametrize("name", list(SCENES))
 def test_fmpy_model_exchange_matches_in_process_cvode(me, name):
     import time
 
@@ -102,7 +99,7 @@ def test_fmpy_model_exchange_matches_in_process_cvode(me, name):
     r = simulate_fmu(str(d.fmu), fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-8, output_interval=1e-3,
                      stop_time=t_end, output=["tip_x", "tip_y", "fold_through"])
     wall = time.perf_counter() - t0
-    ref = reference({"nominal": "paper-nominal", "boom": "boom-on-spacecraft"}[name], t_end)
+    ref = reference(SCENES[name], t_end)
     dx = np.max(np.abs(np.interp(ref.t, r["time"], r["tip_x"]) - ref.tip_x))
     dy = np.max(np.abs(np.interp(ref.t, r["time"], r["tip_y"]) - ref.tip_y))
     print(f"{name}: FMPy Model Exchange (CVode 1e-8) {wall:.3f} s, tip within ({dx:.3g}, {dy:.3g}) m of in-process cvode "
@@ -261,9 +258,16 @@ def test_directional_derivatives_of_outputs_and_with_respect_to_inputs(me):
     def values():
         return np.concatenate([take(m, "Derivatives", nx), np.array(m.getReal(outputs))])
 
+    svs = list(root.iter("ScalarVariable"))
+    index_vr = {i: int(sv.get("valueReference")) for i, sv in enumerate(svs, start=1)}
+    declared = {index_vr[int(u.get("index"))]: {index_vr[int(k)] for k in u.get("dependencies", "").split()}
+                for u in root.find("ModelStructure/Derivatives")}
     for known in d.states + inputs:
         col = np.array(m.getDirectionalDerivative(unknowns, [known], [1.0]))
         is_state = known in d.states
+        # ModelStructure/Derivatives declares every dependency the Jacobian has (CasADi's sparsity)
+        for z, value in zip(d.ders, col[:nx]):
+            assert value == 0.0 or known in declared[z], (names[z], names[known], value)
 
         def central(h, known=known, is_state=is_state):
             out = []

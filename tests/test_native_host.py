@@ -17,6 +17,7 @@ import zipfile
 from pathlib import Path
 from types import SimpleNamespace
 
+import fmu_helpers
 import pytest
 
 HOST_C = Path(__file__).resolve().parent / "native_host.c"
@@ -28,15 +29,7 @@ TIP = re.compile(r"^tip (\S+) (\S+) steps (\d+) seconds (\S+)$", re.M)
 
 
 def tool(*names: str, package: str) -> str:
-    """The path of the first of the tools `names` on PATH; missing, fail under CI, else skip."""
-    for name in names:
-        path = shutil.which(name)
-        if path:
-            return path
-    message = f"{' / '.join(names)} not found: install the Debian package {package} (the tools of these tests: {PACKAGES})"
-    if os.environ.get("CI") == "true":
-        pytest.fail(message)
-    pytest.skip(message)
+    return fmu_helpers.tool(*names, package=package, packages=PACKAGES)
 
 
 def plain_env(**extra: str) -> dict[str, str]:

@@ -104,6 +104,8 @@ def compile_shim(out: Path, model_description: bytes) -> None:
     describes (its GUID and LogCategories are compiled in)."""
     from casadi_model.codegen import compiler
 
+    from .native import fmi_headers
+
     root = ET.fromstring(model_description)
     guid = root.get("guid") or ""
     categories = [c.get("name") for c in root.iter("Category")]
@@ -114,11 +116,11 @@ def compile_shim(out: Path, model_description: bytes) -> None:
     cs = root.find("CoSimulation")
     flags = {f"MIURA_{k}": int(cs is not None and cs.get(a) == "true")
              for k, a in (("CAN_GET_AND_SET_STATE", "canGetAndSetFMUstate"), ("CAN_SERIALIZE_STATE", "canSerializeFMUstate"))}
-    cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Werror", f'-DMIURA_GUID="{guid}"',
+    cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror", f'-DMIURA_GUID="{guid}"',
            *([f'-DMIURA_LOG_CATEGORIES="{",".join(categories)}"'] if categories else []),
            *(f"-D{k}={v}" for k, v in flags.items()),
            f'-DPY_NEEDED="Python {sys.version_info.major}.{sys.version_info.minor}, with numpy, as the build used"',
-           f"-I{HERE / 'engine'}", "-o", str(out), str(HERE / "shim.c"), "-ldl"]
+           f"-I{HERE / 'engine'}", f"-I{fmi_headers()}", "-o", str(out), str(HERE / "shim.c"), "-ldl"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise FmuBuildError(f"compiling the FMU status shim failed ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
@@ -198,7 +200,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
               platforms: tuple[str, ...] = ("linux64",), sanitize: bool = False) -> Path:
     """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory).
 
-    `native`: the native FMU (the FMU engine in C over the model, no Python at run time) for each of
+    `native`: the native FMU (the FMI layer in C over the model, no Python at run time) for each of
     `platforms` (linux64, win64); else the pythonfmu FMU (linux64 only). `sanitize` (native, linux64):
     the binary built with AddressSanitizer and UndefinedBehaviorSanitizer, for tests (a host loads it
     with the sanitizers' run time preloaded)."""

@@ -3,10 +3,11 @@
 `model_description(table, cfg, guid, native, dependencies)` writes the FMI 2.0 description of the
 variables of `miura_fmu.fmu.variable_table` (with their start values, exact, and the min/max of the
 rules the engine enforces), the co-simulation capabilities, the LogCategories the engine logs under,
-and then, through `miura_fmu.fmu.builder.fix_model_description`, the units, UnitDefinitions,
-DefaultExperiment and the true ModelStructure. The two FMUs' files differ only in needsExecutionTool,
-guid, generationTool and canNotUseMemoryManagementFunctions (the native FMU uses the host's memory
-functions; the pythonfmu FMU lives in Python's heap).
+and then, through `fix_model_description`, the units, UnitDefinitions, DefaultExperiment and the true
+ModelStructure (Outputs, the state Derivatives, InitialUnknowns). The two FMUs' files differ only in
+needsExecutionTool, guid, generationTool and canNotUseMemoryManagementFunctions (the native FMU uses the
+host's memory functions; the pythonfmu FMU lives in Python's heap), and in the native FMU's
+`<ModelExchange>` element and numberOfEventIndicators (pythonfmu has no Model Exchange).
 """
 from __future__ import annotations
 
@@ -73,16 +74,14 @@ def output_dependencies(meta: dict) -> dict[str, dict]:
     thetas = [o for o in meta["outputs"] if o["name"].startswith("theta[")]
     out["fold_through"] = {"inputs": sorted({d for o in thetas for d in o["inputs"]}),
                            "initial": fmu_names([d for o in thetas for d in o["initial"]])}
-    # the state derivatives (ModelStructure/Derivatives): der(theta[i]) = omega[i]; M(theta) omega' = f(theta, omega,
-    # p, u) with M dense, and the accounts' rates, depend on every angle and rate and on the inputs
+    # the state derivatives (ModelStructure/Derivatives), from the generated model's structural sparsity
+    # (meta.json's rate_dependencies: the states' and inputs' names of the model, in x's order)
     states = state_variables(meta)
-    rates = [n for n in states if n.startswith(("theta[", "omega["))]
-    for name in states:
-        if name.startswith("theta["):
-            deps = {"inputs": [], "states": ["omega" + name[len("theta"):]]}
-        else:
-            deps = {"inputs": list(meta["input_names"]), "states": rates}
-        out[f"der({name})"] = {**deps, "initial": None}
+    fmu_name = dict(zip(meta["state_names"], states))
+    inputs = set(meta["input_names"])
+    for name, deps in zip(states, meta["rate_dependencies"]):
+        out[f"der({name})"] = {"inputs": [d for d in deps if d in inputs],
+                               "states": list(dict.fromkeys(fmu_name[d] for d in deps if d not in inputs)), "initial": None}
     return out
 
 

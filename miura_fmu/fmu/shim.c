@@ -40,7 +40,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi2_common.h" /* the FMI layer's states, refusals, handle registry and serialized envelope */
+#include "fmi2Functions.h" /* the standard's header, as FMPy ships it (fmpy/c-code) */
+#include "fmi2_common.h"   /* the FMI layer's states, refusals, handle registry and serialized envelope */
 
 #define API __attribute__((visibility("default")))
 #ifndef PY_NEEDED
@@ -61,18 +62,11 @@
 #define MIURA_LOG_CATEGORIES "logStatusWarning,logStatusDiscard,logStatusError,logStatusFatal,logAll"
 #endif
 
-typedef void *C;
-typedef unsigned int VR;
-typedef int St;
-typedef void (*logger_t)(void *env, const char *instance, int status, const char *category, const char *msg, ...);
-
-typedef struct {
-  logger_t logger;
-  void *(*allocateMemory)(size_t, size_t);
-  void (*freeMemory)(void *);
-  void (*stepFinished)(void *, int);
-  void *componentEnvironment;
-} callbacks_t;
+/* the standard's types (fmi2Functions.h declares every function this file defines, with its prototype) */
+typedef fmi2Component C;
+typedef fmi2ValueReference VR;
+typedef fmi2Status St;
+typedef fmi2CallbackFunctions callbacks_t;
 
 /* the co-simulation states the FMU can be in (fmi2_common.h; it never enters stepInProgress, stepFailed,
  * stepCanceled, error or fatal: a refused call leaves the state as it was) */
@@ -159,17 +153,17 @@ static St report(const comp_t *w, St status, const char *fmt, ...) {
 }
 
 #define ENTER(c) comp_t *w_ = (comp_t *)(c); comp_t *prev_ = current; current = w_; pending = 0
-#define LEAVE(st) do { St s_ = (st); current = prev_; if (pending > s_) s_ = pending; pending = 0; return s_; } while (0)
+#define LEAVE(st) do { int s_ = (int)(st); current = prev_; if (pending > s_) s_ = pending; pending = 0; return (St)s_; } while (0)
 #define INNER(name, ...) ((St(*)())sym(#name))(__VA_ARGS__)
-#define NOINST(c) do { if (!(c)) return 3; } while (0)
+#define NOINST(c) do { if (!(c)) return fmi2Error; } while (0)
 #define ARRAYS(call, n, vr, v) do { if ((n) && (!(vr) || !(v))) LEAVE(report(w_, 3, FMU_ARRAYS_MESSAGE, call, (size_t)(n))); \
   } while (0)
 
 API const char *fmi2GetTypesPlatform(void) { return "default"; }
 API const char *fmi2GetVersion(void) { return "2.0"; }
 
-API C fmi2Instantiate(const char *name, int type, const char *guid, const char *resources, const callbacks_t *cb,
-                      int visible, int loggingOn) {
+API C fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources, const callbacks_t *cb,
+                      fmi2Boolean visible, fmi2Boolean loggingOn) {
   comp_t probe = {0};
   if (cb) probe.cb = *cb;
   snprintf(probe.name, sizeof probe.name, "%s", name ? name : "");
@@ -462,8 +456,8 @@ static St status_inquiry(comp_t *w, const char *call, int kind, const void *valu
   St st = fmu_status_inquiry(msg, sizeof msg, call, w->state, kind, value);
   return report(w, st, "%s", msg);
 }
-API St fmi2GetStatus(C c, int kind, int *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetStatus", kind, v)); }
-API St fmi2GetRealStatus(C c, int kind, double *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetRealStatus", kind, v)); }
-API St fmi2GetIntegerStatus(C c, int kind, int *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetIntegerStatus", kind, v)); }
-API St fmi2GetBooleanStatus(C c, int kind, int *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetBooleanStatus", kind, v)); }
-API St fmi2GetStringStatus(C c, int kind, const char **v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetStringStatus", kind, v)); }
+API St fmi2GetStatus(C c, const fmi2StatusKind kind, fmi2Status *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetStatus", kind, v)); }
+API St fmi2GetRealStatus(C c, const fmi2StatusKind kind, fmi2Real *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetRealStatus", kind, v)); }
+API St fmi2GetIntegerStatus(C c, const fmi2StatusKind kind, fmi2Integer *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetIntegerStatus", kind, v)); }
+API St fmi2GetBooleanStatus(C c, const fmi2StatusKind kind, fmi2Boolean *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetBooleanStatus", kind, v)); }
+API St fmi2GetStringStatus(C c, const fmi2StatusKind kind, fmi2String *v) { NOINST(c); ENTER(c); LEAVE(status_inquiry(w_, "fmi2GetStringStatus", kind, v)); }
