@@ -79,7 +79,10 @@ def test_variables_units_causality(md, fmu_path, capsys):
     # outputs depend on no input: no false algebraic loops for masters
     outs = [x for x in md.modelVariables if x.causality == "output"]
     assert len(md.outputs) == len(outs) and all(u.dependencies == [] for u in md.outputs)
-    assert {u.variable.name for u in md.initialUnknowns} == {x.name for x in outs}
+    # the initial unknowns: the outputs and the state derivatives (ModelStructure/Derivatives)
+    ders = {x.name for x in md.modelVariables if x.derivative is not None}
+    assert len(ders) == 25 and {u.variable.name for u in md.derivatives} == ders
+    assert {u.variable.name for u in md.initialUnknowns} == {x.name for x in outs} | ders
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     assert md.defaultExperiment.stopTime == "6.0" and float(md.defaultExperiment.stepSize) == 1e-3
     # what `fmpy info` shows

@@ -117,6 +117,7 @@ def test_initial_unknowns_come_from_the_generated_start(mds):
         assert {"theta_init", "b", "gamma_A"} <= init["tip_x"] and not {"k", "mu", "c0"} & init["tip_x"]
         assert init["tip_x"] == init["x[12]"] and init["fold_through"] == {"theta_init"} == init["theta[1]"]
         assert "theta_init" not in init["E_dissipated"] and {"k", "theta_init"} <= init["V"]
+        assert {"theta_init", "k", "c0"} <= init["der(omega[1])"] and "tolerance" not in init["der(omega[1])"]
     init = {u.variable.name: {d.name for d in u.dependencies} for u in mds["boom-on-spacecraft"].initialUnknowns}
     assert init["W_external"] == set() and set(INPUTS) <= init["base_force_x"]
 

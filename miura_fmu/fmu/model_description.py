@@ -79,9 +79,12 @@ def output_dependencies(meta: dict) -> dict[str, dict]:
     states = state_variables(meta)
     fmu_name = dict(zip(meta["state_names"], states))
     inputs = set(meta["input_names"])
+    # at the start they depend on the model's parameters, theta_init (the start state) and the inputs
+    at_start = [*meta["param_names"], *(n for n in STATE_PARAMETERS if n not in meta["param_names"]), *meta["input_names"]]
     for name, deps in zip(states, meta["rate_dependencies"]):
         out[f"der({name})"] = {"inputs": [d for d in deps if d in inputs],
-                               "states": list(dict.fromkeys(fmu_name[d] for d in deps if d not in inputs)), "initial": None}
+                               "states": list(dict.fromkeys(fmu_name[d] for d in deps if d not in inputs)),
+                               "initial": at_start}
     return out
 
 
