@@ -65,6 +65,9 @@ from miura_fmu.runtime import CompiledModel
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import initial_state, model_library, simulate
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from fmu_me import fmpy_model_exchange, me_bench, model_exchange_rows  # noqa: E402
+
 #: the trivial pythonfmu FMU, the floor of any pythonfmu FMU, is built from this script
 TRIVIAL_SCRIPT = Path(__file__).resolve().parent / "trivial_slave.py"
 
@@ -244,56 +247,6 @@ def c_host_run(fmu: Unpacked, folder: Path, t_end: float, h: float) -> float:
     return float(re.search(r"seconds (\S+)", out.stdout).group(1))
 
 
-ME_BENCH_C = Path(__file__).resolve().parent / "me_bench.c"
-
-
-def me_bench(fmu: Unpacked, folder: Path, repeats: int, calls: int) -> dict:
-    """benchmarks/me_bench.c on the native FMU's linux64 binary and the model library it was built from:
-    seconds per call of each loop (rhs, set_get, dd, jac, jac_dd)."""
-    import subprocess
-
-    from casadi_model.codegen import build_library
-    from miura_fmu.fmu.native import fmi_headers
-
-    exe = folder / "me_bench"
-    if not exe.exists():
-        subprocess.run(["gcc", "-O2", f"-I{fmi_headers()}", "-o", str(exe), str(ME_BENCH_C), "-ldl", "-lm"], check=True)
-    sc = load_scene("paper-nominal")
-    library = build_library(sc.params.N, sc.effects, jacobian=True)  # the FMU's own model library
-    model = CompiledModel.load(library)
-    p = sc.params.values_for(model.param_names)
-    x = initial_state(sc, model)
-    md = fmu.md
-    states = [v for v in md.modelVariables if v.derivative is not None]
-    xs = [v.derivative.valueReference for v in states]
-    ds = [v.valueReference for v in states]
-    out = subprocess.run([str(exe), str(Path(fmu.dir) / "binaries" / "linux64" / "MiuraTube.so"), md.guid,
-                          str(library / model.meta["library"]), ",".join(map(repr, p)), ",".join(map(repr, map(float, x))),
-                          ",".join(map(str, xs)), ",".join(map(str, ds)), str(repeats), str(calls)],
-                         capture_output=True, text=True, check=True, env={"PATH": "/usr/bin:/bin"})
-    return {k: float(v) for k, v in (line.split() for line in out.stdout.splitlines())}
-
-
-def fmpy_model_exchange(fmu: Unpacked, t_end: float) -> tuple[float, int]:
-    """FMPy's Model Exchange run (CVode, rtol 1e-8): (wall time, the FMU's right-hand sides: fmi2GetDerivatives
-    calls, counted in a second, logged run)."""
-    from fmpy import simulate_fmu
-
-    kw = dict(fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-8, output_interval=1e-3, stop_time=t_end,
-              output=["tip_x", "tip_y"])
-    t0 = time.perf_counter()
-    simulate_fmu(fmu.dir, model_description=fmu.md, **kw)
-    wall = time.perf_counter() - t0
-    calls = [0]
-
-    def count(line: str) -> None:
-        if line.startswith("fmi2GetDerivatives"):
-            calls[0] += 1
-
-    simulate_fmu(fmu.dir, model_description=fmu.md, fmi_call_logger=count, **kw)
-    return wall, calls[0]
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1 repeat, the boom over 0.2 s (CI)")
@@ -393,22 +346,7 @@ def main(argv=None) -> int:
     rows.append({"run": "round trip of a trivial pythonfmu FMU (the floor)", "wall_s": rt0, "steps": "",
                  "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "", "note": ""})
     mb = best["me_bench"][2]
-    me_over = mb["set_get"] - mb["rhs"]
-    dd = mb["dd"] - mb["set_get"]
-    me_rows = [("Model Exchange in a C host: one compiled RHS (miura_rhs)", mb["rhs"], "", ""),
-               ("  fmi2SetContinuousStates + fmi2GetDerivatives", mb["set_get"], mb["set_get"] / mb["rhs"],
-                f"compiled RHS; {me_over * 1e6:.2f} us beyond it"),
-               ("  one directional derivative (a column of df/dx)", dd, dd / mb["set_get"], "fmi2GetDerivatives"),
-               ("  the full Jacobian by directional derivatives", mb["jac_dd"] - mb["set_get"],
-                (mb["jac_dd"] - mb["set_get"]) / mb["jac"], "the generated Jacobian (miura_jac)"),
-               ("  the generated Jacobian (miura_jac)", mb["jac"], mb["jac"] / mb["rhs"], "compiled RHS")]
-    for run, wall, ratio, base in me_rows:
-        rows.append({"run": run, "wall_s": wall, "steps": "", "rhs_evaluations": "", "communication_steps": "",
-                     "ratio": ratio, "baseline": base, "note": ""})
-    cv = best["cvode"]
-    row("in process, cvode rtol 1e-8 (the Model Exchange baseline)", "cvode")
-    row("native FMU, Model Exchange under FMPy (CVode rtol 1e-8)", "fmpy_me", "in process, cvode", cv[0],
-        note="RHS: the FMU's fmi2GetDerivatives calls")
+    me_over, dd = model_exchange_rows(rows, row, mb, best["cvode"][0])
     for name, b in rss.items():
         rows.append({"run": f"RSS per instantiate / 5 steps / free cycle, {name} ({cycles} cycles)", "wall_s": "",
                      "steps": "", "rhs_evaluations": "", "communication_steps": "", "ratio": "", "baseline": "",

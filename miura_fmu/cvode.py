@@ -69,9 +69,21 @@ def sundials_libraries() -> dict[str, Path]:
     return found
 
 
+def _bind_fmpy_sundials_first() -> None:
+    """FMPy ships SUNDIALS libraries of its own (`fmpy.sundials`, its Model Exchange CVode) and loads them
+    RTLD_LOCAL, so their references to each other are resolved through the process's global scope: loaded
+    after ours (RTLD_GLOBAL), they would bind to this other SUNDIALS version and crash in CVodeCreate. Loaded
+    first, they are bound to themselves at load (RTLD_NOW), and both run in one process."""
+    try:
+        import fmpy.sundials.libraries  # noqa: F401
+    except Exception:  # FMPy absent, or without SUNDIALS for this platform: nothing to protect
+        pass
+
+
 def load_sundials() -> None:
     """Load the SUNDIALS libraries process-wide (RTLD_GLOBAL: the glue library binds to them)."""
     if not _sundials:
+        _bind_fmpy_sundials_first()
         libs = sundials_libraries()
         _sundials.extend(ctypes.CDLL(str(libs[c]), mode=ctypes.RTLD_GLOBAL) for c in SUNDIALS_LIBRARIES)
 

@@ -8,9 +8,7 @@
 - fold_through changes in Event Mode only; FMU states go back in Model Exchange;
 - bad input (NaN states, a state vector of the wrong length, a known that is not a state, calls out of
   order) is fmi2Error with a message; a state outside the model's domain is fmi2Discard;
-- a C host with no Python in the process (tests/native_me_host.c, the standard's headers) runs the
-  standard Model Exchange loop with explicit Euler and with a linearly implicit Euler whose Jacobian comes
-  from fmi2GetDirectionalDerivative, on linux64 and under wine on win64.
+- (tests/test_model_exchange_host.py: the same FMU in a C host with no Python in the process.)
 """
 from __future__ import annotations
 
@@ -25,7 +23,6 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from fmu_helpers import tool
 
 from miura_fmu.fmu.builder import build_fmu, schedule_value
 from miura_fmu.runtime import CompiledModel
@@ -108,6 +105,30 @@ def test_fmpy_model_exchange_matches_in_process_cvode(me, name):
     if name == "nominal":  # the fold-through of half-cell 1, 0.0173 .. 0.154 s
         on = r["time"][r["fold_through"] > 0]
         assert on.size and abs(on[0] - 0.0173) < 2e-3 and abs(on[-1] - 0.154) < 2e-3
+
+
+def test_fmpy_model_exchange_after_in_process_cvode_in_one_process(me):
+    """In-process cvode loads its SUNDIALS process-wide; FMPy's CVode (its own SUNDIALS) must still run in the
+    same process afterwards (miura_fmu.cvode binds FMPy's libraries first). In a child: a crash fails the
+    test instead of the run."""
+    import sys
+
+    script = f"""
+import dataclasses
+from miura_fmu.scenes import load_scene
+from miura_fmu.simulate import simulate
+from fmpy import simulate_fmu
+sc = load_scene("paper-nominal").with_overrides({{"t_end": 0.2}})
+r = simulate(dataclasses.replace(sc, solver=dataclasses.replace(sc.solver, method="cvode")))
+m = simulate_fmu({str(me["nominal"].fmu)!r}, fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-8,
+                 stop_time=0.2, output=["tip_x"])
+assert abs(m["tip_x"][-1] - r.tip_x[-1]) < 1e-6, (m["tip_x"][-1], r.tip_x[-1])
+print("both ran")
+"""
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600, cwd=root,
+                          env={**os.environ, "PYTHONPATH": str(root)})
+    assert proc.returncode == 0 and "both ran" in proc.stdout, (proc.returncode, proc.stderr[-3000:])
 
 
 def test_fmpy_euler_runs_the_nominal_scene(me):
@@ -365,66 +386,3 @@ def test_bad_input_in_model_exchange(me):
     m.setReal([d.vr["k"]], [0.02])  # a tunable parameter in Event Mode
     m.terminate()
     m.freeInstance()
-
-
-# -- a C host without Python --------------------------------------------------------------------------------------
-def host_command(d: SimpleNamespace, binary: str, method: str, stop: float, h: float) -> list[str]:
-    return [binary, d.guid, repr(stop), repr(h), method, str(d.vr["tip_x"]), str(d.vr["tip_y"]), str(d.vr["fold_through"]),
-            ",".join(map(str, d.states)), ",".join(map(str, d.ders)), str(d.nz)]
-
-
-def parse(proc: subprocess.CompletedProcess) -> dict:
-    assert proc.returncode == 0, (proc.returncode, proc.stdout, proc.stderr[-3000:])
-    words = proc.stdout.split()
-    return {"tip": (float(words[1]), float(words[2])), **{words[k]: float(words[k + 1]) for k in range(3, len(words) - 1, 2)}}
-
-
-@pytest.fixture(scope="module")
-def me_host(tmp_path_factory) -> Path:
-    from miura_fmu.fmu.native import fmi_headers
-
-    exe = tmp_path_factory.mktemp("me_host") / "native_me_host"
-    subprocess.run([tool("gcc", package="gcc"), "-O2", "-Wall", "-Wextra", "-Werror", f"-I{fmi_headers()}", "-o", str(exe),
-                    str(HOST_C), "-ldl", "-lm"], check=True)
-    return exe
-
-
-ENV = {"PATH": "/usr/bin:/bin", "LANG": "C"}
-RUNS = (("euler", 1e-4), ("implicit", 1e-3))
-
-
-@pytest.mark.parametrize("method,h", RUNS)
-def test_c_host_model_exchange_loop(me, me_host, method, h):
-    d = me["nominal"]
-    so = str(d.folder / "binaries" / "linux64" / "MiuraTube.so")
-    out = parse(subprocess.run([str(me_host), *host_command(d, so, method, 1.0, h)], capture_output=True, text=True,
-                               env=ENV, timeout=600))
-    ref = reference("paper-nominal", 1.0)
-    err = abs(out["tip"][0] - ref.tip_x[-1])
-    print(f"C host, {method} h = {h}: tip_x at 1 s {out['tip'][0]!r} (cvode {ref.tip_x[-1]!r}, error {err:.3g} m), "
-          f"{out['events']:.0f} events, {out['seconds']:.3f} s")
-    assert out["events"] >= 2 and out["fold_max"] == 1  # half-cell 1 folds through and back
-    assert err < (1e-4 if method == "euler" else 1e-3)
-
-
-@pytest.mark.parametrize("method,h", RUNS)
-def test_c_host_model_exchange_under_wine(me, me_host, method, h, tmp_path):
-    from miura_fmu.fmu.native import fmi_headers
-
-    mingw = tool("x86_64-w64-mingw32-gcc", package="gcc-mingw-w64-x86-64")
-    wine = tool("wine64", "wine", package="wine64")
-    d = me["nominal"]
-    dll = d.folder / "binaries" / "win64" / "MiuraTube.dll"
-    assert dll.is_file(), "the FMU has no binaries/win64/MiuraTube.dll"
-    exe = tmp_path / "native_me_host.exe"
-    subprocess.run([mingw, "-O2", "-Wall", "-Werror", f"-I{fmi_headers()}", "-static", "-o", str(exe), str(HOST_C)],
-                   check=True)
-    env = {**ENV, "HOME": os.environ.get("HOME", "/tmp"), "WINEDEBUG": "-all",
-           **{k: v for k, v in os.environ.items() if k == "WINEPREFIX"}}
-    win = parse(subprocess.run([wine, str(exe), *host_command(d, "Z:" + str(dll).replace("/", "\\"), method, 1.0, h)],
-                               capture_output=True, text=True, env=env, timeout=600))
-    so = str(d.folder / "binaries" / "linux64" / "MiuraTube.so")
-    lin = parse(subprocess.run([str(me_host), *host_command(d, so, method, 1.0, h)], capture_output=True, text=True,
-                               env=ENV, timeout=600))
-    print(f"win64 under wine, {method}: linux64 - win64 tip = {lin['tip'][0] - win['tip'][0]:.3g} m")
-    assert win["events"] == lin["events"] and abs(win["tip"][0] - lin["tip"][0]) <= 1e-9
