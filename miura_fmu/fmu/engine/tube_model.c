@@ -262,21 +262,19 @@ static void not_of_type(fmu_t *f, const char *call, const char *typ, fmi2ValueRe
 }
 
 fmi2Status model_get_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-  int need = 0;
+  int need = 0, rate = 0; /* the output level the values need; whether derivatives are among them */
   fmi2Status st = fmi2OK;
   for (size_t i = 0; i < n; ++i) {
     if (vr[i] >= MFE_N_VARS || MFE_VARS[vr[i]].type != 'R') {
       not_of_type(f, "fmi2GetReal", "Real", vr[i], 1);
       st = fmi2Error;
+    } else if (MFE_VARS[vr[i]].level == L_RATE) {
+      rate = 1;
     } else if (MFE_VARS[vr[i]].level > need) {
       need = MFE_VARS[vr[i]].level;
     }
   }
-  if (need == L_RATE && rates(f, m, "fmi2GetReal") != fmi2OK) st = fmi2Error;
-  need = 0;
-  for (size_t i = 0; i < n; ++i)
-    if (vr[i] < MFE_N_VARS && MFE_VARS[vr[i]].type == 'R' && MFE_VARS[vr[i]].level < L_RATE && MFE_VARS[vr[i]].level > need)
-      need = MFE_VARS[vr[i]].level;
+  if (rate && rates(f, m, "fmi2GetReal") != fmi2OK) st = fmi2Error;
   if (need > m->fresh && bring(f, m, need)) st = fmi2Error;
   for (size_t i = 0; i < n; ++i)
     v[i] = vr[i] < MFE_N_VARS && MFE_VARS[vr[i]].type == 'R' ? m->s.R[MFE_VARS[vr[i]].slot] : NAN;
