@@ -35,6 +35,9 @@ from .layout import output_layout
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: the integrators every model library compiles in (with the header they share)
 SOLVER_SOURCE = runtime.CSRC / "miura_solvers.c"
+#: the hand-written C a cache entry carries beside its generated code: glue.c includes them by name, so
+#: an entry compiles wherever it is (a checkout moved or removed after the entry was built included)
+SOLVER_FILES = ("miura_solvers.c", "miura_shared.h", "miura_chol.h")
 #: what a model library is made of beyond this package: the C compiled into it and the run-time
 #: modules this package imports (the declarations and the parameter object); the cache key hashes them
 #: (tests/test_layers.py checks that this package imports nothing else of the runtime)
@@ -172,10 +175,12 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         f"#define MIURA_NR {model.functions['reference'].size1_out(0)}",
         f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
         *([] if jacobian else _jacobian_stub(model.functions["jacobian"])),
-        f'#include "{SOLVER_SOURCE.as_posix()}"',
+        f'#include "{SOLVER_SOURCE.name}"',
         "",
     ])
     (folder / "glue.c").write_text(glue)
+    for name in SOLVER_FILES:
+        shutil.copyfile(runtime.CSRC / name, folder / name)
     code = (folder / "model.c").read_text()
     return {"instructions": sizes, "instructions_total": sum(sizes.values()),
             "model_c_bytes": len(code.encode()), "model_c_lines": code.count("\n"),

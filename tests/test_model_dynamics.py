@@ -2,6 +2,7 @@
 limit, and parity of the generated C with the symbolic model."""
 import json
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -110,6 +111,22 @@ def test_code_cache_by_content_hash(tmp_path, monkeypatch):
     e2 = build_library(1, ("damping",))
     assert e2 == e1 and (e2 / "libmiura.so").stat().st_mtime_ns == mtime
     assert meta["key"] == e1.name and meta["N"] == 1 and meta["n_dof"] == 1
+
+
+def test_cache_entry_compiles_wherever_it_is(tmp_path, monkeypatch):
+    """A cache entry names no path of the checkout that built it: moved elsewhere (as a cache outlives a
+    checkout), its glue.c still compiles with nothing but the entry on the include path."""
+    import shutil
+    import subprocess
+
+    monkeypatch.setenv("MIURA_CACHE_DIR", str(tmp_path / "cache"))
+    entry = build_library(1, ("damping",))
+    moved = shutil.copytree(entry, tmp_path / "elsewhere")
+    for f in list(moved.glob("*.c")) + list(moved.glob("*.h")):
+        local = re.findall(r'^\s*#\s*include\s*"([^"]+)"', f.read_text(), re.M)
+        assert all("/" not in name and (moved / name).exists() for name in local), (f, local)
+    subprocess.run(["cc", "-fsyntax-only", "-Wall", "-Wextra", "-Werror", f"-I{moved}", str(moved / "glue.c")],
+                   check=True, cwd=tmp_path)
 
 
 def test_generated_code_stays_lean():
