@@ -139,10 +139,11 @@ def state_payload(data: bytes) -> bytes:
     return data[STATE_HEADER_BYTES:]
 
 
-#: the FMI layer's serialized state (engine/fmi2_layer.c): magic, then the same header as the shim's; the
-#: payload is the model's snapshot followed by the layer's (t, t0, t_stop as doubles, two 32-bit integers)
+#: the FMI layers' serialized state (engine/fmu_core.c): magic, then the same header as the shim's; the
+#: payload is the model's snapshot followed by the layer's (t, t0, t_stop as doubles; the FMI state, the
+#: interface type, the FMI version and a pad as 32-bit integers)
 ENGINE_STATE_MAGIC = b"MIURAFS2"
-LAYER_STATE_BYTES = 32
+LAYER_STATE_BYTES = 40
 
 
 def state_contents(data: bytes) -> dict:
@@ -197,13 +198,14 @@ def run_pythonfmu(script: Path, dest: Path, forget: tuple[str, ...] = (), **opti
 
 def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = None,
               output: str | Path | None = None, *, quiet: bool = True, native: bool = False,
-              platforms: tuple[str, ...] = ("linux64",), sanitize: bool = False) -> Path:
+              platforms: tuple[str, ...] = ("linux64",), sanitize: bool = False, fmi: int = 2) -> Path:
     """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory).
 
     `native`: the native FMU (the FMI layer in C over the model, no Python at run time) for each of
     `platforms` (linux64, win64); else the pythonfmu FMU (linux64 only). `sanitize` (native, linux64):
     the binary built with AddressSanitizer and UndefinedBehaviorSanitizer, for tests (a host loads it
-    with the sanitizers' run time preloaded)."""
+    with the sanitizers' run time preloaded). `fmi`: 2, or 3 for the native FMU's FMI 3.0 version (co-simulation
+    and Model Exchange, array variables; `platforms` may then be given as FMI 3.0 tuples, x86_64-linux ...)."""
     if sys.platform != "linux":
         raise FmuBuildError(f"building the FMU is supported on Linux only (this is {sys.platform})")
     from casadi_model.codegen import build_library
@@ -217,10 +219,12 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     output = Path(output) if output else Path.cwd() / f"{MODEL_IDENTIFIER}.fmu"
     if output.suffix != ".fmu":
         raise FmuBuildError(f"output file {output} must end in .fmu")
-    platforms = tuple(dict.fromkeys(platforms))
-    if not platforms or any(p not in engine.PLATFORMS for p in platforms):
-        raise FmuBuildError(f"platforms {', '.join(platforms) or '(none)'} are invalid: give one or more of "
-                            f"{', '.join(engine.PLATFORMS)}")
+    if fmi not in (2, 3) or (fmi == 3 and not native):
+        raise FmuBuildError(f"fmi = {fmi!r} is invalid: give 2, or 3 with native=True (pythonfmu has FMI 2.0 only)")
+    names = engine.PLATFORMS + (tuple(engine.FMI3_PLATFORM.values()) if fmi == 3 else ())
+    if not platforms or any(p not in names for p in platforms):
+        raise FmuBuildError(f"platforms {', '.join(platforms) or '(none)'} are invalid: give one or more of {', '.join(names)}")
+    platforms = tuple(dict.fromkeys({v: k for k, v in engine.FMI3_PLATFORM.items()}.get(p, p) for p in platforms))
     if not native and platforms != ("linux64",):
         raise FmuBuildError(f"the pythonfmu FMU runs on linux64 only, not {', '.join(platforms)}: build the native FMU "
                             "(--native) for other platforms")
@@ -264,10 +268,12 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         binaries: dict[str, Path] = {}
         members: dict[str, bytes] = {}
         if native:
-            guid = engine.deterministic_guid("native", model.meta["key"], cfg)
+            guid = engine.deterministic_guid("native" if fmi == 2 else "native-fmi3", model.meta["key"], cfg)
             for p in platforms:
-                binaries[f"binaries/{p}/{MODEL_IDENTIFIER}{engine.SUFFIX[p]}"] = engine.engine_binary(
-                    model, library, table, cfg, guid, p, tmp / f"{p}{engine.SUFFIX[p]}", sanitize=sanitize and p == "linux64")
+                folder = p if fmi == 2 else engine.FMI3_PLATFORM[p]
+                binaries[f"binaries/{folder}/{MODEL_IDENTIFIER}{engine.SUFFIX[p]}"] = engine.engine_binary(
+                    model, library, table, cfg, guid, p, tmp / f"{p}{engine.SUFFIX[p]}", sanitize=sanitize and p == "linux64",
+                    fmi=fmi)
             members["resources/miura_fmu.json"] = json.dumps(cfg, indent=1).encode()
         else:
             project = stage_resources(scene, library, stage)
@@ -285,6 +291,10 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
             staged = json.loads(members["resources/miura_fmu.json"])
             members["resources/miura_fmu.json"] = json.dumps({**staged, "guid": guid}, indent=1).encode()
         xml, variables = model_description(table, cfg, guid, native, dependencies)
+        if fmi == 3:
+            from .fmi3_description import fmi3_model_description
+
+            xml = fmi3_model_description(xml, table, guid)
         if not native:  # the engine, as the library the slave calls (its own GUID: the shim checks the host's)
             lib = engine.engine_binary(model, library, table, cfg, guid, "linux64", tmp / "libmiura_fmu.so")
             binaries["resources/model/libmiura_fmu.so"] = lib
@@ -302,7 +312,8 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
                 zout.write(path, nm)
             for f in sorted(doc.iterdir()):
                 zout.write(f, f"documentation/{f.name}")
-            zout.write(doc / "model.png", "model.png")  # FMI 2.0: the icon at the archive root
+            # the icon: FMI 2.0 at the archive root, FMI 3.0 in terminalsAndIcons
+            zout.write(doc / "model.png", "model.png" if fmi == 2 else "terminalsAndIcons/icon.png")
         part.replace(output)
     return output
 

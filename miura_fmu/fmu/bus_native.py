@@ -18,7 +18,7 @@ from xml.etree import ElementTree as ET
 
 from .bus_description import BUS_CATEGORIES, bus_model_description, raw_description
 from .model_description import FmuBuildError
-from .native import (ENGINE_DIR, FLOAT, LAYER_SOURCES, PLATFORMS, SUFFIX, WARNINGS, NativeBuildError, deterministic_guid,
+from .native import (ENGINE_DIR, FLOAT, LAYER_SOURCES, layer_sources, PLATFORMS, SUFFIX, WARNINGS, NativeBuildError, deterministic_guid,
                      link_fmu, platform_compiler)
 
 SOURCE = ENGINE_DIR / "bus_model.c"
@@ -51,7 +51,7 @@ def compile_bus(platform: str, guid: str, out: Path) -> Path:
         raise NativeBuildError(f"the bus FMU's GUID {guid!r} is not a UUID")
     with tempfile.TemporaryDirectory(prefix="miura_bus_") as tmp:
         (Path(tmp) / "model_config.h").write_text(bus_config(guid))
-        link_fmu(cc, platform, [ENGINE_DIR / "fmi2_layer.c", SOURCE], Path(tmp), out)
+        link_fmu(cc, platform, [*layer_sources(2), SOURCE], Path(tmp), out)
     return out
 
 

@@ -38,13 +38,20 @@ from .model_description import LOG_CATEGORIES, FmuBuildError
 from .variable_table import event_indicators, state_nominals
 
 ENGINE_DIR = Path(__file__).resolve().parent / "engine"
-#: the FMI 2.0 layer, its shared rules and the model interface; the two models
-LAYER_SOURCES = ("fmi2_layer.c", "fmi2_common.h", "model.h")
+#: the FMI layers (one per version) over their shared core, its rules and the model interface; the two models
+LAYER_SOURCES = ("fmi2_layer.c", "fmi3_layer.c", "fmu_core.c", "fmu_core.h", "fmi2_common.h", "model.h")
 ENGINE_SOURCES = (*LAYER_SOURCES, "tube_model.c", "bus_model.c")
+
+
+def layer_sources(fmi: int = 2) -> list[Path]:
+    """The C files of the FMI `fmi` layer (2 or 3): the layer and the core it shares with the other."""
+    return [ENGINE_DIR / f"fmi{fmi}_layer.c", ENGINE_DIR / "fmu_core.c"]
 PLATFORMS = ("linux64", "win64")
 #: the compiler of each platform and how it is installed where it is missing
 CROSS = {"win64": ("x86_64-w64-mingw32-gcc", "gcc-mingw-w64-x86-64")}
 SUFFIX = {"linux64": ".so", "win64": ".dll"}
+#: the FMI 3.0 platform tuple of each platform (the binaries' folder in an FMI 3.0 FMU)
+FMI3_PLATFORM = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
 KINDS = {"output": "K_OUT", "param": "K_PARAM", "input": "K_INPUT", "solver": "K_SOLVER", "fold": "K_FOLD",
          "method": "K_METHOD", "max_steps": "K_MAXSTEPS", "rate": "K_RATE"}
 
@@ -92,8 +99,10 @@ def _array(ctype: str, name: str, values, fmt=_d) -> str:
     return f"static const {ctype} {name}[{len(values)}] = {{{', '.join(fmt(v) for v in values)}}};"
 
 
-def engine_header(model, table, cfg: dict, guid: str) -> str:
-    """``model_config.h``: what the FMI layer and the tube model know of this FMU."""
+def engine_header(model, table, cfg: dict, guid: str, fmi: int = 2) -> str:
+    """``model_config.h``: what the FMI `fmi` layer and the tube model know of this FMU."""
+    from .fmi3_description import fmi3_config
+
     lay = model.layout
     reals = [v for v in table if v.type == "Real" and v.kind != "rate"]
     rates = [v for v in table if v.kind == "rate"]
@@ -175,6 +184,7 @@ def engine_header(model, table, cfg: dict, guid: str) -> str:
         f"#define MFE_START_REASON {_c(below[1])}",
         f"#define MFE_N_THETA {len(theta_slots)}",
         _array("int", "MFE_THETA_SLOTS", theta_slots, str),
+        *(fmi3_config(table) if fmi == 3 else []),
         "#endif", ""]
     return "\n".join(lines)
 
@@ -228,17 +238,17 @@ def model_objects(library: Path, platform: str, sanitize: bool = False) -> Path:
 
 
 def engine_binary(model, library: Path, table, cfg: dict, guid: str, platform: str, out: Path,
-                  sanitize: bool = False) -> Path:
-    """Compile the FMI layer and the tube model for this FMU and link them with the model's objects into
-    `out`, a shared library that exports the fmi2 functions and nothing else."""
+                  sanitize: bool = False, fmi: int = 2) -> Path:
+    """Compile the FMI `fmi` layer (2 or 3) and the tube model for this FMU and link them with the model's objects
+    into `out`, a shared library that exports that version's functions (fmi2... or fmi3...) and nothing else."""
     cc = platform_compiler(platform)
     objects = model_objects(library, platform, sanitize)
     names = (objects / "objects.list").read_text().split()
     with tempfile.TemporaryDirectory(prefix="miura_engine_") as tmp:
         tmp = Path(tmp)
-        (tmp / "model_config.h").write_text(engine_header(model, table, cfg, guid))
-        link_fmu(cc, platform, [ENGINE_DIR / "fmi2_layer.c", ENGINE_DIR / "tube_model.c"], tmp, out,
-                 [str(objects / n) for n in names], sanitize)
+        (tmp / "model_config.h").write_text(engine_header(model, table, cfg, guid, fmi))
+        link_fmu(cc, platform, [*layer_sources(fmi), ENGINE_DIR / "tube_model.c"], tmp, out,
+                 [str(objects / n) for n in names], sanitize, fmi)
     return out
 
 
@@ -249,7 +259,7 @@ FLOAT = ["-fno-fast-math", "-ffp-contract=off"]
 
 
 def link_fmu(cc: str, platform: str, sources: list[Path], config_dir: Path, out: Path, objects: list[str] = (),
-             sanitize: bool = False) -> Path:
+             sanitize: bool = False, fmi: int = 2) -> Path:
     """Compile `sources` (the layer and a model, whose model_config.h is in `config_dir`) and link them with
     `objects` into the FMU binary `out`: the fmi2 functions exported, nothing else."""
     pic = ["-fPIC", "-fvisibility=hidden"] if platform == "linux64" else []
@@ -258,7 +268,7 @@ def link_fmu(cc: str, platform: str, sources: list[Path], config_dir: Path, out:
                "-o", str(config_dir / (s.stem + ".o")), str(s)] for s in sources], config_dir)
     link = [cc, "-shared", "-o", str(out), *(str(config_dir / (s.stem + ".o")) for s in sources), *objects, *san]
     if platform == "linux64":
-        (config_dir / "exports.map").write_text("{ global: fmi2*; local: *; };\n")
+        (config_dir / "exports.map").write_text(f"{{ global: fmi{fmi}*; local: *; }};\n")
         link += ["-Wl,--version-script=" + str(config_dir / "exports.map"), "-Wl,-Bsymbolic", "-lm"]
     else:
         link += ["-static", "-static-libgcc", "-lm"]

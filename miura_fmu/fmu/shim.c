@@ -399,7 +399,7 @@ API St fmi2DeSerializeFMUstate(C c, const char b[], size_t size, void **s) {
   char why[512];
   uint32_t fs;
   size_t len;
-  if (fmu_unseal(b, size, MAGIC, MIURA_GUID, 0, S_TERMINATED, &fs, &len, why, sizeof why)) LEAVE(report(w_, 3, "%s", why));
+  if (fmu_unseal("fmi2DeSerializeFMUstate", b, size, MAGIC, MIURA_GUID, 0, S_TERMINATED, &fs, &len, why, sizeof why)) LEAVE(report(w_, 3, "%s", why));
   handle_t *h = (handle_t *)calloc(1, sizeof(handle_t));
   if (!h) LEAVE(report(w_, 3, "fmi2DeSerializeFMUstate: out of memory"));
   St st = INNER(fmi2DeSerializeFMUstate, w_->inner, b + HEADER, (size_t)len, &h->data);

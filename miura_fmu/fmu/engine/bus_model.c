@@ -84,7 +84,7 @@ static fmi2Status no_such_type(fmu_t *f, const char *call, const char *kind, con
 }
 
 fmi2Status model_get_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-  int ok = known(f, "fmi2GetReal", vr, n);
+  int ok = known(f, fmu_call(f), vr, n);
   for (size_t i = 0; i < n; ++i) v[i] = ok ? m->x[vr[i]] : 0.0;
   return ok ? fmi2OK : fmi2Error;
 }
@@ -92,19 +92,19 @@ fmi2Status model_get_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], s
 fmi2Status model_get_integer(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
   (void)m;
   for (size_t i = 0; i < n; ++i) v[i] = 0;
-  return no_such_type(f, "fmi2GetInteger", "Integer", vr, n);
+  return no_such_type(f, fmu_call(f), "Integer", vr, n);
 }
 
 fmi2Status model_get_boolean(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
   (void)m;
   for (size_t i = 0; i < n; ++i) v[i] = 0;
-  return no_such_type(f, "fmi2GetBoolean", "Boolean", vr, n);
+  return no_such_type(f, fmu_call(f), "Boolean", vr, n);
 }
 
 fmi2Status model_get_string(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
   (void)m;
   for (size_t i = 0; i < n; ++i) v[i] = "";
-  return no_such_type(f, "fmi2GetString", "String", vr, n);
+  return no_such_type(f, fmu_call(f), "String", vr, n);
 }
 
 /* bus.py's _set: outputs cannot be set; every value must be finite; M_b > 0 */
@@ -113,17 +113,18 @@ static int set_one(fmu_t *f, model_t *m, fmi2ValueReference k, double v) {
   const char *name = VARS[k].name;
   double old = m->x[k];
   if (VARS[k].kind == K_OUTPUT) {
-    fmu_report(f, fmi2Error, "fmi2SetReal: `%s` is an output and cannot be set (got %s); value unchanged", name, fmu_repr(r, v));
+    fmu_report(f, fmi2Error, "%s: `%s` is an output and cannot be set (got %s); value unchanged", fmu_call(f), name,
+               fmu_repr(r, v));
     return 0;
   }
   if (!isfinite(v)) {
-    fmu_report(f, fmi2Error, "fmi2SetReal: `%s` = %s is invalid: it must be a finite number (%s); value unchanged (still %s)",
-               name, fmu_repr(r, v), VARS[k].unit, fmu_repr(r2, old));
+    fmu_report(f, fmi2Error, "%s: `%s` = %s is invalid: it must be a finite number (%s); value unchanged (still %s)",
+               fmu_call(f), name, fmu_repr(r, v), VARS[k].unit, fmu_repr(r2, old));
     return 0;
   }
   if (k == M_B && v <= 0.0) {
-    fmu_report(f, fmi2Error, "fmi2SetReal: parameter `M_b` = %s is invalid: the mass of the bus must be > 0 (kg); value "
-               "unchanged (still %s)", fmu_repr(r, v), fmu_repr(r2, old));
+    fmu_report(f, fmi2Error, "%s: parameter `M_b` = %s is invalid: the mass of the bus must be > 0 (kg); value "
+               "unchanged (still %s)", fmu_call(f), fmu_repr(r, v), fmu_repr(r2, old));
     return 0;
   }
   m->x[k] = v;
@@ -131,7 +132,7 @@ static int set_one(fmu_t *f, model_t *m, fmi2ValueReference k, double v) {
 }
 
 fmi2Status model_set_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-  if (!known(f, "fmi2SetReal", vr, n)) return fmi2Error;
+  if (!known(f, fmu_call(f), vr, n)) return fmi2Error;
   fmi2Status st = fmi2OK;
   for (size_t i = 0; i < n; ++i)
     if (!set_one(f, m, vr[i], v[i])) st = fmi2Error;
@@ -140,17 +141,17 @@ fmi2Status model_set_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], s
 
 fmi2Status model_set_integer(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
   (void)m; (void)v;
-  return no_such_type(f, "fmi2SetInteger", "Integer", vr, n);
+  return no_such_type(f, fmu_call(f), "Integer", vr, n);
 }
 
 fmi2Status model_set_boolean(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
   (void)m; (void)v;
-  return no_such_type(f, "fmi2SetBoolean", "Boolean", vr, n);
+  return no_such_type(f, fmu_call(f), "Boolean", vr, n);
 }
 
 fmi2Status model_set_string(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
   (void)m; (void)v;
-  return no_such_type(f, "fmi2SetString", "String", vr, n);
+  return no_such_type(f, fmu_call(f), "String", vr, n);
 }
 
 fmi2Status model_do_step(fmu_t *f, model_t *m, double tc, double h, double t1) {

@@ -41,26 +41,41 @@ static const char *const FMU_STATE_LONG[] = {"?", "Instantiated (after fmi2Insta
                                              "slaveInitialized (stepping)", "Terminated", "Event Mode",
                                              "Continuous-Time Mode"};
 
-/* 1 and the message of the refusal if `call` may not be made in `state` (`mask`: where it may), else 0 */
-static inline int fmu_refusal(char *msg, size_t size, const char *call, int state, int mask) {
+static const char *const FMU3_STATE_LONG[] = {"?", "Instantiated (after fmi3InstantiateCoSimulation, fmi3InstantiateModelExchange or fmi3Reset)",
+                                              "Initialization Mode", "Step Mode", "Terminated", "Event Mode",
+                                              "Continuous-Time Mode"};
+
+/* 1 and the message of the refusal if `call` may not be made in `state` (`mask`: where it may), else 0;
+ * `version` 2 or 3 names the states and the calls of that standard */
+static inline int fmu_refusal_v(char *msg, size_t size, const char *call, int state, int mask, int version) {
   if (mask & FMU_B(state)) return 0;
+  const char *const *names = version == 3 ? FMU3_STATE_LONG : FMU_STATE_LONG;
   char where[240] = "";
   for (int s = FMU_INSTANTIATED; s <= FMU_LAST_STATE; ++s)
     if (mask & FMU_B(s)) {
       if (where[0]) strncat(where, " or ", sizeof where - strlen(where) - 1);
-      strncat(where, FMU_STATE_LONG[s], sizeof where - strlen(where) - 1);
+      strncat(where, names[s], sizeof where - strlen(where) - 1);
     }
   const int running = FMU_B(FMU_STEP) | FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS);
-  const char *hint = state == FMU_TERMINATED ? "the instance was terminated: fmi2Reset returns it to Instantiated"
-                     : mask & FMU_B(FMU_STEP) ? "call fmi2SetupExperiment, fmi2EnterInitializationMode and fmi2ExitInitializationMode first"
-                     : (mask & FMU_B(FMU_EVENT)) && state == FMU_CONTINUOUS ? "call fmi2EnterEventMode first"
-                     : (mask & FMU_B(FMU_CONTINUOUS)) && state == FMU_EVENT ? "call fmi2EnterContinuousTimeMode first"
-                     : (mask & running) && !(FMU_B(state) & running) ? "call fmi2SetupExperiment, fmi2EnterInitializationMode and fmi2ExitInitializationMode first"
-                     : mask & FMU_B(FMU_INIT) ? "call fmi2EnterInitializationMode first"
-                                              : "only fmi2Reset returns an instance to Instantiated";
+  const char *start = version == 3 ? "call fmi3EnterInitializationMode and fmi3ExitInitializationMode first"
+                                   : "call fmi2SetupExperiment, fmi2EnterInitializationMode and fmi2ExitInitializationMode first";
+  char hint[160];
+  if (state == FMU_TERMINATED)
+    snprintf(hint, sizeof hint, "the instance was terminated: fmi%dReset returns it to Instantiated", version);
+  else if (mask & FMU_B(FMU_STEP)) snprintf(hint, sizeof hint, "%s", start);
+  else if ((mask & FMU_B(FMU_EVENT)) && state == FMU_CONTINUOUS) snprintf(hint, sizeof hint, "call fmi%dEnterEventMode first", version);
+  else if ((mask & FMU_B(FMU_CONTINUOUS)) && state == FMU_EVENT)
+    snprintf(hint, sizeof hint, "call fmi%dEnterContinuousTimeMode first", version);
+  else if ((mask & running) && !(FMU_B(state) & running)) snprintf(hint, sizeof hint, "%s", start);
+  else if (mask & FMU_B(FMU_INIT)) snprintf(hint, sizeof hint, "call fmi%dEnterInitializationMode first", version);
+  else snprintf(hint, sizeof hint, "only fmi%dReset returns an instance to Instantiated", version);
   snprintf(msg, size, "%s is not allowed in state %s: it is allowed in %s only (%s); nothing was done", call,
-           FMU_STATE_LONG[state], where, hint);
+           names[state], where, hint);
   return 1;
+}
+
+static inline int fmu_refusal(char *msg, size_t size, const char *call, int state, int mask) {
+  return fmu_refusal_v(msg, size, call, state, mask, 2);
 }
 
 /* -- numbers in messages ----------------------------------------------------------------------------- */
@@ -177,11 +192,11 @@ static inline void fmu_seal(char *b, const char magic[8], const char *guid, uint
 
 /* check the envelope of `size` bytes: 0 with the FMI state and the payload's length, or 1 and why not
  * (`expect`: the payload's length the owner needs, 0 for any; `max_state`: the last FMI state it saves) */
-static inline int fmu_unseal(const char *b, size_t size, const char magic[8], const char *guid, size_t expect,
-                             uint32_t max_state, uint32_t *fmi_state, size_t *n, char *msg, size_t msize) {
+static inline int fmu_unseal(const char *call, const char *b, size_t size, const char magic[8], const char *guid,
+                             size_t expect, uint32_t max_state, uint32_t *fmi_state, size_t *n, char *msg, size_t msize) {
   if (!b || size < FMU_HEADER || memcmp(b, magic, 8) != 0) {
-    snprintf(msg, msize, "fmi2DeSerializeFMUstate: the %zu bytes are not a serialized state of this FMU (no %.8s header); "
-             "nothing was done", b ? size : (size_t)0, magic);
+    snprintf(msg, msize, "%s: the %zu bytes are not a serialized state of this FMU (no %.8s header); "
+             "nothing was done", call, b ? size : (size_t)0, magic);
     return 1;
   }
   uint32_t version, fs;
@@ -190,18 +205,18 @@ static inline int fmu_unseal(const char *b, size_t size, const char magic[8], co
   memcpy(&version, b + 8, 4); memcpy(&fs, b + 12, 4); memcpy(&len, b + 16, 8); memcpy(&sum, b + 24, 8);
   memcpy(g, b + 32, FMU_GUID_BYTES);
   if (strcmp(g, guid) != 0) {
-    snprintf(msg, msize, "fmi2DeSerializeFMUstate: the state is of another build (GUID %.64s, this FMU's is %s); nothing "
-             "was done", g, guid);
+    snprintf(msg, msize, "%s: the state is of another build (GUID %.64s, this FMU's is %s); nothing "
+             "was done", call, g, guid);
     return 1;
   }
   if (version != FMU_ENVELOPE_VERSION || fs < FMU_INSTANTIATED || fs > max_state || len != size - FMU_HEADER ||
       (expect && len != expect)) {
-    snprintf(msg, msize, "fmi2DeSerializeFMUstate: the state's header is damaged or truncated (%zu bytes, %llu announced); "
-             "nothing was done", size - FMU_HEADER, (unsigned long long)len);
+    snprintf(msg, msize, "%s: the state's header is damaged or truncated (%zu bytes, %llu announced); "
+             "nothing was done", call, size - FMU_HEADER, (unsigned long long)len);
     return 1;
   }
   if (fmu_checksum(guid, (const unsigned char *)b + FMU_HEADER, (size_t)len, fs) != sum) {
-    snprintf(msg, msize, "fmi2DeSerializeFMUstate: the state's bytes are corrupted (checksum mismatch); nothing was done");
+    snprintf(msg, msize, "%s: the state's bytes are corrupted (checksum mismatch); nothing was done", call);
     return 1;
   }
   *fmi_state = fs;

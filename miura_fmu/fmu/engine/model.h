@@ -1,5 +1,9 @@
 /*
- * What a model implements for the FMI 2.0 layer (fmi2_layer.c), and what the layer offers it.
+ * What a model implements for the FMI layers (fmi2_layer.c, fmi3_layer.c over fmu_core.c), and what
+ * they offer it. A model is written once for both: its types are FMI 2.0's (the same C types as FMI
+ * 3.0's Float64, Int32 and String; statuses have the same numbers), its value references are the
+ * scalar ones of the FMI 2.0 description (the FMI 3.0 layer maps an array to its elements), and its
+ * messages name the call being served (fmu_call) and other calls by fmu_api's prefix.
  *
  * A model is a configuration header (model_config.h: its GUID, LogCategories, capabilities, the
  * numbers of continuous states and event indicators) and one C file with the functions below; the
@@ -34,10 +38,12 @@ void fmu_note(const fmu_t *f, const char *category, const char *fmt, ...);
 int fmu_logs(const fmu_t *f, const char *category);
 void *fmu_alloc(const fmu_t *f, size_t n); /* zeroed; the host's allocateMemory if it gave one */
 void fmu_release(const fmu_t *f, void *p);
-fmi2Type fmu_type(const fmu_t *f);
+int fmu_type(const fmu_t *f); /* 0 Model Exchange, 1 co-simulation (the same in FMI 2.0 and 3.0) */
 int fmu_state(const fmu_t *f); /* FMU_INSTANTIATED, ... (fmi2_common.h) */
 double fmu_time(const fmu_t *f);
 double fmu_stop_time(const fmu_t *f); /* INFINITY without one */
+const char *fmu_call(const fmu_t *f); /* the FMI call being served ("fmi2SetReal", "fmi3SetFloat64", ...) */
+const char *fmu_api(const fmu_t *f);  /* "fmi2" or "fmi3": the prefix of the calls a message names */
 
 /* -- the model's functions ----------------------------------------------------------------------------- */
 model_t *model_new(fmu_t *f);  /* an instance with the start values; NULL when it cannot be made (reported) */

@@ -266,7 +266,7 @@ fmi2Status model_get_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], s
   fmi2Status st = fmi2OK;
   for (size_t i = 0; i < n; ++i) {
     if (vr[i] >= MFE_N_VARS || MFE_VARS[vr[i]].type != 'R') {
-      not_of_type(f, "fmi2GetReal", "Real", vr[i], 1);
+      not_of_type(f, fmu_call(f), "Real", vr[i], 1);
       st = fmi2Error;
     } else if (MFE_VARS[vr[i]].level == L_RATE) {
       rate = 1;
@@ -274,7 +274,7 @@ fmi2Status model_get_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], s
       need = MFE_VARS[vr[i]].level;
     }
   }
-  if (rate && rates(f, m, "fmi2GetReal") != fmi2OK) st = fmi2Error;
+  if (rate && rates(f, m, fmu_call(f)) != fmi2OK) st = fmi2Error;
   if (need > m->fresh && bring(f, m, need)) st = fmi2Error;
   for (size_t i = 0; i < n; ++i)
     v[i] = vr[i] < MFE_N_VARS && MFE_VARS[vr[i]].type == 'R' ? m->s.R[MFE_VARS[vr[i]].slot] : NAN;
@@ -287,7 +287,7 @@ fmi2Status model_get_integer(fmu_t *f, model_t *m, const fmi2ValueReference vr[]
     const mfe_var_t *var = vr[i] < MFE_N_VARS ? &MFE_VARS[vr[i]] : NULL;
     v[i] = 0;
     if (!var || var->type != 'I') {
-      not_of_type(f, "fmi2GetInteger", "Integer", vr[i], 1);
+      not_of_type(f, fmu_call(f), "Integer", vr[i], 1);
       st = fmi2Error;
     } else if (var->kind == K_FOLD) {
       /* co-simulation: the count at the communication point; Model Exchange: at the last event */
@@ -304,7 +304,7 @@ fmi2Status model_get_integer(fmu_t *f, model_t *m, const fmi2ValueReference vr[]
 fmi2Status model_get_boolean(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
   (void)m;
   for (size_t i = 0; i < n; ++i) {
-    not_of_type(f, "fmi2GetBoolean", "Boolean (this FMU has no Boolean variables)", vr[i], 1);
+    not_of_type(f, fmu_call(f), "Boolean (this FMU has no Boolean variables)", vr[i], 1);
     v[i] = 0;
   }
   return n ? fmi2Error : fmi2OK;
@@ -313,7 +313,7 @@ fmi2Status model_get_boolean(fmu_t *f, model_t *m, const fmi2ValueReference vr[]
 fmi2Status model_get_string(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
   (void)m;
   for (size_t i = 0; i < n; ++i) {
-    not_of_type(f, "fmi2GetString", "String (this FMU has no String variables)", vr[i], 1);
+    not_of_type(f, fmu_call(f), "String (this FMU has no String variables)", vr[i], 1);
     v[i] = "";
   }
   return n ? fmi2Error : fmi2OK;
@@ -329,19 +329,22 @@ static int settable(fmu_t *f, const char *call, char typ, fmi2ValueReference vr,
   const mfe_var_t *var = &MFE_VARS[vr];
   if (var->kind == K_OUT || var->kind == K_FOLD || var->kind == K_RATE) {
     fmu_report(f, fmi2Error, "%s: variable `%s` (value reference %u) is an output: it cannot be set%s", call, var->name, vr,
-               var->kind == K_RATE ? " (a derivative of the state: set the state with fmi2SetContinuousStates)" : "");
+               var->kind != K_RATE ? "" : fmu_api(f)[3] == '3'
+               ? " (a derivative of the state: set the state with fmi3SetContinuousStates)"
+               : " (a derivative of the state: set the state with fmi2SetContinuousStates)");
     return 0;
   }
   int st = fmu_state(f);
   if (!var->tunable && (RUNNING(f) || st == FMU_TERMINATED)) {
-    fmu_report(f, fmi2Error, "%s: parameter `%s` is fixed: it can only be set before fmi2ExitInitializationMode (got %s at "
-               "t = %.9g s); value unchanged", call, var->name,
+    fmu_report(f, fmi2Error, "%s: parameter `%s` is fixed: it can only be set before %sExitInitializationMode (got %s at "
+               "t = %.9g s); value unchanged", call, var->name, fmu_api(f),
                typ == 'I' ? (snprintf(b, sizeof b, "%d", (int)value), b) : fmu_repr(b, value), fmu_time(f));
     return 0;
   }
   if (st == FMU_CONTINUOUS) {
     fmu_report(f, fmi2Error, "%s: parameter `%s` cannot be set in Continuous-Time Mode: a tunable parameter is set in Event "
-               "Mode (call fmi2EnterEventMode first; FMI 2.0.4 section 3.2.3); value unchanged", call, var->name);
+               "Mode (call %sEnterEventMode first; %s); value unchanged", call, var->name, fmu_api(f),
+               fmu_api(f)[3] == '3' ? "FMI 3.0.2 section 3.2" : "FMI 2.0.4 section 3.2.3");
     return 0;
   }
   return 1;
@@ -366,22 +369,22 @@ static int set_param(fmu_t *f, model_t *m, int k, double v) {
   const char *name = MFE_VARS[q->vr].name;
   char b[40], b2[40];
   if (!isfinite(v)) {
-    fmu_report(f, fmi2Error, "fmi2SetReal: parameter `%s` = %s is invalid: it must be a finite number; value unchanged", name,
+    fmu_report(f, fmi2Error, "%s: parameter `%s` = %s is invalid: it must be a finite number; value unchanged", fmu_call(f), name,
                fmu_repr(b, v));
     return 0;
   }
   int lo_bad = q->has_lo && (q->lo_open ? v <= q->lo : v < q->lo);
   int hi_bad = q->has_hi && (q->hi_open ? v >= q->hi : v > q->hi);
   if (lo_bad || hi_bad) {
-    fmu_report(f, fmi2Error, "fmi2SetReal: parameter `%s` = %s is invalid: it must be %s; value unchanged", name, fmu_repr(b, v),
+    fmu_report(f, fmi2Error, "%s: parameter `%s` = %s is invalid: it must be %s; value unchanged", fmu_call(f), name, fmu_repr(b, v),
                q->rule);
     return 0;
   }
   double gA = k == MFE_GAMMA_A ? v : MFE_GAMMA_A >= 0 ? param_value(m, MFE_GAMMA_A) : 0.0;
   double gB = k == MFE_GAMMA_B ? v : MFE_GAMMA_B >= 0 ? param_value(m, MFE_GAMMA_B) : 1.0;
   if ((k == MFE_GAMMA_A || k == MFE_GAMMA_B) && !(gA < gB)) {
-    fmu_report(f, fmi2Error, "fmi2SetReal: parameters `gamma_A` = %s and `gamma_B` = %s are invalid: the sector angles must "
-               "satisfy 0 < gamma_A < gamma_B < pi/2 (sheet A has the shorter crease a); value unchanged", fmu_repr(b, gA),
+    fmu_report(f, fmi2Error, "%s: parameters `gamma_A` = %s and `gamma_B` = %s are invalid: the sector angles must "
+               "satisfy 0 < gamma_A < gamma_B < pi/2 (sheet A has the shorter crease a); value unchanged", fmu_call(f), fmu_repr(b, gA),
                fmu_repr(b2, gB));
     return 0;
   }
@@ -390,8 +393,8 @@ static int set_param(fmu_t *f, model_t *m, int k, double v) {
     double limit = k == MFE_START_BELOW ? v : param_value(m, MFE_START_BELOW);
     if (ti >= limit) {
       char b3[40];
-      fmu_report(f, fmi2Error, "fmi2SetReal: parameter `%s` = %s is invalid: the initial angle |theta_init| = %s rad is beyond "
-                 "`%s` = %s rad: it must stay below it (%s); value unchanged", name, fmu_repr(b, v), fmu_repr(b2, ti),
+      fmu_report(f, fmi2Error, "%s: parameter `%s` = %s is invalid: the initial angle |theta_init| = %s rad is beyond "
+                 "`%s` = %s rad: it must stay below it (%s); value unchanged", fmu_call(f), name, fmu_repr(b, v), fmu_repr(b2, ti),
                  MFE_VARS[MFE_PARAMS[MFE_START_BELOW].vr].name, fmu_repr(b3, limit), MFE_START_REASON);
       return 0;
     }
@@ -431,8 +434,8 @@ fmi2Status model_set_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], s
     if (r >= MFE_INPUT_VR0 && r < MFE_INPUT_VR0 + MFE_NU) { /* an input (the common case in a coupled run) */
       if (v[i] == m->s.R[r]) continue;                          /* the value it had: not a change */
       if (!isfinite(v[i])) {
-        fmu_report(f, fmi2Error, "fmi2SetReal: input `%s` = %s is invalid: it must be a finite number (%s); value unchanged "
-                   "(still %s)", MFE_VARS[r].name, fmu_repr(b, v[i]), MFE_VARS[r].unit, fmu_repr(b2, m->s.R[r]));
+        fmu_report(f, fmi2Error, "%s: input `%s` = %s is invalid: it must be a finite number (%s); value unchanged "
+                   "(still %s)", fmu_call(f), MFE_VARS[r].name, fmu_repr(b, v[i]), MFE_VARS[r].unit, fmu_repr(b2, m->s.R[r]));
         st = fmi2Error;
         continue;
       }
@@ -440,14 +443,14 @@ fmi2Status model_set_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], s
       changed(m, L_KIN);
       continue;
     }
-    if (!settable(f, "fmi2SetReal", 'R', r, v[i])) {
+    if (!settable(f, fmu_call(f), 'R', r, v[i])) {
       st = fmi2Error;
       continue;
     }
     if (RUNNING(f) && v[i] == m->s.R[r]) continue;
     const mfe_var_t *var = &MFE_VARS[r];
     int ok = var->kind == K_PARAM ? set_param(f, m, var->index, v[i])
-                                  : set_option(f, m, "fmi2SetReal", var->index, v[i], var->name);
+                                  : set_option(f, m, fmu_call(f), var->index, v[i], var->name);
     if (!ok) st = fmi2Error;
     else if (var->kind == K_SOLVER) m->s.R[r] = v[i];
   }
@@ -457,15 +460,15 @@ fmi2Status model_set_real(fmu_t *f, model_t *m, const fmi2ValueReference vr[], s
 fmi2Status model_set_integer(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
   fmi2Status st = fmi2OK;
   for (size_t i = 0; i < n; ++i) {
-    if (!settable(f, "fmi2SetInteger", 'I', vr[i], v[i])) {
+    if (!settable(f, fmu_call(f), 'I', vr[i], v[i])) {
       st = fmi2Error;
       continue;
     }
     const mfe_var_t *var = &MFE_VARS[vr[i]];
     if (var->kind == K_METHOD) {
       if (v[i] < 0 || v[i] >= MFE_N_METHODS) {
-        fmu_report(f, fmi2Error, "fmi2SetInteger: parameter `solver_method` = %d is invalid: it must be one of %s; value "
-                   "unchanged", v[i], MFE_METHOD_CHOICES);
+        fmu_report(f, fmi2Error, "%s: parameter `solver_method` = %d is invalid: it must be one of %s; value "
+                   "unchanged", fmu_call(f), v[i], MFE_METHOD_CHOICES);
         st = fmi2Error;
       } else if (v[i] != m->s.method) {
         m->s.method = v[i];
@@ -473,7 +476,7 @@ fmi2Status model_set_integer(fmu_t *f, model_t *m, const fmi2ValueReference vr[]
         bind(m);
         if (fmu_state(f) == FMU_STEP) changed(m, L_TOP);
       }
-    } else if (!set_option(f, m, "fmi2SetInteger", MFE_O_MAXSTEPS, v[i], var->name)) {
+    } else if (!set_option(f, m, fmu_call(f), MFE_O_MAXSTEPS, v[i], var->name)) {
       st = fmi2Error;
     }
   }
@@ -482,13 +485,13 @@ fmi2Status model_set_integer(fmu_t *f, model_t *m, const fmi2ValueReference vr[]
 
 fmi2Status model_set_boolean(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
   (void)m; (void)v;
-  for (size_t i = 0; i < n; ++i) not_of_type(f, "fmi2SetBoolean", "Boolean (this FMU has no Boolean variables)", vr[i], 0);
+  for (size_t i = 0; i < n; ++i) not_of_type(f, fmu_call(f), "Boolean (this FMU has no Boolean variables)", vr[i], 0);
   return n ? fmi2Error : fmi2OK;
 }
 
 fmi2Status model_set_string(fmu_t *f, model_t *m, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
   (void)m; (void)v;
-  for (size_t i = 0; i < n; ++i) not_of_type(f, "fmi2SetString", "String (this FMU has no String variables)", vr[i], 0);
+  for (size_t i = 0; i < n; ++i) not_of_type(f, fmu_call(f), "String (this FMU has no String variables)", vr[i], 0);
   return n ? fmi2Error : fmi2OK;
 }
 
@@ -526,7 +529,7 @@ fmi2Status model_do_step(fmu_t *f, model_t *m, double tc, double h, double t1) {
   int st = miura_cosim_step(m->ws, t, t1, restart || t1 >= t_stop ? t1 : t_stop, restart);
   if (st) {
     char buf[512];
-    return fmu_report(f, fmi2Error, "fmi2DoStep from t = %.9g s with h = %.6g s failed: %s; the state is left at t = %.9g s",
+    return fmu_report(f, fmi2Error, "%s from t = %.9g s with h = %.6g s failed: %s; the state is left at t = %.9g s", fmu_call(f),
                       tc, h, step_error(m, st, buf, sizeof buf), t);
   }
   m->s.changed = 0;
@@ -576,7 +579,7 @@ static fmi2Status rates(fmu_t *f, model_t *m, const char *call) {
 }
 
 fmi2Status model_derivatives(fmu_t *f, model_t *m, fmi2Real dx[]) {
-  fmi2Status st = rates(f, m, "fmi2GetDerivatives");
+  fmi2Status st = rates(f, m, fmu_call(f));
   if (st) return st;
   memcpy(dx, m->s.R + MFE_RATE_SLOT0, sizeof(double) * MFE_NX);
   return fmi2OK;
@@ -635,9 +638,9 @@ fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueRef
   for (size_t i = 0; i < nz; ++i) {
     const mfe_var_t *var = z[i] < MFE_N_VARS ? &MFE_VARS[z[i]] : NULL;
     if (!var || (var->kind != K_RATE && var->kind != K_OUT))
-      return fmu_report(f, fmi2Error, "fmi2GetDirectionalDerivative: unknown %s (value reference %u) is not a state "
+      return fmu_report(f, fmi2Error, "%s: unknown %s (value reference %u) is not a state "
                         "derivative or a Real output: this FMU provides the directional derivatives of der(...) and of "
-                        "its Real outputs (ModelStructure/Derivatives and Outputs); nothing was done",
+                        "its Real outputs (ModelStructure/Derivatives and Outputs); nothing was done", fmu_call(f),
                         var ? var->name : "(no such variable)", z[i]);
     if (var->kind == K_RATE) rate_rows = 1;
     else output_rows = 1;
@@ -646,30 +649,30 @@ fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueRef
     const mfe_var_t *var = u[j] < MFE_N_VARS ? &MFE_VARS[u[j]] : NULL;
     int c = var ? state_of(u[j]) : -1;
     if (!var || (c < 0 && var->kind != K_INPUT))
-      return fmu_report(f, fmi2Error, "fmi2GetDirectionalDerivative: known %s (value reference %u) is not a continuous state "
+      return fmu_report(f, fmi2Error, "%s: known %s (value reference %u) is not a continuous state "
                         "or an input: this FMU provides the directional derivatives with respect to the states (theta[i], "
-                        "omega[i], the energy accounts) and the inputs; nothing was done",
+                        "omega[i], the energy accounts) and the inputs; nothing was done", fmu_call(f),
                         var ? var->name : "(no such variable)", u[j]);
     if (c >= 0) m->v[c] += du[j], any_v = 1;
     else w[var->index] += du[j], any_w = 1;
   }
   int i = outside_domain(m->s.x);
   if (i && (any_v || any_w))
-    return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: theta[%d] is outside the model's domain "
-                      "|theta| < pi; retry with a smaller step", fmu_time(f), i);
+    return fmu_report(f, fmi2Discard, "%s at t = %.9g s: theta[%d] is outside the model's domain "
+                      "|theta| < pi; retry with a smaller step", fmu_call(f), fmu_time(f), i);
   if (rate_rows && any_v) { /* dF/dx v: one forward sweep at the last derivatives' state and factor */
-    fmi2Status st = rates(f, m, "fmi2GetDirectionalDerivative"); /* leaves M's factor at x (nothing else factors M) */
+    fmi2Status st = rates(f, m, fmu_call(f)); /* leaves M's factor at x (nothing else factors M) */
     if (st) return st;
     int code = miura_jtimes(m->ws, m->s.x, m->s.p, m->s.u, m->s.R + MFE_RATE_SLOT0, m->v, m->Jv, 1);
     if (code)
-      return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: the Jacobian's product cannot be "
-                        "evaluated at this state: %s", fmu_time(f), status_message(code));
+      return fmu_report(f, fmi2Discard, "%s at t = %.9g s: the Jacobian's product cannot be "
+                        "evaluated at this state: %s", fmu_call(f), fmu_time(f), status_message(code));
   }
   if (((rate_rows && any_w) || output_rows) && (any_v || any_w) && !m->sens_fresh) {
     int code = miura_sensitivity(m->ws, m->s.x, m->s.p, m->s.u, m->s.r, m->Ju, m->Yx, m->Yu, m->Dx);
     if (code)
-      return fmu_report(f, fmi2Discard, "fmi2GetDirectionalDerivative at t = %.9g s: the sensitivities cannot be evaluated "
-                        "at this state: %s", fmu_time(f), status_message(code));
+      return fmu_report(f, fmi2Discard, "%s at t = %.9g s: the sensitivities cannot be evaluated "
+                        "at this state: %s", fmu_call(f), fmu_time(f), status_message(code));
     m->sens_fresh = 1;
   }
   for (size_t r = 0; r < nz; ++r) {

@@ -1,0 +1,191 @@
+/* native_fmi3_host.c: an FMI 3.0 host in plain C (the standard's headers, no Python), used by
+ * tests/test_fmi3_host.py to run the native FMU's FMI 3.0 binary on Linux (dlopen) and Windows (LoadLibraryA;
+ * also under wine).
+ *
+ * usage: native_fmi3_host BINARY TOKEN MODE STOP H VR_TIP VR_FOLD [STATE_VRS DERIVATIVE_VRS]
+ *
+ * MODE "cs": co-simulation, fmi3DoStep of H from 0 to STOP. MODE "euler" / "implicit": Model Exchange with
+ * explicit Euler (x += h f(x)) or a linearly implicit Euler ((I - h J) dx = h f(x), J column by column from
+ * fmi3GetDirectionalDerivative with unit seeds over the elements of STATE_VRS, the derivatives
+ * DERIVATIVE_VRS: comma-separated FMI 3.0 value references, arrays whole), the standard loop (FMI 3.0.2
+ * section 3.3): event indicators, event iterations with fmi3UpdateDiscreteStates, fmi3CompletedIntegratorStep.
+ * VR_TIP: the value reference of tip_x (tip_y is the next); VR_FOLD: fold_through (Int32).
+ * Prints `tip X Y steps N events E fold_max F seconds S`. Exit 0; 1 on a usage or load error; 2 + the
+ * status on a non-OK fmi3 status (printed on stderr). */
+#include <math.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "fmi3Functions.h"
+
+#ifdef _WIN32
+#include <windows.h>
+typedef HMODULE lib_t;
+#define LIB_OPEN(p) LoadLibraryA(p)
+#define LIB_SYM(l, n) ((void *)GetProcAddress((l), (n)))
+#else
+#include <dlfcn.h>
+typedef void *lib_t;
+#define LIB_OPEN(p) dlopen((p), RTLD_NOW | RTLD_LOCAL)
+#define LIB_SYM(l, n) dlsym((l), (n))
+#endif
+
+#define MAXN 256
+
+static double now(void) {
+#ifdef _WIN32
+  LARGE_INTEGER f, c;
+  QueryPerformanceFrequency(&f);
+  QueryPerformanceCounter(&c);
+  return (double)c.QuadPart / (double)f.QuadPart;
+#else
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+#endif
+}
+
+static void logger(fmi3InstanceEnvironment env, fmi3Status st, fmi3String cat, fmi3String msg) {
+  (void)env;
+  if (st != fmi3OK) fprintf(stderr, "%s %d: %s\n", cat, (int)st, msg);
+}
+
+#define SYM(name) fmi3##name##TYPE *name = (fmi3##name##TYPE *)LIB_SYM(lib, "fmi3" #name); \
+  if (!name) { fprintf(stderr, "missing fmi3" #name "\n"); return 1; }
+#define CHECK(call) do { fmi3Status s_ = (call); if (s_ != fmi3OK) { fprintf(stderr, "%s -> %d\n", #call, (int)s_); \
+  return 2 + (int)s_; } } while (0)
+
+static int parse(const char *s, fmi3ValueReference *out) {
+  int n = 0;
+  for (const char *p = s; *p && n < MAXN;) {
+    out[n++] = (fmi3ValueReference)strtoul(p, (char **)&p, 10);
+    if (*p == ',') ++p;
+  }
+  return n;
+}
+
+/* solve A y = b in place (A: n x n, column-major), partial pivoting; 0 on success */
+static int solve(double *A, double *b, int n) {
+  for (int j = 0; j < n; ++j) {
+    int p = j;
+    for (int i = j + 1; i < n; ++i) if (fabs(A[i + j * n]) > fabs(A[p + j * n])) p = i;
+    if (A[p + j * n] == 0.0) return 1;
+    if (p != j) {
+      for (int k = 0; k < n; ++k) { double t = A[j + k * n]; A[j + k * n] = A[p + k * n]; A[p + k * n] = t; }
+      double t = b[j]; b[j] = b[p]; b[p] = t;
+    }
+    for (int i = j + 1; i < n; ++i) {
+      double l = A[i + j * n] / A[j + j * n];
+      for (int k = j; k < n; ++k) A[i + k * n] -= l * A[j + k * n];
+      b[i] -= l * b[j];
+    }
+  }
+  for (int j = n - 1; j >= 0; --j) {
+    for (int k = j + 1; k < n; ++k) b[j] -= A[j + k * n] * b[k];
+    b[j] /= A[j + j * n];
+  }
+  return 0;
+}
+
+int main(int argc, char **argv) {
+  if (argc != 8 && argc != 10) {
+    fprintf(stderr, "usage: %s BINARY TOKEN MODE STOP H VR_TIP VR_FOLD [STATE_VRS DERIVATIVE_VRS]\n", argv[0]);
+    return 1;
+  }
+  lib_t lib = LIB_OPEN(argv[1]);
+  if (!lib) { fprintf(stderr, "cannot load %s\n", argv[1]); return 1; }
+  SYM(InstantiateCoSimulation) SYM(InstantiateModelExchange) SYM(FreeInstance) SYM(EnterInitializationMode)
+  SYM(ExitInitializationMode) SYM(Terminate) SYM(GetFloat64) SYM(GetInt32) SYM(DoStep) SYM(UpdateDiscreteStates)
+  SYM(EnterContinuousTimeMode) SYM(EnterEventMode) SYM(CompletedIntegratorStep) SYM(SetTime) SYM(SetContinuousStates)
+  SYM(GetContinuousStates) SYM(GetContinuousStateDerivatives) SYM(GetEventIndicators) SYM(GetDirectionalDerivative)
+  SYM(GetNumberOfContinuousStates) SYM(GetNumberOfEventIndicators)
+  const char *mode = argv[3];
+  double stop = atof(argv[4]), h = atof(argv[5]);
+  fmi3ValueReference tip[2] = {(fmi3ValueReference)atoi(argv[6]), (fmi3ValueReference)atoi(argv[6]) + 1};
+  fmi3ValueReference fold_vr = (fmi3ValueReference)atoi(argv[7]);
+  long n = (long)llround(stop / h), events = 0;
+  int fold_max = 0;
+  double t0 = now(), tipv[2];
+  fmi3Int32 fold = 0;
+  if (!strcmp(mode, "cs")) {
+    fmi3Instance c = InstantiateCoSimulation("cs", argv[2], "", false, false, false, false, NULL, 0, NULL, logger, NULL);
+    if (!c) { fprintf(stderr, "fmi3InstantiateCoSimulation failed\n"); return 1; }
+    CHECK(EnterInitializationMode(c, false, 0.0, 0.0, true, stop));
+    CHECK(ExitInitializationMode(c));
+    double t = 0.0;
+    for (long k = 0; k < n; ++k) {
+      bool ev, term, early;
+      double last;
+      CHECK(DoStep(c, t, h, true, &ev, &term, &early, &last));
+      t = last;
+      CHECK(GetInt32(c, &fold_vr, 1, &fold, 1));
+      if (fold > fold_max) fold_max = fold;
+    }
+    CHECK(GetFloat64(c, tip, 2, tipv, 2));
+    CHECK(Terminate(c));
+    FreeInstance(c);
+  } else {
+    int implicit = !strcmp(mode, "implicit");
+    fmi3Instance c = InstantiateModelExchange("me", argv[2], "", false, false, NULL, logger);
+    if (!c) { fprintf(stderr, "fmi3InstantiateModelExchange failed\n"); return 1; }
+    size_t nx = 0, nz = 0;
+    CHECK(GetNumberOfContinuousStates(c, &nx));
+    CHECK(GetNumberOfEventIndicators(c, &nz));
+    if (nx < 1 || nx > MAXN || nz > 4 * MAXN) { fprintf(stderr, "nx = %zu, nz = %zu out of range\n", nx, nz); return 1; }
+    fmi3ValueReference xs[MAXN], ds[MAXN];
+    int nxv = argc == 10 ? parse(argv[8], xs) : 0, ndv = argc == 10 ? parse(argv[9], ds) : 0;
+    if (implicit && (nxv < 1 || ndv < 1)) { fprintf(stderr, "implicit needs STATE_VRS and DERIVATIVE_VRS\n"); return 1; }
+    static double x[MAXN], dx[MAXN], J[MAXN * MAXN], seed[MAXN], col[MAXN], z[4 * MAXN], z_prev[4 * MAXN];
+    CHECK(EnterInitializationMode(c, false, 0.0, 0.0, true, stop));
+    CHECK(ExitInitializationMode(c));
+    bool more, term, nominals, values, next_defined;
+    double next;
+    do CHECK(UpdateDiscreteStates(c, &more, &term, &nominals, &values, &next_defined, &next)); while (more);
+    CHECK(EnterContinuousTimeMode(c));
+    CHECK(GetContinuousStates(c, x, nx));
+    CHECK(GetEventIndicators(c, z, nz));
+    memcpy(z_prev, z, sizeof(double) * nz);
+    for (long k = 0; k < n; ++k) {
+      CHECK(GetContinuousStateDerivatives(c, dx, nx));
+      if (implicit) { /* (I - h J) s = h f(x), J from unit seeds over the states' elements */
+        for (size_t j = 0; j < nx; ++j) {
+          memset(seed, 0, sizeof(double) * nx);
+          seed[j] = 1.0;
+          CHECK(GetDirectionalDerivative(c, ds, (size_t)ndv, xs, (size_t)nxv, seed, nx, col, nx));
+          for (size_t i = 0; i < nx; ++i) J[i + j * nx] = (i == j) - h * col[i];
+        }
+        for (size_t i = 0; i < nx; ++i) dx[i] *= h;
+        if (solve(J, dx, (int)nx)) { fprintf(stderr, "singular iteration matrix\n"); return 1; }
+        for (size_t i = 0; i < nx; ++i) x[i] += dx[i];
+      } else {
+        for (size_t i = 0; i < nx; ++i) x[i] += h * dx[i];
+      }
+      CHECK(SetTime(c, (k + 1) * h));
+      CHECK(SetContinuousStates(c, x, nx));
+      CHECK(GetEventIndicators(c, z, nz));
+      int crossed = 0;
+      for (size_t i = 0; i < nz; ++i) crossed |= (z[i] > 0) != (z_prev[i] > 0);
+      bool enter = false;
+      CHECK(CompletedIntegratorStep(c, true, &enter, &term));
+      if (crossed || enter) {
+        ++events;
+        CHECK(EnterEventMode(c));
+        do CHECK(UpdateDiscreteStates(c, &more, &term, &nominals, &values, &next_defined, &next)); while (more);
+        CHECK(EnterContinuousTimeMode(c));
+        if (values) CHECK(GetContinuousStates(c, x, nx));
+        CHECK(GetInt32(c, &fold_vr, 1, &fold, 1));
+        if (fold > fold_max) fold_max = fold;
+      }
+      memcpy(z_prev, z, sizeof(double) * nz);
+    }
+    CHECK(GetFloat64(c, tip, 2, tipv, 2));
+    CHECK(Terminate(c));
+    FreeInstance(c);
+  }
+  printf("tip %.17g %.17g steps %ld events %ld fold_max %d seconds %.6f\n", tipv[0], tipv[1], n, events, fold_max,
+         now() - t0);
+  return 0;
+}
