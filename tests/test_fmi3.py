@@ -47,8 +47,9 @@ class Log:
         return self.messages[-1][2] if self.messages else ""
 
 
-def open_fmu(path: Path, kind: str, folder: Path):
-    """An instantiated FMPy FMU3Model / FMU3Slave of `path`, with its log, and the description."""
+def open_fmu(path: Path, kind: str, folder: Path, **options):
+    """An instantiated FMPy FMU3Model / FMU3Slave of `path` (`options`: fmi3InstantiateCoSimulation's, as FMPy
+    takes them), with its log, and the description."""
     from fmpy import extract, read_model_description
     from fmpy.fmi3 import FMU3Model, FMU3Slave
 
@@ -57,7 +58,7 @@ def open_fmu(path: Path, kind: str, folder: Path):
     cls = FMU3Model if kind == "ME" else FMU3Slave
     fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="tube")
     log = Log()
-    fmu.instantiate(logMessage=log)
+    fmu.instantiate(logMessage=log, **options)
     return fmu, log, md
 
 
@@ -251,3 +252,41 @@ def test_fmu_state_serialized_in_one_process_continues_bit_for_bit_in_another(fm
     assert eval(out.strip().splitlines()[-1]) == here  # repr of doubles: bit for bit
     fmu.terminate()
     fmu.freeInstance()
+
+
+def test_early_return_at_the_fold_through_and_the_run_after_it_unchanged(fmus):
+    """With earlyReturnAllowed, fmi3DoStep returns at the first root of a fold- or snap-through indicator inside
+    the step (lastSuccessfulTime there), within 1e-9 s of the in-process event time of the FMU's method; the master
+    goes on from there, and its values on the 1 ms grid equal those of the run without early return."""
+    from fmpy import read_model_description
+
+    from miura_fmu.scenes import load_scene
+    from miura_fmu.simulate import simulate
+
+    md = read_model_description(str(fmus.fmi3))
+    assert md.coSimulation.mightReturnEarlyFromDoStep
+    v = vrs(md)
+
+    def run(early: bool):
+        fmu, log, _ = open_fmu(fmus.fmi3, "CS", fmus.folder, earlyReturnAllowed=early)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        t, k, grid, returns = 0.0, 0, [], []
+        while k < 300:
+            _, _, early_return, t = fmu.doStep(t, (k + 1) * 1e-3 - t)
+            if early_return:
+                returns.append((t, fmu.getInt32([v["fold_through"]])[0]))
+            else:
+                k += 1
+                grid.append(fmu.getFloat64([v["tip_x"], v["tip_y"], v["theta"]], 14))
+        fmu.terminate()
+        fmu.freeInstance()
+        return np.array(grid), returns
+
+    plain, none = run(False)
+    grid, returns = run(True)
+    scene = load_scene("paper-nominal")
+    event = next(e for e in simulate(scene, options=scene.fmu_solver).events if e["kind"] == "fold_through")
+    assert none == [] and len(returns) == 2  # half-cell 1 folds through and back within 0.3 s
+    assert abs(returns[0][0] - event["time"]) <= 1e-9 and returns[0][1] == 1 and returns[1][1] == 0
+    assert np.max(np.abs(grid - plain)) <= 1e-9

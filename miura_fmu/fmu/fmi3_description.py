@@ -159,7 +159,7 @@ def fmi3_model_description(xml2: bytes, table, guid: str) -> bytes:
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
         "canGetAndSetFMUState": "true", "canSerializeFMUState": "true", "canHandleVariableCommunicationStepSize": "true",
-        "hasEventMode": "false", "mightReturnEarlyFromDoStep": "false", "canReturnEarlyAfterIntermediateUpdate": "false",
+        "hasEventMode": "false", "mightReturnEarlyFromDoStep": "true", "canReturnEarlyAfterIntermediateUpdate": "false",
         "providesIntermediateUpdate": "false", "providesDirectionalDerivatives": "false",
         "providesAdjointDerivatives": "false"})
     root.append(root2.find("UnitDefinitions"))

@@ -430,10 +430,17 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 tc, fmi3Float64 h, fmi3Boolean
   *lastSuccessfulTime = f->t;
   double t1;
   if (fmu_core_step_check(f, tc, h, &t1)) return fmi3Error;
+  f->returned_at = NAN;
   fmi2Status st = model_do_step(f, f->m, tc, h, t1);
   if (st <= fmi2Warning) {
-    fmu_set_time(f, t1);
-    *lastSuccessfulTime = t1;
+    int early = f->early_return && isfinite(f->returned_at) && f->returned_at < t1;
+    double t_end = early ? f->returned_at : t1;
+    fmu_set_time(f, t_end);
+    *lastSuccessfulTime = t_end;
+    *earlyReturn = early;
+    if (early)
+      fmu_note(f, "logEvents", "fmi3DoStep from t = %.9g s returned early at t = %.17g s (an event), before the step's end "
+               "%.9g s", tc, t_end, t1);
   }
   return (fmi3Status)st;
 }

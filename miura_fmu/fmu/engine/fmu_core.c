@@ -81,6 +81,8 @@ double fmu_time(const fmu_t *f) { return f->t; }
 double fmu_stop_time(const fmu_t *f) { return f->t_stop; }
 const char *fmu_call(const fmu_t *f) { return f->call ? f->call : "?"; }
 const char *fmu_api(const fmu_t *f) { return f->version == 3 ? "fmi3" : "fmi2"; }
+int fmu_early_return_allowed(const fmu_t *f) { return f->early_return; }
+void fmu_return_early(fmu_t *f, double t) { f->returned_at = t; }
 
 /* -- instances --------------------------------------------------------------------------------------------- */
 fmu_t *fmu_core_new(const fmu_t *probe) {

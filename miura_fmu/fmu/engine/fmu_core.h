@@ -32,6 +32,7 @@ struct fmu {
   unsigned categories; /* the LogCategories switched on (bit i: category i of MODEL_CATEGORY_NAMES) */
   int quiet;           /* the master switched the error messages off */
   int early_return;    /* FMI 3.0 co-simulation: earlyReturnAllowed */
+  double returned_at;  /* the time a step returned early at (fmu_return_early), NAN if it did not */
   double t, t0, t_stop, t_tol, snap_lo, snap_hi;
   fmu_handle_t *states;
   model_t *m;

@@ -44,6 +44,10 @@ double fmu_time(const fmu_t *f);
 double fmu_stop_time(const fmu_t *f); /* INFINITY without one */
 const char *fmu_call(const fmu_t *f); /* the FMI call being served ("fmi2SetReal", "fmi3SetFloat64", ...) */
 const char *fmu_api(const fmu_t *f);  /* "fmi2" or "fmi3": the prefix of the calls a message names */
+/* FMI 3.0 co-simulation with earlyReturnAllowed: model_do_step may end the step at an event before t1, and
+ * says at which time with fmu_return_early (the layer then reports earlyReturn and lastSuccessfulTime) */
+int fmu_early_return_allowed(const fmu_t *f);
+void fmu_return_early(fmu_t *f, double t);
 
 /* -- the model's functions ----------------------------------------------------------------------------- */
 model_t *model_new(fmu_t *f);  /* an instance with the start values; NULL when it cannot be made (reported) */

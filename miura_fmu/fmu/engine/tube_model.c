@@ -521,12 +521,87 @@ static void log_events(fmu_t *f, model_t *m, double t0, double t1) {
   memcpy(m->events, now, sizeof now);
 }
 
+/*
+ * Early return (FMI 3.0 co-simulation with earlyReturnAllowed): when a fold- or snap-through indicator
+ * (|theta_i| - pi/2, theta_i) changes sign over the step, the step ends at its first root instead. The root
+ * is found on the same solution: every trial restores the workspace to the step's start and steps to the
+ * trial time, which, for the adaptive methods, takes the same steps (they stop at the cap, not at the
+ * trial time) and reads x there from their dense output; so the run that goes on from the event equals the
+ * run without early return (RK4 divides its step at the trial time instead). The step ends on the far side
+ * of the root (the Illinois bracket's end where the sign has changed), so the next step starts past it.
+ */
+static double indicator(const double *x, int k) {
+  return k < MFE_NDOF ? fabs(x[k]) - HALF_PI : x[k - MFE_NDOF];
+}
+
+static int early_trial(model_t *m, const double *carry0, const double *x0, double t, double s, double cap, int restart) {
+  miura_carry_set(m->ws, carry0);
+  memcpy(m->s.x, x0, sizeof(double) * MFE_NX);
+  return miura_cosim_step(m->ws, t, s, cap, restart);
+}
+
+/* after a step t -> t1 that succeeded: the time of the first indicator root in (t, t1), the state left there;
+ * t1 if there is none (the state left at t1); a negative value if a trial failed */
+static double early_root(model_t *m, const double *carry0, const double *x0, double t, double t1, double cap, int restart) {
+  static __thread double carry1[MFE_NCARRY];
+  double x1[MFE_NX], best = t1;
+  memcpy(x1, m->s.x, sizeof x1);
+  miura_carry_get(m->ws, carry1);
+  for (int k = 0; k < 2 * MFE_NDOF; ++k) {
+    double ga = indicator(x0, k), gb = indicator(x1, k);
+    if ((ga > 0) == (gb > 0)) continue;
+    double sa = t, sb = best;
+    if (best < t1) { /* the bracket ends at the earlier root found so far */
+      if (early_trial(m, carry0, x0, t, sb, cap, restart)) return -1.0;
+      gb = indicator(m->s.x, k);
+      if ((ga > 0) == (gb > 0)) continue;
+    }
+    int side = 0;
+    for (int it = 0; it < 200 && sb - sa > 1e-13 * fmax(1.0, fabs(sb)); ++it) {
+      double s = sb - gb * (sb - sa) / (gb - ga);
+      if (!(s > sa && s < sb)) s = 0.5 * (sa + sb);
+      if (!(s > sa && s < sb)) break;
+      if (early_trial(m, carry0, x0, t, s, cap, restart)) return -1.0;
+      double g = indicator(m->s.x, k);
+      if ((g > 0) == (ga > 0)) { sa = s; ga = g; if (side == -1) gb *= 0.5; side = -1; }
+      else { sb = s; gb = g; if (side == 1) ga *= 0.5; side = 1; }
+    }
+    best = sb;
+  }
+  if (best < t1) {
+    if (early_trial(m, carry0, x0, t, best, cap, restart)) return -1.0;
+  } else {
+    miura_carry_set(m->ws, carry1);
+    memcpy(m->s.x, x1, sizeof x1);
+  }
+  return best;
+}
+
 fmi2Status model_do_step(fmu_t *f, model_t *m, double tc, double h, double t1) {
   double t = fmu_time(f), t_stop = fmu_stop_time(f);
   int restart = m->s.changed;
   /* steps may run past t1 up to stopTime; after a change the step stops at t1 (a master that changed
    * something may well change it again) */
-  int st = miura_cosim_step(m->ws, t, t1, restart || t1 >= t_stop ? t1 : t_stop, restart);
+  double cap = restart || t1 >= t_stop ? t1 : t_stop;
+  int early = fmu_early_return_allowed(f);
+  static __thread double carry0[MFE_NCARRY];
+  double x0[MFE_NX];
+  if (early) {
+    miura_carry_get(m->ws, carry0);
+    memcpy(x0, m->s.x, sizeof x0);
+  }
+  int st = miura_cosim_step(m->ws, t, t1, cap, restart);
+  if (!st && early) {
+    double t_end = early_root(m, carry0, x0, t, t1, cap, restart);
+    if (t_end < 0) { /* a trial failed where the whole step did not: go on from the whole step */
+      early_trial(m, carry0, x0, t, t1, cap, restart);
+      t_end = t1;
+    }
+    if (t_end < t1) {
+      fmu_return_early(f, t_end);
+      t1 = t_end;
+    }
+  }
   if (st) {
     char buf[512];
     return fmu_report(f, fmi2Error, "%s from t = %.9g s with h = %.6g s failed: %s; the state is left at t = %.9g s", fmu_call(f),
