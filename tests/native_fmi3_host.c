@@ -4,13 +4,16 @@
  *
  * usage: native_fmi3_host BINARY TOKEN MODE STOP H VR_TIP VR_FOLD [STATE_VRS DERIVATIVE_VRS]
  *
- * MODE "cs": co-simulation, fmi3DoStep of H from 0 to STOP. MODE "euler" / "implicit": Model Exchange with
+ * MODE "cs": co-simulation, fmi3DoStep of H from 0 to STOP; "cs-events": the same with earlyReturnAllowed (after an
+ * early return the next step goes to the next point of the grid of H) and an intermediate-update callback that
+ * counts its calls and checks that they come in time order inside the step. MODE "euler" / "implicit": Model Exchange with
  * explicit Euler (x += h f(x)) or a linearly implicit Euler ((I - h J) dx = h f(x), J column by column from
  * fmi3GetDirectionalDerivative with unit seeds over the elements of STATE_VRS, the derivatives
  * DERIVATIVE_VRS: comma-separated FMI 3.0 value references, arrays whole), the standard loop (FMI 3.0.2
  * section 3.3): event indicators, event iterations with fmi3UpdateDiscreteStates, fmi3CompletedIntegratorStep.
  * VR_TIP: the value reference of tip_x (tip_y is the next); VR_FOLD: fold_through (Int32).
- * Prints `tip X Y steps N events E fold_max F seconds S`. Exit 0; 1 on a usage or load error; 2 + the
+ * Prints `tip X Y steps N events E fold_max F seconds S` (cs-events: events are the early returns, then
+ * `first_return T updates U`). Exit 0; 1 on a usage or load error; 2 + the
  * status on a non-OK fmi3 status (printed on stderr). */
 #include <math.h>
 #include <stdbool.h>
@@ -34,6 +37,18 @@ typedef void *lib_t;
 #endif
 
 #define MAXN 256
+
+/* the intermediate updates (cs-events): how many, and whether each came inside the step in time order */
+static long n_updates = 0, bad_updates = 0;
+static double step_from = 0.0, step_to = 0.0, last_update = -1.0;
+static void on_update(fmi3InstanceEnvironment env, fmi3Float64 t, fmi3Boolean set_requested, fmi3Boolean get_allowed,
+                      fmi3Boolean finished, fmi3Boolean can_return_early, fmi3Boolean *early, fmi3Float64 *early_time) {
+  (void)env; (void)set_requested; (void)can_return_early; (void)early_time;
+  ++n_updates;
+  if (!(t > step_from && t <= step_to && t > last_update && get_allowed && finished)) ++bad_updates;
+  last_update = t;
+  *early = false;
+}
 
 static double now(void) {
 #ifdef _WIN32
@@ -110,20 +125,32 @@ int main(int argc, char **argv) {
   int fold_max = 0;
   double t0 = now(), tipv[2];
   fmi3Int32 fold = 0;
-  if (!strcmp(mode, "cs")) {
-    fmi3Instance c = InstantiateCoSimulation("cs", argv[2], "", false, false, false, false, NULL, 0, NULL, logger, NULL);
+  double first_return = -1.0;
+  if (!strncmp(mode, "cs", 2)) {
+    int events_mode = !strcmp(mode, "cs-events");
+    fmi3Instance c = InstantiateCoSimulation("cs", argv[2], "", false, false, false, events_mode, NULL, 0, NULL, logger,
+                                             events_mode ? on_update : NULL);
     if (!c) { fprintf(stderr, "fmi3InstantiateCoSimulation failed\n"); return 1; }
     CHECK(EnterInitializationMode(c, false, 0.0, 0.0, true, stop));
     CHECK(ExitInitializationMode(c));
     double t = 0.0;
-    for (long k = 0; k < n; ++k) {
+    for (long k = 0; k < n;) {
       bool ev, term, early;
-      double last;
-      CHECK(DoStep(c, t, h, true, &ev, &term, &early, &last));
+      double last, target = (double)(k + 1) * h;
+      step_from = t;
+      step_to = target;
+      CHECK(DoStep(c, t, target - t, true, &ev, &term, &early, &last));
       t = last;
+      if (early) {
+        if (!(last > step_from && last < target)) { fprintf(stderr, "early return at %.17g outside the step\n", last); return 1; }
+        if (events++ == 0) first_return = last;
+      } else {
+        ++k;
+      }
       CHECK(GetInt32(c, &fold_vr, 1, &fold, 1));
       if (fold > fold_max) fold_max = fold;
     }
+    if (bad_updates) { fprintf(stderr, "%ld intermediate updates out of order or outside their step\n", bad_updates); return 1; }
     CHECK(GetFloat64(c, tip, 2, tipv, 2));
     CHECK(Terminate(c));
     FreeInstance(c);
@@ -185,7 +212,9 @@ int main(int argc, char **argv) {
     CHECK(Terminate(c));
     FreeInstance(c);
   }
-  printf("tip %.17g %.17g steps %ld events %ld fold_max %d seconds %.6f\n", tipv[0], tipv[1], n, events, fold_max,
+  printf("tip %.17g %.17g steps %ld events %ld fold_max %d seconds %.6f", tipv[0], tipv[1], n, events, fold_max,
          now() - t0);
+  if (!strcmp(mode, "cs-events")) printf(" first_return %.17g updates %ld", first_return, n_updates);
+  printf("\n");
   return 0;
 }

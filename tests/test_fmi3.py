@@ -290,3 +290,54 @@ def test_early_return_at_the_fold_through_and_the_run_after_it_unchanged(fmus):
     assert none == [] and len(returns) == 2  # half-cell 1 folds through and back within 0.3 s
     assert abs(returns[0][0] - event["time"]) <= 1e-9 and returns[0][1] == 1 and returns[1][1] == 0
     assert np.max(np.abs(grid - plain)) <= 1e-9
+
+
+def test_intermediate_updates_at_every_internal_step_with_the_dense_output_there(fmus):
+    """With an intermediate-update callback, fmi3DoStep calls it at the end of every accepted step of the
+    integrator (in time order, inside the communication step), and theta read there is the in-process run's
+    (the same method, the same steps) at that time; setting or stepping there is refused."""
+    import dataclasses
+
+    from fmpy import read_model_description
+
+    from casadi_model.codegen import build_library
+    from miura_fmu.runtime import CompiledModel
+    from miura_fmu.scenes import load_scene
+    from miura_fmu.simulate import initial_state
+
+    md = read_model_description(str(fmus.fmi3))
+    assert md.coSimulation.providesIntermediateUpdate
+    v = vrs(md)
+    seen, refused = [], []
+    fmu = None
+
+    def update(env, t, set_requested, get_allowed, finished, can_return_early, early_requested, early_time):
+        seen.append((t, fmu.getFloat64([v["theta"]], 12)))
+        if len(seen) == 1:
+            refused.append(status(fmu, "fmi3SetFloat64", (ctypes.c_uint32 * 1)(v["k"]), ctypes.c_size_t(1),
+                                  (ctypes.c_double * 1)(0.01), ctypes.c_size_t(1)))
+
+    fmu, log, _ = open_fmu(fmus.fmi3, "CS", fmus.folder, intermediateUpdate=update)
+    fmu.enterInitializationMode(stopTime=0.3)
+    fmu.exitInitializationMode()
+    t, bounds = 0.0, []
+    for k in range(300):
+        n = len(seen)
+        fmu.doStep(t, (k + 1) * 1e-3 - t)
+        bounds.append((t, (k + 1) * 1e-3, seen[n:]))
+        t = (k + 1) * 1e-3
+    fmu.terminate()
+    fmu.freeInstance()
+    assert refused == [ERROR] and "Intermediate Update Mode" in next(m for m in log.messages if m[0] == ERROR)[2]
+    assert all(a < s[0] <= b for a, b, within in bounds for s in within)  # each update inside its step
+    times = np.array([s[0] for s in seen])
+    assert np.all(np.diff(times) > 0) and times[-1] == 0.3
+    scene = load_scene("paper-nominal").with_overrides({"t_end": 0.3})
+    model = CompiledModel.load(build_library(scene.params.N, scene.effects, jacobian=True))
+    inst = model.instance()
+    X, _, st, _ = inst.simulate(np.array([0.0, *times]), initial_state(scene, model),
+                                np.array(scene.params.values_for(model.param_names)), np.zeros(1),
+                                dataclasses.replace(scene.fmu_solver, dense=True))
+    assert st == 0 and len(seen) == inst.stats()["accepted_steps"]
+    theta = np.array([s[1] for s in seen])
+    assert np.max(np.abs(theta - X[1:, :12])) <= 1e-12

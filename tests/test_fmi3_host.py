@@ -67,6 +67,26 @@ def test_c_host_cosimulation_equals_fmpy(fmu3, host):
     assert out["tip"] == (r["tip_x"][-1], r["tip_y"][-1]) and out["fold_max"] == 1
 
 
+def test_c_host_early_return_and_intermediate_updates(fmu3, host):
+    """earlyReturnAllowed and an intermediate-update callback in a C host: the first early return at the in-process
+    fold-through time (1e-9 s), one update per accepted step of the in-process run of the same method, and the tip at
+    the end equal to the run without them."""
+    from miura_fmu.scenes import load_scene
+    from miura_fmu.simulate import simulate
+
+    so = str(fmu3.folder / "binaries/x86_64-linux/MiuraTube.so")
+    out = run([str(host), *command(fmu3, so, "cs-events", 0.3, 1e-3)])
+    plain = run([str(host), *command(fmu3, so, "cs", 0.3, 1e-3)])
+    scene = load_scene("paper-nominal").with_overrides({"t_end": 0.3})
+    ref = simulate(scene, options=scene.fmu_solver)
+    event = next(e for e in ref.events if e["kind"] == "fold_through")
+    print(f"FMI 3.0 C host: first early return {out['first_return']!r} s (in-process {event['time']!r} s), "
+          f"{out['events']:.0f} early returns, {out['updates']:.0f} intermediate updates")
+    assert abs(out["first_return"] - event["time"]) <= 1e-9 and out["events"] == 2
+    assert out["updates"] == ref.stats["accepted_steps"]
+    assert abs(out["tip"][0] - plain["tip"][0]) <= 1e-9 and abs(out["tip"][1] - plain["tip"][1]) <= 1e-9
+
+
 @pytest.mark.parametrize("mode,h,tol", [("euler", 1e-4, 1e-4), ("implicit", 1e-3, 1e-3)])
 def test_c_host_model_exchange(fmu3, host, mode, h, tol):
     out = run([str(host), *command(fmu3, str(fmu3.folder / "binaries/x86_64-linux/MiuraTube.so"), mode, 1.0, h)])

@@ -160,7 +160,7 @@ def fmi3_model_description(xml2: bytes, table, guid: str) -> bytes:
         "modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
         "canGetAndSetFMUState": "true", "canSerializeFMUState": "true", "canHandleVariableCommunicationStepSize": "true",
         "hasEventMode": "false", "mightReturnEarlyFromDoStep": "true", "canReturnEarlyAfterIntermediateUpdate": "false",
-        "providesIntermediateUpdate": "false", "providesDirectionalDerivatives": "false",
+        "providesIntermediateUpdate": "true", "providesDirectionalDerivatives": "false",
         "providesAdjointDerivatives": "false"})
     root.append(root2.find("UnitDefinitions"))
     cats = ET.SubElement(root, "LogCategories")
@@ -182,6 +182,8 @@ def fmi3_model_description(xml2: bytes, table, guid: str) -> bytes:
                     attrs[key] = typed[key]
             if "start" in typed:
                 attrs["start"] = " ".join(_attrs(sv_of[e.vr])["start"] for e in v.elements)
+            if v.causality == "output" and v.type == "Float64":  # readable in the intermediate-update callback
+                attrs["intermediateUpdate"] = "true"
             if "derivative" in typed:
                 state_vr = index_vr[int(typed["derivative"])]
                 attrs["derivative"] = str(var_of[state_vr].vr)

@@ -45,6 +45,21 @@ static void emit(const fmu_t *f, int status, const char *category, const char *m
   ((fmi3LogMessageCallback)f->logger)(f->env, (fmi3Status)status, category, msg);
 }
 
+/* the host's intermediate update at an internal step's end t: the values there may be read (Intermediate
+ * Update Mode, FMI 3.0.2 section 4.2.2); nothing may be set, and the step cannot return early there
+ * (canReturnEarlyAfterIntermediateUpdate is false) */
+static void update(fmu_t *f, double t) {
+  fmi3Boolean early = fmi3False;
+  fmi3Float64 early_time = t;
+  ((fmi3IntermediateUpdateCallback)f->intermediate_update)(f->env, t, fmi3False, fmi3True, fmi3True, fmi3False, &early,
+                                                           &early_time);
+}
+
+/* inside the host's intermediate-update callback only getters are allowed */
+#define NOT_IN_UPDATE() do { if (f->in_update) REPORT("%s: not allowed in Intermediate Update Mode (inside the "\
+  "intermediate-update callback the values can be read, nothing can be set or stepped); nothing was done", f->call); \
+  } while (0)
+
 #define INSTANCE(c, name) fmu_t *f = (fmu_t *)(c); if (!f) return fmi3Error; f->call = name
 #define GUARD(mask) do { if (fmu_core_refused(f, mask)) return fmi3Error; } while (0)
 #define ONLY(want) do { if (f->type != (want)) return (fmi3Status)fmu_report(f, fmi2Error, "%s: not allowed in a %s " \
@@ -103,6 +118,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
   if (f) {
     f->early_return = earlyReturnAllowed;
     f->intermediate_update = (const void *)intermediateUpdate;
+    f->update = update;
   }
   return f;
 }
@@ -132,6 +148,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDef, fmi3F
                                        fmi3Boolean stopDef, fmi3Float64 t1) {
   (void)tolDef; (void)tol; /* the tolerance is the model's parameter `tolerance` (co-simulation) or the host's (Model Exchange) */
   INSTANCE(c, "fmi3EnterInitializationMode");
+  NOT_IN_UPDATE();
   GUARD(FMU_B(FMU_INSTANTIATED));
   if (fmu_core_experiment(f, t0, stopDef, t1)) return fmi3Error;
   f->state = FMU_INIT;
@@ -140,6 +157,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDef, fmi3F
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
   INSTANCE(c, "fmi3ExitInitializationMode");
+  NOT_IN_UPDATE();
   GUARD(FMU_B(FMU_INIT));
   fmu_set_time(f, f->t0);
   fmi2Status st = model_exit_initialization(f, f->m);
@@ -160,6 +178,7 @@ fmi3Status fmi3EnterEventMode(fmi3Instance c) {
 
 fmi3Status fmi3Terminate(fmi3Instance c) {
   INSTANCE(c, "fmi3Terminate");
+  NOT_IN_UPDATE();
   GUARD(RUNNING);
   f->state = FMU_TERMINATED;
   return fmi3OK;
@@ -167,6 +186,7 @@ fmi3Status fmi3Terminate(fmi3Instance c) {
 
 fmi3Status fmi3Reset(fmi3Instance c) {
   INSTANCE(c, "fmi3Reset");
+  NOT_IN_UPDATE();
   fmu_core_reset(f);
   return fmi3OK;
 }
@@ -257,6 +277,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 v[], size_t nValues) {
   INSTANCE(c, "fmi3SetFloat64");
+  NOT_IN_UPDATE();
   GUARD(SETTABLE);
   if (variables(f, vr, n, 'R', "Float64", nValues, 1)) return fmi3Error;
   if (nValues && !v) REPORT("%s: nValues = %zu but values is NULL; nothing was done", f->call, nValues);
@@ -293,6 +314,7 @@ fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
 
 fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Int32 v[], size_t nValues) {
   INSTANCE(c, "fmi3SetInt32");
+  NOT_IN_UPDATE();
   GUARD(SETTABLE_DISCRETE);
   if (variables(f, vr, n, 'I', "Int32", nValues, 1)) return fmi3Error;
   if (nValues && !v) REPORT("%s: nValues = %zu but values is NULL; nothing was done", f->call, nValues);
@@ -420,6 +442,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 tc, fmi3Float64 h, fmi3Boolean
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
   (void)noSetPrior;
   INSTANCE(c, "fmi3DoStep");
+  NOT_IN_UPDATE();
   ONLY(CS);
   GUARD(FMU_B(FMU_STEP));
   if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
@@ -670,16 +693,19 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference z[]
 /* -- FMU states ------------------------------------------------------------------------------------------ */
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *s) {
   INSTANCE(c, "fmi3GetFMUState");
+  NOT_IN_UPDATE();
   return (fmi3Status)fmu_core_get_state(f, s);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState s) {
   INSTANCE(c, "fmi3SetFMUState");
+  NOT_IN_UPDATE();
   return (fmi3Status)fmu_core_set_state(f, s);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *s) {
   INSTANCE(c, "fmi3FreeFMUState");
+  NOT_IN_UPDATE();
   return (fmi3Status)fmu_core_free_state(f, s);
 }
 
@@ -695,5 +721,6 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState s, fmi3Byte b[], s
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte b[], size_t size, fmi3FMUState *s) {
   INSTANCE(c, "fmi3DeserializeFMUState");
+  NOT_IN_UPDATE();
   return (fmi3Status)fmu_core_deserialize(f, (const char *)b, size, s);
 }

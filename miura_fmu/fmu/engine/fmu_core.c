@@ -83,6 +83,15 @@ const char *fmu_call(const fmu_t *f) { return f->call ? f->call : "?"; }
 const char *fmu_api(const fmu_t *f) { return f->version == 3 ? "fmi3" : "fmi2"; }
 int fmu_early_return_allowed(const fmu_t *f) { return f->early_return; }
 void fmu_return_early(fmu_t *f, double t) { f->returned_at = t; }
+int fmu_intermediate_wanted(const fmu_t *f) { return f->update && f->intermediate_update; }
+void fmu_intermediate_update(fmu_t *f, double t) {
+  if (!fmu_intermediate_wanted(f)) return;
+  const char *call = f->call;
+  f->in_update = 1;
+  f->update(f, t);
+  f->in_update = 0;
+  f->call = call;
+}
 
 /* -- instances --------------------------------------------------------------------------------------------- */
 fmu_t *fmu_core_new(const fmu_t *probe) {

@@ -27,6 +27,8 @@ struct fmu {
   void *(*allocate)(size_t n, size_t size);  /* FMI 2.0's memory callbacks, or NULL (calloc and free) */
   void (*deallocate)(void *p);
   const void *intermediate_update;           /* FMI 3.0's intermediate-update callback, or NULL */
+  void (*update)(fmu_t *f, double t);        /* the layer's call of it */
+  int in_update;                             /* inside the host's intermediate-update callback */
   char name[256];
   int type, state;
   unsigned categories; /* the LogCategories switched on (bit i: category i of MODEL_CATEGORY_NAMES) */

@@ -48,6 +48,10 @@ const char *fmu_api(const fmu_t *f);  /* "fmi2" or "fmi3": the prefix of the cal
  * says at which time with fmu_return_early (the layer then reports earlyReturn and lastSuccessfulTime) */
 int fmu_early_return_allowed(const fmu_t *f);
 void fmu_return_early(fmu_t *f, double t);
+/* FMI 3.0 co-simulation with an intermediate-update callback: whether the host gave one, and the call of it
+ * for the time t inside the step (the model shows its values at t meanwhile; the host may read them) */
+int fmu_intermediate_wanted(const fmu_t *f);
+void fmu_intermediate_update(fmu_t *f, double t);
 
 /* -- the model's functions ----------------------------------------------------------------------------- */
 model_t *model_new(fmu_t *f);  /* an instance with the start values; NULL when it cannot be made (reported) */

@@ -51,6 +51,7 @@ int miura_carry_get(void *ws, double *buf);
 int miura_carry_set(void *ws, const double *buf);
 int miura_cosim_bind(void *ws, int method, double *x, const double *p, const double *u, const double *opts, double *y);
 int miura_cosim_step(void *ws, double t, double t_target, double t_stop, int restart);
+void miura_set_step_hook(void *ws, void (*hook)(void *ctx, double t, const double *x), void *ctx);
 int miura_cosim_outputs(void *ws);
 int miura_cosim_kinematics(void *ws);
 int miura_start(void *ws, const double *s, const double *p, double *x);
@@ -89,7 +90,26 @@ struct model {
   double Ju[MFE_NX * MFE_NU + 1];               /* dF/du */
   double Yx[MFE_NY * MFE_NX], Yu[MFE_NY * MFE_NU + 1]; /* the outputs' Jacobians */
   double Dx[MFE_ND * MFE_NX + 1];               /* the derived outputs' Jacobian */
+  /* intermediate updates: the ends (t, x) of the integrator's accepted steps not yet reported to the host */
+  struct { double t, x[MFE_NX]; } *queue;
+  int nq, capq, collecting;
 };
+
+/* the integrator's accepted step ended at (t, x): queued for the host while a step collects them */
+static void step_hook(void *ctx, double t, const double *x) {
+  model_t *m = (model_t *)ctx;
+  if (!m->collecting) return;
+  if (m->nq == m->capq) {
+    int cap = m->capq ? 2 * m->capq : 64;
+    void *q = realloc(m->queue, sizeof(*m->queue) * (size_t)cap);
+    if (!q) return; /* out of memory: this update is not reported */
+    m->queue = q;
+    m->capq = cap;
+  }
+  m->queue[m->nq].t = t;
+  memcpy(m->queue[m->nq].x, x, sizeof(double) * MFE_NX);
+  m->nq += 1;
+}
 
 static const char *status_message(int st) {
   return st >= 0 && st < MFE_N_STATUS ? MFE_STATUS_MESSAGES[st] : "unknown status";
@@ -215,6 +235,7 @@ model_t *model_new(fmu_t *f) {
     fmu_release(f, m);
     return NULL;
   }
+  miura_set_step_hook(m->ws, step_hook, m);
   defaults(m);
   if (start(f, m)) {
     miura_free(m->ws);
@@ -226,11 +247,13 @@ model_t *model_new(fmu_t *f) {
 
 void model_free(fmu_t *f, model_t *m) {
   if (!m) return;
+  free(m->queue);
   miura_free(m->ws);
   fmu_release(f, m);
 }
 
 fmi2Status model_reset(fmu_t *f, model_t *m) {
+  m->nq = 0;
   defaults(m);
   start(f, m);
   return fmi2OK;
@@ -540,8 +563,8 @@ static int early_trial(model_t *m, const double *carry0, const double *x0, doubl
   return miura_cosim_step(m->ws, t, s, cap, restart);
 }
 
-/* after a step t -> t1 that succeeded: the time of the first indicator root in (t, t1), the state left there;
- * t1 if there is none (the state left at t1); a negative value if a trial failed */
+/* after a step t -> t1 that succeeded: the time of the first indicator root in (t, t1); t1 if there is none
+ * (the state left at t1); a negative value if a trial failed */
 static double early_root(model_t *m, const double *carry0, const double *x0, double t, double t1, double cap, int restart) {
   static __thread double carry1[MFE_NCARRY];
   double x1[MFE_NX], best = t1;
@@ -568,13 +591,28 @@ static double early_root(model_t *m, const double *carry0, const double *x0, dou
     }
     best = sb;
   }
-  if (best < t1) {
-    if (early_trial(m, carry0, x0, t, best, cap, restart)) return -1.0;
-  } else {
+  if (best == t1) {
     miura_carry_set(m->ws, carry1);
     memcpy(m->s.x, x1, sizeof x1);
   }
-  return best;
+  return best; /* before t1 the caller steps there */
+}
+
+/* the queued step ends up to t_end reported to the host, the model showing the values at each meanwhile */
+static void report_updates(fmu_t *f, model_t *m, double t_end) {
+  int k = 0;
+  if (!m->nq || !(m->queue[0].t <= t_end)) return;
+  double x[MFE_NX];
+  memcpy(x, m->s.x, sizeof x);
+  for (; k < m->nq && m->queue[k].t <= t_end; ++k) {
+    memcpy(m->s.x, m->queue[k].x, sizeof x);
+    stale(m);
+    fmu_intermediate_update(f, m->queue[k].t);
+  }
+  memcpy(m->s.x, x, sizeof x);
+  stale(m);
+  memmove(m->queue, m->queue + k, sizeof(*m->queue) * (size_t)(m->nq - k));
+  m->nq -= k;
 }
 
 fmi2Status model_do_step(fmu_t *f, model_t *m, double tc, double h, double t1) {
@@ -583,21 +621,32 @@ fmi2Status model_do_step(fmu_t *f, model_t *m, double tc, double h, double t1) {
   /* steps may run past t1 up to stopTime; after a change the step stops at t1 (a master that changed
    * something may well change it again) */
   double cap = restart || t1 >= t_stop ? t1 : t_stop;
-  int early = fmu_early_return_allowed(f);
+  int early = fmu_early_return_allowed(f), updates = fmu_intermediate_wanted(f);
   static __thread double carry0[MFE_NCARRY];
   double x0[MFE_NX];
   if (early) {
     miura_carry_get(m->ws, carry0);
     memcpy(x0, m->s.x, sizeof x0);
   }
+  if (restart) m->nq = 0; /* the look-ahead steps after t are dropped: they did not happen */
+  int nq0 = m->nq;
+  m->collecting = updates;
   int st = miura_cosim_step(m->ws, t, t1, cap, restart);
+  m->collecting = 0;
+  if (st) m->nq = nq0;
   if (!st && early) {
     double t_end = early_root(m, carry0, x0, t, t1, cap, restart);
     if (t_end < 0) { /* a trial failed where the whole step did not: go on from the whole step */
+      m->nq = nq0;
+      m->collecting = updates;
       early_trial(m, carry0, x0, t, t1, cap, restart);
+      m->collecting = 0;
       t_end = t1;
-    }
-    if (t_end < t1) {
+    } else if (t_end < t1) { /* step to the root: the steps that covers it are the ones that happened */
+      m->nq = nq0;
+      m->collecting = updates;
+      early_trial(m, carry0, x0, t, t_end, cap, restart);
+      m->collecting = 0;
       fmu_return_early(f, t_end);
       t1 = t_end;
     }
@@ -609,6 +658,7 @@ fmi2Status model_do_step(fmu_t *f, model_t *m, double tc, double h, double t1) {
   }
   m->s.changed = 0;
   stale(m);
+  if (updates) report_updates(f, m, t1);
   if (fmu_logs(f, "logEvents")) log_events(f, m, t, t1);
   return fmi2OK;
 }
@@ -791,6 +841,7 @@ int model_snapshot_valid(const void *snapshot) {
 void model_restore(fmu_t *f, model_t *m, const void *snapshot) {
   (void)f;
   memcpy(&m->s, snapshot, sizeof m->s);
+  m->nq = 0; /* the steps not yet reported belong to another history */
   miura_carry_set(m->ws, m->s.carry);
   bind(m);
   stale(m); /* the outputs are functions of (x, p, u, r): evaluated again, bit for bit */

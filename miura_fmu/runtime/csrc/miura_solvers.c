@@ -102,6 +102,9 @@ typedef struct {
   int b_method;
   double *b_x, *b_y;
   const double *b_p, *b_u, *b_opts;
+  /* called after every accepted step with its end (t, x), if set (miura_set_step_hook) */
+  void (*hook)(void *ctx, double t, const double *x);
+  void *hook_ctx;
 } ws_t;
 
 static int work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w,
@@ -631,6 +634,7 @@ static int adaptive_loop(ws_t *ws, int method, double *t_io, double t_until, dou
       if (lead_step) { dense_prepare(ws, method, x, hs, ws->carry + OFF_CONT); ws->carry[C_TPREV] = t; ws->carry[C_HDENSE] = hs; }
       memcpy(x, ws->y1, sizeof(double) * NX);
       t = tn;
+      if (ws->hook) ws->hook(ws->hook_ctx, t, x);
       ws->carry[C_NACC] += 1;
       ws->carry[C_HLAST] = hs;
       if (method == M_DOPRI5) memcpy(ws->fx, ws->f1, sizeof(double) * NX);
@@ -698,6 +702,7 @@ static int integrate(ws_t *ws, int method, double t0, double t1, double *x, cons
       cont_t e = {M_RK4, ta, tb - ta, NULL, x};
       monitor(ws, &e, ta, x, tb, ws->y1);
       memcpy(x, ws->y1, sizeof(double) * NX);
+      if (ws->hook) ws->hook(ws->hook_ctx, tb, x);
       ws->carry[C_NSTEPS] += 1; ws->carry[C_NACC] += 1; ws->carry[C_HLAST] = tb - ta;
     }
     return ws->carry[C_LASTSTATUS] = ST_OK;
@@ -812,6 +817,13 @@ API int miura_cosim_bind(ws_t *ws, int method, double *x, const double *p, const
                          double *y) {
   ws->b_method = method; ws->b_x = x; ws->b_p = p; ws->b_u = u; ws->b_opts = opts; ws->b_y = y;
   return ST_OK;
+}
+
+/* a function called after every accepted step with the step's end (t, x), NULL for none: a co-simulation
+   slave's intermediate updates */
+API void miura_set_step_hook(ws_t *ws, void (*hook)(void *ctx, double t, const double *x), void *ctx) {
+  ws->hook = hook;
+  ws->hook_ctx = ctx;
 }
 
 API int miura_cosim_step(ws_t *ws, double t, double t_target, double t_stop, int restart) {
