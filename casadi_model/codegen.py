@@ -52,7 +52,7 @@ LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 
 GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices", "start", "reference",
-             "derived", "sensitivity", "jtimes")
+             "derived", "sensitivity", "jtimes", "vjp")
 
 
 def rate_dependencies(model: SymbolicModel) -> list[list[str]]:

@@ -296,6 +296,13 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     # sweep, about the cost of a right-hand side, where the whole Jacobian costs 2n of them)
     jtimes = ca.Function("mz_jtimes", [q, qd, a, psym, usym, dz], [ca.densify(dh), ca.densify(dP)],
                          ["q", "qd", "a", "p", "u", "dz"], ["dh", "dP"], CSE)
+    # the reverse product: the FMU's adjoint derivative mu' dh/d(z, u) + wP' dP/d(z, u) (one reverse sweep; the
+    # seed of the accelerations enters as mu = M^-1 w, since a = M^-1 f and dh/da = -M)
+    mu, wP = ca.SX.sym("mu", n), ca.SX.sym("wP", P.numel())
+    rev = ca.jtimes(h, z, mu, True) + (ca.jtimes(P, z, wP, True) if powers else 0)
+    rev_u = (ca.jtimes(h, usym, mu, True) + (ca.jtimes(P, usym, wP, True) if powers else 0)) if usym.numel() else ca.SX(0, 1)
+    vjp = ca.Function("mz_vjp", [q, qd, a, psym, usym, mu, wP], [ca.densify(rev), ca.densify(rev_u)],
+                      ["q", "qd", "a", "p", "u", "mu", "wP"], ["dz", "du"], CSE)
     if n <= EXPANDED_JACOBIAN_MAX_DOF:
         Jh = ca.densify(ca.jacobian(h, z))
         JP = ca.densify(ca.jacobian(P, z)) if powers else ca.SX(0, 2 * n)
@@ -352,6 +359,7 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
         "jacobian": jac_fun,
         "jac_column": column,
         "jtimes": jtimes,
+        "vjp": vjp,
         "outputs": outputs_fun,
         "kinematics": ca.Function("mz_kinematics", [q, qd, psym], [kinematics], ["q", "qd", "p"], ["y"], CSE),
         "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"], CSE),

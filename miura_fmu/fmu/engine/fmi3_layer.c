@@ -13,8 +13,7 @@
  *   Event Mode, Continuous-Time Mode, Terminated) and co-simulation without Event Mode (section 4.2:
  *   Instantiated, Initialization Mode, Step Mode, Terminated): a call in a state that does not allow it
  *   is fmi3Error with a message, and nothing changes;
- * - directional derivatives (the model's, over the elements) and adjoint derivatives (their transpose:
- *   one directional derivative per known element, the products summed with the seed);
+ * - directional and adjoint derivatives (the model's, over the arrays' elements);
  * - what the FMU does not provide (clocks, configuration mode, scheduled execution, Event Mode in
  *   co-simulation, output derivatives, per-element dependencies): fmi3Error with a message.
  *
@@ -650,27 +649,15 @@ static fmi3Status derivative(fmu_t *f, const fmi3ValueReference z[], size_t nz, 
       REPORT("%s: seed[%zu] = %s is invalid: the seed must be finite; nothing was done", f->call, j, fmu_repr(b, seed[j]));
     }
   fmi2ValueReference *rows = (fmi2ValueReference *)fmu_alloc(f, sizeof(fmi2ValueReference) * (nrows + ncols + 1));
-  double *column = (double *)fmu_alloc(f, sizeof(double) * (nrows + 1));
-  if (!rows || !column) {
-    fmu_release(f, rows);
-    fmu_release(f, column);
-    REPORT("%s: out of memory", f->call);
-  }
+  if (!rows) REPORT("%s: out of memory", f->call);
   fmi2ValueReference *cols = rows + nrows;
   fmi2Status st = derivative_args(f, z, nz, u, nu, nrows, ncols, rows, cols) ? fmi2Error : fmi2OK;
   if (!st && !adjoint) {
     st = model_directional_derivative(f, f->m, rows, nrows, cols, ncols, seed, out);
-  } else if (!st) { /* the transpose, one column of the Jacobian per known element: out_j = seed . (dz/du_j) */
-    const double one = 1.0;
-    for (size_t j = 0; j < ncols && st <= fmi2Warning; ++j) {
-      st = model_directional_derivative(f, f->m, rows, nrows, cols + j, 1, &one, column);
-      double sum = 0.0;
-      for (size_t i = 0; i < nrows; ++i) sum += seed[i] * column[i];
-      out[j] = sum;
-    }
+  } else if (!st) {
+    st = model_adjoint_derivative(f, f->m, rows, nrows, cols, ncols, seed, out);
   }
   fmu_release(f, rows);
-  fmu_release(f, column);
   return (fmi3Status)st;
 #else
   (void)z; (void)nz; (void)u; (void)nu; (void)seed; (void)nSeed; (void)out; (void)nOut; (void)adjoint;

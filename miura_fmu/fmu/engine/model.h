@@ -87,8 +87,12 @@ fmi2Status model_event_update(fmu_t *f, model_t *m, fmi2EventInfo *info);
 #endif
 
 #if MODEL_DIRECTIONAL
+/* dz = (dz/du) du (the directional derivative), and du = w' dz/du (the adjoint derivative: its transpose, seeded
+ * over the unknowns z) */
 fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueReference z[], size_t nz,
                                         const fmi2ValueReference u[], size_t nu, const fmi2Real du[], fmi2Real dz[]);
+fmi2Status model_adjoint_derivative(fmu_t *f, model_t *m, const fmi2ValueReference z[], size_t nz,
+                                    const fmi2ValueReference u[], size_t nu, const fmi2Real w[], fmi2Real du[]);
 #endif
 
 /* the FMU state: model_snapshot_bytes() bytes, everything needed to go on bit for bit */

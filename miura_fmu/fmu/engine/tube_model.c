@@ -60,6 +60,8 @@ int miura_derived(void *ws, int n, const double *X, const double *p, const doubl
 int miura_rhs(void *ws, const double *x, const double *p, const double *u, double *xd);
 int miura_jtimes(void *ws, const double *x, const double *p, const double *u, const double *xd, const double *v,
                  double *out, int factored);
+int miura_vjp(void *ws, const double *x, const double *p, const double *u, const double *xd, const double *w, double *gx,
+              double *gu, int factored);
 int miura_sensitivity(void *ws, const double *x, const double *p, const double *u, const double *r, double *Ju, double *Yx,
                       double *Yu, double *Dx);
 
@@ -755,11 +757,11 @@ static int state_of(fmi2ValueReference vr) {
   return -1;
 }
 
-fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueReference z[], size_t nz,
-                                        const fmi2ValueReference u[], size_t nu, const fmi2Real du[], fmi2Real dz[]) {
-  double w[MFE_NU + 1] = {0}; /* the direction: v over the states (m->v), w over the inputs */
-  int any_v = 0, any_w = 0, rate_rows = 0, output_rows = 0;
-  memset(m->v, 0, sizeof m->v);
+/* the unknowns z (state derivatives, Real outputs) and knowns u (states, inputs) of a derivative product: 0, or
+ * fmi2Error reported; *rates / *outputs: whether state derivatives / outputs are among the unknowns */
+static fmi2Status product_args(fmu_t *f, const fmi2ValueReference z[], size_t nz, const fmi2ValueReference u[], size_t nu,
+                               int *rate_rows, int *output_rows) {
+  *rate_rows = *output_rows = 0;
   for (size_t i = 0; i < nz; ++i) {
     const mfe_var_t *var = z[i] < MFE_N_VARS ? &MFE_VARS[z[i]] : NULL;
     if (!var || (var->kind != K_RATE && var->kind != K_OUT))
@@ -767,39 +769,61 @@ fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueRef
                         "derivative or a Real output: this FMU provides the directional derivatives of der(...) and of "
                         "its Real outputs (ModelStructure/Derivatives and Outputs); nothing was done", fmu_call(f),
                         var ? var->name : "(no such variable)", z[i]);
-    if (var->kind == K_RATE) rate_rows = 1;
-    else output_rows = 1;
+    if (var->kind == K_RATE) *rate_rows = 1;
+    else *output_rows = 1;
   }
   for (size_t j = 0; j < nu; ++j) {
     const mfe_var_t *var = u[j] < MFE_N_VARS ? &MFE_VARS[u[j]] : NULL;
-    int c = var ? state_of(u[j]) : -1;
-    if (!var || (c < 0 && var->kind != K_INPUT))
+    if (!var || (state_of(u[j]) < 0 && var->kind != K_INPUT))
       return fmu_report(f, fmi2Error, "%s: known %s (value reference %u) is not a continuous state "
                         "or an input: this FMU provides the directional derivatives with respect to the states (theta[i], "
                         "omega[i], the energy accounts) and the inputs; nothing was done", fmu_call(f),
                         var ? var->name : "(no such variable)", u[j]);
-    if (c >= 0) m->v[c] += du[j], any_v = 1;
-    else w[var->index] += du[j], any_w = 1;
   }
+  return fmi2OK;
+}
+
+/* the outputs' Jacobians (miura_sensitivity) at x, once per state */
+static fmi2Status sensitivities(fmu_t *f, model_t *m) {
+  if (m->sens_fresh) return fmi2OK;
+  int code = miura_sensitivity(m->ws, m->s.x, m->s.p, m->s.u, m->s.r, m->Ju, m->Yx, m->Yu, m->Dx);
+  if (code)
+    return fmu_report(f, fmi2Discard, "%s at t = %.9g s: the sensitivities cannot be evaluated "
+                      "at this state: %s", fmu_call(f), fmu_time(f), status_message(code));
+  m->sens_fresh = 1;
+  return fmi2OK;
+}
+
+static fmi2Status domain_for_products(fmu_t *f, model_t *m) {
   int i = outside_domain(m->s.x);
-  if (i && (any_v || any_w))
+  if (i)
     return fmu_report(f, fmi2Discard, "%s at t = %.9g s: theta[%d] is outside the model's domain "
                       "|theta| < pi; retry with a smaller step", fmu_call(f), fmu_time(f), i);
+  return fmi2OK;
+}
+
+fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueReference z[], size_t nz,
+                                        const fmi2ValueReference u[], size_t nu, const fmi2Real du[], fmi2Real dz[]) {
+  double w[MFE_NU + 1] = {0}; /* the direction: v over the states (m->v), w over the inputs */
+  int any_v = 0, any_w = 0, rate_rows, output_rows;
+  fmi2Status st = product_args(f, z, nz, u, nu, &rate_rows, &output_rows);
+  if (st) return st;
+  memset(m->v, 0, sizeof m->v);
+  for (size_t j = 0; j < nu; ++j) {
+    int c = state_of(u[j]);
+    if (c >= 0) m->v[c] += du[j], any_v = 1;
+    else w[MFE_VARS[u[j]].index] += du[j], any_w = 1;
+  }
+  if ((any_v || any_w) && (st = domain_for_products(f, m))) return st;
   if (rate_rows && any_v) { /* dF/dx v: one forward sweep at the last derivatives' state and factor */
-    fmi2Status st = rates(f, m, fmu_call(f)); /* leaves M's factor at x (nothing else factors M) */
+    st = rates(f, m, fmu_call(f)); /* leaves M's factor at x (nothing else factors M) */
     if (st) return st;
     int code = miura_jtimes(m->ws, m->s.x, m->s.p, m->s.u, m->s.R + MFE_RATE_SLOT0, m->v, m->Jv, 1);
     if (code)
       return fmu_report(f, fmi2Discard, "%s at t = %.9g s: the Jacobian's product cannot be "
                         "evaluated at this state: %s", fmu_call(f), fmu_time(f), status_message(code));
   }
-  if (((rate_rows && any_w) || output_rows) && (any_v || any_w) && !m->sens_fresh) {
-    int code = miura_sensitivity(m->ws, m->s.x, m->s.p, m->s.u, m->s.r, m->Ju, m->Yx, m->Yu, m->Dx);
-    if (code)
-      return fmu_report(f, fmi2Discard, "%s at t = %.9g s: the sensitivities cannot be evaluated "
-                        "at this state: %s", fmu_call(f), fmu_time(f), status_message(code));
-    m->sens_fresh = 1;
-  }
+  if (((rate_rows && any_w) || output_rows) && (any_v || any_w) && (st = sensitivities(f, m))) return st;
   for (size_t r = 0; r < nz; ++r) {
     const mfe_var_t *var = &MFE_VARS[z[r]];
     double sum = 0.0;
@@ -816,6 +840,55 @@ fmi2Status model_directional_derivative(fmu_t *f, model_t *m, const fmi2ValueRef
       if (any_v) for (int c = 0; c < MFE_NX; ++c) sum += m->Dx[row + (size_t)c * MFE_ND] * m->v[c];
     }
     dz[r] = sum;
+  }
+  return fmi2OK;
+}
+
+/*
+ * The adjoint derivative (FMI 3.0): du_j = sum_i w_i dz_i/du_j, the transpose of the directional derivative.
+ * The state derivatives' part is one reverse sweep (miura_vjp) at M's factor the derivatives left; the
+ * outputs' part the transposed sensitivities (miura_sensitivity, once per state).
+ */
+fmi2Status model_adjoint_derivative(fmu_t *f, model_t *m, const fmi2ValueReference z[], size_t nz,
+                                    const fmi2ValueReference u[], size_t nu, const fmi2Real w[], fmi2Real du[]) {
+  double wx[MFE_NX] = {0}, wy[MFE_NY + MFE_ND + 1] = {0}, gx[MFE_NX] = {0}, gu[MFE_NU + 1] = {0};
+  int rate_rows, output_rows, any_x = 0, any_y = 0;
+  fmi2Status st = product_args(f, z, nz, u, nu, &rate_rows, &output_rows);
+  if (st) return st;
+  for (size_t r = 0; r < nz; ++r) {
+    const mfe_var_t *var = &MFE_VARS[z[r]];
+    if (var->kind == K_RATE) wx[var->index] += w[r], any_x = 1;
+    else wy[var->slot] += w[r], any_y = 1;
+  }
+  if ((any_x || any_y) && nu && (st = domain_for_products(f, m))) return st;
+  if (any_x && nu) { /* w' dF/d(x, u): one reverse sweep at the last derivatives' state and factor */
+    double gx1[MFE_NX], gu1[MFE_NU + 1];
+    st = rates(f, m, fmu_call(f));
+    if (st) return st;
+    int code = miura_vjp(m->ws, m->s.x, m->s.p, m->s.u, m->s.R + MFE_RATE_SLOT0, wx, gx1, gu1, 1);
+    if (code)
+      return fmu_report(f, fmi2Discard, "%s at t = %.9g s: the Jacobian's reverse product cannot be evaluated at this "
+                        "state: %s", fmu_call(f), fmu_time(f), status_message(code));
+    for (int c = 0; c < MFE_NX; ++c) gx[c] += gx1[c];
+    for (int k = 0; k < MFE_NU; ++k) gu[k] += gu1[k];
+  }
+  if (any_y && nu) {
+    if ((st = sensitivities(f, m))) return st;
+    for (int c = 0; c < MFE_NX; ++c) {
+      double sum = 0.0;
+      for (int row = 0; row < MFE_NY; ++row) sum += m->Yx[row + (size_t)c * MFE_NY] * wy[row];
+      for (int row = 0; row < MFE_ND; ++row) sum += m->Dx[row + (size_t)c * MFE_ND] * wy[MFE_NY + row];
+      gx[c] += sum;
+    }
+    for (int k = 0; k < MFE_NU; ++k) {
+      double sum = 0.0;
+      for (int row = 0; row < MFE_NY; ++row) sum += m->Yu[row + (size_t)k * MFE_NY] * wy[row];
+      gu[k] += sum;
+    }
+  }
+  for (size_t j = 0; j < nu; ++j) {
+    int c = state_of(u[j]);
+    du[j] = c >= 0 ? gx[c] : gu[MFE_VARS[u[j]].index];
   }
   return fmi2OK;
 }

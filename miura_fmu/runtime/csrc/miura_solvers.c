@@ -159,6 +159,7 @@ API ws_t *miura_new(void) {
   work_max(&a, &r, &i, &w, mz_derived_work);
   work_max(&a, &r, &i, &w, mz_sensitivity_work);
   work_max(&a, &r, &i, &w, mz_jtimes_work);
+  work_max(&a, &r, &i, &w, mz_vjp_work);
   ws->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
   ws->res = (casadi_real **)calloc(r + 1, sizeof(void *));
   ws->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
@@ -912,6 +913,33 @@ API int miura_jtimes(ws_t *ws, const double *x, const double *p, const double *u
   chol_solve(ws->Lc, out + n, n);
   memcpy(out, v + n, sizeof(double) * n);
   return all_finite(out, NX) ? ST_OK : ST_NONFINITE;
+}
+
+/*
+ * The reverse product of F = (qd, a, P) at x with the seed w = (w_q, w_a, w_P) over F (an adjoint derivative):
+ *     gx = w' dF/dx = (0, w_q, 0) + mu' dh/dz + w_P' dP/dz,  gu = w' dF/du = mu' dh/du + w_P' dP/du,
+ * mu = M^-1 w_a (M symmetric; h = f - M a, da/dz = M^-1 dh/dz), from the generated mz_vjp (one reverse sweep of
+ * the same graph as the right-hand side); xd = F(x), M's factor in ws->Lc when `factored`. gx has NX entries
+ * (the accounts' are 0: F does not depend on them), gu MIURA_NU.
+ */
+API int miura_vjp(ws_t *ws, const double *x, const double *p, const double *u, const double *xd, const double *w,
+                  double *gx, double *gu, int factored) {
+  const int n = MIURA_N;
+  double mu[MIURA_N], dz[2 * MIURA_N];
+  ws->p = p; ws->u = u;
+  if (!factored) {
+    int st = eval_mass(ws, x);
+    if (st) return st;
+  }
+  memcpy(mu, w + n, sizeof mu);
+  chol_solve(ws->Lc, mu, n);
+  ws->arg[0] = x; ws->arg[1] = x + n; ws->arg[2] = xd + n; ws->arg[3] = p; ws->arg[4] = u; ws->arg[5] = mu;
+  ws->arg[6] = w + 2 * n;
+  ws->res[0] = dz; ws->res[1] = gu;
+  if (mz_vjp(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  for (int i = 0; i < n; ++i) { gx[i] = dz[i]; gx[n + i] = dz[n + i] + w[i]; }
+  for (int i = 2 * n; i < NX; ++i) gx[i] = 0.0;
+  return all_finite(gx, NX) && all_finite(gu, MIURA_NU) ? ST_OK : ST_NONFINITE;
 }
 
 /*
