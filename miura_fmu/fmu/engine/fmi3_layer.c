@@ -548,7 +548,7 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx) {
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx) {
-  MEX("fmi3GetNominalsOfContinuousStates", ALL_STATES);
+  MEX("fmi3GetNominalsOfContinuousStates", INSPECTABLE);
   if (vector(f, x, nx, MODEL_NX, "nContinuousStates")) return fmi3Error;
   model_nominals(f, f->m, x);
   return fmi3OK;
