@@ -24,19 +24,7 @@
 
 #include "fmi3Functions.h"
 
-#ifdef _WIN32
-#include <windows.h>
-typedef HMODULE lib_t;
-#define LIB_OPEN(p) LoadLibraryA(p)
-#define LIB_SYM(l, n) ((void *)GetProcAddress((l), (n)))
-#else
-#include <dlfcn.h>
-typedef void *lib_t;
-#define LIB_OPEN(p) dlopen((p), RTLD_NOW | RTLD_LOCAL)
-#define LIB_SYM(l, n) dlsym((l), (n))
-#endif
-
-#define MAXN 256
+#include "host_util.h" /* loading, the clock, value references, the dense solve */
 
 /* the intermediate updates (cs-events): how many, and whether each came inside the step in time order */
 static long n_updates = 0, bad_updates = 0;
@@ -50,19 +38,6 @@ static void on_update(fmi3InstanceEnvironment env, fmi3Float64 t, fmi3Boolean se
   *early = false;
 }
 
-static double now(void) {
-#ifdef _WIN32
-  LARGE_INTEGER f, c;
-  QueryPerformanceFrequency(&f);
-  QueryPerformanceCounter(&c);
-  return (double)c.QuadPart / (double)f.QuadPart;
-#else
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-#endif
-}
-
 static void logger(fmi3InstanceEnvironment env, fmi3Status st, fmi3String cat, fmi3String msg) {
   (void)env;
   if (st != fmi3OK) fprintf(stderr, "%s %d: %s\n", cat, (int)st, msg);
@@ -72,38 +47,6 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status st, fmi3String cat, f
   if (!name) { fprintf(stderr, "missing fmi3" #name "\n"); return 1; }
 #define CHECK(call) do { fmi3Status s_ = (call); if (s_ != fmi3OK) { fprintf(stderr, "%s -> %d\n", #call, (int)s_); \
   return 2 + (int)s_; } } while (0)
-
-static int parse(const char *s, fmi3ValueReference *out) {
-  int n = 0;
-  for (const char *p = s; *p && n < MAXN;) {
-    out[n++] = (fmi3ValueReference)strtoul(p, (char **)&p, 10);
-    if (*p == ',') ++p;
-  }
-  return n;
-}
-
-/* solve A y = b in place (A: n x n, column-major), partial pivoting; 0 on success */
-static int solve(double *A, double *b, int n) {
-  for (int j = 0; j < n; ++j) {
-    int p = j;
-    for (int i = j + 1; i < n; ++i) if (fabs(A[i + j * n]) > fabs(A[p + j * n])) p = i;
-    if (A[p + j * n] == 0.0) return 1;
-    if (p != j) {
-      for (int k = 0; k < n; ++k) { double t = A[j + k * n]; A[j + k * n] = A[p + k * n]; A[p + k * n] = t; }
-      double t = b[j]; b[j] = b[p]; b[p] = t;
-    }
-    for (int i = j + 1; i < n; ++i) {
-      double l = A[i + j * n] / A[j + j * n];
-      for (int k = j; k < n; ++k) A[i + k * n] -= l * A[j + k * n];
-      b[i] -= l * b[j];
-    }
-  }
-  for (int j = n - 1; j >= 0; --j) {
-    for (int k = j + 1; k < n; ++k) b[j] -= A[j + k * n] * b[k];
-    b[j] /= A[j + j * n];
-  }
-  return 0;
-}
 
 int main(int argc, char **argv) {
   if (argc != 8 && argc != 10) {
@@ -163,7 +106,7 @@ int main(int argc, char **argv) {
     CHECK(GetNumberOfEventIndicators(c, &nz));
     if (nx < 1 || nx > MAXN || nz > 4 * MAXN) { fprintf(stderr, "nx = %zu, nz = %zu out of range\n", nx, nz); return 1; }
     fmi3ValueReference xs[MAXN], ds[MAXN];
-    int nxv = argc == 10 ? parse(argv[8], xs) : 0, ndv = argc == 10 ? parse(argv[9], ds) : 0;
+    int nxv = argc == 10 ? parse_vrs(argv[8], xs) : 0, ndv = argc == 10 ? parse_vrs(argv[9], ds) : 0;
     if (implicit && (nxv < 1 || ndv < 1)) { fprintf(stderr, "implicit needs STATE_VRS and DERIVATIVE_VRS\n"); return 1; }
     static double x[MAXN], dx[MAXN], J[MAXN * MAXN], seed[MAXN], col[MAXN], z[4 * MAXN], z_prev[4 * MAXN];
     CHECK(EnterInitializationMode(c, false, 0.0, 0.0, true, stop));

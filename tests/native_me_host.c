@@ -22,32 +22,7 @@
 
 #include "fmi2Functions.h"
 
-#ifdef _WIN32
-#include <windows.h>
-typedef HMODULE lib_t;
-#define LIB_OPEN(p) LoadLibraryA(p)
-#define LIB_SYM(l, n) ((void *)GetProcAddress((l), (n)))
-#else
-#include <dlfcn.h>
-typedef void *lib_t;
-#define LIB_OPEN(p) dlopen((p), RTLD_NOW | RTLD_LOCAL)
-#define LIB_SYM(l, n) dlsym((l), (n))
-#endif
-
-#define MAXN 256
-
-static double now(void) {
-#ifdef _WIN32
-  LARGE_INTEGER f, c;
-  QueryPerformanceFrequency(&f);
-  QueryPerformanceCounter(&c);
-  return (double)c.QuadPart / (double)f.QuadPart;
-#else
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-#endif
-}
+#include "host_util.h" /* loading, the clock, value references, the dense solve */
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st, fmi2String cat, fmi2String msg, ...) {
   (void)env;
@@ -58,38 +33,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st,
   if (!name) { fprintf(stderr, "missing fmi2" #name "\n"); return 1; }
 #define CHECK(call) do { fmi2Status s_ = (call); if (s_ != fmi2OK) { fprintf(stderr, "%s -> %d\n", #call, (int)s_); \
   return 2 + (int)s_; } } while (0)
-
-static int parse(const char *s, fmi2ValueReference *out) {
-  int n = 0;
-  for (const char *p = s; *p && n < MAXN;) {
-    out[n++] = (fmi2ValueReference)strtoul(p, (char **)&p, 10);
-    if (*p == ',') ++p;
-  }
-  return n;
-}
-
-/* solve A y = b in place (A: n x n, column-major), partial pivoting; 0 on success */
-static int solve(double *A, double *b, int n) {
-  for (int j = 0; j < n; ++j) {
-    int p = j;
-    for (int i = j + 1; i < n; ++i) if (fabs(A[i + j * n]) > fabs(A[p + j * n])) p = i;
-    if (A[p + j * n] == 0.0) return 1;
-    if (p != j) {
-      for (int k = 0; k < n; ++k) { double t = A[j + k * n]; A[j + k * n] = A[p + k * n]; A[p + k * n] = t; }
-      double t = b[j]; b[j] = b[p]; b[p] = t;
-    }
-    for (int i = j + 1; i < n; ++i) {
-      double l = A[i + j * n] / A[j + j * n];
-      for (int k = j; k < n; ++k) A[i + k * n] -= l * A[j + k * n];
-      b[i] -= l * b[j];
-    }
-  }
-  for (int j = n - 1; j >= 0; --j) {
-    for (int k = j + 1; k < n; ++k) b[j] -= A[j + k * n] * b[k];
-    b[j] /= A[j + j * n];
-  }
-  return 0;
-}
 
 int main(int argc, char **argv) {
   if (argc != 12) {
@@ -107,7 +50,7 @@ int main(int argc, char **argv) {
   fmi2ValueReference tip[2] = {(fmi2ValueReference)atoi(argv[6]), (fmi2ValueReference)atoi(argv[7])};
   fmi2ValueReference fold_vr = (fmi2ValueReference)atoi(argv[8]);
   fmi2ValueReference xs[MAXN], ds[MAXN];
-  int nx = parse(argv[9], xs), nd = parse(argv[10], ds);
+  int nx = parse_vrs(argv[9], xs), nd = parse_vrs(argv[10], ds);
   if (nx != nd || nx < 1) { fprintf(stderr, "STATE_VRS and DERIVATIVE_VRS differ in length\n"); return 1; }
   fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
   fmi2Component c = Instantiate("me", fmi2ModelExchange, argv[2], "", &cb, fmi2False, fmi2False);

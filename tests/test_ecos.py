@@ -37,3 +37,26 @@ def test_ecos_runs_the_nominal_fmu_as_simulate(tmp_path, nominal_scene, native):
     assert np.max(np.abs(tip[:, 0] - ref.tip_x)) < 1e-9  # m
     assert np.max(np.abs(tip[:, 1] - ref.tip_y)) < 1e-9
     assert np.ptp(ref.tip_x) > 0.1  # the tube deploys: 50 -> 300 mm
+
+
+def test_ecos_runs_the_fmi3_fmu(tmp_path):
+    """ecos loads the FMI 3.0 FMU (its FMI 3.0 co-simulation) and steps it at 1 ms: the tip follows FMPy's run of
+    the same FMU to 1e-9 m (ecos adds the step sizes up, so its times drift by a few 1e-16 s)."""
+    from fmpy import simulate_fmu
+
+    fmu = build_fmu("paper-nominal", {"t_end": 1.0}, tmp_path / "MiuraTube3.fmu", native=True, fmi=3)
+    ecospy = import_ecospy()
+    ecospy.EcosLib.set_log_level("warn")
+    ref = simulate_fmu(str(fmu), output_interval=H, output=["tip_x", "tip_y"])
+    with ecospy.EcosSimulationStructure() as ss:
+        ss.add_model("tube", str(fmu))
+        with ecospy.EcosSimulation(structure=ss, step_size=H) as sim:
+            assert sim.init()
+            tip = []
+            for k in range(ref.size):
+                if k:
+                    sim.step()
+                tip.append((sim.get_real("tube::tip_x"), sim.get_real("tube::tip_y")))
+            sim.terminate()
+    tip = np.array(tip)
+    assert np.max(np.abs(tip[:, 0] - ref["tip_x"])) < 1e-9 and np.max(np.abs(tip[:, 1] - ref["tip_y"])) < 1e-9

@@ -34,13 +34,6 @@
 
 #include "fmu_core.h"
 
-#define ALL_STATES (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | FMU_B(FMU_STEP) | FMU_B(FMU_TERMINATED) | \
-                    FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
-#define RUNNING (FMU_B(FMU_STEP) | FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
-#define INSPECTABLE (ALL_STATES & ~FMU_B(FMU_INSTANTIATED))
-#define SETTABLE (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | RUNNING)
-#define SETTABLE_DISCRETE (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | FMU_B(FMU_STEP) | FMU_B(FMU_EVENT))
-#define ME_STATES (FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
 
 /* the host's logger: FMI 2.0's callback names the instance */
 static void emit(const fmu_t *f, int status, const char *category, const char *msg) {

@@ -31,13 +31,6 @@
 #include "fmi3Functions.h" /* the standard's types and prototypes (FMPy ships them: fmpy/c-code) */
 #include "fmu_core.h"
 
-#define ALL_STATES (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | FMU_B(FMU_STEP) | FMU_B(FMU_TERMINATED) | \
-                    FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
-#define RUNNING (FMU_B(FMU_STEP) | FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
-#define INSPECTABLE (ALL_STATES & ~FMU_B(FMU_INSTANTIATED))
-#define SETTABLE (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | RUNNING)
-#define SETTABLE_DISCRETE (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | FMU_B(FMU_STEP) | FMU_B(FMU_EVENT))
-#define ME_STATES (FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
 enum { ME = 0, CS = 1 }; /* fmi3ModelExchange, fmi3CoSimulation */
 
 static void emit(const fmu_t *f, int status, const char *category, const char *msg) {
@@ -238,6 +231,21 @@ static void elements(const model3_var_t *v, fmi2ValueReference out[]) {
   for (unsigned k = 0; k < v->size; ++k) out[k] = v->first + k;
 }
 
+/* `call` (the model's access, over `scalars`, w->size values at v + at) for each requested variable w in turn; the
+ * worst status */
+#define OVER_ELEMENTS(call) \
+  fmi2Status st = fmi2OK, s; \
+  size_t at = 0; \
+  fmi2ValueReference scalars[MODEL3_MAX_SIZE]; \
+  for (size_t i = 0; i < n; ++i) { \
+    const model3_var_t *w = var3(vr[i]); \
+    elements(w, scalars); \
+    s = (call); \
+    if (s > st) st = s; \
+    at += w->size; \
+  } \
+  return (fmi3Status)st
+
 static fmi2Status indicators(fmu_t *f, double z[]) {
 #if MODEL_MODEL_EXCHANGE
   return model_event_indicators(f, f->m, z);
@@ -280,17 +288,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
   GUARD(SETTABLE);
   if (variables(f, vr, n, 'R', "Float64", nValues, 1)) return fmi3Error;
   if (nValues && !v) REPORT("%s: nValues = %zu but values is NULL; nothing was done", f->call, nValues);
-  fmi2Status st = fmi2OK, s;
-  size_t at = 0;
-  fmi2ValueReference scalars[MODEL3_MAX_SIZE];
-  for (size_t i = 0; i < n; ++i) {
-    const model3_var_t *w = var3(vr[i]);
-    elements(w, scalars);
-    s = model_set_real(f, f->m, scalars, w->size, v + at);
-    if (s > st) st = s;
-    at += w->size;
-  }
-  return (fmi3Status)st;
+  OVER_ELEMENTS(model_set_real(f, f->m, scalars, w->size, v + at));
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Int32 v[], size_t nValues) {
@@ -298,17 +296,7 @@ fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
   if (f->state == FMU_INSTANTIATED) REPORT(FMU_READABLE_MESSAGE, f->call);
   if (variables(f, vr, n, 'I', "Int32", nValues, 0)) return fmi3Error;
   if (nValues && !v) REPORT("%s: nValues = %zu but values is NULL; nothing was done", f->call, nValues);
-  fmi2ValueReference scalars[MODEL3_MAX_SIZE];
-  fmi2Status st = fmi2OK, s;
-  size_t at = 0;
-  for (size_t i = 0; i < n; ++i) {
-    const model3_var_t *w = var3(vr[i]);
-    elements(w, scalars);
-    s = model_get_integer(f, f->m, scalars, w->size, (fmi2Integer *)(v + at));
-    if (s > st) st = s;
-    at += w->size;
-  }
-  return (fmi3Status)st;
+  OVER_ELEMENTS(model_get_integer(f, f->m, scalars, w->size, (fmi2Integer *)(v + at)));
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Int32 v[], size_t nValues) {
@@ -317,17 +305,7 @@ fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
   GUARD(SETTABLE_DISCRETE);
   if (variables(f, vr, n, 'I', "Int32", nValues, 1)) return fmi3Error;
   if (nValues && !v) REPORT("%s: nValues = %zu but values is NULL; nothing was done", f->call, nValues);
-  fmi2ValueReference scalars[MODEL3_MAX_SIZE];
-  fmi2Status st = fmi2OK, s;
-  size_t at = 0;
-  for (size_t i = 0; i < n; ++i) {
-    const model3_var_t *w = var3(vr[i]);
-    elements(w, scalars);
-    s = model_set_integer(f, f->m, scalars, w->size, (const fmi2Integer *)(v + at));
-    if (s > st) st = s;
-    at += w->size;
-  }
-  return (fmi3Status)st;
+  OVER_ELEMENTS(model_set_integer(f, f->m, scalars, w->size, (const fmi2Integer *)(v + at)));
 }
 
 /* the types this FMU has no variables of: every value reference is refused naming its variable's type */

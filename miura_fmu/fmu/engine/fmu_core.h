@@ -16,6 +16,15 @@
 #include "fmi2_common.h"
 #include "model.h"
 
+/* the state masks of both layers (FMU_B of fmi2_common.h's states) */
+#define ALL_STATES (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | FMU_B(FMU_STEP) | FMU_B(FMU_TERMINATED) | \
+                    FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
+#define RUNNING (FMU_B(FMU_STEP) | FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
+#define INSPECTABLE (ALL_STATES & ~FMU_B(FMU_INSTANTIATED))
+#define SETTABLE (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | RUNNING)
+#define SETTABLE_DISCRETE (FMU_B(FMU_INSTANTIATED) | FMU_B(FMU_INIT) | FMU_B(FMU_STEP) | FMU_B(FMU_EVENT))
+#define ME_STATES (FMU_B(FMU_EVENT) | FMU_B(FMU_CONTINUOUS))
+
 /* the layer's instance */
 struct fmu {
   int version;      /* 2 or 3: the standard the instance serves */
