@@ -1,7 +1,9 @@
 """The FMI 3.0 native FMU in a C host with no Python in the process (tests/native_fmi3_host.c, the standard's
-FMI 3 headers): co-simulation at 1 ms equals FMPy's run of the same FMU bit for bit; Model Exchange with
-explicit Euler and with a linearly implicit Euler whose Jacobian comes from fmi3GetDirectionalDerivative over
-the state arrays matches in-process cvode; on linux64 and, under wine, win64 (the same results).
+FMI 3 headers): co-simulation at 1 ms equals FMPy's run of the same FMU bit for bit; with early return and an
+intermediate-update callback it returns at the in-process fold-through time and is called once per in-process
+step; Model Exchange with explicit Euler and with a linearly implicit Euler whose Jacobian comes from
+fmi3GetDirectionalDerivative over the state arrays matches in-process cvode; on linux64 and, under wine, win64
+(the same results).
 """
 from __future__ import annotations
 
@@ -96,7 +98,7 @@ def test_c_host_model_exchange(fmu3, host, mode, h, tol):
     assert out["events"] >= 2 and out["fold_max"] == 1 and err < tol
 
 
-@pytest.mark.parametrize("mode,h", [("cs", 1e-3), ("implicit", 1e-3)])
+@pytest.mark.parametrize("mode,h", [("cs", 1e-3), ("cs-events", 1e-3), ("implicit", 1e-3)])
 def test_c_host_under_wine(fmu3, host, mode, h, tmp_path):
     from miura_fmu.fmu.native import fmi_headers
 
@@ -112,3 +114,6 @@ def test_c_host_under_wine(fmu3, host, mode, h, tmp_path):
     lin = run([str(host), *command(fmu3, str(fmu3.folder / "binaries/x86_64-linux/MiuraTube.so"), mode, 0.5, h)])
     print(f"FMI 3.0 win64 under wine, {mode}: linux64 - win64 tip = {lin['tip'][0] - win['tip'][0]:.3g} m")
     assert win["events"] == lin["events"] and abs(win["tip"][0] - lin["tip"][0]) <= 1e-9
+    if mode == "cs-events":  # early returns and intermediate updates as on linux
+        assert win["events"] == 2 and abs(win["first_return"] - lin["first_return"]) <= 1e-12
+        assert win["updates"] == lin["updates"] > 0
