@@ -45,15 +45,17 @@ elif what == "jacobian":
     folder = build_jacobian_library(N, ("transverse", "damping"))
 elif what == "fmu":
     folder = build_library(N, ("transverse", "damping"), jacobian=True)
-else:  # the native FMU, linux64: cold (model, its objects, the engine) then warm (everything cached)
+else:  # the native FMU: cold (model, its objects per platform, the engine) then warm (everything cached)
     import tempfile
     from pathlib import Path
     from miura_fmu.fmu.builder import build_fmu
     out = Path(tempfile.mkdtemp()) / "Native.fmu"
-    build_fmu("paper-nominal", {"N": N, "t_end": 0.1}, out, native=True)
+    # "native": linux64; "platforms": linux64, win64 and aarch64-linux with the sources
+    options = {} if what == "native" else {"platforms": ("linux64", "win64", "aarch64-linux"), "sources": True}
+    build_fmu("paper-nominal", {"N": N, "t_end": 0.1}, out, native=True, **options)
     wall = time.perf_counter() - t0
     t0 = time.perf_counter()
-    build_fmu("paper-nominal", {"N": N, "t_end": 0.1}, out, native=True)
+    build_fmu("paper-nominal", {"N": N, "t_end": 0.1}, out, native=True, **options)
     print(json.dumps({"wall": wall, "warm": time.perf_counter() - t0}))
     sys.exit(0)
 wall = time.perf_counter() - t0
@@ -92,8 +94,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 1 only, no cold simulate (CI)")
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--what", default="model,jacobian,fmu,native",
-                    help="the builds to time, comma-separated (default all: model,jacobian,fmu,native)")
+    ap.add_argument("--what", default="model,jacobian,fmu,native,platforms",
+                    help="the builds to time, comma-separated (default all: model,jacobian,fmu,native,platforms)")
     ap.add_argument("--n", default="6,12,32", help="the tube sizes N, comma-separated (default 6,12,32; --quick: 1)")
     a = ap.parse_args(argv)
     whats = set(a.what.split(","))
@@ -103,16 +105,17 @@ def main(argv=None) -> int:
         for what, item in (("model", "cold build: model library, no Jacobian (in process)"),
                            ("jacobian", "cold build: the Jacobian library (rodas4, first use)"),
                            ("fmu", "cold build: model library with the Jacobian (the FMU's)"),
-                           ("native", "cold build: the native FMU (linux64; model, objects, engine)")):
+                           ("native", "cold build: the native FMU (linux64; model, objects, engine)"),
+                           ("platforms", "cold build: the native FMU, --platforms linux64,win64,aarch64-linux --sources")):
             if what not in whats:
                 continue
             r = cold(N, what)
-            if what == "native":
-                print(f"N = {N:2d} native  : {r['wall']:6.1f} s cold, {r['warm']:.1f} s warm (build_fmu --native, "
-                      "t_end 0.1 s)", flush=True)
-                rows += [{"item": item, "N": N, "seconds": round(r["wall"], 3)},
-                         {"item": "warm build: the native FMU (linux64, everything cached)", "N": N,
-                          "seconds": round(r["warm"], 3)}]
+            if what in ("native", "platforms"):
+                print(f"N = {N:2d} {what:9s}: {r['wall']:6.1f} s cold, {r['warm']:.1f} s warm (build_fmu --native"
+                      f"{'' if what == 'native' else ' --platforms linux64,win64,aarch64-linux --sources'}, t_end 0.1 s)", flush=True)
+                warm = ("warm build: the native FMU (linux64, everything cached)" if what == "native" else
+                        "warm build: the native FMU, --platforms linux64,win64,aarch64-linux --sources (everything cached)")
+                rows += [{"item": item, "N": N, "seconds": round(r["wall"], 3)}, {"item": warm, "N": N, "seconds": round(r["warm"], 3)}]
                 continue
             slowest = max((r.get("compile_seconds") or {}).items(), key=lambda kv: kv[1], default=("", 0.0))
             print(f"N = {N:2d} {what:8s}: {r['wall']:6.1f} s wall (symbolic {r['time_symbolic'] or 0:.1f} s, codegen "

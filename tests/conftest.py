@@ -1,13 +1,40 @@
 """Fixtures shared by the test files: the nominal scene and its result, the trivial pythonfmu FMU and the
-short FMUs of the robustness and hard-case tests (each built once per session)."""
+short FMUs of the robustness and hard-case tests (each built once per session).
+
+MIURA_TEST_FMU_OPTIONS=platforms,sources runs every test on native FMUs built with the options of the source and
+aarch64 FMU as well (`build_fmu`'s `sources=True`, aarch64-linux added to `platforms`): those FMUs must pass
+every test the FMUs built without them pass."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import simulate
+
+
+def _with_options(build, options: set[str]):
+    def build_fmu(*args, **kwargs):
+        if kwargs.get("native"):
+            if "sources" in options:
+                kwargs.setdefault("sources", True)
+            if "platforms" in options:
+                kwargs["platforms"] = (*kwargs.get("platforms", ("linux64",)), "aarch64-linux")
+        return build(*args, **kwargs)
+
+    return build_fmu
+
+
+if os.environ.get("MIURA_TEST_FMU_OPTIONS"):
+    from miura_fmu.fmu import builder as _builder
+
+    _options = set(os.environ["MIURA_TEST_FMU_OPTIONS"].split(","))
+    if not _options <= {"platforms", "sources"}:
+        raise ValueError(f"MIURA_TEST_FMU_OPTIONS={os.environ['MIURA_TEST_FMU_OPTIONS']!r}: give platforms, sources or both")
+    _builder.build_fmu = _with_options(_builder.build_fmu, _options)
+
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,7 @@
  * tests/test_fmi3_host.py to run the native FMU's FMI 3.0 binary on Linux (dlopen) and Windows (LoadLibraryA;
  * also under wine).
  *
- * usage: native_fmi3_host BINARY TOKEN MODE STOP H VR_TIP VR_FOLD [STATE_VRS DERIVATIVE_VRS]
+ * usage: native_fmi3_host [--history] BINARY TOKEN MODE STOP H VR_TIP VR_FOLD [STATE_VRS DERIVATIVE_VRS]
  *
  * MODE "cs": co-simulation, fmi3DoStep of H from 0 to STOP; "cs-events": the same with earlyReturnAllowed (after an
  * early return the next step goes to the next point of the grid of H) and an intermediate-update callback that
@@ -13,7 +13,7 @@
  * section 3.3): event indicators, event iterations with fmi3UpdateDiscreteStates, fmi3CompletedIntegratorStep.
  * VR_TIP: the value reference of tip_x (tip_y is the next); VR_FOLD: fold_through (Int32).
  * Prints `tip X Y steps N events E fold_max F seconds S` (cs-events: events are the early returns, then
- * `first_return T updates U`). Exit 0; 1 on a usage or load error; 2 + the
+ * `first_return T updates U`); with --history (co-simulation) first `at T X Y` at every point of the grid of H. Exit 0; 1 on a usage or load error; 2 + the
  * status on a non-OK fmi3 status (printed on stderr). */
 #include <math.h>
 #include <stdbool.h>
@@ -49,8 +49,10 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status st, fmi3String cat, f
   return 2 + (int)s_; } } while (0)
 
 int main(int argc, char **argv) {
+  int history = argc > 1 && !strcmp(argv[1], "--history");
+  if (history) argv[1] = argv[0], ++argv, --argc;
   if (argc != 8 && argc != 10) {
-    fprintf(stderr, "usage: %s BINARY TOKEN MODE STOP H VR_TIP VR_FOLD [STATE_VRS DERIVATIVE_VRS]\n", argv[0]);
+    fprintf(stderr, "usage: %s [--history] BINARY TOKEN MODE STOP H VR_TIP VR_FOLD [STATE_VRS DERIVATIVE_VRS]\n", argv[0]);
     return 1;
   }
   lib_t lib = LIB_OPEN(argv[1]);
@@ -89,6 +91,10 @@ int main(int argc, char **argv) {
         if (events++ == 0) first_return = last;
       } else {
         ++k;
+        if (history) {
+          CHECK(GetFloat64(c, tip, 2, tipv, 2));
+          printf("at %.17g %.17g %.17g\n", t, tipv[0], tipv[1]);
+        }
       }
       CHECK(GetInt32(c, &fold_vr, 1, &fold, 1));
       if (fold > fold_max) fold_max = fold;

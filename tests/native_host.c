@@ -1,12 +1,14 @@
 /* native_host.c: a minimal FMI 2.0 co-simulation host in plain C, used by tests/test_native_host.py to run
- * the native FMU's binary (binaries/linux64/MiuraTube.so, binaries/win64/MiuraTube.dll) without Python,
- * FMPy or any FMI header, on Linux (dlopen) and Windows (LoadLibraryA; also under wine).
+ * the native FMU's binary (binaries/linux64/MiuraTube.so, binaries/win64/MiuraTube.dll,
+ * binaries/aarch64-linux/MiuraTube.so) without Python, FMPy or any FMI header, on Linux (dlopen; also built
+ * for aarch64 and run under qemu-user) and Windows (LoadLibraryA; also under wine).
  *
- * usage: native_host [--instances N] [--cycles K] BINARY GUID RESOURCE_URI STOP STEP [VR_X VR_Y]
+ * usage: native_host [--history] [--instances N] [--cycles K] BINARY GUID RESOURCE_URI STOP STEP [VR_X VR_Y]
  *
  * Runs N instances (default 1) interleaved, each from 0 to STOP in n = round(STOP/STEP) steps of STEP
  * (time k*STEP), reading the Reals VR_X and VR_Y (default 0 and 1) after each step; the instances must agree
- * bit for bit. Prints `tip X Y steps n seconds S` (S: wall time of the stepping loop). With --cycles K it
+ * bit for bit. Prints `tip X Y steps n seconds S` (S: wall time of the stepping loop), and with --history
+ * first `at T X Y` after every step (instance 0). With --cycles K it
  * then runs K times: instantiate / 5 steps / get FMU state / step / serialize, deserialize, set the state /
  * the same step again (same tip required) / free the states / terminate / free the instance, and prints
  * `cycles K rss_growth_kB G` (resident set growth after the first tenth of the cycles; -1: unknown).
@@ -173,15 +175,19 @@ static int cycle(int i, double h, const fmi2ValueReference vr[2]) {
 }
 
 int main(int argc, char **argv) {
-    int instances = 1, cycles = 0, i, a = 1;
+    int instances = 1, cycles = 0, history = 0, i, a = 1;
     while (a + 1 < argc && strncmp(argv[a], "--", 2) == 0) {
+        if (strcmp(argv[a], "--history") == 0) {
+            history = 1, a += 1;
+            continue;
+        }
         if (strcmp(argv[a], "--instances") == 0) instances = atoi(argv[a + 1]);
         else if (strcmp(argv[a], "--cycles") == 0) cycles = atoi(argv[a + 1]);
         else break;
         a += 2;
     }
     if ((argc - a != 5 && argc - a != 7) || instances < 1 || instances > 64 || cycles < 0) {
-        fprintf(stderr, "usage: %s [--instances N] [--cycles K] BINARY GUID RESOURCE_URI STOP STEP [VR_X VR_Y]\n", argv[0]);
+        fprintf(stderr, "usage: %s [--history] [--instances N] [--cycles K] BINARY GUID RESOURCE_URI STOP STEP [VR_X VR_Y]\n", argv[0]);
         return 1;
     }
     guid = argv[a + 1];
@@ -225,6 +231,7 @@ int main(int argc, char **argv) {
         for (i = 0; i < instances; i++) {
             CHECK(F.DoStep(c[i], k * h, h, 1));
             CHECK(F.GetReal(c[i], vr, 2, tip[i]));
+            if (history && i == 0) printf("at %.17g %.17g %.17g\n", (k + 1) * h, tip[0][0], tip[0][1]);
         }
     double seconds = now() - t0;
     for (i = 0; i < instances; i++) {

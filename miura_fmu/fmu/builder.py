@@ -37,7 +37,7 @@ from xml.etree import ElementTree as ET
 
 from .. import runtime
 from ..scenes import Scene, load_scene
-from .documentation import MODEL_IDENTIFIER, draw_model_png, write_index_html, write_reference
+from .documentation import MODEL_IDENTIFIER, REF_FOLDER, draw_model_png, ls_ref_manifest, write_index_html, write_reference
 from .model_description import FmuBuildError, fix_model_description, model_description, output_dependencies, variable_unit
 
 HERE = Path(__file__).resolve().parent
@@ -198,14 +198,17 @@ def run_pythonfmu(script: Path, dest: Path, forget: tuple[str, ...] = (), **opti
 
 def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = None,
               output: str | Path | None = None, *, quiet: bool = True, native: bool = False,
-              platforms: tuple[str, ...] = ("linux64",), sanitize: bool = False, fmi: int = 2) -> Path:
+              platforms: tuple[str, ...] = ("linux64",), sanitize: bool = False, fmi: int = 2,
+              sources: bool = False) -> Path:
     """Build the FMU; return its path (default ``MiuraTube.fmu`` in the working directory).
 
     `native`: the native FMU (the FMI layer in C over the model, no Python at run time) for each of
-    `platforms` (linux64, win64); else the pythonfmu FMU (linux64 only). `sanitize` (native, linux64):
+    `platforms` (linux64, win64, aarch64-linux); else the pythonfmu FMU (linux64 only). `sanitize` (native, linux64):
     the binary built with AddressSanitizer and UndefinedBehaviorSanitizer, for tests (a host loads it
     with the sanitizers' run time preloaded). `fmi`: 2, or 3 for the native FMU's FMI 3.0 version (co-simulation
-    and Model Exchange, array variables; `platforms` may then be given as FMI 3.0 tuples, x86_64-linux ...)."""
+    and Model Exchange, array variables; `platforms` may then be given as FMI 3.0 tuples, x86_64-linux ...).
+    `sources` (native): the FMU also carries the C its binaries are built from (`miura_fmu.fmu.sources`), for a host
+    to build a binary for its own platform."""
     if sys.platform != "linux":
         raise FmuBuildError(f"building the FMU is supported on Linux only (this is {sys.platform})")
     from casadi_model.codegen import build_library
@@ -221,7 +224,9 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         raise FmuBuildError(f"output file {output} must end in .fmu")
     if fmi not in (2, 3) or (fmi == 3 and not native):
         raise FmuBuildError(f"fmi = {fmi!r} is invalid: give 2, or 3 with native=True (pythonfmu has FMI 2.0 only)")
-    names = engine.PLATFORMS + (tuple(engine.FMI3_PLATFORM.values()) if fmi == 3 else ())
+    if sources and not native:
+        raise FmuBuildError("sources = True is for the native FMU (native=True): the pythonfmu FMU runs Python, not C")
+    names = tuple(dict.fromkeys(engine.PLATFORMS + (tuple(engine.FMI3_PLATFORM.values()) if fmi == 3 else ())))
     if not platforms or any(p not in names for p in platforms):
         raise FmuBuildError(f"platforms {', '.join(platforms) or '(none)'} are invalid: give one or more of {', '.join(names)}")
     platforms = tuple(dict.fromkeys({v: k for k, v in engine.FMI3_PLATFORM.items()}.get(p, p) for p in platforms))
@@ -275,6 +280,13 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
                     model, library, table, cfg, guid, p, tmp / f"{p}{engine.SUFFIX[p]}", sanitize=sanitize and p == "linux64",
                     fmi=fmi)
             members["resources/miura_fmu.json"] = json.dumps(cfg, indent=1).encode()
+            if sources:
+                from .sources import build_description, fmu_sources
+
+                files, compiled = fmu_sources(model, library, table, cfg, guid, fmi)
+                members.update({f"sources/{name}": data for name, data in files.items()})
+                if fmi == 3:
+                    members["sources/buildDescription.xml"] = build_description(compiled)
         else:
             project = stage_resources(scene, library, stage)
             raw = tmp / "raw.fmu"
@@ -291,6 +303,10 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
             staged = json.loads(members["resources/miura_fmu.json"])
             members["resources/miura_fmu.json"] = json.dumps({**staged, "guid": guid}, indent=1).encode()
         xml, variables = model_description(table, cfg, guid, native, dependencies)
+        if sources and fmi == 2:
+            from .sources import with_source_files
+
+            xml = with_source_files(xml, compiled)
         if fmi == 3:
             from .fmi3_description import fmi3_model_description
 
@@ -301,7 +317,14 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
             compile_shim(tmp / f"{MODEL_IDENTIFIER}.so", xml)
             binaries[f"binaries/linux64/{MODEL_IDENTIFIER}.so"] = tmp / f"{MODEL_IDENTIFIER}.so"
             binaries["binaries/linux64/pythonfmu-export.so"] = pythonfmu_library()
-        write_index_html(doc, cfg, variables, result, ref_cols, {o: d['inputs'] for o, d in dependencies.items() if d['inputs']})
+        ref_folder = REF_FOLDER + "/" if fmi == 3 else ""
+        write_index_html(doc, cfg, variables, result, ref_cols, {o: d['inputs'] for o, d in dependencies.items() if d['inputs']},
+                         ref_folder)
+        if fmi == 3:  # FMI 3.0: the reference result where the layered standard puts it (FMI-LS-REF)
+            for name in (f"{MODEL_IDENTIFIER}_ref.csv", f"{MODEL_IDENTIFIER}_ref.opt"):
+                members[ref_folder + name] = (doc / name).read_bytes()
+                (doc / name).unlink()
+            members[ref_folder + "fmi-ls-manifest.xml"] = ls_ref_manifest(scene)
         output.parent.mkdir(parents=True, exist_ok=True)
         part = output.with_suffix(".fmu.part")
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:

@@ -3,14 +3,17 @@ co-simulation FMU, or an SSP system of it on a spacecraft bus.
 
     miura build-fmu [--scene paper-nominal] [--set NAME=VALUE ...] [-o FILE.fmu]
     miura build-fmu --ssp boom-on-spacecraft [--set NAME=VALUE ...] [--step-size H] [-o DIR]
-    miura build-fmu --native [--platforms linux64,win64] [--fmi 3] [...]
+    miura build-fmu --native [--platforms linux64,win64,aarch64-linux] [--fmi 3] [--sources] [...]
 
 --native builds the native FMU: the FMU engine in C over the compiled model, with no Python at run time
-(any FMI host), for each of --platforms (default linux64; win64 needs Debian's gcc-mingw-w64-x86-64).
+(any FMI host), for each of --platforms (default linux64; win64 needs Debian's gcc-mingw-w64-x86-64,
+aarch64-linux its gcc-aarch64-linux-gnu). --sources (with --native) puts the C the binaries are built from
+into the FMU (sources/), for a host to build a binary for its own platform (`fmpy compile`).
 Without it the pythonfmu FMU is built (linux64, needs Python with numpy and pythonfmu's library in the
 host). Both take every other option, --ssp included (with --native the bus is native as well).
 --fmi 3 (with --native, not with --ssp) builds the FMI 3.0 FMU: co-simulation and Model Exchange, array
-variables; --platforms then takes the FMI 2.0 names or the FMI 3.0 tuples (x86_64-linux, x86_64-windows).
+variables; --platforms then takes the FMI 2.0 names or the FMI 3.0 tuples (x86_64-linux, x86_64-windows,
+aarch64-linux).
 
 --set takes the names of `Scene.with_overrides` (N, k, mu, lambda, c0, rho, theta0, theta_init, a_A,
 b, gamma_A, gamma_B, t_end, dt_out, contact_*, gravity_*; SI units, angles in rad). N and the effects
@@ -44,7 +47,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
     ap.add_argument("--native", action="store_true",
                     help="the native FMU: the FMU engine in C, no Python at run time (any FMI host)")
     ap.add_argument("--platforms", default="linux64", metavar="P[,P]",
-                    help="with --native: linux64, win64 or both, comma-separated (default linux64)")
+                    help="with --native: linux64, win64, aarch64-linux, comma-separated (default linux64)")
+    ap.add_argument("--sources", action="store_true",
+                    help="with --native: the FMU also carries its C sources (sources/), which a host builds for its platform")
     ap.add_argument("--fmi", default="2", choices=("2", "3"),
                     help="the FMI version: 2 (default) or, with --native, 3 (co-simulation and Model Exchange, arrays)")
     ap.add_argument("-o", "--output", default=None,
@@ -65,6 +70,8 @@ def run(args: argparse.Namespace, prog: str = "miura build-fmu") -> int:
             raise ValueError(f"--platforms {args.platforms}: only the native FMU (--native) has other platforms than "
                              "linux64")
         fmi = int(args.fmi)
+        if args.sources and (not args.native or args.ssp is not None):
+            raise ValueError("--sources: the source FMU is the native tube FMU: add --native (and leave out --ssp)")
         if fmi == 3 and not args.native:
             raise ValueError("--fmi 3: the FMI 3.0 FMU is the native FMU: add --native (pythonfmu has FMI 2.0 only)")
         if fmi == 3 and args.ssp is not None:
@@ -84,7 +91,7 @@ def run(args: argparse.Namespace, prog: str = "miura build-fmu") -> int:
                              "it needs --ssp SCENE")
         else:
             path = build_fmu(args.scene or "paper-nominal", overrides, args.output, quiet=False, native=args.native,
-                             platforms=platforms, fmi=fmi)
+                             platforms=platforms, fmi=fmi, sources=args.sources)
     except (SceneError, ValueError, TypeError) as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2

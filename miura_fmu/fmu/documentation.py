@@ -58,9 +58,33 @@ def write_reference(result, folder: Path) -> list[str]:
     return cols
 
 
+#: where an FMI 3.0 FMU carries its reference result: the layered standard for reference results
+#: (FMI-LS-REF, draft 1.0.0-alpha.1), as the Reference-FMUs do
+REF_FOLDER = "extra/org.fmi-standard.fmi-ls-ref"
+
+
+def ls_ref_manifest(scene) -> bytes:
+    """``fmi-ls-manifest.xml`` of `REF_FOLDER`: the reference result and the experiment it was run with."""
+    from xml.etree import ElementTree as ET
+
+    ns = "http://fmi-standard.org/fmi-ls-manifest"
+    ET.register_namespace("fmi-ls", ns)
+    root = ET.Element("fmiReferences", {f"{{{ns}}}fmi-ls-name": "org.fmi-standard.fmi-ls-ref",
+                                        f"{{{ns}}}fmi-ls-version": "1.0.0-alpha.1",
+                                        f"{{{ns}}}fmi-ls-description": "reference results and the experiments they were run with"})
+    s = scene.solver
+    ET.SubElement(root, "Related", type="text/csv", source=f"{MODEL_IDENTIFIER}_ref.csv", role="result",
+                  description=f"scene {scene.name} from 0 to {scene.t_end!r} s, output every {scene.dt_out!r} s, the FMU's "
+                              f"method {s.method} at rtol {s.rtol!r}, in process; the same experiment in the FMI cross-check "
+                              f"form beside it: {MODEL_IDENTIFIER}_ref.opt (StartTime, StopTime, StepSize, RelTol)")
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
 def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref_cols: list[str],
-                     feedthrough: dict | None = None) -> None:
-    """index.html: what the FMU is, what it was built from, its variables, state and reference."""
+                     feedthrough: dict | None = None, ref_folder: str = "") -> None:
+    """index.html: what the FMU is, what it was built from, its variables, state and reference (the reference
+    result's files in `ref_folder` of the FMU: "" beside index.html, or `REF_FOLDER` + "/")."""
     from ..runtime.variables import is_tunable
 
     feedthrough = feedthrough or {}
@@ -92,7 +116,7 @@ def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref
         "t_end": cfg["t_end"], "dt_out": cfg["dt_out"],
         "parameters": "".join(f"<li><code>{esc(k)}</code> = {v!r}</li>" for k, v in cfg["parameters"].items()),
         "tunable": esc(tunable), "fixed_extra": esc(fixed_extra), "inputs_text": inputs_text, "rows": rows,
-        "ref_columns": ", ".join(ref_cols), "x_tip_final": f"{s['x_tip_final']:.6f}",
+        "ref_columns": ", ".join(ref_cols), "ref_folder": esc(ref_folder), "x_tip_final": f"{s['x_tip_final']:.6f}",
         "ts_x": f"{s['settling_time_x']:.4f}", "ts_y": f"{s['settling_time_y']:.4f}", "steps": s["steps"],
     }
     (folder / "index.html").write_text(Template(TEMPLATE.read_text()).substitute(values))

@@ -10,7 +10,15 @@ library and libm and exports the fmi2 functions and nothing else:
 
 - ``linux64``: the system compiler (``CC``, default ``cc``), ``MiuraTube.so``;
 - ``win64``: mingw-w64 (``x86_64-w64-mingw32-gcc``, Debian's ``gcc-mingw-w64-x86-64``), linked
-  statically, ``MiuraTube.dll``.
+  statically, ``MiuraTube.dll``;
+- ``aarch64-linux``: Debian's cross-compiler (``aarch64-linux-gnu-gcc``, ``gcc-aarch64-linux-gnu``),
+  ``MiuraTube.so``, with -ffp-contract=off for the model's objects as for the layer (gcc contracts a*b + c
+  into one fused multiply-add on aarch64 by default; x86-64 has no FMA without -march), so that every
+  platform does the same floating-point operations.
+
+`fmu_sources` gives the same build as C files for ``sources/`` of a source FMU: the layer, the core, the
+model, its ``model_config.h``, the generated units and the integrators, and the standard's headers, with
+the list of the files to compile (`compiled_sources`); nothing outside them is included and no -D is needed.
 
 The same library is the native FMU's binary and the pythonfmu FMU's ``resources/model/libmiura_fmu.so``
 (its slave calls the fmi2 functions through ctypes). `link_fmu` serves the bus too (`bus_native`).
@@ -46,12 +54,19 @@ ENGINE_SOURCES = (*LAYER_SOURCES, "tube_model.c", "bus_model.c")
 def layer_sources(fmi: int = 2) -> list[Path]:
     """The C files of the FMI `fmi` layer (2 or 3): the layer and the core it shares with the other."""
     return [ENGINE_DIR / f"fmi{fmi}_layer.c", ENGINE_DIR / "fmu_core.c"]
-PLATFORMS = ("linux64", "win64")
+PLATFORMS = ("linux64", "win64", "aarch64-linux")
 #: the compiler of each platform and how it is installed where it is missing
-CROSS = {"win64": ("x86_64-w64-mingw32-gcc", "gcc-mingw-w64-x86-64")}
-SUFFIX = {"linux64": ".so", "win64": ".dll"}
-#: the FMI 3.0 platform tuple of each platform (the binaries' folder in an FMI 3.0 FMU)
-FMI3_PLATFORM = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
+CROSS = {"win64": ("x86_64-w64-mingw32-gcc", "gcc-mingw-w64-x86-64"),
+         "aarch64-linux": ("aarch64-linux-gnu-gcc", "gcc-aarch64-linux-gnu")}
+SUFFIX = {"linux64": ".so", "win64": ".dll", "aarch64-linux": ".so"}
+#: the platforms whose binary is an ELF shared object (position-independent, a version script, libm)
+ELF = ("linux64", "aarch64-linux")
+#: the platforms whose compiler fuses a*b + c into one multiply-add unless told not to (x86-64 without -march
+#: has no FMA instruction to fuse into, so linux64 and win64 keep their flags)
+FMA = ("aarch64-linux",)
+#: the FMI 3.0 platform tuple of each platform (the binaries' folder in an FMI 3.0 FMU); FMI 2.0 names the
+#: folder by the platform (aarch64-linux is the FMI 3.0 tuple, which FMI 2.0.4 allows where its names stop)
+FMI3_PLATFORM = {"linux64": "x86_64-linux", "win64": "x86_64-windows", "aarch64-linux": "aarch64-linux"}
 KINDS = {"output": "K_OUT", "param": "K_PARAM", "input": "K_INPUT", "solver": "K_SOLVER", "fold": "K_FOLD",
          "method": "K_METHOD", "max_steps": "K_MAXSTEPS", "rate": "K_RATE"}
 
@@ -215,8 +230,10 @@ def model_objects(library: Path, platform: str, sanitize: bool = False) -> Path:
     meta = json.loads((library / "meta.json").read_text())
     cc = platform_compiler(platform)
     flags = [f for f in CFLAGS if f not in ("-shared",) and not f.startswith("-O")]
-    if platform != "linux64":
+    if platform not in ELF:
         flags = [f for f in flags if f not in ("-fPIC", "-fvisibility=hidden")]
+    if platform in FMA:
+        flags += ["-ffp-contract=off"]
     if sanitize:
         flags += SANITIZERS
     key = "objects-" + hashlib.sha256(json.dumps([meta["key"], platform, cc, flags, UNIT_OPTIMIZATION, WARNINGS]).encode()
@@ -262,12 +279,12 @@ def link_fmu(cc: str, platform: str, sources: list[Path], config_dir: Path, out:
              sanitize: bool = False, fmi: int = 2) -> Path:
     """Compile `sources` (the layer and a model, whose model_config.h is in `config_dir`) and link them with
     `objects` into the FMU binary `out`: the fmi2 functions exported, nothing else."""
-    pic = ["-fPIC", "-fvisibility=hidden"] if platform == "linux64" else []
+    pic = ["-fPIC", "-fvisibility=hidden"] if platform in ELF else []
     san = SANITIZERS if sanitize else []
     _compile([[cc, "-O2", *FLOAT, *pic, *WARNINGS, *san, f"-I{config_dir}", f"-I{ENGINE_DIR}", f"-I{fmi_headers()}", "-c",
                "-o", str(config_dir / (s.stem + ".o")), str(s)] for s in sources], config_dir)
     link = [cc, "-shared", "-o", str(out), *(str(config_dir / (s.stem + ".o")) for s in sources), *objects, *san]
-    if platform == "linux64":
+    if platform in ELF:
         (config_dir / "exports.map").write_text(f"{{ global: fmi{fmi}*; local: *; }};\n")
         link += ["-Wl,--version-script=" + str(config_dir / "exports.map"), "-Wl,-Bsymbolic", "-lm"]
     else:
