@@ -58,10 +58,14 @@ def pair(tmp_path_factory, short_fmus, native_fmus):
 
 
 def co_simulation_part(xml: bytes) -> bytes:
-    """The description without what Model Exchange adds (its element and the number of event indicators)."""
+    """The description without what Model Exchange adds (its element and the number of event indicators) and
+    the list of its C sources (a native FMU built with `sources=True`)."""
     root = ET.fromstring(xml)
     for me in root.findall("ModelExchange"):
         root.remove(me)
+    for cs in root.findall("CoSimulation"):
+        for files in cs.findall("SourceFiles"):
+            cs.remove(files)
     root.attrib.pop("numberOfEventIndicators", None)
     return ET.tostring(root)
 
