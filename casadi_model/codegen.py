@@ -41,7 +41,7 @@ SOLVER_FILES = ("miura_solvers.c", "miura_shared.h", "miura_chol.h")
 #: what a model library is made of beyond this package: the C compiled into it and the run-time
 #: modules this package imports (the declarations and the parameter object); the cache key hashes them
 #: (tests/test_layers.py checks that this package imports nothing else of the runtime)
-RUNTIME_SOURCES = ("csrc", "declaration.py", "params.py", "variables.py")
+RUNTIME_SOURCES = ("csrc", "declaration.py", "effect_declarations.py", "params.py", "variables.py")
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 #: optimisation level per translation unit where it differs from CFLAGS (measured: the expanded Jacobian,
 #: the largest unit and used by rodas4 alone, compiles in half the time at -O1)

@@ -3,7 +3,8 @@
 A model always has the kinetic energy T (Eq. 8-12) and the crease energy V_b + V_S (Eq. 14-15).
 Each effect adds its own terms, and nothing of a disabled effect is built or generated. An effect
 is a module of this package that opens with its equations and holds a `DECLARATION`
-(`declaration.EffectDeclaration`: plain data) and the hooks it needs, each taking the
+(`declaration.EffectDeclaration`: plain data, kept in `miura_fmu.runtime.effect_declarations` so that the
+runtime knows every effect without casadi or this package) and the hooks it needs, each taking the
 `lagrangian.ModelContext` m (q: coordinates, theta/theta_dot: fold angles and rates, p/u: parameter
 and input symbols, cells, xs/ys: vertices (i,1), mass_points, r_cm, qdd: accelerations):
 
@@ -14,7 +15,7 @@ and input symbols, cells, xs/ys: vertices (i,1), mass_points, r_cm, qdd: acceler
 - ``external_force(m)``: a force on the tube that is no generalized force (gravity's m g);
 - ``outputs(m)``: [(name, expression)], expressions may use m.qdd.
 
-Adding an effect is adding its module: this package finds the modules, orders them by
+Adding an effect is adding its module and its declaration: this package finds the modules, orders them by
 ``DECLARATION.order``, and everything else (parameters, scenes, the FMU's variables, units,
 ModelStructure and the energy balance T + V + sum(sign E) = const) derives from the declarations.
 Importing this package does not import casadi (the hooks do, when a model is built).
@@ -27,7 +28,6 @@ import pkgutil
 from types import ModuleType
 
 from miura_fmu.runtime.declaration import Account, EffectDeclaration, Input, Output, Parameter
-from miura_fmu.runtime.variables import declare
 
 _HOOKS = ("potential", "dissipation", "applied", "external_force", "outputs")
 
@@ -144,9 +144,21 @@ def accounts(effects) -> list[Account]:
     return normalize_effects(effects).accounts
 
 
-# the runtime's parameter object and variable tables know every effect in process (inside the FMU
-# they know those of the model's meta.json)
-declare(declarations())
+def _check_declared() -> None:
+    from miura_fmu.runtime.effect_declarations import DECLARATIONS
+
+    runtime = {d.name: d for d in DECLARATIONS}
+    for name, effect in EFFECTS.items():
+        if runtime.get(name) is not effect.declaration:
+            raise ImportError(f"effect `{name}` ({effect.module.__file__}) must take its DECLARATION from "
+                              "miura_fmu.runtime.effect_declarations, which the runtime reads")
+    missing = set(runtime) - set(EFFECTS)
+    if missing:
+        raise ImportError(f"miura_fmu.runtime.effect_declarations declares {', '.join(sorted(missing))}, which no module "
+                          "of casadi_model.effects implements")
+
+
+_check_declared()
 
 __all__ = ["EFFECTS", "BASE_PARAMETERS", "PAPER_EFFECTS", "Effect", "EffectDeclaration", "Parameter", "Input",
            "Output", "Account", "EffectSet", "declarations", "accounts", "normalize_effects"]

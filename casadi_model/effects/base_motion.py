@@ -8,21 +8,10 @@ Outputs: the force the tube exerts on the base, F = F_ext - m (a_b + r_cm'') wit
 external forces of the other effects (tip load, gravity), and the tube's momentum relative to the
 base, m r_cm'.
 """
-from miura_fmu.runtime.declaration import EffectDeclaration, Input, Output
-from .tip_load import W_EXTERNAL
+from miura_fmu.runtime import effect_declarations
 
-DECLARATION = EffectDeclaration(
-    name="base_motion", order=60, description="fixed end on an accelerating body; reaction force on it",
-    inputs=(Input("base_acc_x", "m/s2", "acceleration of the body the fixed end rides on (base frame origin), x component",
-                  option="acc_x"),
-            Input("base_acc_y", "m/s2", "acceleration of the body the fixed end rides on (base frame origin), y component",
-                  option="acc_y")),
-    outputs=tuple(Output(f"base_force_{c}", "N", f"force the tube exerts on the base body, {c} component "
-                         "(depends directly on the inputs)") for c in "xyz")
-    + tuple(Output(f"momentum_{c}", "N.s", f"linear momentum of the tube relative to the base frame, m r_cm', {c} component")
-            for c in "xy"),
-    accounts=(W_EXTERNAL,),
-)
+#: what the effect declares (data the runtime reads too: `miura_fmu.runtime.effect_declarations`)
+DECLARATION = effect_declarations.BASE_MOTION
 
 
 def applied(m):

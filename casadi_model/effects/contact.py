@@ -10,27 +10,10 @@ therefore no load can pass. Its potential and damping::
 
 The law is continuous and only pushes back. The dissipated power 2 R_c is booked in E_contact.
 """
-import math
+from miura_fmu.runtime import effect_declarations
 
-from miura_fmu.runtime.declaration import Account, EffectDeclaration, Output, Parameter
-
-DECLARATION = EffectDeclaration(
-    name="contact", order=30, description="facet contact at the flat-folded state (unilateral, dissipative)",
-    parameters=(
-        Parameter("contact_angle", "rad", "fold angle |theta| at which facets of a half-cell start to touch (flat-folded at pi/2)",
-                  88.0 * math.pi / 180, lower=0.0, upper=math.pi / 2, lower_open=True, upper_open=True, tunable=False,
-                  option="angle", rule="inside (0, pi/2) rad, i.e. (0, 90) deg (the flat-folded state is 90 deg)"),
-        Parameter("contact_stiffness", "N.m/rad3", "contact law k_c: moment k_c d^2 / (1 - d/d_max) at penetration "
-                  "d = |theta| - contact_angle, d_max = pi/2 - contact_angle", 1e4, lower=0.0, lower_open=True,
-                  option="stiffness"),
-        Parameter("contact_damping", "N.m.s/rad3", "contact law d_c: damping moment d_c d^2 theta'", 10.0, lower=0.0,
-                  option="damping"),
-    ),
-    outputs=(Output("contact_penetration", "rad", "contact penetration max(0, |theta_{i}| - contact_angle) of half-cell {i}",
-                    per_half_cell=True, event=("contact", "penetration")),),
-    accounts=(Account("E_contact", "energy dissipated by facet contact since the start"),),
-    start_below="contact_angle", start_reason="with contact on, the facets would start interpenetrated",
-)
+#: what the effect declares (data the runtime reads too: `miura_fmu.runtime.effect_declarations`)
+DECLARATION = effect_declarations.CONTACT
 
 
 def _penetration(m):

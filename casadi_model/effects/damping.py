@@ -7,14 +7,10 @@ A Rayleigh function quadratic in the fold rates::
 C_ii is proportional to c0 (`casadi_model.damping.damping_coefficient`, S5): one c0 for all
 half-cells, or (a per-half-cell build, parameters c0[1..2N]) c0_i for half-cell i.
 """
-from miura_fmu.runtime.declaration import Account, EffectDeclaration, Parameter
+from miura_fmu.runtime import effect_declarations
 
-DECLARATION = EffectDeclaration(
-    name="damping", order=20, description="viscous crease damping (S1-S5)",
-    parameters=(Parameter("c0", "N.s/rad", "crease viscous damping per unit length (one number, or 2N: c0[i] of half-cell i)",
-                          0.005, lower=0.0),),
-    accounts=(Account("E_dissipated", "energy dissipated by crease damping since the start"),),
-)
+#: what the effect declares (data the runtime reads too: `miura_fmu.runtime.effect_declarations`)
+DECLARATION = effect_declarations.DAMPING
 
 
 def dissipation(m) -> dict:

@@ -20,21 +20,13 @@ F. M. White, Fluid Mechanics, 7th ed., Table 7.3: 1.18). Applying it to the whol
 treats every facet as if it moved face-on: an upper bound of the drag (a plate moving edgewise
 feels much less). The air density default is that of dry air at 20 deg C and 101.325 kPa.
 """
-from miura_fmu.runtime.declaration import Account, EffectDeclaration, Parameter
+from miura_fmu.runtime import effect_declarations
+
+#: what the effect declares (data the runtime reads too: `miura_fmu.runtime.effect_declarations`)
+DECLARATION = effect_declarations.DRAG
 
 #: m/s: the speed below which |v| is smoothed (the drag then tends to a tiny linear one)
 SPEED_SMOOTHING = 1e-6
-
-DECLARATION = EffectDeclaration(
-    name="drag", order=70, description="quadratic air drag on the facets (flat plates, C_d of a plate normal to the flow)",
-    parameters=(
-        Parameter("drag_coefficient", "1", "drag coefficient C_d of a facet (flat plate normal to the flow: 1.17)", 1.17,
-                  lower=0.0, option="coefficient"),
-        Parameter("air_density", "kg/m3", "density of the surrounding air (1.204 kg/m3: 20 deg C, 101.325 kPa)", 1.204,
-                  lower=0.0, tunable=False, option="air_density", display=("g/m3", 1000.0)),
-    ),
-    accounts=(Account("E_drag", "energy dissipated by air drag since the start"),),
-)
 
 
 def dissipation(m) -> dict:

@@ -5,14 +5,10 @@
 with m_c, r_c the mass and centroid of each sheet of each half-cell. It is also an external force
 m g on the tube (for the base reaction of ``base_motion``).
 """
-from miura_fmu.runtime.declaration import EffectDeclaration, Parameter
+from miura_fmu.runtime import effect_declarations
 
-DECLARATION = EffectDeclaration(
-    name="gravity", order=40, description="uniform gravity",
-    parameters=tuple(Parameter(f"gravity_{c}", "m/s2", f"gravitational acceleration, {c} component", d,
-                               option="g", option_index=i)
-                     for i, (c, d) in enumerate(zip("xyz", (0.0, 0.0, -9.81)))),
-)
+#: what the effect declares (data the runtime reads too: `miura_fmu.runtime.effect_declarations`)
+DECLARATION = effect_declarations.GRAVITY
 
 
 def potential(m):

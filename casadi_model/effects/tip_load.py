@@ -2,16 +2,10 @@
 
     Q = (d r_tip/dq)^T F,   power F . r_tip' booked in W_external (work done on the tube)
 """
-from miura_fmu.runtime.declaration import Account, EffectDeclaration, Input
+from miura_fmu.runtime import effect_declarations
 
-W_EXTERNAL = Account("W_external", "work done on the tube by the inputs (tip load, base motion) since the start", sign=-1.0)
-
-DECLARATION = EffectDeclaration(
-    name="tip_load", order=50, description="external force on the free-end vertex (2N,1)",
-    inputs=(Input("tip_force_x", "N", "external force on the free-end vertex (2N,1), x component", option="force_x"),
-            Input("tip_force_y", "N", "external force on the free-end vertex (2N,1), y component", option="force_y")),
-    accounts=(W_EXTERNAL,),
-)
+#: what the effect declares (data the runtime reads too: `miura_fmu.runtime.effect_declarations`)
+DECLARATION = effect_declarations.TIP_LOAD
 
 
 def applied(m):

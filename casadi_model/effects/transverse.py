@@ -9,14 +9,10 @@ with xi_j the angle the shared crease j makes between neighbouring half-cells (`
 Off, all half-cells fold alike, theta_i = q (one DOF): the rigid-folding limit lambda -> infinity,
 where V_theta vanishes identically.
 """
-from miura_fmu.runtime.declaration import EffectDeclaration, Parameter
+from miura_fmu.runtime import effect_declarations
 
-DECLARATION = EffectDeclaration(
-    name="transverse", order=10,
-    description="2N-DOF model with non-ideal shared creases (V_theta, Eq. 16)",
-    parameters=(Parameter("lambda", "1", "ratio k*/k of the shared-crease deviation stiffness (k* = lambda k 1 mm)",
-                          2e4, lower=0.0, lower_open=True),),
-)
+#: what the effect declares (data the runtime reads too: `miura_fmu.runtime.effect_declarations`)
+DECLARATION = effect_declarations.TRANSVERSE
 
 
 def potential(m):

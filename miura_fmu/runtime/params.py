@@ -69,7 +69,7 @@ CORE_RANGES: dict[str, Parameter] = {
 #: parameters of the paper's model that effects declare but TubeParameters validates itself
 PAPER_EFFECT_PARAMETERS = ("lambda", "c0")
 
-#: the parameters the effects declare (`casadi_model.effects`; inside the FMU from meta.json)
+#: the parameters the effects declare (`effect_declarations`, declared below when this module is imported)
 EFFECT_PARAMETERS: dict[str, Parameter] = {}
 
 #: the names a scene, the CLI (--set) and the FMU use, with their units and meaning (core, then effects)
@@ -89,9 +89,8 @@ def _rebuild_info() -> None:
 
 
 def declare_parameters(parameters: Sequence[Parameter]) -> None:
-    """Make effect parameters known (the FMU declares those of its meta.json; in process
-    `casadi_model.effects` declares every effect's when imported). Declaring a name again replaces
-    its declaration."""
+    """Make effect parameters known (this module declares every effect's when it is imported; the FMU
+    declares those of its meta.json again). Declaring a name again replaces its declaration."""
     for d in parameters:
         EFFECT_PARAMETERS[d.name] = d
     _rebuild_info()
@@ -101,7 +100,11 @@ def _generic() -> list[Parameter]:
     return [d for n, d in EFFECT_PARAMETERS.items() if n not in PAPER_EFFECT_PARAMETERS]
 
 
-_rebuild_info()
+# every effect's parameters, from the declarations' data (whatever was imported first; inside the FMU the
+# model's meta.json declares those built in again, to the same values)
+from .effect_declarations import DECLARATIONS  # noqa: E402  (the data imports `declaration` only)
+
+declare_parameters([p for d in DECLARATIONS for p in d.parameters])
 
 
 def start_problem(params: "TubeParameters", declarations: Sequence[EffectDeclaration]) -> str | None:

@@ -1,9 +1,9 @@
 """The FMU's variables: units, descriptions, tunability and energy-balance signs by name.
 
 The model's own variables (fold angles, vertices, energies, solver options) are listed here; those
-of the effects come from the effects' declarations (`miura_fmu.runtime.declaration`): in
-process `casadi_model.effects` declares all of them when it is imported, inside the FMU the tube's
-model declares those of its ``meta.json`` (`declare`). No numpy, no casadi; the tube's FMU model
+of the effects come from the effects' declarations (`miura_fmu.runtime.effect_declarations`), all of
+them declared when this module is imported, whatever was imported before; a compiled model's
+``meta.json`` declares those built in again (`declare_model`). No numpy, no casadi; the tube's FMU model
 and the builder (units, ModelStructure) read these tables.
 """
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any, Iterable, Mapping
 
 from .declaration import EffectDeclaration
+from .effect_declarations import DECLARATIONS
 from .params import PARAMETER_INFO, declare_parameters
 
 #: parameters of every model that are tunable (act from the next step); an effect's parameter is
@@ -83,3 +84,6 @@ def variable_info(name: str) -> tuple[str | None, str]:
             unit, desc = table[base]
             return (None if unit == "1" else unit), desc.replace("{i}", i)
     return None, f"`{name}` of the model"
+
+
+declare(DECLARATIONS)
