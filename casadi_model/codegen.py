@@ -53,6 +53,10 @@ CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": 
 
 GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices", "start", "reference",
              "derived", "sensitivity", "jtimes", "vjp")
+#: the functions only the FMU's Model Exchange and FMI 3.0 products call (`miura_sensitivity`, `miura_jtimes`,
+#: `miura_vjp`): compiled into the FMU's library (``jacobian=True``) only; elsewhere glue.c defines them as stubs that
+#: return 5 (a bad argument) and need no work space
+FMU_ONLY = ("sensitivity", "jtimes", "vjp")
 
 
 def rate_dependencies(model: SymbolicModel) -> list[list[str]]:
@@ -132,7 +136,8 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
 
     ``jacobian`` False leaves the stiff solver's Jacobian out of the library: glue.c then defines
     `mz_jacobian` as a call through a pointer that `miura_set_jacobian` binds to the separate
-    Jacobian library (`build_jacobian_library`), built on first use by a method that needs it.
+    Jacobian library (`build_jacobian_library`), built on first use by a method that needs it; and it
+    leaves out the FMU's products (`FMU_ONLY`), which glue.c defines as stubs.
     """
     cg = ca.CodeGenerator("model.c", CODEGEN_OPTIONS)
     sizes = {}
@@ -153,7 +158,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
     for key in GENERATED:
         f = model.functions[key]
         hg.add(f)
-        if key == "jacobian" and not jacobian:
+        if (key == "jacobian" or key in FMU_ONLY) and not jacobian:
             continue
         write_unit(f, f"unit_{key}.c", folder)
     hg.generate(str(folder) + os.sep)
@@ -175,6 +180,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         f"#define MIURA_NR {model.functions['reference'].size1_out(0)}",
         f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
         *([] if jacobian else _jacobian_stub(model.functions["jacobian"])),
+        *([] if jacobian else [line for key in FMU_ONLY for line in _absent_stub(f"mz_{key}")]),
         f'#include "{SOLVER_SOURCE.name}"',
         "",
     ])
@@ -185,6 +191,23 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
     return {"instructions": sizes, "instructions_total": sum(sizes.values()),
             "model_c_bytes": len(code.encode()), "model_c_lines": code.count("\n"),
             "n_outputs": n_out, "n_vertices": n_vert}
+
+
+def _absent_stub(name: str) -> list[str]:
+    """C of a generated function this library leaves out (`FMU_ONLY`): it returns 5 and needs no work space."""
+    return [
+        f"int {name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {{",
+        "  (void)arg; (void)res; (void)iw; (void)w; (void)mem;",
+        "  return 5;",
+        "}",
+        f"int {name}_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {{",
+        "  if (sz_arg) *sz_arg = 0;",
+        "  if (sz_res) *sz_res = 0;",
+        "  if (sz_iw) *sz_iw = 0;",
+        "  if (sz_w) *sz_w = 0;",
+        "  return 0;",
+        "}",
+    ]
 
 
 def _jacobian_stub(jac: ca.Function) -> list[str]:
