@@ -129,6 +129,22 @@ def test_cache_entry_compiles_wherever_it_is(tmp_path, monkeypatch):
                    check=True, cwd=tmp_path)
 
 
+def test_fmu_products_only_in_the_fmu_library(tmp_path, monkeypatch):
+    """The in-process library leaves out the FMU's products (their stubs return 5); the FMU's has them compiled."""
+    import ctypes
+
+    from casadi_model.codegen import FMU_ONLY
+
+    monkeypatch.setenv("MIURA_CACHE_DIR", str(tmp_path / "cache"))
+    lazy, full = build_library(1, ("damping",)), build_library(1, ("damping",), jacobian=True)
+    for key in FMU_ONLY:
+        assert not (lazy / f"unit_{key}.c").exists() and (full / f"unit_{key}.c").exists(), key
+        assert f"int mz_{key}(" in (lazy / "glue.c").read_text()
+    fn = getattr(ctypes.CDLL(str(lazy / "libmiura.so")), "mz_jtimes", None)
+    if fn is not None:  # (hidden where the library keeps its generated functions to itself)
+        assert fn(None, None, None, None, 0) == 5
+
+
 def test_generated_code_stays_lean():
     """Code size grows at most linearly in N for everything but the dense mass matrix."""
     s = {}
