@@ -34,6 +34,7 @@ from .derived import build_derived
 from .effects import BASE_PARAMETERS, EFFECTS, Output, accounts, normalize_effects
 from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
 from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
+from miura_fmu.runtime.params import PER_HALF_CELL
 
 
 #: common-subexpression elimination for every generated SX function (the rigid-folding model's
@@ -128,8 +129,6 @@ CORE_OUTPUTS = (
 
 def check_per_half_cell(N: int, effects, per_half_cell) -> tuple[str, ...]:
     """Validate the names of the parameters given per half-cell (2N values) for these effects."""
-    from miura_fmu.runtime.params import PER_HALF_CELL
-
     effects = normalize_effects(effects)
     names = tuple(per_half_cell)
     for n in names:

@@ -15,10 +15,15 @@ from __future__ import annotations
 import math
 import shutil
 import subprocess
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+
+from .plots import draw_tube, pyplot, tube_facets
+from .runtime import CompiledModel
+from .scenes import Scene, load_scene
+from .simulate import initial_state, model_library, simulate
 
 SUFFIXES = (".gif", ".mp4", ".png")
 #: the default animated duration when the scene has no later input: deployment is over by then
@@ -92,9 +97,6 @@ def frame_indexes(result, every: int) -> np.ndarray:
 
 def tube_frames(result, indexes, library: str | Path | None = None) -> TubeFrames:
     """Vertices (mm) of the result's tube at the outputs `indexes`."""
-    from .runtime import CompiledModel
-    from .simulate import initial_state, model_library
-
     scene = result.scene
     folder = Path(library) if library else model_library(scene.params.N, scene.effects, scene.params.per_half_cell)
     model = CompiledModel.load(folder)
@@ -128,8 +130,6 @@ class _Renderer:
     marker at the current time, and the time and tip displacement as text."""
 
     def __init__(self, fr: TubeFrames, size=(8.0, 5.0), dpi=100):
-        from .plots import draw_tube, pyplot
-
         plt = pyplot()
 
         self.plt, self.fr = plt, fr
@@ -158,8 +158,6 @@ class _Renderer:
 
     def frame(self, f: int):
         """The RGB image (H, W, 3) uint8 of frame f."""
-        from .plots import tube_facets
-
         fr = self.fr
         self.coll.set_verts(tube_facets(fr.vertices[f])[0])
         self.info.set_text(_info(fr, f))
@@ -172,7 +170,7 @@ class _Renderer:
 
 
 def _write_gif(images, path: Path, fps: float) -> None:
-    from PIL import Image
+    from PIL import Image  # pillow only for a .gif
 
     frames = [Image.fromarray(im).quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
               for im in images]
@@ -200,8 +198,6 @@ def _write_mp4(images, path: Path, fps: float) -> None:
 def frame_strip(fr: TubeFrames, path: str | Path, picks=None, *, columns: int | None = None, dpi=110) -> Path:
     """The tube at a few frames (one 3-D panel each, all on the same fixed axes), in a grid of
     `columns` (default 2 for more than 3 frames), as a PNG."""
-    from .plots import draw_tube, pyplot
-
     plt = pyplot()
 
     picks = list(range(len(fr.t))) if picks is None else list(picks)
@@ -236,11 +232,6 @@ def animate(scene, output: str | Path, *, fps: float = 25.0, every: int | None =
     """Simulate `scene` up to `t_end` (default `default_t_end`) and write the animation to `output`
     (.gif, .mp4, or .png: a strip of frames at `times`). One frame per `every` outputs (default: real
     time at `fps`). Returns {path, frames, t_end, every, fps, result}."""
-    from dataclasses import replace
-
-    from .scenes import Scene, load_scene
-    from .simulate import simulate
-
     kind = check_output(output)
     if not isinstance(scene, Scene):
         scene = load_scene(scene)

@@ -20,15 +20,13 @@ import math
 import sys
 from dataclasses import replace
 
-from .overrides import jsonable as _jsonable
+from .overrides import jsonable as _jsonable, parse_set
 from .runtime.methods import METHODS
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
 def _parse_set(items: list[str]) -> dict:
-    from .overrides import parse_set
-
     return parse_set(items)
 
 
@@ -54,6 +52,7 @@ def _print_summary(r) -> None:
 
 
 def cmd_simulate(args) -> int:
+    # lazy: keeps `miura --help` fast
     from .scenes import load_scene
     from .simulate import simulate
 
@@ -67,7 +66,7 @@ def cmd_simulate(args) -> int:
     if args.csv:
         result.write_csv(args.csv)
     if args.plot:
-        from .plots import plot_tip
+        from .plots import plot_tip  # lazy: matplotlib only for --plot
 
         plot_tip(result, args.plot)
     if args.json:
@@ -82,7 +81,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_scenes(args) -> int:
-    from .scenes import list_scenes, load_scene
+    from .scenes import list_scenes, load_scene  # lazy: keeps `miura --help` fast
 
     for name in list_scenes():
         sc = load_scene(name)
@@ -91,12 +90,13 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .studies.sweep_cli import cli_sweep
+    from .studies.sweep_cli import cli_sweep  # lazy: keeps `miura --help` fast
 
     return cli_sweep(args)
 
 
 def cmd_animate(args) -> int:
+    # lazy: keeps `miura --help` fast
     from .animate import animate, check_output
     from .scenes import load_scene
 
@@ -163,10 +163,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
-    from .studies.design.cli import add_parser as add_optimize_damping  # miura optimize-damping
+    from .studies.design.cli import add_parser as add_optimize_damping  # lazy (miura optimize-damping): `import miura_fmu.cli` stays light
 
     add_optimize_damping(sub)
-    from .fmu import cli as fmu_cli  # miura build-fmu
+    from .fmu import cli as fmu_cli  # lazy (miura build-fmu): `import miura_fmu.cli` stays light
 
     b = fmu_cli.add_arguments(sub.add_parser("build-fmu", help=fmu_cli.SUMMARY))
     b.set_defaults(func=fmu_cli.run)

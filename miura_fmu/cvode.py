@@ -75,7 +75,7 @@ def _bind_fmpy_sundials_first() -> None:
     after ours (RTLD_GLOBAL), they would bind to this other SUNDIALS version and crash in CVodeCreate. Loaded
     first, they are bound to themselves at load (RTLD_NOW), and both run in one process."""
     try:
-        import fmpy.sundials.libraries  # noqa: F401
+        import fmpy.sundials.libraries  # noqa: F401  (optional: FMPy, for its load order only)
     except Exception:  # FMPy absent, or without SUNDIALS for this platform: nothing to protect
         pass
 
@@ -120,7 +120,7 @@ def index_bytes() -> int:
 def glue_library(index: int | None = None, force: bool = False) -> Path:
     """The compiled glue (cached by a hash of its source and headers, the compiler, its flags and the
     index width)."""
-    from casadi_model.codegen import cached_build, compile_units, compiler
+    from casadi_model.codegen import cached_build, compile_units, compiler  # it imports casadi: only to build the glue
 
     index = index_bytes() if index is None else index
     if index not in (4, 8):

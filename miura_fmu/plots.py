@@ -13,10 +13,10 @@ from .indexes import BAND_X, BAND_Y
 def pyplot():
     """matplotlib.pyplot on the non-interactive Agg backend: every figure of the package is written to
     a file, with no display needed (matplotlib is imported on first use only)."""
-    import matplotlib
+    import matplotlib  # matplotlib only when a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after the backend is chosen
 
     return plt
 
@@ -104,7 +104,7 @@ def draw_tube(ax, V: np.ndarray, *, limits: tuple | None = None, cube: bool = Tr
     """Draw the tube with vertices V (4, 2N+1, 3), in the units of V, on a 3-D axes `ax`; return the
     Poly3DCollection (update it with ``set_verts(tube_facets(V_new)[0])``). `limits` = (lo, hi) fixes the
     axes (default: the box around V); see `set_tube_limits` for `cube` and `zoom`."""
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # matplotlib only when a figure is drawn
 
     polys, colors = tube_facets(V)
     coll = Poly3DCollection(polys, facecolors=colors, edgecolors="k", linewidths=linewidth)

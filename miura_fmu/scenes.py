@@ -38,6 +38,7 @@ from miura_fmu.runtime.params import EFFECT_PARAMETERS as EFFECT_PARAMETER_DECLA
 from miura_fmu.runtime.params import PAPER_EFFECT_PARAMETERS, PARAMETER_INFO, TubeParameters, start_problem
 from .runtime.methods import FMU_METHODS
 from .runtime.solver_options import SolverOptions
+from casadi_model.effects import EFFECTS, declarations, normalize_effects
 
 #: the shipped scenes: the top-level scenes/ folder, linked into the package so that a wheel ships it
 SCENES_DIR = Path(__file__).resolve().parent / "scene_files"
@@ -56,8 +57,6 @@ _TOP = ("name", "description") + tuple(_TABLES)
 def _effect_options() -> tuple[dict, dict]:
     """From the effects' declarations: {effect: {option: parameter name, or a tuple for a vector
     option}} and {effect: {option: input name}}."""
-    from casadi_model.effects import declarations
-
     params: dict[str, dict] = {}
     inputs: dict[str, dict] = {}
     for d in declarations():
@@ -121,8 +120,6 @@ class Scene:
         return replace(self.solver, method=self.fmu_method) if self.fmu_method else self.solver
 
     def __post_init__(self):
-        from casadi_model.effects import EFFECTS, normalize_effects  # validation only
-
         if self.fmu_method is not None and self.fmu_method not in FMU_METHODS:
             raise SceneError(f"`solver.fmu_method` = {self.fmu_method!r} is invalid: the FMU runs "
                              f"{', '.join(FMU_METHODS)}")
@@ -264,7 +261,6 @@ def scene_from_dict(data: dict, path: Path | str = "<scene>") -> Scene:
             else:
                 v = _number(path, f"initial.{key}", v)
             pvals[pname] = v
-    from casadi_model.effects import EFFECTS
 
     effects = []
     inputs: dict[str, tuple] = {}

@@ -41,7 +41,7 @@ def instance_for(method: Method, model: CompiledModel):
     """The instance that runs `method` on `model` (`Method.runs_in`): the model library's own, or
     SUNDIALS CVODE over it (in process only)."""
     if method.runs_in == "sundials":
-        from .cvode import CvodeInstance
+        from .cvode import CvodeInstance  # lazy: its importlib.metadata costs ~35 ms
 
         return CvodeInstance(model)
     return model.instance()

@@ -15,7 +15,7 @@ DECLARATION = effect_declarations.BASE_MOTION
 
 
 def applied(m):
-    import casadi as ca
+    import casadi as ca  # casadi only when a model is built
 
     a = ca.vertcat(m.u["base_acc_x"], m.u["base_acc_y"], 0)
     J = ca.jacobian(m.r_cm, m.q)
@@ -24,7 +24,7 @@ def applied(m):
 
 
 def outputs(m) -> list:
-    import casadi as ca
+    import casadi as ca  # casadi only when a model is built
 
     rdot = ca.jtimes(m.r_cm, m.q, m.qd)
     rddot = ca.jtimes(rdot, ca.vertcat(m.q, m.qd), ca.vertcat(m.qd, m.qdd))

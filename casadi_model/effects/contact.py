@@ -17,21 +17,21 @@ DECLARATION = effect_declarations.CONTACT
 
 
 def _penetration(m):
-    import casadi as ca
+    import casadi as ca  # casadi only when a model is built
 
     return [ca.fmax(0, ca.fabs(th) - m.p["contact_angle"]) for th in m.theta]
 
 
 def _barrier(s):
     """-s - s^2/2 - ln(1 - s) for 0 <= s < 1, by its series where the closed form cancels."""
-    import casadi as ca
+    import casadi as ca  # casadi only when a model is built
 
     series = s ** 3 / 3 + s ** 4 / 4 + s ** 5 / 5 + s ** 6 / 6 + s ** 7 / 7
     return ca.if_else(s < 1e-2, series, -s - s * s / 2 - ca.log(1 - s))
 
 
 def potential(m):
-    import casadi as ca
+    import casadi as ca  # casadi only when a model is built
 
     dmax = ca.pi / 2 - m.p["contact_angle"]
     return sum(m.p["contact_stiffness"] * dmax ** 3 * _barrier(d / dmax) for d in _penetration(m))

@@ -15,7 +15,7 @@ DECLARATION = effect_declarations.DAMPING
 
 def dissipation(m) -> dict:
     """{account: (Rayleigh function R, dissipated power)}."""
-    from ..damping import damping_coefficient
+    from ..damping import damping_coefficient  # it imports casadi: only when a model is built
 
     R = 0
     for i, (th, thd) in enumerate(zip(m.theta, m.theta_dot)):

@@ -31,7 +31,7 @@ SPEED_SMOOTHING = 1e-6
 
 def dissipation(m) -> dict:
     """{account: (R, dissipated power -Q . q')}."""
-    import casadi as ca
+    import casadi as ca  # casadi only when a model is built
 
     k = 0.5 * m.p["air_density"] * m.p["drag_coefficient"] / m.p["rho"]  # 1/2 rho_air C_d / rho; A_c = m_c / rho
     R, power = 0, 0

@@ -10,7 +10,7 @@ DECLARATION = effect_declarations.TIP_LOAD
 
 def applied(m):
     """{account: (generalized force Q, its power)} and the external force on the tube (x, y, z)."""
-    import casadi as ca
+    import casadi as ca  # casadi only when a model is built
 
     F = ca.vertcat(m.u["tip_force_x"], m.u["tip_force_y"])
     J = ca.jacobian(ca.vertcat(m.xs[-1], m.ys[-1]), m.q)

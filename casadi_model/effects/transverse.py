@@ -16,6 +16,6 @@ DECLARATION = effect_declarations.TRANSVERSE
 
 
 def potential(m):
-    from ..energy import deviation_energy
+    from ..energy import deviation_energy  # it imports casadi: only when a model is built
 
     return deviation_energy(m.cells, m.p["k"], m.p["lambda"])

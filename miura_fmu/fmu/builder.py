@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -36,9 +37,19 @@ from xml.etree import ElementTree as ET
 
 
 from .. import runtime
+from ..runtime.library import CompiledModel
+from ..runtime.methods import FMU_METHODS
+from ..runtime.params import EFFECT_PARAMETERS
 from ..scenes import Scene, load_scene
+from ..simulate import initial_state, simulate
+from . import native as engine
 from .documentation import MODEL_IDENTIFIER, REF_FOLDER, draw_model_png, ls_ref_manifest, write_index_html, write_reference
+from .fmi3_description import fmi3_model_description
 from .model_description import FmuBuildError, fix_model_description, model_description, output_dependencies, variable_unit
+from .native import fmi_headers
+from .sources import build_description, fmu_sources, with_source_files
+from .variable_table import variable_table
+from casadi_model.effects import EFFECTS
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = HERE.parent
@@ -60,9 +71,6 @@ def scene_config(scene: Scene) -> dict:
     if len(set(P.theta_init)) != 1:
         raise FmuBuildError("the FMU has one parameter `theta_init` for all half-cells, but the scene gives "
                             f"per-half-cell values {list(P.theta_init)}: use a uniform theta_init")
-    from casadi_model.effects import EFFECTS
-    from miura_fmu.runtime.params import EFFECT_PARAMETERS
-
     # the model's parameters and those of the effects built in (the FMU knows only their declarations)
     built = {n for e in scene.effects for n in EFFECTS[e].parameters}
     params = {k: v for k, v in P.as_dict().items()
@@ -102,9 +110,7 @@ def stage_resources(scene: Scene, library: Path, folder: Path) -> list[Path]:
 def compile_shim(out: Path, model_description: bytes) -> None:
     """The FMU's binary: the status shim (`shim.c`) for the build that this modelDescription.xml
     describes (its GUID and LogCategories are compiled in)."""
-    from casadi_model.codegen import compiler
-
-    from .native import fmi_headers
+    from casadi_model.codegen import compiler  # it imports casadi: only when the shim is compiled
 
     root = ET.fromstring(model_description)
     guid = root.get("guid") or ""
@@ -149,8 +155,6 @@ LAYER_STATE_BYTES = 40
 def state_contents(data: bytes) -> dict:
     """The integrator's carry (work counts first: `SolverLayout.carry`), the state x and the time t in a serialized
     FMU state of the tube FMU, native (the engine's bytes) or pythonfmu (the shim's envelope around them)."""
-    import struct
-
     data = bytes(data)
     if data[:8] == STATE_MAGIC:
         data = state_payload(data)
@@ -163,7 +167,7 @@ def state_contents(data: bytes) -> dict:
 
 
 def pythonfmu_library() -> Path:
-    import pythonfmu
+    import pythonfmu  # pythonfmu: only the pythonfmu FMU needs it
 
     lib = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
     if not lib.exists():
@@ -177,7 +181,7 @@ def run_pythonfmu(script: Path, dest: Path, forget: tuple[str, ...] = (), **opti
     the FMU. The builder imports the script (and what it imports) and puts its folder on sys.path: the
     modules it imported under the script's name or a prefix in `forget`, and the folders it added, are
     forgotten again, so that the next build (or instance) imports its own copies."""
-    from pythonfmu.builder import FmuBuilder
+    from pythonfmu.builder import FmuBuilder  # pythonfmu: only the pythonfmu FMU needs it
 
     script = Path(script)
     saved_modules, saved_path = set(sys.modules), list(sys.path)
@@ -211,9 +215,7 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     to build a binary for its own platform."""
     if sys.platform != "linux":
         raise FmuBuildError(f"building the FMU is supported on Linux only (this is {sys.platform})")
-    from casadi_model.codegen import build_library
-    from ..simulate import simulate
-    from . import native as engine
+    from casadi_model.codegen import build_library  # it imports casadi: only when an FMU is built
 
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
@@ -233,8 +235,6 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     if not native and platforms != ("linux64",):
         raise FmuBuildError(f"the pythonfmu FMU runs on linux64 only, not {', '.join(platforms)}: build the native FMU "
                             "(--native) for other platforms")
-    from ..runtime.methods import FMU_METHODS
-
     if scene.fmu_solver.method not in FMU_METHODS:
         raise FmuBuildError(f"solver method {scene.solver.method!r} of scene {scene.name} runs in process only; "
                             f"the FMU runs {', '.join(FMU_METHODS)} (set the scene's `solver.fmu_method` to one of them)")
@@ -246,9 +246,6 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
     for p in platforms if native else ():
         engine.platform_compiler(p)  # say what is missing before the work
     cfg = scene_config(scene)
-    from ..runtime.library import CompiledModel
-    from .variable_table import variable_table
-
     model = CompiledModel.load(library)
     dependencies = output_dependencies(model.meta)
     table = variable_table(model, cfg)  # declares the model's variables (units, meanings)
@@ -262,8 +259,6 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
         stage.mkdir()
         doc.mkdir()
         n = result.t.size
-        from ..simulate import initial_state
-
         x_final = initial_state(scene, model)
         x_final[:model.n_dof] = result.theta[n - 1] if model.n_dof > 1 else result.theta[n - 1, 0]
         x_final[model.n_dof:2 * model.n_dof] = (result.theta_dot[n - 1] if model.n_dof > 1
@@ -281,8 +276,6 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
                     fmi=fmi)
             members["resources/miura_fmu.json"] = json.dumps(cfg, indent=1).encode()
             if sources:
-                from .sources import build_description, fmu_sources
-
                 files, compiled = fmu_sources(model, library, table, cfg, guid, fmi)
                 members.update({f"sources/{name}": data for name, data in files.items()})
                 if fmi == 3:
@@ -304,12 +297,8 @@ def build_fmu(scene: Scene | str = "paper-nominal", overrides: dict | None = Non
             members["resources/miura_fmu.json"] = json.dumps({**staged, "guid": guid}, indent=1).encode()
         xml, variables = model_description(table, cfg, guid, native, dependencies)
         if sources and fmi == 2:
-            from .sources import with_source_files
-
             xml = with_source_files(xml, compiled)
         if fmi == 3:
-            from .fmi3_description import fmi3_model_description
-
             xml = fmi3_model_description(xml, table, guid)
         if not native:  # the engine, as the library the slave calls (its own GUID: the shim checks the host's)
             lib = engine.engine_binary(model, library, table, cfg, guid, "linux64", tmp / "libmiura_fmu.so")

@@ -30,7 +30,7 @@ def raw_description(guid: str, native: bool) -> bytes:
     order, start values as ``%.16g``, pythonfmu's layout), before units and structure: the native
     build's capabilities (the C bus saves, restores and serializes its state and uses the host's
     memory functions) or the pythonfmu build's."""
-    from . import bus
+    from . import bus  # it imports pythonfmu: only when the bus is described
 
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": bus.MODEL_IDENTIFIER, "guid": guid,
@@ -59,7 +59,7 @@ def bus_model_description(xml: bytes) -> bytes:
     """The bus's modelDescription (`raw_description`), with units, UnitDefinitions and a true ModelStructure:
     no output depends directly on an input (``acc_*`` is the acceleration of the last step), and the
     outputs start at 0 whatever the parameters (InitialUnknowns with ``dependencies=""``)."""
-    from . import bus
+    from . import bus  # it imports pythonfmu: only when the bus is described
 
     units = {n: u for n, (_, u, _) in bus.PARAMETERS.items()}
     units.update({n: u for n, (u, _) in {**bus.INPUTS, **bus.OUTPUTS}.items()})

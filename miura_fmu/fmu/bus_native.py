@@ -57,7 +57,7 @@ def compile_bus(platform: str, guid: str, out: Path) -> Path:
 
 def build_native_bus_fmu(output: str | Path, platforms: tuple[str, ...] = ("linux64",)) -> Path:
     """Write the native ``BusBody.fmu`` (a binary for each of `platforms`) to `output`; return its path."""
-    from . import bus
+    from . import bus  # it imports pythonfmu: only when the bus is built
 
     output = Path(output)
     if output.suffix != ".fmu":

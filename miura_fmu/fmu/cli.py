@@ -33,6 +33,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..overrides import parse_set, parse_value
+
 SUMMARY = "build the Miura tube FMI 2.0 co-simulation FMU, or an SSP system of it on a spacecraft bus"
 
 
@@ -59,7 +61,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace, prog: str = "miura build-fmu") -> int:
     """Build what `args` ask for; print its path; return the exit code (messages on stderr)."""
-    from ..overrides import parse_set, parse_value
+    # lazy: this module builds `miura --help`'s parser
     from ..scenes import SceneError
     from .builder import FmuBuildError, build_fmu
 
@@ -78,7 +80,7 @@ def run(args: argparse.Namespace, prog: str = "miura build-fmu") -> int:
             raise ValueError(f"--fmi 3 and --ssp {args.ssp}: the SSP system is built of FMI 2.0 FMUs (libcosim's); leave "
                              "out --fmi 3")
         if args.ssp is not None:
-            from .ssp import build_ssp
+            from .ssp import build_ssp  # lazy: only for --ssp
 
             if args.scene is not None:
                 raise ValueError(f"--scene {args.scene} and --ssp {args.ssp}: give one (--scene builds an FMU, "

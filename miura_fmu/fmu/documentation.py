@@ -6,10 +6,15 @@ from __future__ import annotations
 import html
 from pathlib import Path
 from string import Template
+from xml.etree import ElementTree as ET
 
 import numpy as np
 
+from ..plots import draw_tube, pyplot
+from ..runtime import CompiledModel
+from ..runtime.variables import is_tunable
 from ..scenes import Scene
+from ..simulate import initial_state
 
 MODEL_IDENTIFIER = "MiuraTube"
 TEMPLATE = Path(__file__).resolve().parent / "index.html.in"
@@ -17,10 +22,6 @@ TEMPLATE = Path(__file__).resolve().parent / "index.html.in"
 
 def draw_model_png(library: Path, scene: Scene, x_final: np.ndarray, path: Path) -> None:
     """The tube at the start and at the end of the scene (vertices from Instance.vertices)."""
-    from ..plots import draw_tube, pyplot
-    from ..runtime import CompiledModel
-    from ..simulate import initial_state
-
     plt = pyplot()
     model = CompiledModel.load(library)
     inst = model.instance()
@@ -65,8 +66,6 @@ REF_FOLDER = "extra/org.fmi-standard.fmi-ls-ref"
 
 def ls_ref_manifest(scene) -> bytes:
     """``fmi-ls-manifest.xml`` of `REF_FOLDER`: the reference result and the experiment it was run with."""
-    from xml.etree import ElementTree as ET
-
     ns = "http://fmi-standard.org/fmi-ls-manifest"
     ET.register_namespace("fmi-ls", ns)
     root = ET.Element("fmiReferences", {f"{{{ns}}}fmi-ls-name": "org.fmi-standard.fmi-ls-ref",
@@ -85,8 +84,6 @@ def write_index_html(folder: Path, cfg: dict, variables: list[dict], result, ref
                      feedthrough: dict | None = None, ref_folder: str = "") -> None:
     """index.html: what the FMU is, what it was built from, its variables, state and reference (the reference
     result's files in `ref_folder` of the FMU: "" beside index.html, or `REF_FOLDER` + "/")."""
-    from ..runtime.variables import is_tunable
-
     feedthrough = feedthrough or {}
     esc = html.escape
     rows = "\n".join(

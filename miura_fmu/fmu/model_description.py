@@ -13,8 +13,9 @@ from __future__ import annotations
 
 from xml.etree import ElementTree as ET
 
-from ..runtime.variables import STATE_PARAMETERS
+from ..runtime.variables import DISPLAY_UNITS, STATE_PARAMETERS, variable_info
 from .documentation import MODEL_IDENTIFIER
+from .units import DEFAULT_DISPLAY, base_exponents, unit_definitions
 from .variable_table import derivative_unit, event_indicators, state_nominals, state_variables
 
 AUTHOR = "miura-fmu"
@@ -37,8 +38,6 @@ LOG_CATEGORIES = {
 def variable_unit(name: str) -> str | None:
     """The SI unit of an FMU variable by name (None: dimensionless), from the variable tables (the
     model's and the effects' declarations); a unit string that does not parse is an error."""
-    from .units import base_exponents
-    from ..runtime.variables import variable_info
     if name.startswith("der(") and name.endswith(")"):
         unit = derivative_unit(variable_unit(name[4:-1]))
         return unit
@@ -94,9 +93,6 @@ def fix_model_description(xml: bytes, cfg: dict, dependencies: dict[str, dict] |
     (`output_dependencies`): an output lists the inputs it depends on directly (``dependencies=""``:
     a function of the state only), and its InitialUnknown the parameters and inputs its start value
     depends on (an output not in `dependencies` depends on all knowns)."""
-    from .units import DEFAULT_DISPLAY, unit_definitions
-    from ..runtime.variables import DISPLAY_UNITS
-
     dependencies = dependencies or {}
     root = ET.fromstring(xml)
     root.set("description", f"Miura-origami tube, N = {cfg['N']}, effects {', '.join(cfg['effects'])}, "

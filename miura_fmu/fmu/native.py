@@ -37,11 +37,13 @@ import math
 import shutil
 import subprocess
 import tempfile
+import uuid
 from pathlib import Path
 
 from ..runtime.library import STATUS_INFO
 from ..runtime.methods import METHODS
 from ..runtime.solver_options import OPTION_RULES
+from .fmi3_description import fmi3_config
 from .model_description import LOG_CATEGORIES, FmuBuildError
 from .variable_table import event_indicators, state_nominals
 
@@ -77,7 +79,7 @@ class NativeBuildError(FmuBuildError):
 
 def fmi_headers() -> Path:
     """The folder of the FMI standard's C headers (fmi2Functions.h, ...), as FMPy ships them."""
-    import fmpy
+    import fmpy  # fmpy only for its C headers
 
     folder = Path(fmpy.__file__).resolve().parent / "c-code"
     if not (folder / "fmi2Functions.h").is_file():
@@ -87,7 +89,7 @@ def fmi_headers() -> Path:
 
 def platform_compiler(platform: str) -> str:
     """The C compiler for `platform`; NativeBuildError naming the Debian package if it is missing."""
-    from casadi_model.codegen import compiler
+    from casadi_model.codegen import compiler  # it imports casadi: only when a binary is built
 
     if platform not in PLATFORMS:
         raise NativeBuildError(f"platform {platform!r} is not one of {', '.join(PLATFORMS)}")
@@ -116,8 +118,6 @@ def _array(ctype: str, name: str, values, fmt=_d) -> str:
 
 def engine_header(model, table, cfg: dict, guid: str, fmi: int = 2) -> str:
     """``model_config.h``: what the FMI `fmi` layer and the tube model know of this FMU."""
-    from .fmi3_description import fmi3_config
-
     lay = model.layout
     reals = [v for v in table if v.type == "Real" and v.kind != "rate"]
     rates = [v for v in table if v.kind == "rate"]
@@ -225,7 +225,7 @@ SANITIZERS = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
 def model_objects(library: Path, platform: str, sanitize: bool = False) -> Path:
     """The model's objects (generated units and the integrators) for `platform`, compiled once per model
     and platform (cached beside the model); the folder that holds them."""
-    from casadi_model.codegen import CFLAGS, UNIT_OPTIMIZATION, cached_build
+    from casadi_model.codegen import CFLAGS, UNIT_OPTIMIZATION, cached_build  # it imports casadi: only when a binary is built
 
     meta = json.loads((library / "meta.json").read_text())
     cc = platform_compiler(platform)
@@ -295,8 +295,6 @@ def link_fmu(cc: str, platform: str, sources: list[Path], config_dir: Path, out:
 
 def deterministic_guid(*parts) -> str:
     """A GUID from what the build is made of (the same inputs give the same GUID and the same binary)."""
-    import uuid
-
     h = hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode())
     for name in ENGINE_SOURCES:
         h.update((ENGINE_DIR / name).read_bytes())

@@ -27,6 +27,7 @@ and the .ssv files against the SSP 1.0 schemas (the copies FMPy ships), and the 
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import shutil
 import tempfile
@@ -71,7 +72,7 @@ def build_bus_fmu(output: str | Path, native: bool = False, platforms: tuple[str
     """Build ``BusBody.fmu`` from `miura_fmu/fmu/bus.py` (pythonfmu, post-processed modelDescription,
     the status shim as its binary; linux64 only), or with `native` the C bus for each of `platforms`
     (`miura_fmu.fmu.bus_native`); return its path."""
-    from . import bus
+    from . import bus  # it imports pythonfmu: only when the bus is used
 
     if native:
         return build_native_bus_fmu(output, platforms)
@@ -203,6 +204,7 @@ def ssp_step_size(ssp: str | Path) -> float:
 def validate_ssp(ssp: str | Path) -> list[str]:
     """The problems of an .ssp against the SSP 1.0 schemas (SystemStructure.ssd and every .ssv in it);
     [] if it is valid. The schemas are the copies FMPy ships (``fmpy/ssp/schema``)."""
+    # fmpy and lxml only to validate
     import fmpy.ssp
     from lxml import etree
 
@@ -226,15 +228,14 @@ def validate_ssp(ssp: str | Path) -> list[str]:
 def import_ecospy() -> ModuleType:
     """The ``ecospy`` module (ecos), with the ``libtbb.so.12`` that its library needs loaded first: the
     ``tbb`` wheel installs it under the environment's ``lib/``, where the loader does not look."""
-    import ctypes
-    import importlib.metadata
+    import importlib.metadata  # lazy: costs ~35 ms, only for ecospy
 
     try:
         lib = next(f for f in importlib.metadata.files("tbb") or () if f.name == "libtbb.so.12")
     except (importlib.metadata.PackageNotFoundError, StopIteration):
         raise ImportError("ecospy needs libtbb.so.12 from the `tbb` wheel: pip install tbb ecospy") from None
     ctypes.CDLL(str(lib.locate()), mode=ctypes.RTLD_GLOBAL)
-    import ecospy
+    import ecospy  # optional, and only after libtbb is loaded
 
     return ecospy
 
@@ -255,7 +256,7 @@ def _scene_value(scene: Scene, p: dict) -> str:
 
 def bus_parameters(values: dict) -> dict[str, float]:
     """The bus's parameter values: the script's start values with `values` ({name: value}) applied."""
-    from . import bus
+    from . import bus  # it imports pythonfmu: only when the bus is used
 
     out = {n: start for n, (start, _, _) in bus.PARAMETERS.items()}
     for name, v in values.items():

@@ -126,7 +126,7 @@ def _fail(name: str, value: Any, rule: str) -> ValueError:
 def _real(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         try:
-            import numpy as np  # numpy scalars are fine
+            import numpy as np  # numpy scalars are fine; lazy: params stays numpy-free
 
             if isinstance(value, np.generic) and np.issubdtype(type(value), np.number):
                 value = float(value)

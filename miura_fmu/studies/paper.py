@@ -33,8 +33,9 @@ from miura_fmu.reference import (C0_RANGE_PAPER, C0_VALLEY_PAPER, GAMMA_A_RANGE_
                                     Q_POINTS_PAPER, R_POINTS_PAPER, RATIO_RANGE_PAPER, S_POINTS_PAPER)
 
 from ..indexes import INDEX_NAMES
-from ..runtime import SolverOptions
+from ..runtime import SolverOptions, TubeParameters
 from ..scenes import Scene, load_scene
+from ..simulate import simulate
 from ..tables import column, read_csv, write_csv
 from . import paper_figures as figures
 from .sweep import sweep
@@ -92,8 +93,6 @@ def _sorted(rows: list[dict], *keys: str) -> list[dict]:
 
 def simulate_point(scene: Scene, overrides: Mapping, *, study: str, point: str, solver: SolverOptions | None = None):
     """Simulate one named point; (SimulationResult, row of POINT_COLUMNS)."""
-    from ..simulate import simulate
-
     sc = scene.with_overrides(dict(overrides))
     if solver is not None:
         sc = replace(sc, solver=solver)
@@ -175,8 +174,7 @@ QUICK_STABILITY_CHECKS = ((K_RANGE_PAPER[1], 20.0),)
 
 
 def _barrier_task(args):
-    from miura_fmu.runtime.params import TubeParameters
-    from casadi_model.stability import critical_mu, energy_barrier
+    from casadi_model.stability import critical_mu, energy_barrier  # casadi only for the stability map
 
     values, want_mu_crit = args
     P = TubeParameters.from_mapping(values)
@@ -199,8 +197,7 @@ def stability_k_mu(k_values: Sequence[float], mu_values: Sequence[float], *, k_r
     """Energy barrier (J) over k x mu. V is proportional to k (every crease term has the factor k),
     so the barrier is computed along mu at k_ref and scaled by k / k_ref; `check` (k, mu) pairs are
     also computed directly and returned as (k, mu, direct, scaled)."""
-    from miura_fmu.runtime.params import TubeParameters
-    from casadi_model.stability import critical_mu
+    from casadi_model.stability import critical_mu  # casadi only for the stability map
 
     check = list(check)
     line = _map_tasks([({"k": k_ref, "mu": float(m)}, False) for m in mu_values], workers)

@@ -35,7 +35,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
+from ..runtime.library import CompiledModel
 from ..scenes import Scene, load_scene
+from ..simulate import model_library, simulate
 from ..tables import CsvAppender, read_records, write_csv
 from .sweep_points import (KEY_DIGITS, SweepError, grid_points, make_points, parse_grid, parse_set,
                            parse_values, point_key, read_points_csv)
@@ -68,8 +70,6 @@ def _library(key: tuple, hint: str | None) -> Path:
         if hint and (Path(hint) / "meta.json").exists():
             _LIBRARIES[key] = Path(hint)
         else:
-            from ..simulate import model_library
-
             _LIBRARIES[key] = model_library(*key)
     return _LIBRARIES[key]
 
@@ -85,8 +85,6 @@ def run_point(scene: Scene, point: Mapping[str, Any], libraries: Mapping | None 
     """Simulate one point and reduce it to a row (parameters then INDEX_COLUMNS); never raises."""
     t0 = time.perf_counter()
     try:
-        from ..simulate import simulate
-
         sc = scene.with_overrides(dict(point))
         key = _model_key(sc)
         r = simulate(sc, library=_library(key, (libraries or {}).get(key)))
@@ -168,9 +166,6 @@ def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
     """Build each distinct compiled model once, in this process (with the Jacobian library if the scene's
     method needs it), so that no build message runs into the progress bar: {_model_key: folder},
     {_model_key: error}."""
-    from ..runtime.library import CompiledModel
-    from ..simulate import model_library
-
     needed = set()
     for p in points:
         try:
@@ -189,7 +184,7 @@ def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
 
 
 def _progress(total: int, enabled: bool, desc: str):
-    from tqdm import tqdm
+    from tqdm import tqdm  # lazy: tqdm costs ~50 ms; workers need none
 
     return tqdm(total=total, disable=not enabled, desc=desc, unit="pt", file=sys.stderr, dynamic_ncols=True)
 
@@ -305,7 +300,7 @@ def _run_local(scene, todo, libs, workers, record, progress) -> None:
 
 def _run_dask(scene, todo, libs, scheduler, record, progress) -> int:
     try:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import Client, as_completed  # optional: dask
     except ImportError:
         raise SweepError("`scheduler` needs dask.distributed: pip install 'dask[distributed]'") from None
     own = isinstance(scheduler, str)

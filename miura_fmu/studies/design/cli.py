@@ -23,6 +23,7 @@ import numpy as np
 
 from miura_fmu.studies.design.settings import DesignSettings
 from miura_fmu.reference import BAND_X, CRITICAL_DAMPING_PAPER
+from ...overrides import jsonable, parse_set
 
 EXIT_OK, EXIT_FAILED = 0, 1
 #: the command's overshoot limit unless --xhat-max says otherwise (m): 0.1 mm
@@ -121,8 +122,6 @@ def _bounds(items) -> dict:
 
 
 def _scenarios(items) -> tuple:
-    from ...overrides import parse_set
-
     out = []
     for item in items:
         parts, depth, cur = [], 0, ""
@@ -142,7 +141,7 @@ def _scenarios(items) -> tuple:
 def settling(scene, c, values: dict | None = None) -> dict:
     """Indexes of ``scene`` with damping ``c`` (one value, or 2N: ``--set c0=[...]``) and other design
     values, over its t_end, by simulate()."""
-    from ...simulate import simulate
+    from ...simulate import simulate  # lazy: this module builds `miura --help`'s parser
 
     c = np.atleast_1d(np.asarray(c, dtype=float))
     over = dict(values or {})
@@ -156,7 +155,7 @@ def settling(scene, c, values: dict | None = None) -> dict:
 
 
 def brute_force_sweep(scene, c0_values) -> list[dict]:
-    from ...simulate import simulate
+    from ...simulate import simulate  # lazy: this module builds `miura --help`'s parser
 
     rows = []
     for c0 in c0_values:
@@ -169,6 +168,7 @@ def brute_force_sweep(scene, c0_values) -> list[dict]:
 def run(scene, settings, sweep=None, progress: bool = False) -> dict:
     """Optimize, verify by simulation, optionally sweep; everything the command prints. `progress`: IPOPT's
     iterations on stderr."""
+    # lazy: optimize imports casadi; this module builds `miura --help`'s parser
     from miura_fmu.studies.design.optimize import optimize_damping
     from ...simulate import simulate
 
@@ -189,8 +189,7 @@ def run(scene, settings, sweep=None, progress: bool = False) -> dict:
 
 def cli_optimize_damping(args) -> int:
     """The `miura optimize-damping` handler: 0 solved, 1 IPOPT did not succeed (bad input: exit 2 in cli.main)."""
-    from ...overrides import jsonable, parse_set
-    from ...scenes import load_scene
+    from ...scenes import load_scene  # lazy: this module builds `miura --help`'s parser
 
     settings = DesignSettings(horizon=args.horizon, intervals=args.intervals, per_half_cell=args.per_half_cell,
                               xhat_max=_xhat(args.xhat_max), c_min=args.c_min, c_max=args.c_max,
@@ -252,7 +251,7 @@ def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, 
     """Ts,x and Ts,y over uniform c0 (brute-force simulations), the objective J and the overshoot
     x^ (the NLP's discretization) below, with the optima marked ({label: c0}); c0 shown in paper
     units (1e-3 N s/rad)."""
-    from ...plots import pyplot
+    from ...plots import pyplot  # lazy: this module builds `miura --help`'s parser
 
     plt = pyplot()
     c = np.array([r["c0"] for r in rows]) * PAPER_C0
@@ -294,6 +293,7 @@ def plot_design_sweep(rows: list[dict], curve: list[dict] | None, optima: dict, 
 def plot_per_half_cell(scene, uniform, per_half_cell, path) -> None:
     """The per-half-cell optimum as bars along the tube beside the uniform one (c0 in paper units,
     1e-3 N s/rad), and the two tip histories x_tip(t) - x_f simulated by simulate()."""
+    # lazy: this module builds `miura --help`'s parser
     from ...plots import pyplot
     from ...simulate import simulate
 

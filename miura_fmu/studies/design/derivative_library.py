@@ -26,6 +26,7 @@ import casadi as ca
 from casadi_model.codegen import cached_build, compile_units, describe, progress, rough_seconds, write_unit, compiler, model_key
 from casadi_model.effects import normalize_effects
 from casadi_model.lagrangian import CSE, SymbolicModel, build_model
+from ...reference import BAND_X, BAND_Y
 
 #: compiler flags of the derivative library: its symbols are exported (CasADi's `external` loads
 #: them by name), and -O1 compiles its large Jacobians in a fraction of -O2's time
@@ -74,8 +75,6 @@ def adjoint_functions(model: SymbolicModel) -> list:
     - ``mz_design_bwd(q, qd, p, n_v)``: the same product for one seed at a state whose acceleration is not
       known (CVODES's backward problems: their states are interpolated), M, f, a = M^-1 f and W = M^-1 n_v
       in the same function (`chol_solve_sx`), which shares the model's forward sweep among them."""
-    from ...reference import BAND_X, BAND_Y
-
     e = model.expr
     q, qd, p, a, u = e["q"], e["qd"], e["p"], e["a"], e["u"]
     n = q.numel()

@@ -38,6 +38,7 @@ Hessian is IPOPT's limited-memory approximation. The scenarios of a robust desig
 """
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import replace
 
@@ -236,8 +237,6 @@ class IterationLog(ca.Callback):
     IPOPT calls it through nlpsol's ``iteration_callback``."""
 
     def __init__(self, name: str, nx: int, ng: int, bounds, stream=None):
-        import sys
-
         ca.Callback.__init__(self)
         self.nx, self.ng, self.bounds = nx, ng, bounds
         self.stream = stream or sys.stderr

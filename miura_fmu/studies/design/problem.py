@@ -16,7 +16,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .derivative_library import build_derivative_library
 from .settings import DesignSettings
+from .trajectory import CompiledTrajectory, build_adjoint_library, resolved_solver
 from casadi_model.effects import EFFECTS, normalize_effects
 from ...reference import BAND_X, BAND_Y
 
@@ -63,8 +65,6 @@ class DesignModel:
 
 def design_model(N: int, effects=("transverse", "damping")) -> DesignModel:
     """Load (building on first use) the compiled design model of an N-cell tube with these effects."""
-    from .derivative_library import build_derivative_library
-
     if isinstance(N, bool) or not isinstance(N, int) or N < 1:
         raise ValueError(f"`N` = {N!r} is invalid: it must be a whole number >= 1")
     effects = normalize_effects(effects)
@@ -269,8 +269,6 @@ class DampingProblem:
         tip = model.functions["tip"](x[:n], pp)
         ex, ey = tip[0] - tf[0], tip[1] - tf[1]
         self.ad_weight = AD_WEIGHT
-        from .trajectory import resolved_solver
-
         self.solver = solver = resolved_solver(model, s.solver)
         if solver == "casadi":  # CVODES through CasADi, J a quadrature, adjoint sensitivities
             dae = {"x": x, "p": ca.vertcat(pp, tf), "t": t, "ode": model.ode(x, pp),
@@ -280,8 +278,6 @@ class DampingProblem:
             out = self.integrator(x0=ca.DM(self.x0), p=ca.vertcat(p_sym, tip_f))
             X, J = out["xf"], out["qf"][-1]
         else:  # the compiled forward run and its adjoint (trajectory.py): CVODES's, or Dormand-Prince's discrete one
-            from .trajectory import CompiledTrajectory, build_adjoint_library
-
             lib = build_adjoint_library(model.folder, n, len(names), solver)
             self.integrator = CompiledTrajectory("tube", str(lib), self.t, s.rtol, s.atol)
             X, J = self.integrator(ca.DM(self.x0), p_sym, tip_f)

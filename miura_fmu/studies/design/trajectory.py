@@ -17,6 +17,7 @@ import hashlib
 import json
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -287,8 +288,6 @@ def resolved_solver(model, solver: str) -> str:
         if "libsundials-dev" not in str(e):
             raise
         if not _FALLBACK_SAID:
-            import sys
-
             print("miura: the compiled CVODES adjoint needs SUNDIALS with CVODES (Debian's libsundials-dev); the "
                   "design runs CVODES through CasADi instead (slower gradients)", file=sys.stderr)
             _FALLBACK_SAID.append(True)
