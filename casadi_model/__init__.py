@@ -3,7 +3,8 @@
 kinematics (Eq. 1-5), energy (Eq. 8-17), damping (S1-S5), effects/ (one module per effect),
 lagrangian (the equations of motion by AD), stability, derived (the start state and the outputs
 measured from it), layout (meta.json's list of outputs and their dependencies), codegen (C
-generation, compilation, the content-hash cache).
+generation and the content-hash cache of libraries), compile (compile commands in parallel, the
+objects of generated units cached by content).
 
 It imports from the rest of the project only the casadi-free declarations, the parameter object
 and the variable tables of `miura_fmu.runtime` (and the library loader's hook for the Jacobian), and

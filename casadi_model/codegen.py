@@ -28,6 +28,7 @@ import casadi as ca
 from miura_fmu import runtime
 from miura_fmu.runtime.library import set_jacobian_builder
 
+from .compile import cache_root, run_compiles
 from .effects import accounts, declarations, normalize_effects
 from .lagrangian import SymbolicModel, build_model
 from .layout import output_layout
@@ -46,6 +47,9 @@ CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 #: optimisation level per translation unit where it differs from CFLAGS (measured: the expanded Jacobian,
 #: the largest unit and used by rodas4 alone, compiles in half the time at -O1)
 UNIT_OPTIMIZATION = {"unit_jacobian.c": "-O1"}
+#: warnings of every generated unit (CasADi's units leave parameters unused: mem, the work arrays of
+#: functions that need none); the native FMU's objects compile with the same, so they share their objects
+UNIT_WARNINGS = ["-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter"]
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 
 #: CasADi's code generator settings for every generated file
@@ -79,11 +83,6 @@ def rate_dependencies(model: SymbolicModel) -> list[list[str]]:
     out += [[names[j] for j in acc] for _ in range(model.n_dof)]
     out += [[names[j] for j in deps(e["P"][k])] for k in range(e["P"].numel())]
     return out
-
-
-def cache_root() -> Path:
-    root = os.environ.get("MIURA_CACHE_DIR")
-    return Path(root) if root else Path.home() / ".cache" / "miura-fmu"
 
 
 def compiler() -> str:
@@ -236,7 +235,7 @@ def jacobian_library_key(N: int, effects, per_half_cell=()) -> str:
 
 
 def build_jacobian_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(), force: bool = False) -> Path:
-    """The stiff solver's Jacobian of the model alone, as a library that exports `mz_jacobian`
+    """The stiff solver's Jacobian of the model alone, as a library that exports `miura_jacobian`
     (cached like the model); `miura_fmu.runtime.CompiledModel.bind_jacobian` plugs it in."""
     effects = normalize_effects(effects)
     key = jacobian_library_key(N, effects, per_half_cell)
@@ -249,8 +248,15 @@ def build_jacobian_library(N: int, effects=("transverse", "damping"), *, per_hal
         model = build_model(N, effects, per_half_cell)
         unit = write_unit(model.functions["jacobian"], "unit_jacobian.c", tmp)
         t1 = time.perf_counter()
-        flags = ["-fPIC", "-fno-fast-math", UNIT_OPTIMIZATION.get(unit.name, "-O2")]
-        times = compile_units(tmp, [unit], lib, flags, 1)
+        # the model library's flags, so both share the unit's object; mz_jacobian is hidden in it, so a
+        # second unit exports it as miura_jacobian (what `CompiledModel.bind_jacobian` binds)
+        (tmp / "glue.c").write_text("\n".join([
+            "/* generated: the Jacobian library's entry point */",
+            "int mz_jacobian(const double** arg, double** res, long long int* iw, double* w, int mem);",
+            "__attribute__((visibility(\"default\"))) int miura_jacobian(const double** arg, double** res, long long int* iw,"
+            " double* w, int mem) {", "  return mz_jacobian(arg, res, iw, w, mem);", "}", ""]))
+        flags = [f for f in CFLAGS if f != "-shared"]
+        times = compile_units(tmp, [unit, tmp / "glue.c"], lib, flags, 2, UNIT_OPTIMIZATION)
         t2 = time.perf_counter()
         (tmp / "meta.json").write_text(json.dumps({"key": key, "N": N, "effects": list(effects),
                                                    "per_half_cell": list(per_half_cell), "library": lib,
@@ -359,31 +365,19 @@ def write_unit(f: ca.Function, name: str, folder: Path) -> Path:
     return folder / name
 
 def compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int,
-                   levels: dict | None = None) -> dict:
-    """Compile translation units in parallel (``jobs`` at a time), then link; return seconds per unit.
-    ``levels`` overrides the optimisation flag of units by file name."""
-    times: dict = {}
-    pending = list(units)
-    running: list = []
+                  levels: dict | None = None) -> dict:
+    """Compile translation units in parallel (``jobs`` at a time; a generated unit's object comes from the
+    content cache of `casadi_model.compile` when it is there), then link; return seconds per unit.
+    ``levels`` overrides the optimisation flag of units by file name. Generated units compile with
+    `UNIT_WARNINGS`, as the native FMU's objects do (so both share their objects)."""
+    opt = next((f for f in flags if f.startswith("-O")), "-O2")
+    cmds = [[compiler(), *[f for f in flags if not f.startswith("-O")], (levels or {}).get(src.name, opt),
+             *([] if src.name == "glue.c" else UNIT_WARNINGS), "-c", "-o", str(src.with_suffix(".o")), str(src)]
+            for src in units]
     try:
-        while pending or running:
-            while pending and len(running) < jobs:
-                src = pending.pop(0)
-                uflags = [f for f in flags if not f.startswith("-O")] + [(levels or {}).get(src.name, next(
-                    (f for f in flags if f.startswith("-O")), "-O2"))]
-                cmd = [compiler(), *uflags, "-c", "-o", str(src.with_suffix(".o")), str(src)]
-                running.append((src, cmd, subprocess.Popen(cmd, cwd=folder, stdout=subprocess.PIPE,
-                                                           stderr=subprocess.PIPE, text=True), time.perf_counter()))
-            src, cmd, proc, t0 = running.pop(0)
-            _, err = proc.communicate()
-            times[src.name] = time.perf_counter() - t0
-            if proc.returncode != 0:
-                raise RuntimeError(f"compiling the generated code failed ({' '.join(cmd)}):\n{err[-4000:]}")
+        times = run_compiles(cmds, folder, jobs, RuntimeError, "compiling the generated code")
     except FileNotFoundError:
         raise RuntimeError(f"no C compiler `{compiler()}` found: building a model needs one (install gcc, or set CC)") from None
-    finally:
-        for _, _, proc, _ in running:
-            proc.kill()
     cmd = [compiler(), "-shared", "-o", str(folder / library), *[str(u.with_suffix(".o")) for u in units], "-lm"]
     proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
     if proc.returncode != 0:

@@ -35,7 +35,6 @@ import hashlib
 import json
 import math
 import shutil
-import subprocess
 import tempfile
 import uuid
 from pathlib import Path
@@ -205,18 +204,11 @@ def engine_header(model, table, cfg: dict, guid: str, fmi: int = 2) -> str:
 
 
 def _compile(cmds: list[list[str]], cwd: Path, jobs: int = 2) -> None:
-    running: list = []
-    pending = list(cmds)
-    while pending or running:
-        while pending and len(running) < jobs:
-            cmd = pending.pop(0)
-            running.append((cmd, subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
-        cmd, proc = running.pop(0)
-        _, err = proc.communicate()
-        if proc.returncode != 0:
-            for _, p in running:
-                p.kill()
-            raise NativeBuildError(f"compiling failed ({' '.join(cmd)}):\n{err[-3000:]}")
+    """Run compile (and link) commands, `jobs` at a time; a generated unit's object may come from the
+    content cache (`casadi_model.compile`)."""
+    from casadi_model.compile import run_compiles  # casadi-free, but with the build tools: only when a binary is built
+
+    run_compiles(cmds, cwd, jobs, NativeBuildError)
 
 
 SANITIZERS = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]

@@ -181,7 +181,7 @@ class CompiledModel:
                 self.N, self.effects, tuple(self.meta.get("per_half_cell", ()))):
             raise RuntimeError(f"the Jacobian library in {folder} is for another model")
         jlib = ctypes.CDLL(str(Path(folder) / meta["library"]))
-        self.lib.miura_set_jacobian(ctypes.cast(jlib.mz_jacobian, ctypes.c_void_p))
+        self.lib.miura_set_jacobian(ctypes.cast(jlib.miura_jacobian, ctypes.c_void_p))
         self._jacobian_lib = jlib  # keep it loaded
         self.jacobian_bound = True
 
