@@ -19,16 +19,16 @@ import platform
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import casadi as ca
 
+
 from miura_fmu import runtime
 from miura_fmu.runtime.library import set_jacobian_builder
 
-from .compile import cache_root, run_compiles
+from .compile import cache_root, cached_build, run_compiles
 from .effects import accounts, declarations, normalize_effects
 from .lagrangian import SymbolicModel, build_model
 from .layout import output_layout
@@ -47,9 +47,11 @@ CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 #: optimisation level per translation unit where it differs from CFLAGS (measured: the expanded Jacobian,
 #: the largest unit and used by rodas4 alone, compiles in half the time at -O1)
 UNIT_OPTIMIZATION = {"unit_jacobian.c": "-O1"}
-#: warnings of every generated unit (CasADi's units leave parameters unused: mem, the work arrays of
-#: functions that need none); the native FMU's objects compile with the same, so they share their objects
-UNIT_WARNINGS = ["-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter"]
+#: warnings of every generated unit: CasADi's units leave parameters unused (mem, the work arrays of
+#: functions that need none), and its mapped Jacobian (N > 16 DOF) copies zero elements with an integer
+#: 0 for the pointer (`casadi_copy(0, 0, 0+ i*0)`); the native FMU's objects compile with the same flags,
+#: so both share their objects
+UNIT_WARNINGS = ["-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter", "-Wno-int-conversion"]
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 
 #: CasADi's code generator settings for every generated file
@@ -327,34 +329,6 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
         progress(f"compiled model {key} in {t3 - t0:.1f} s (cached in {cache_root()})")
 
     return cached_build(key, LIBRARY_NAME, force, build)
-
-
-def cached_build(key: str, library: str, force: bool, build) -> Path:
-    """The cache entry ``key`` (its ``library`` and ``meta.json``): returned as it is when complete
-    (unless ``force``), else ``build(tmp)`` writes both into a fresh folder beside it, which then
-    replaces the entry by an atomic rename; if another process finished the same entry first, its
-    build wins. A failed build leaves nothing behind."""
-    root = cache_root()
-    entry = root / key
-    complete = lambda: (entry / "meta.json").exists() and (entry / library).exists()  # noqa: E731
-    if not force and complete():
-        return entry
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
-    try:
-        build(tmp)
-        if entry.exists() and (force or not complete()):
-            shutil.rmtree(entry, ignore_errors=True)  # rebuilt on request, or a broken entry
-        try:
-            os.rename(tmp, entry)  # atomic; fails if another process finished the same entry first
-        except OSError:
-            if not (entry / "meta.json").exists():
-                raise
-            shutil.rmtree(tmp, ignore_errors=True)  # the other build of the same content wins
-        return entry
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def write_unit(f: ca.Function, name: str, folder: Path) -> Path:

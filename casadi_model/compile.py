@@ -1,4 +1,5 @@
-"""Compiling C: commands run in parallel, and the objects of self-contained units cached by content.
+"""Compiling C and the cache it fills: commands run in parallel, the objects of self-contained units cached
+by content, and the cache entries (a model library, a platform's objects) built once, by one process at a time.
 
 A generated unit (CasADi's C of one function) includes nothing but the standard headers, so its object
 depends on three things only: the compiler (its resolved path, `--version` and `-dumpmachine`), the flags
@@ -20,8 +21,14 @@ import json
 import os
 import shutil
 import subprocess
+import tempfile
 import time
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not on Windows: there, processes building the same entry at once both build it
+    fcntl = None
 
 
 def cache_root() -> Path:
@@ -106,3 +113,37 @@ def run_compiles(cmds: list[list[str]], cwd: Path, jobs: int, error: type[Except
         for _, _, proc, _ in running:
             proc.kill()
     return times
+
+
+def cached_build(key: str, library: str, force: bool, build) -> Path:
+    """The cache entry ``key`` (its ``library`` and ``meta.json``): returned as it is when complete
+    (unless ``force``), else ``build(tmp)`` writes both into a fresh folder beside it, which then
+    replaces the entry by an atomic rename. Processes that want the same entry at once (a sweep's
+    workers, parallel test runs) take turns on a lock file: one builds, the others find it complete.
+    A failed build leaves nothing behind."""
+    root = cache_root()
+    entry = root / key
+    complete = lambda: (entry / "meta.json").exists() and (entry / library).exists()  # noqa: E731
+    if not force and complete():
+        return entry
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / f".{key}.lock", "w") as lock:
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if not force and complete():
+            return entry  # another process built it while this one waited
+        tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
+        try:
+            build(tmp)
+            if entry.exists() and (force or not complete()):
+                shutil.rmtree(entry, ignore_errors=True)  # rebuilt on request, or a broken entry
+            try:
+                os.rename(tmp, entry)  # atomic; fails if another process (no lock) finished it first
+            except OSError:
+                if not complete():
+                    raise
+                shutil.rmtree(tmp, ignore_errors=True)  # the other build of the same content wins
+            return entry
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise

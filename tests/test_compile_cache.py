@@ -57,3 +57,32 @@ def test_a_failed_compile_names_the_command_and_caches_nothing(tmp_path, cache):
     with pytest.raises(RuntimeError, match=r"building the unit failed \(cc .*unit_bad\.c\)"):
         run_compiles([_cmd(tmp_path / "unit_bad.c", tmp_path / "unit_bad.o")], tmp_path, 1, RuntimeError, "building the unit")
     assert not cache.exists() or not list(cache.glob("*.o"))
+
+
+def _build_entry(cache_dir: str, log: str) -> str:
+    import os
+    import time
+    from pathlib import Path
+
+    os.environ["MIURA_CACHE_DIR"] = cache_dir
+    from casadi_model.compile import cached_build
+
+    def build(tmp: Path) -> None:
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        time.sleep(0.5)
+        (tmp / "lib.so").write_text("x")
+        (tmp / "meta.json").write_text("{}")
+
+    return str(cached_build("entry", "lib.so", False, build))
+
+
+def test_processes_wanting_one_entry_at_once_build_it_once(tmp_path):
+    import multiprocessing
+
+    log = tmp_path / "builds.log"
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(3) as pool:
+        entries = pool.starmap(_build_entry, [(str(tmp_path / "cache"), str(log))] * 3)
+    assert len(set(entries)) == 1 and (tmp_path / "cache" / "entry" / "lib.so").exists()
+    assert len(log.read_text().split()) == 1, "the entry was built by more than one process"

@@ -212,7 +212,6 @@ def test_objective_minimum_matches_a_grid_of_objective_values(small_scene, small
     assert all(J[2] <= j + 1e-9 * abs(j) for j, ok in zip(J, feasible) if ok)
 
 
-@pytest.mark.slow
 def test_per_half_cell_small_problem(small_scene, monkeypatch):
     from miura_fmu.studies.design import optimize as design
 
@@ -262,7 +261,6 @@ def test_cli_shows_its_iterations_on_stderr_unless_told_not_to(capsys):
     assert "design: iteration" not in cap.err and json.loads(cap.out)["status"] == doc["status"]
 
 
-@pytest.mark.slow
 def test_cli_per_half_cell_json(capsys):
     import json
 

@@ -91,7 +91,7 @@ def test_random_call_sequences_keep_the_contract(contract_fmus, name, tmp_path):
     assert done >= SEQUENCES and calls > 10 * done
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_memory_stays_bounded_over_a_thousand_sequences(contract_fmus, tmp_path):
     """1,100 random sequences, recorded, then replayed one after another in one process (hypothesis's own
     records, which grow with every example, are not in it): after the first 100, memory grows with the
@@ -110,7 +110,7 @@ def test_memory_stays_bounded_over_a_thousand_sequences(contract_fmus, tmp_path)
     assert heap <= 10.0 and rss <= 32.0, r
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_random_call_sequences_under_address_and_undefined_behaviour_sanitizers(tmp_path):
     """300 random sequences on the native FMU whose engine, integrators and generated code are built with
     AddressSanitizer and UndefinedBehaviorSanitizer (their run time preloaded into the child): a report

@@ -283,7 +283,8 @@ def test_random_fmi3_sequences_keep_the_contract(fmu, kind):
     seen: set = set()
     m = machine(fmu, kind, seen)
     m.TestCase.settings = settings(max_examples=int(os.environ.get("MIURA_CONTRACT_EXAMPLES", "150")),
-                                   stateful_step_count=40, deadline=None, suppress_health_check=list(HealthCheck))
+                                   stateful_step_count=40, deadline=None, suppress_health_check=list(HealthCheck),
+                                   derandomize=True, database=None)  # the same sequences every run: the coverage check below is not a draw
     m.TestCase().runTest()
     reached = {s for _, s in seen}
     assert reached == (set(STATES) - ({"stepMode"} if kind == "ME" else {"eventMode", "continuousTimeMode"}))

@@ -54,10 +54,7 @@ HARD = {  # name -> (fmu, real, integer, inputs, (rtol, atol), long run t_end)
     "contact (physical-deployment)": ("contact", {}, None, None, (1e-8, 1e-10), 1.0),
     "boom, base 100 / 1000 m/s2": ("boom", {}, None, {"base_acc_x": 100.0, "base_acc_y": 1000.0}, (1e-8, 1e-10), 1.0),
 }
-SLOW_HARD = {"lambda=2e8 rodas4", "c0=0 (fold-through)"}
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_HARD else n for n in HARD])
+@pytest.mark.parametrize("name", list(HARD))
 def test_hard_case_through_the_fmu(short_fmus, name):
     key, real, integer, inputs, tol, t_end = HARD[name]
     path = short_fmus[key]

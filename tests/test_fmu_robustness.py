@@ -275,7 +275,6 @@ CYCLES = 500
 MEMORY_BOUND_KB = 20.0
 
 
-@pytest.mark.slow
 def test_500_instantiate_free_cycles_grow_memory_by_at_most_20_kb_each(short_fmus, trivial_fmu):
     """Measured beside a trivial pythonfmu FMU in the same process (pythonfmu's own leak is the floor)."""
     r, t = run_child("memory", {"tip_x": short_fmus["nominal"], "a": trivial_fmu}, CYCLES, 50, timeout=300)

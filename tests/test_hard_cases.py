@@ -84,7 +84,8 @@ FOLDS_OVER = {"tip push 10 N": with_load(base(), ("transverse", "damping", "tip_
                                             base_acc_x=[(0.0, 1000.0), (0.1, 0.0)])}
 
 CASES = cases()
-SLOW = {"N=8", "lambda=2e8", "tip push 100 N +contact"}
+#: the long tier's cases (over 10 s from an empty model cache: N = 8's own Jacobian library is compiled for it)
+LONG = {("N=8", "rodas4")}
 
 
 def check_events(r):
@@ -98,8 +99,8 @@ def check_events(r):
     assert flipped <= {e["half_cell"] for e in r.events if e["kind"] == "snap_through"}
 
 
-@pytest.mark.parametrize("method", list(METHODS))
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in CASES])
+@pytest.mark.parametrize(("name", "method"), [pytest.param(n, m, id=f"{n}-{m}", marks=[pytest.mark.long] if (n, m) in LONG else [])
+                                               for n in CASES for m in METHODS])
 def test_hard_case(name, method):
     sc = CASES[name]
     opts = METHODS[method]
@@ -127,7 +128,7 @@ def test_hard_case(name, method):
         assert diff <= 10 * e_tol, (a, diff, e_tol)
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_long_tube_n20():
     r = simulate(base(0.5).with_overrides({"N": 20}), options=METHODS["rodas4"])
     assert r.success and np.all(np.isfinite(r.theta))
@@ -154,7 +155,6 @@ def test_too_few_steps_is_a_reported_failure():
     assert not r.indexes["settled"] or r.t[np.isfinite(r.tip_x)][-1] < 0.5
 
 
-@pytest.mark.slow
 def test_undamped_impacts_are_chaotic_but_converge():
     """Without crease damping, contact impacts make the tube chaotic: runs at different tolerances
     agree to 1e-7 m up to about 0.3 s, then an impact near 0.35 s amplifies their difference by

@@ -5,8 +5,8 @@
   engine enforces, and a value outside them is refused with fmi2Error by both FMUs alike;
 - on every shipped scene that has an FMU method, the two FMUs give the same outputs under FMPy at 1 ms
   communication steps (tip history within 1e-12 m; fold_through and work counts equal) and the same
-  as in-process simulate with that method (1e-9 m); the scenes run 1 s here, their whole length in
-  the slow test;
+  as in-process simulate with that method (1e-9 m); the scenes run 1 s in one test, their whole
+  length in another;
 - the pythonfmu FMU in a host without Python: fmi2Instantiate returns NULL with a message that names the
   cause and points to the native FMU; with Python in the host (libpython loaded), several instances run
   and the host exits 0 (pythonfmu's teardown is avoided by the shim, docs/fmu.md);
@@ -167,7 +167,6 @@ def test_same_results_on_every_shipped_scene(name, tmp_path):
     check_scene(name, 1.0, tmp_path)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", fmu_scenes())
 def test_same_results_on_every_shipped_scene_whole(name, tmp_path):
     check_scene(name, None, tmp_path)
@@ -230,7 +229,7 @@ def test_fold_through_is_logged_under_log_events(native_fmus):
             assert events == []
 
 
-@pytest.mark.slow
+@pytest.mark.long  # 50 s from an empty model cache: the model's objects compiled with the sanitizers
 def test_engine_under_address_and_undefined_behaviour_sanitizers(tmp_path):
     """The engine, the integrators and the generated code built with ASan and UBSan, in a C host built
     with them: two interleaved instances over 0.3 s, then instantiate / step / state / free cycles; any

@@ -125,7 +125,7 @@ def test_interleaved_instances_and_state_cycles(native, host, linux_tip):
     assert 0 <= growth <= 64, f"the resident set grew by {growth} kB over {cycles} cycles"
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_valgrind_no_leak_no_error(native, host):
     valgrind = tool("valgrind", package="valgrind")
     proc = run([valgrind, "--leak-check=full", "--error-exitcode=9", "--errors-for-leak-kinds=definite,indirect",

@@ -211,7 +211,7 @@ def hidden_build(folder: Path) -> str:
     return how
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_fmpy_builds_the_sources_and_runs_them(fmus, fmi, tmp_path):
     from fmpy import simulate_fmu
@@ -234,7 +234,7 @@ def test_fmpy_builds_the_sources_and_runs_them(fmus, fmi, tmp_path):
         assert diff <= 1e-12
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_sources_built_by_mingw_run_under_wine(fmus, tmp_path):
     """The FMI 2.0 sources compiled by mingw-w64 alone (no -I, no -D) into a DLL that the C host runs under wine:
     the tip at every 1 ms within 1e-9 m of linux64's shipped binary."""

@@ -217,7 +217,7 @@ SANITIZERS = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
 def model_objects(library: Path, platform: str, sanitize: bool = False) -> Path:
     """The model's objects (generated units and the integrators) for `platform`, compiled once per model
     and platform (cached beside the model); the folder that holds them."""
-    from casadi_model.codegen import CFLAGS, UNIT_OPTIMIZATION, cached_build  # it imports casadi: only when a binary is built
+    from casadi_model.codegen import CFLAGS, UNIT_OPTIMIZATION, UNIT_WARNINGS, cached_build  # it imports casadi: only when a binary is built
 
     meta = json.loads((library / "meta.json").read_text())
     cc = platform_compiler(platform)
@@ -233,11 +233,10 @@ def model_objects(library: Path, platform: str, sanitize: bool = False) -> Path:
     units = sorted(library.glob("unit_*.c")) + [library / "glue.c"]
 
     def build(tmp: Path) -> None:
-        # warnings are errors: the integrators (glue.c includes them) as the layer; CasADi's units beside
-        # them leave parameters unused (mem, the work arrays of functions that need none)
-        cmds = [[cc, *flags, UNIT_OPTIMIZATION.get(u.name, "-O2"), *WARNINGS,
-                 *([] if u.name == "glue.c" else ["-Wno-unused-parameter"]), f"-I{library}", "-c", "-o",
-                 str(tmp / (u.stem + ".o")), str(u)] for u in units]
+        # warnings are errors: the integrators (glue.c includes them) as the layer; CasADi's units with
+        # the flags of the in-process library (codegen.UNIT_WARNINGS), whose objects they share on linux64
+        cmds = [[cc, *flags, UNIT_OPTIMIZATION.get(u.name, "-O2"), *(WARNINGS if u.name == "glue.c" else UNIT_WARNINGS),
+                 f"-I{library}", "-c", "-o", str(tmp / (u.stem + ".o")), str(u)] for u in units]
         _compile(cmds, tmp)
         (tmp / "meta.json").write_text(json.dumps({"key": key, "model": meta["key"], "platform": platform, "cc": cc,
                                                    "objects": [u.stem + ".o" for u in units]}, indent=1))
