@@ -8,7 +8,8 @@ of everything it depends on (N, effects, casadi version, the sources of this pac
 and its flags): an unchanged model is never generated twice, and nothing generated is committed.
 
 Cache folder: $MIURA_CACHE_DIR, else ~/.cache/miura-fmu. Each entry holds ``model.c``, ``glue.c``,
-``libmiura.so`` and ``meta.json`` (names, sizes, timings) that `miura_fmu.runtime.library` reads.
+``libmiura.so`` and ``meta.json`` (names, sizes, timings) that `miura_fmu.runtime.library` reads; ``units/``
+holds the objects of generated units by content (`casadi_model.compile`), shared by every entry that compiles them.
 """
 from __future__ import annotations
 
