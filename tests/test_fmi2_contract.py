@@ -9,8 +9,8 @@ process survives, every status is the oracle's, every refusal logged a message n
 fmi2Fatal, a state set back reproduces its outputs bit for bit, and memory stays bounded over 1,000
 sequences in one process. Every sequence that failed once is a named regression example below.
 
-    python3 -m pytest tests/test_fmi2_contract.py                               # CI: 300 sequences per FMU
-    MIURA_CONTRACT_SEQUENCES=10000 python3 -m pytest tests/test_fmi2_contract.py -s   # the slow run (figures)
+    python3 -m pytest tests/test_fmi2_contract.py             # 300 sequences per FMU (the memory and sanitizer runs: -m long)
+    MIURA_CONTRACT_SEQUENCES=10000 python3 -m pytest -n0 -m "" tests/test_fmi2_contract.py -s   # the slow run (figures)
 """
 from __future__ import annotations
 
