@@ -45,6 +45,7 @@
 
 #include "miura_shared.h" /* the statuses, the monitors (MIURA_MONITORS, NMON), the fold-angle thresholds */
 #include "miura_chol.h"   /* chol, chol_solve */
+#include "miura_dopri5.h" /* the Dormand-Prince tableau */
 
 #define API __attribute__((visibility("default")))
 
@@ -325,13 +326,12 @@ static int step_rk4(ws_t *ws, const double *x, double h) {
 
 /* Dormand-Prince 5(4); ws->fx holds F(x) on entry (FSAL), ws->f1 = F(y1) on exit */
 static int step_dopri5(ws_t *ws, const double *x, double h, double rtol, double atol, double *err) {
-  static const double a21 = 1.0 / 5, a31 = 3.0 / 40, a32 = 9.0 / 40, a41 = 44.0 / 45, a42 = -56.0 / 15,
-                      a43 = 32.0 / 9, a51 = 19372.0 / 6561, a52 = -25360.0 / 2187, a53 = 64448.0 / 6561,
-                      a54 = -212.0 / 729, a61 = 9017.0 / 3168, a62 = -355.0 / 33, a63 = 46732.0 / 5247,
-                      a64 = 49.0 / 176, a65 = -5103.0 / 18656, b1 = 35.0 / 384, b3 = 500.0 / 1113,
-                      b4 = 125.0 / 192, b5 = -2187.0 / 6784, b6 = 11.0 / 84, e1 = 71.0 / 57600,
-                      e3 = -71.0 / 16695, e4 = 71.0 / 1920, e5 = -17253.0 / 339200, e6 = 22.0 / 525,
-                      e7 = -1.0 / 40;
+  /* the tableau of miura_dopri5.h (the design's discrete adjoint differentiates the same one) */
+  const double a21 = DP_A[1][0], a31 = DP_A[2][0], a32 = DP_A[2][1], a41 = DP_A[3][0], a42 = DP_A[3][1],
+               a43 = DP_A[3][2], a51 = DP_A[4][0], a52 = DP_A[4][1], a53 = DP_A[4][2], a54 = DP_A[4][3],
+               a61 = DP_A[5][0], a62 = DP_A[5][1], a63 = DP_A[5][2], a64 = DP_A[5][3], a65 = DP_A[5][4],
+               b1 = DP_B[0], b3 = DP_B[2], b4 = DP_B[3], b5 = DP_B[4], b6 = DP_B[5], e1 = DP_E[0], e3 = DP_E[2],
+               e4 = DP_E[3], e5 = DP_E[4], e6 = DP_E[5], e7 = DP_E[6];
   double *k1 = ws->fx, *k2 = ws->k[1], *k3 = ws->k[2], *k4 = ws->k[3], *k5 = ws->k[4], *k6 = ws->k[5],
          *k7 = ws->f1, *yt = ws->yt, *y1 = ws->y1;
   int st;

@@ -29,8 +29,8 @@ from ...runtime import CSRC as RUNTIME_CSRC
 from .derivative_library import DERIVATIVE_LIBRARY
 
 _dp = C.POINTER(C.c_double)
-#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h; the Cholesky is the runtime's
-#: csrc/miura_chol.h)
+#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h; the Cholesky and the
+#: Dormand-Prince tableau are the runtime's csrc/miura_chol.h and csrc/miura_dopri5.h)
 CSRC = Path(__file__).resolve().parent / "csrc"
 
 
@@ -58,7 +58,8 @@ def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "c
     meta = json.loads((folder / "meta.json").read_text())
     source, libs = ADJOINT_KINDS[kind]
     csrc = CSRC
-    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h")) + (RUNTIME_CSRC / "miura_chol.h").read_bytes()
+    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h")) + b"".join(
+        (RUNTIME_CSRC / n).read_bytes() for n in ("miura_chol.h", "miura_dopri5.h"))
     key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler(), libs,
                                                                  "linked by path"]).encode()).hexdigest()[:20]
 

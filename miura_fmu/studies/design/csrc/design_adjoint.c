@@ -24,18 +24,7 @@
  */
 #include "design_common.h"
 
-static const double C[7] = {0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0};
-static const double A[7][6] = {
-    {0},
-    {0.2},
-    {3.0 / 40, 9.0 / 40},
-    {44.0 / 45, -56.0 / 15, 32.0 / 9},
-    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
-    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
-    {35.0 / 384, 0.0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
-static const double BW[6] = {35.0 / 384, 0.0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84};
-/* b - b*: the embedded 4th-order solution's difference (the 7th weight is -1/40) */
-static const double E[7] = {71.0 / 57600, 0.0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
+#include "miura_dopri5.h" /* DP_C, DP_A, DP_B, DP_E: the tableau the model library's dopri5 steps with */
 
 typedef struct { double t, h; int grid; } step_t; /* grid: the grid index the step ends on, or -1 */
 
@@ -128,7 +117,7 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
       for (int s = 1; s < 7; ++s) {
         for (int i = 0; i < NX; ++i) {
           double acc = 0.0;
-          for (int j = 0; j < s; ++j) acc += A[s][j] * K7[j][i];
+          for (int j = 0; j < s; ++j) acc += DP_A[s][j] * K7[j][i];
           Y[s][i] = x[i] + hs * acc;
         }
         if ((st = rhs(&T->ws, Y[s], K7[s]))) break;
@@ -138,7 +127,7 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
         memcpy(x1, Y[6], sizeof x1);
         for (int i = 0; i < NX; ++i) {
           double e = 0.0;
-          for (int s = 0; s < 7; ++s) e += E[s] * K7[s][i];
+          for (int s = 0; s < 7; ++s) e += DP_E[s] * K7[s][i];
           double sc = atol + rtol * fmax(fabs(x[i]), fabs(x1[i]));
           err += (hs * e / sc) * (hs * e / sc);
         }
@@ -157,7 +146,7 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
         }
         double dE = 0.0;
         for (int s = 0; s < 6; ++s)
-          if (BW[s] != 0.0) dE += BW[s] * integrand(&T->ws, t + C[s] * hs, Y[s], NULL, NULL, NULL);
+          if (DP_B[s] != 0.0) dE += DP_B[s] * integrand(&T->ws, t + DP_C[s] * hs, Y[s], NULL, NULL, NULL);
         E_acc += hs * dE;
         t = last ? t_end : t + hs;
         if (last) rec->grid = k - 1;
@@ -235,15 +224,15 @@ API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const dou
       const double *y = T->Y + (n * 6 + i6) * NX, *a = T->Acc + (n * 6 + i6) * NQ;
       for (long s = 0; s < S; ++s)
         for (int i = 0; i < NX; ++i) {
-          double v = h * BW[i6] * Lam[s * NX + i];
-          for (int j = i6 + 1; j < 6; ++j) v += h * A[j][i6] * U[(j * S + s) * NX + i];
+          double v = h * DP_B[i6] * Lam[s * NX + i];
+          for (int j = i6 + 1; j < 6; ++j) v += h * DP_A[j][i6] * U[(j * S + s) * NX + i];
           N[s * NX + i] = v;
         }
       st = vjp(&T->ws, y, a, (int)S, N, U + (long)i6 * S * NX, P);
-      if (BW[i6] != 0.0) { /* the quadrature's weight at this stage */
-        integrand(&T->ws, rec->t + C[i6] * h, y, gq, gp, gtf);
+      if (DP_B[i6] != 0.0) { /* the quadrature's weight at this stage */
+        integrand(&T->ws, rec->t + DP_C[i6] * h, y, gq, gp, gtf);
         for (long s = 0; s < S; ++s) {
-          double wgt = h * BW[i6] * adj_J[s];
+          double wgt = h * DP_B[i6] * adj_J[s];
           if (wgt == 0.0) continue;
           for (int i = 0; i < NQ; ++i) U[(i6 * S + s) * NX + i] += wgt * gq[i];
           for (int i = 0; i < NPAR; ++i) P[s * NPAR + i] += wgt * gp[i];
