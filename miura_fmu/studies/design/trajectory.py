@@ -59,7 +59,7 @@ def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "c
     source, libs = ADJOINT_KINDS[kind]
     csrc = CSRC
     text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h")) + b"".join(
-        (RUNTIME_CSRC / n).read_bytes() for n in ("miura_chol.h", "miura_dopri5.h"))
+        (RUNTIME_CSRC / n).read_bytes() for n in ("miura_chol.h", "miura_dopri5.h", "miura_shared.h"))
     key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler(), libs,
                                                                  "linked by path"]).encode()).hexdigest()[:20]
 
@@ -101,14 +101,23 @@ class _Library:
         L.mda_backward.argtypes = [C.c_void_p, C.c_int, C.c_int, _dp, _dp, _dp, _dp, _dp, _dp]
         L.mda_backward.restype = C.c_int
         L.mda_free.argtypes = [C.c_void_p]
+        L.mda_statuses.restype = C.c_char_p
         dims = (C.c_int * 2)()
         L.mda_dims(dims)
         self.n_dof, self.n_param = dims[0], dims[1]
+        #: the statuses by code, the model library's (csrc/miura_shared.h)
+        self.statuses = L.mda_statuses().decode().rstrip(",").split(",")
         self.lib = L
 
+    def message(self, status: int) -> str:
+        name = self.statuses[status] if 0 <= status < len(self.statuses) else None
+        return STATUS.get(name, f"status {status}")
 
-STATUS = {1: "too many steps", 2: "step size underflow", 3: "a non-finite value", 4: "a singular mass matrix",
-          5: "a bad argument"}
+
+#: what a failed run says, by the status's name
+STATUS = {"max_steps": "too many steps", "step_underflow": "step size underflow", "non_finite": "a non-finite value",
+          "singular": "a singular mass matrix", "bad_argument": "a bad argument",
+          "domain": "a half-cell folded over itself"}
 
 
 class CompiledTrajectory(ca.Callback):
@@ -207,7 +216,7 @@ class CompiledTrajectory(ca.Callback):
             self.checkpoint_steps = min(self.max_steps, max(CHECKPOINTS[1], 2 * int(stats[1])))
         self.work["jacobians"] += int(stats[2])
         if st:
-            raise RuntimeError(f"the compiled design run failed: {STATUS.get(st, f'status {st}')}")
+            raise RuntimeError(f"the compiled design run failed: {self._L.message(st)}")
         self._key = x0.tobytes() + p.tobytes() + tf.tobytes()
         self._fresh = True
         return X, float(J[0])
@@ -233,7 +242,7 @@ class CompiledTrajectory(ca.Callback):
         self.work["backward_steps"] += int(stats[3])
         self.work["backward_restarts"] += int(stats[4])  # CVODES's, at grid cotangents
         if st:
-            raise RuntimeError(f"the compiled adjoint failed: {STATUS.get(st, f'status {st}')}")
+            raise RuntimeError(f"the compiled adjoint failed: {self._L.message(st)}")
         return ax0, ap, atf
 
 

@@ -16,7 +16,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "miura_chol.h" /* chol, chol_solve: the model library's (miura_fmu/runtime/csrc, on the include path) */
+#include "miura_chol.h"   /* chol, chol_solve: the model library's (miura_fmu/runtime/csrc, on the include path) */
+#include "miura_shared.h" /* the statuses (ST_*), the model library's */
 
 #define API __attribute__((visibility("default")))
 #define NQ MDA_N
@@ -32,7 +33,8 @@ typedef int (*work_t)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
   int f##_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
 GENERATED(DECLARE)
 
-enum { ST_OK = 0, ST_MAXSTEPS = 1, ST_HMIN = 2, ST_NONFINITE = 3, ST_SINGULAR = 4, ST_BADARG = 5 };
+/* the statuses' names in code order (as the model library's miura_layout reports them) */
+API const char *mda_statuses(void) { return MIURA_STATUSES(MIURA_ENUM_NAME); }
 
 typedef struct {
   const casadi_real **arg;
