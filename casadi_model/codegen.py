@@ -39,7 +39,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 SOLVER_SOURCE = runtime.CSRC / "miura_solvers.c"
 #: the hand-written C a cache entry carries beside its generated code: glue.c includes them by name, so
 #: an entry compiles wherever it is (a checkout moved or removed after the entry was built included)
-SOLVER_FILES = ("miura_solvers.c", "miura_shared.h", "miura_chol.h", "miura_dopri5.h")
+SOLVER_FILES = ("miura_solvers.c", "miura_shared.h", "miura_chol.h", "miura_dopri5.h", "miura_work.h")
 #: what a model library is made of beyond this package: the C compiled into it and the run-time
 #: modules this package imports (the declarations and the parameter object); the cache key hashes them
 #: (tests/test_layers.py checks that this package imports nothing else of the runtime)

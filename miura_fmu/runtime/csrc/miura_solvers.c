@@ -46,6 +46,7 @@
 #include "miura_shared.h" /* the statuses, the monitors (MIURA_MONITORS, NMON), the fold-angle thresholds */
 #include "miura_chol.h"   /* chol, chol_solve */
 #include "miura_dopri5.h" /* the Dormand-Prince tableau */
+#include "miura_work.h"   /* the work arrays of the generated functions */
 
 #define API __attribute__((visibility("default")))
 
@@ -108,17 +109,6 @@ typedef struct {
   void *hook_ctx;
 } ws_t;
 
-static int work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w,
-                    int (*fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *)) {
-  casadi_int sa, sr, si, sw;
-  fn(&sa, &sr, &si, &sw);
-  if (sa > *a) *a = sa;
-  if (sr > *r) *r = sr;
-  if (si > *i) *i = si;
-  if (sw > *w) *w = sw;
-  return 0;
-}
-
 API int miura_dims(int *out) {
   out[0] = MIURA_N; out[1] = MIURA_NQ; out[2] = MIURA_NP; out[3] = MIURA_NU;
   out[4] = MIURA_NY; out[5] = MIURA_NV; out[6] = NX; out[7] = CARRY_SIZE; out[8] = NMON; out[9] = MIURA_NK;
@@ -148,31 +138,28 @@ API ws_t *miura_new(void) {
   ws_t *ws = (ws_t *)calloc(1, sizeof(ws_t));
   if (!ws) return NULL;
   casadi_int a = 0, r = 0, i = 0, w = 0;
-  work_max(&a, &r, &i, &w, mz_mass_work);
-  work_max(&a, &r, &i, &w, mz_force_work);
-  work_max(&a, &r, &i, &w, mz_power_work);
-  work_max(&a, &r, &i, &w, mz_jacobian_work);
-  work_max(&a, &r, &i, &w, mz_outputs_work);
-  work_max(&a, &r, &i, &w, mz_kinematics_work);
-  work_max(&a, &r, &i, &w, mz_vertices_work);
-  work_max(&a, &r, &i, &w, mz_start_work);
-  work_max(&a, &r, &i, &w, mz_reference_work);
-  work_max(&a, &r, &i, &w, mz_derived_work);
-  work_max(&a, &r, &i, &w, mz_sensitivity_work);
-  work_max(&a, &r, &i, &w, mz_jtimes_work);
-  work_max(&a, &r, &i, &w, mz_vjp_work);
-  ws->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
-  ws->res = (casadi_real **)calloc(r + 1, sizeof(void *));
-  ws->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
-  ws->w = (casadi_real *)calloc(w + 1, sizeof(casadi_real));
-  if (!ws->arg || !ws->res || !ws->iw || !ws->w) { free(ws->arg); free(ws->res); free(ws->iw); free(ws->w); free(ws); return NULL; }
+  miura_work_max(&a, &r, &i, &w, mz_mass_work);
+  miura_work_max(&a, &r, &i, &w, mz_force_work);
+  miura_work_max(&a, &r, &i, &w, mz_power_work);
+  miura_work_max(&a, &r, &i, &w, mz_jacobian_work);
+  miura_work_max(&a, &r, &i, &w, mz_outputs_work);
+  miura_work_max(&a, &r, &i, &w, mz_kinematics_work);
+  miura_work_max(&a, &r, &i, &w, mz_vertices_work);
+  miura_work_max(&a, &r, &i, &w, mz_start_work);
+  miura_work_max(&a, &r, &i, &w, mz_reference_work);
+  miura_work_max(&a, &r, &i, &w, mz_derived_work);
+  miura_work_max(&a, &r, &i, &w, mz_sensitivity_work);
+  miura_work_max(&a, &r, &i, &w, mz_jtimes_work);
+  miura_work_max(&a, &r, &i, &w, mz_vjp_work);
+  if (miura_work_alloc(&ws->arg, &ws->res, &ws->iw, &ws->w, a, r, i, w)) { free(ws); return NULL; }
   miura_reset(ws);
   return ws;
 }
 
 API void miura_free(ws_t *ws) {
   if (!ws) return;
-  free(ws->arg); free(ws->res); free(ws->iw); free(ws->w); free(ws);
+  miura_work_free(ws->arg, ws->res, ws->iw, ws->w);
+  free(ws);
 }
 
 API int miura_carry_get(ws_t *ws, double *buf) { memcpy(buf, ws->carry, sizeof(ws->carry)); return 0; }

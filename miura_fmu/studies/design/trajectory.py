@@ -29,8 +29,9 @@ from ...runtime import CSRC as RUNTIME_CSRC
 from .derivative_library import DERIVATIVE_LIBRARY
 
 _dp = C.POINTER(C.c_double)
-#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h; the Cholesky and the
-#: Dormand-Prince tableau are the runtime's csrc/miura_chol.h and csrc/miura_dopri5.h)
+#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h; the Cholesky, the Dormand-Prince
+#: tableau, the statuses and the work arrays are the runtime's csrc/miura_chol.h, miura_dopri5.h, miura_shared.h and
+#: miura_work.h)
 CSRC = Path(__file__).resolve().parent / "csrc"
 
 
@@ -59,12 +60,12 @@ def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "c
     source, libs = ADJOINT_KINDS[kind]
     csrc = CSRC
     text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h")) + b"".join(
-        (RUNTIME_CSRC / n).read_bytes() for n in ("miura_chol.h", "miura_dopri5.h", "miura_shared.h"))
+        (RUNTIME_CSRC / n).read_bytes() for n in ("miura_chol.h", "miura_dopri5.h", "miura_shared.h", "miura_work.h"))
     key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler(), libs,
                                                                  "linked by path"]).encode()).hexdigest()[:20]
 
     def build(tmp: Path) -> None:
-        cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fno-fast-math", "-Wall", "-Werror", f"-DMDA_N={n_dof}",
+        cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fno-fast-math", "-Wall", "-Wextra", "-Werror", f"-DMDA_N={n_dof}",
                f"-DMDA_NP={n_param}", f"-I{RUNTIME_CSRC}", "-o", str(tmp / ADJOINT_LIBRARY), str(csrc / source),
                # by its path: every model's derivative library has the same file name, and a library needed
                # by name is the one of that name already loaded (another model's, in a process that has one)

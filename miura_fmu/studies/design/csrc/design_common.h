@@ -25,7 +25,7 @@
 #define NPAR MDA_NP
 typedef long long int casadi_int;
 typedef double casadi_real;
-typedef int (*work_t)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+#include "miura_work.h"   /* the generated functions' work arrays, sized and allocated as the model library's */
 
 #define GENERATED(X) X(mz_mass) X(mz_force) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac) \
   X(mz_design_bwd)
@@ -46,30 +46,17 @@ typedef struct {
   long n_rhs, n_vjp, n_jac;
 } ws_t;
 
-static void work_max(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w, work_t fn) {
-  casadi_int sa, sr, si, sw;
-  fn(&sa, &sr, &si, &sw);
-  if (sa > *a) *a = sa;
-  if (sr > *r) *r = sr;
-  if (si > *i) *i = si;
-  if (sw > *w) *w = sw;
-}
-
 static int ws_init(ws_t *W, const double *p, const double *tf) {
   casadi_int a = 0, r = 0, i = 0, w = 0;
-#define WORK(f) work_max(&a, &r, &i, &w, f##_work);
+#define WORK(f) miura_work_max(&a, &r, &i, &w, f##_work);
   GENERATED(WORK)
-  W->arg = (const casadi_real **)calloc(a + 1, sizeof(void *));
-  W->res = (casadi_real **)calloc(r + 1, sizeof(void *));
-  W->iw = (casadi_int *)calloc(i + 1, sizeof(casadi_int));
-  W->w = (casadi_real *)calloc(w + 1, sizeof(casadi_real));
   memcpy(W->p, p, sizeof(double) * NPAR);
   memcpy(W->tf, tf, sizeof(double) * 2);
-  return !W->arg || !W->res || !W->iw || !W->w;
+  return miura_work_alloc(&W->arg, &W->res, &W->iw, &W->w, a, r, i, w);
 }
 
 static void ws_free(ws_t *W) {
-  free(W->arg); free(W->res); free(W->iw); free(W->w);
+  miura_work_free(W->arg, W->res, W->iw, W->w);
 }
 
 /* M(q) and its factor */
