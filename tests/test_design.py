@@ -65,25 +65,6 @@ def test_design_integrates_the_models_own_equations(small_scene, solver):
     assert np.max(np.abs(ev["tip_y"][1:] - sim.tip_y[k])) < 1e-8
 
 
-@pytest.mark.parametrize("solver", ["cvodes", "dopri5"])
-def test_compiled_runs_report_the_model_librarys_statuses(small_scene, solver):
-    """The design's compiled runs return the model library's statuses (csrc/miura_shared.h), named in its order;
-    a run that fails says which status with the design's own words."""
-    import ctypes
-
-    from miura_fmu.runtime import CompiledModel
-    from miura_fmu.simulate import model_library
-    from miura_fmu.studies.design.trajectory import STATUS, build_adjoint_library
-
-    model = design_model(small_scene.params.N, small_scene.effects)
-    need(solver, model)
-    lib = ctypes.CDLL(str(build_adjoint_library(model.folder, model.n_dof, len(model.param_names), solver)))
-    lib.mda_statuses.restype = ctypes.c_char_p
-    names = lib.mda_statuses().decode().rstrip(",").split(",")
-    assert tuple(names) == CompiledModel.load(model_library(small_scene.params.N, small_scene.effects)).layout.statuses
-    assert names[0] == "ok" and set(names[1:]) <= set(STATUS)
-
-
 @pytest.mark.parametrize("solver", ["cvodes", "casadi", "dopri5"])
 def test_objective_equals_the_quadrature_of_the_compiled_run(small_scene, solver):
     """J of the NLP equals int t e(t) dt over simulate()'s tip history (Simpson, 0.1 ms) to 1e-6 relative."""

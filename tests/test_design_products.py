@@ -1,14 +1,16 @@
 """The generated products the compiled adjoint evaluates (miura_fmu.studies.design.derivative_library):
 ``mz_design_bwd``, which computes the acceleration and the solves with the mass matrix itself, gives the
 product ``mz_design_vjp1`` gives with them supplied, and its Cholesky (`chol_solve_sx`) solves as numpy
-does and says a matrix that is not positive definite with non-finite values."""
+does and says a matrix that is not positive definite with non-finite values. The compiled runs report the model
+library's statuses."""
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 from miura_fmu.scenes import load_scene
 from miura_fmu.studies.design.derivative_library import DERIVATIVE_LIBRARY, chol_solve_sx
-from miura_fmu.studies.design.optimize import DesignSettings, problem_for_scene
+from miura_fmu.studies.design.optimize import DesignSettings, design_model, problem_for_scene
 from test_design import need
 
 
@@ -63,3 +65,23 @@ def test_a_limit_seed_starts_at_its_first_cotangent():
     assert np.array_equal(active["dJ"], loose["dJ"])
     assert w_active["backward_restarts"] >= 1 and w_loose["backward_restarts"] == 0
     assert w_active["backward_steps"] > w_loose["backward_steps"] > 0
+
+
+@pytest.mark.parametrize("solver", ["cvodes", "dopri5"])
+def test_compiled_runs_report_the_model_librarys_statuses(solver):
+    """The design's compiled runs return the model library's statuses (csrc/miura_shared.h), named in its order;
+    a run that fails says which status with the design's own words."""
+    import ctypes
+
+    from miura_fmu.runtime import CompiledModel
+    from miura_fmu.simulate import model_library
+    from miura_fmu.studies.design.trajectory import STATUS, build_adjoint_library
+
+    scene = load_scene("paper-nominal").with_overrides({"N": 1})
+    model = design_model(1, scene.effects)
+    need(solver, model)
+    lib = ctypes.CDLL(str(build_adjoint_library(model.folder, model.n_dof, len(model.param_names), solver)))
+    lib.mda_statuses.restype = ctypes.c_char_p
+    names = lib.mda_statuses().decode().rstrip(",").split(",")
+    assert tuple(names) == CompiledModel.load(model_library(1, scene.effects)).layout.statuses
+    assert names[0] == "ok" and set(names[1:]) <= set(STATUS)
