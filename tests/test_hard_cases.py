@@ -84,11 +84,11 @@ FOLDS_OVER = {"tip push 10 N": with_load(base(), ("transverse", "damping", "tip_
                                             base_acc_x=[(0.0, 1000.0), (0.1, 0.0)])}
 
 CASES = cases()
-#: the long tier's cases (10-15 s each from an empty model cache, where each compiles a Jacobian library for rodas4
-#: that no other test of the fast tier needs: N = 8's, and those of the forced effect sets); their dopri5 and cvode
-#: runs stay in the fast tier
+#: the long tier's cases: rodas4 runs that compile a Jacobian library no other test of the fast tier needs (N = 8's,
+#: 14 s from an empty model cache; contact with a tip load, 9-14 s for the first of the two pushes; contact with base
+#: motion, 9-10 s); their dopri5 and cvode runs stay in the fast tier
 LONG = {("N=8", "rodas4"), ("tip push 10 N +contact", "rodas4"), ("tip push 100 N +contact", "rodas4"),
-        ("base 100 m/s2 x", "rodas4"), ("base 1000 m/s2 y +contact", "rodas4")}
+        ("base 1000 m/s2 y +contact", "rodas4")}
 
 
 def check_events(r):
