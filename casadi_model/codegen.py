@@ -25,7 +25,6 @@ from pathlib import Path
 
 import casadi as ca
 
-
 from miura_fmu import runtime
 from miura_fmu.runtime.library import set_jacobian_builder
 

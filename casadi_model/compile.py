@@ -71,13 +71,17 @@ def object_key(cmd: list[str], cwd: Path) -> str | None:
     return hashlib.sha256(spec + b"\0" + text).hexdigest()[:32]
 
 
+def _unit_object(key: str) -> Path:
+    return cache_root() / "units" / f"{key}.o"
+
+
 def _store(key: str, obj: Path) -> None:
     """Keep `obj` under `key` (atomic: a reader sees the whole object or none)."""
-    folder = cache_root() / "units"
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".{key}.{os.getpid()}.tmp"
+    target = _unit_object(key)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{key}.{os.getpid()}.tmp")
     shutil.copyfile(obj, tmp)
-    os.replace(tmp, folder / f"{key}.o")
+    os.replace(tmp, target)
 
 
 def run_compiles(cmds: list[list[str]], cwd: Path, jobs: int, error: type[Exception] = RuntimeError,
@@ -89,9 +93,8 @@ def run_compiles(cmds: list[list[str]], cwd: Path, jobs: int, error: type[Except
     pending: list[tuple[list[str], str | None]] = []
     for cmd in cmds:
         key = object_key(cmd, cwd)
-        cached = cache_root() / "units" / f"{key}.o" if key else None
-        if cached is not None and cached.exists():
-            shutil.copyfile(cached, cwd / _parts(cmd)[2])
+        if key is not None and _unit_object(key).exists():
+            shutil.copyfile(_unit_object(key), cwd / _parts(cmd)[2])
             times[Path(cmd[-1]).name] = 0.0
         else:
             pending.append((cmd, key))

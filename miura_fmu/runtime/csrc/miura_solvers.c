@@ -138,19 +138,10 @@ API ws_t *miura_new(void) {
   ws_t *ws = (ws_t *)calloc(1, sizeof(ws_t));
   if (!ws) return NULL;
   casadi_int a = 0, r = 0, i = 0, w = 0;
-  miura_work_max(&a, &r, &i, &w, mz_mass_work);
-  miura_work_max(&a, &r, &i, &w, mz_force_work);
-  miura_work_max(&a, &r, &i, &w, mz_power_work);
-  miura_work_max(&a, &r, &i, &w, mz_jacobian_work);
-  miura_work_max(&a, &r, &i, &w, mz_outputs_work);
-  miura_work_max(&a, &r, &i, &w, mz_kinematics_work);
-  miura_work_max(&a, &r, &i, &w, mz_vertices_work);
-  miura_work_max(&a, &r, &i, &w, mz_start_work);
-  miura_work_max(&a, &r, &i, &w, mz_reference_work);
-  miura_work_max(&a, &r, &i, &w, mz_derived_work);
-  miura_work_max(&a, &r, &i, &w, mz_sensitivity_work);
-  miura_work_max(&a, &r, &i, &w, mz_jtimes_work);
-  miura_work_max(&a, &r, &i, &w, mz_vjp_work);
+  static const miura_work_fn needs[] = {mz_mass_work, mz_force_work, mz_power_work, mz_jacobian_work, mz_outputs_work,
+                                        mz_kinematics_work, mz_vertices_work, mz_start_work, mz_reference_work,
+                                        mz_derived_work, mz_sensitivity_work, mz_jtimes_work, mz_vjp_work};
+  for (size_t k = 0; k < sizeof(needs) / sizeof(needs[0]); ++k) miura_work_max(&a, &r, &i, &w, needs[k]);
   if (miura_work_alloc(&ws->arg, &ws->res, &ws->iw, &ws->w, a, r, i, w)) { free(ws); return NULL; }
   miura_reset(ws);
   return ws;
