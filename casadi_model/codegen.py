@@ -38,7 +38,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 SOLVER_SOURCE = runtime.CSRC / "miura_solvers.c"
 #: the hand-written C a cache entry carries beside its generated code: glue.c includes them by name, so
 #: an entry compiles wherever it is (a checkout moved or removed after the entry was built included)
-SOLVER_FILES = ("miura_solvers.c", "miura_shared.h", "miura_chol.h", "miura_dopri5.h", "miura_work.h")
+SOLVER_FILES = ("miura_solvers.c", "miura_model.h", "miura_shared.h", "miura_chol.h", "miura_dopri5.h", "miura_work.h")
 #: what a model library is made of beyond this package: the C compiled into it and the run-time
 #: modules this package imports (the declarations and the parameter object); the cache key hashes them
 #: (tests/test_layers.py checks that this package imports nothing else of the runtime)
@@ -51,7 +51,9 @@ UNIT_OPTIMIZATION = {"unit_jacobian.c": "-O1"}
 #: functions that need none), and its mapped Jacobian (N > 16 DOF) copies zero elements with an integer
 #: 0 for the pointer (`casadi_copy(0, 0, 0+ i*0)`); the native FMU's objects compile with the same flags,
 #: so both share their objects
-UNIT_WARNINGS = ["-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter", "-Wno-int-conversion"]
+UNIT_WARNINGS = [*runtime.C_WARNINGS, "-Wno-unused-parameter", "-Wno-int-conversion"]
+#: warnings of the hand-written C (glue.c, which includes the integrators, and the design's runs)
+HAND_WARNINGS = list(runtime.C_WARNINGS)
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 
 #: CasADi's code generator settings for every generated file
@@ -339,20 +341,23 @@ def write_unit(f: ca.Function, name: str, folder: Path) -> Path:
     return folder / name
 
 def compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int,
-                  levels: dict | None = None) -> dict:
-    """Compile translation units in parallel (``jobs`` at a time; a generated unit's object comes from the
-    content cache of `casadi_model.compile` when it is there), then link; return seconds per unit.
-    ``levels`` overrides the optimisation flag of units by file name. Generated units compile with
-    `UNIT_WARNINGS`, as the native FMU's objects do (so both share their objects)."""
+                  levels: dict | None = None, *, hand_written: tuple[str, ...] = ("glue.c",),
+                  link: tuple[str, ...] = ()) -> dict:
+    """Compile translation units in `folder` in parallel (``jobs`` at a time; a generated unit's object comes
+    from the content cache of `casadi_model.compile` when it is there), then link them with ``link`` (libraries,
+    before libm); return seconds per unit. ``levels`` overrides the optimisation flag of units by file name.
+    Generated units compile with `UNIT_WARNINGS`, as the native FMU's objects do (so both share their objects),
+    the ``hand_written`` ones (by file name) with `HAND_WARNINGS`."""
     opt = next((f for f in flags if f.startswith("-O")), "-O2")
     cmds = [[compiler(), *[f for f in flags if not f.startswith("-O")], (levels or {}).get(src.name, opt),
-             *([] if src.name == "glue.c" else UNIT_WARNINGS), "-c", "-o", str(src.with_suffix(".o")), str(src)]
+             *(HAND_WARNINGS if src.name in hand_written else UNIT_WARNINGS), "-c", "-o", str(src.with_suffix(".o")),
+             str(src)]
             for src in units]
     try:
         times = run_compiles(cmds, folder, jobs, RuntimeError, "compiling the generated code")
     except FileNotFoundError:
         raise RuntimeError(f"no C compiler `{compiler()}` found: building a model needs one (install gcc, or set CC)") from None
-    cmd = [compiler(), "-shared", "-o", str(folder / library), *[str(u.with_suffix(".o")) for u in units], "-lm"]
+    cmd = [compiler(), "-shared", "-o", str(folder / library), *[str(u.with_suffix(".o")) for u in units], *link, "-lm"]
     proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"linking the generated code failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")

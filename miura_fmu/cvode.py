@@ -27,8 +27,9 @@ from .runtime.library import Closing, CompiledModel, as_pointer
 from .runtime.solver_options import SolverOptions
 
 SOURCE = CSRC / "miura_cvode.c"
-#: the header it shares with the model library's integrators (copied beside it to compile, hashed with it)
-HEADERS = (CSRC / "miura_shared.h",)
+#: the headers it shares with the model library's integrators and the design's CVODES run (copied beside it to
+#: compile, hashed with it)
+HEADERS = (CSRC / "miura_shared.h", CSRC / "miura_cvode_glue.h")
 LIBRARY = "libmiura_cvode.so"
 #: the SUNDIALS libraries of the scikit-sundae wheel this method needs, in load order
 SUNDIALS_LIBRARIES = ("core", "nvecserial", "sunmatrixdense", "sunlinsoldense", "cvode")

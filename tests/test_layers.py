@@ -1,5 +1,6 @@
-"""The layers, checked on the source: who may import whom, no private names across modules, no
-import cycle, no module over 400 lines, and a run time that works with casadi made unimportable.
+"""The layers, checked on the source: who may import whom, no private names across modules, no import cycle,
+no module over 400 lines, one C interface of the compiled model under every compiled run, and a run time that
+works with casadi made unimportable.
 
     miura_fmu.runtime   casadi-free; imports nothing else of the project
     casadi_model        the symbolic model; imports only the runtime's declarations, parameter
@@ -10,6 +11,7 @@ import cycle, no module over 400 lines, and a run time that works with casadi ma
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -129,6 +131,28 @@ def test_every_package_says_what_it_is_for_and_what_it_may_import():
         if path.name == "__init__.py":
             doc = ast.get_docstring(ast.parse(path.read_text()))
             assert doc and "import" in doc, f"{path.relative_to(ROOT)} has no docstring saying what it may import"
+
+
+#: what the compiled model's C interface does in one place only: (what, pattern, the one file that may hold it)
+ONE_PLACE = (
+    ("the Cholesky factor of M", r"\bint chol\(", "miura_chol.h"),
+    ("the generated functions' work arrays allocated", r"\bmiura_work_alloc\(&", "miura_model.h"),
+    ("M(q) and f evaluated", r"MIURA_CALL\([^;]*\bmz_(mass|force)\)|\bmz_(mass|force)\(\w+->", "miura_model.h"),
+    ("dF/dx's blocks assembled", r"J\[\(n \+ r\) \+ \(n \+ c\)", "miura_model.h"),
+    ("the Dormand-Prince tableau", r"35\.0 / 384", "miura_dopri5.h"),
+    ("a CVODE forward problem made", r"\bCVodeCreate\((?!int )", "miura_cvode_glue.h"),
+    ("the status of a failed CVODE call", r"case -8: case -9", "miura_cvode_glue.h"),
+    ("the statuses' codes", r"X\(ST_OK", "miura_shared.h"),
+)
+
+
+@pytest.mark.parametrize("what, pattern, home", ONE_PLACE, ids=[w for w, _, _ in ONE_PLACE])
+def test_every_compiled_run_shares_one_c_interface_of_the_model(what, pattern, home):
+    """The model library's integrators, in-process CVODE, the FMUs' engine and the damping design's forward and
+    adjoint runs do these through the same code (csrc/miura_model.h and the headers beside it), not copies."""
+    files = sorted(p for ext in ("*.c", "*.h") for p in (ROOT / "miura_fmu").rglob(ext))
+    found = [p.relative_to(ROOT).as_posix() for p in files if re.search(pattern, p.read_text())]
+    assert found == [f"miura_fmu/runtime/csrc/{home}"], f"{what}: in {found}, expected in {home} only"
 
 
 @pytest.fixture(scope="module")

@@ -39,6 +39,7 @@ import tempfile
 import uuid
 from pathlib import Path
 
+from ..runtime import C_WARNINGS
 from ..runtime.library import STATUS_INFO
 from ..runtime.methods import METHODS
 from ..runtime.solver_options import OPTION_RULES
@@ -260,8 +261,8 @@ def engine_binary(model, library: Path, table, cfg: dict, guid: str, platform: s
     return out
 
 
-#: the FMU's own C (the layer and the models) compiles clean at these
-WARNINGS = ["-Wall", "-Wextra", "-Werror"]
+#: the FMU's own C (the layer and the models) compiles clean at these (the project's hand-written C's)
+WARNINGS = list(C_WARNINGS)
 #: no contraction into FMA: the same floating-point operations on every platform and as the Python bus
 FLOAT = ["-fno-fast-math", "-ffp-contract=off"]
 

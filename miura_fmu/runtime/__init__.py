@@ -10,7 +10,8 @@ the project; the pythonfmu FMU ships this package as it is (``resources/miura_fm
 - `variables`: the FMU's variable tables (units, descriptions, tunability);
 - `fmu_engine`: the pythonfmu FMU's slave side, every FMI call forwarded through ctypes to the FMU
   engine in C (``miura_fmu/fmu/engine/``, the same engine the native FMU exports);
-- ``csrc/``: the C every binary shares (the integrators, the CVODE glue, ``miura_shared.h``).
+- ``csrc/``: the C every binary shares (the model's C interface ``miura_model.h``, the integrators, the CVODE
+  glue, ``miura_shared.h``).
 
 `casadi_model` (the symbolic model) imports `declaration`, `params` and `variables` from here, and
 its code generation compiles ``csrc/miura_solvers.c`` into every model library.
@@ -27,6 +28,9 @@ from .solver_options import SolverOptionError, SolverOptions
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 CSRC = PACKAGE_DIR / "csrc"
+#: the warnings every hand-written C file of the project compiles clean at (the integrators, the CVODE glue, the
+#: FMI layers and models, the design's runs); CasADi's generated units add casadi_model.codegen.UNIT_WARNINGS' two
+C_WARNINGS = ("-Wall", "-Wextra", "-Werror")
 
 
 @functools.lru_cache(maxsize=None)

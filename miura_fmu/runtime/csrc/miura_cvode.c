@@ -99,11 +99,13 @@ int CVodeGetLastOrder(void *mem, int *q);
 char *CVodeGetReturnFlagName(long flag);
 void CVodeFree(void **mem);
 
-#define CV_BDF 2
 #define CV_ONE_STEP 2
 #define CV_SUCCESS 0
 #define CV_TSTOP_RETURN 1
 #define CV_ROOT_RETURN 2
+
+/* the forward problem's memory, the statuses of model calls and of CVODE's, as the design's CVODES run has them */
+#include "miura_cvode_glue.h"
 
 /* ---- this file ---- */
 /* the options this glue reads, in its own order; Python builds the vector by these names (mcv_layout) */
@@ -184,20 +186,15 @@ API int mcv_nstats(void) { return S_NSTATS; }
 static int rhs_cb(sunrealtype t, N_Vector y, N_Vector yd, void *data) {
   (void)t;
   mcv_t *s = (mcv_t *)data;
-  int st = s->rhs(s->ws, N_VGetArrayPointer(y), s->p, s->u, N_VGetArrayPointer(yd));
-  if (!st) return 0;
-  s->model_status = st;
-  return st == ST_NONFINITE || st == ST_SINGULAR ? 1 : -1; /* recoverable: CVODE retries a smaller step */
+  return mcv_model_return(s->rhs(s->ws, N_VGetArrayPointer(y), s->p, s->u, N_VGetArrayPointer(yd)), &s->model_status);
 }
 
 static int jac_cb(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *data, N_Vector t1, N_Vector t2,
                   N_Vector t3) {
   (void)t; (void)fy; (void)t1; (void)t2; (void)t3;
   mcv_t *s = (mcv_t *)data;
-  int st = s->jac(s->ws, N_VGetArrayPointer(y), s->p, s->u, SUNDenseMatrix_Data(J)); /* column-major nx x nx */
-  if (!st) return 0;
-  s->model_status = st;
-  return st == ST_NONFINITE || st == ST_SINGULAR ? 1 : -1;
+  /* column-major nx x nx */
+  return mcv_model_return(s->jac(s->ws, N_VGetArrayPointer(y), s->p, s->u, SUNDenseMatrix_Data(J)), &s->model_status);
 }
 
 /* the event functions, offset by a quarter of the spacing of the doubles at the threshold so that they
@@ -219,20 +216,6 @@ static void sample_max(mcv_t *s, double t, const double *x) {
   for (int i = 0; i < s->ndof; ++i) {
     double *m = s->mon + NMON * i, a = fabs(x[i]);
     if (a > m[MON_QMAX]) { m[MON_QMAX] = a; m[MON_QMAX_T] = t; }
-  }
-}
-
-/* the status of a failed CVode call: the model's own, where a model call failed, else by CVODE's flag */
-static int status_of(const mcv_t *s, int flag) {
-  switch (flag) {
-    case -1: return ST_MAXSTEPS;                 /* CV_TOO_MUCH_WORK */
-    case -2: case -3: case -4: case -16:         /* TOO_MUCH_ACC, ERR_FAILURE, CONV_FAILURE, NLS_FAIL */
-      return s->model_status ? s->model_status : ST_HMIN;
-    case -5: case -6: case -7:                   /* LINIT/LSETUP/LSOLVE: a singular iteration matrix */
-      return s->model_status ? s->model_status : ST_SINGULAR;
-    case -8: case -9: case -10: case -11:        /* RHSFUNC_FAIL, FIRST_/REPTD_/UNREC_RHSFUNC_ERR */
-      return s->model_status ? s->model_status : ST_NONFINITE;
-    default: return ST_BADARG;
   }
 }
 
@@ -268,7 +251,7 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
       (opts[O_HMAX] > 0 && (flag = CVodeSetMaxStep(mem, opts[O_HMAX]))) ||
       (opts[O_HINIT] > 0 && (flag = CVodeSetInitStep(mem, opts[O_HINIT]))) ||
       (flag = CVodeSetStopTime(mem, dense ? t[nt - 1] : t[1]))) {
-    st = status_of(s, flag);
+    st = mcv_status(flag, s->model_status);
     goto done;
   }
   sample_max(s, t[0], X);
@@ -279,7 +262,7 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
     s->model_status = 0;
     flag = CVode(mem, t[nt - 1], y, &tret, CV_ONE_STEP);
     if (flag < 0) {
-      st = status_of(s, flag);
+      st = mcv_status(flag, s->model_status);
       char tmp[sizeof(s->msg) + 64] = {0}; /* the flag's name, ", " and the message, cut to s->msg's size */
       snprintf(tmp, sizeof(tmp), "%s%s%s", CVodeGetReturnFlagName(flag), s->msg[0] ? ", " : "", s->msg);
       memcpy(s->msg, tmp, sizeof(s->msg) - 1);
@@ -296,14 +279,14 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
       int f2 = 0;
       if (t[k] == tret) memcpy(xk, x, sizeof(double) * nx);
       else {
-        if ((f2 = CVodeGetDky(mem, t[k], 0, yk))) { st = status_of(s, f2); goto done; }
+        if ((f2 = CVodeGetDky(mem, t[k], 0, yk))) { st = mcv_status(f2, s->model_status); goto done; }
         memcpy(xk, N_VGetArrayPointer(yk), sizeof(double) * nx);
       }
       sample_max(s, t[k], xk);
       if ((st = s->outputs(s->ws, xk, s->p, s->u, Y + (long)k * s->ny))) goto done;
       *reached = k++;
       if (!dense) base = steps;
-      if (!dense && k < nt && (f2 = CVodeSetStopTime(mem, t[k]))) { st = status_of(s, f2); goto done; }
+      if (!dense && k < nt && (f2 = CVodeSetStopTime(mem, t[k]))) { st = mcv_status(f2, s->model_status); goto done; }
     }
     sample_max(s, tret, x);
     if (flag == CV_ROOT_RETURN) {
@@ -348,22 +331,11 @@ API int mcv_simulate(mcv_t *s, const double *t, int nt, const double *p, const d
     if (!isfinite(X[i])) return s->stats[S_STATUS] = ST_NONFINITE;
   int st = s->outputs(s->ws, X, p, u, Y);
   if (st || nt == 1) return s->stats[S_STATUS] = st;
-  N_Vector y = N_VNew_Serial(s->nx, s->ctx), yk = N_VNew_Serial(s->nx, s->ctx);
-  SUNMatrix A = y ? SUNDenseMatrix(s->nx, s->nx, s->ctx) : NULL;
-  SUNLinearSolver LS = A ? SUNLinSol_Dense(y, A, s->ctx) : NULL;
-  void *mem = LS ? CVodeCreate(CV_BDF, s->ctx) : NULL;
-  if (!mem || !yk) st = ST_BADARG;
-  else {
-    memcpy(N_VGetArrayPointer(y), X, sizeof(double) * s->nx);
-    int flag = CVodeInit(mem, rhs_cb, t[0], y);
-    if (!flag) flag = CVodeSetLinearSolver(mem, LS, A);
-    if (!flag && s->jac) flag = CVodeSetJacFn(mem, jac_cb);
-    st = flag ? ST_BADARG : run_segment(s, mem, y, yk, t, nt, opts, X, Y, reached);
-  }
-  if (mem) CVodeFree(&mem);
-  if (LS) SUNLinSolFree(LS);
-  if (A) SUNMatDestroy(A);
-  if (y) N_VDestroy(y);
+  mcv_bdf_t b;
+  N_Vector yk = N_VNew_Serial(s->nx, s->ctx);
+  if (mcv_bdf_create(&b, s->ctx, s->nx, t[0], X, rhs_cb, s->jac ? jac_cb : NULL, s) || !yk) st = ST_BADARG;
+  else st = run_segment(s, b.mem, b.y, yk, t, nt, opts, X, Y, reached);
+  mcv_bdf_free(&b);
   if (yk) N_VDestroy(yk);
   return s->stats[S_STATUS] = st;
 }

@@ -44,9 +44,8 @@
 #include <string.h>
 
 #include "miura_shared.h" /* the statuses, the monitors (MIURA_MONITORS, NMON), the fold-angle thresholds */
-#include "miura_chol.h"   /* chol, chol_solve */
+#include "miura_model.h"  /* the workspace of the generated functions, M, its factor, a and dF/dx's blocks */
 #include "miura_dopri5.h" /* the Dormand-Prince tableau */
-#include "miura_work.h"   /* the work arrays of the generated functions */
 
 #define API __attribute__((visibility("default")))
 
@@ -83,11 +82,7 @@ enum { MIURA_CARRY(MIURA_ENUM_ID) C_NCARRY };
 #define CARRY_SIZE (OFF_CONT + 5 * NX)
 
 typedef struct {
-  const casadi_real **arg;
-  casadi_real **res;
-  casadi_int *iw;
-  casadi_real *w;
-  double M[MIURA_N * MIURA_N], Lc[MIURA_N * MIURA_N];
+  miura_model_t m; /* the model's workspace (miura_model.h): work arrays, M and its factor, p and u */
   double f[MIURA_N], A[MIURA_N * MIURA_N], B[MIURA_N * MIURA_N];
   double Pq[MIURA_NQ * MIURA_N + 1], Pqd[MIURA_NQ * MIURA_N + 1];
   double J[NX * NX], E[NX * NX];
@@ -99,7 +94,6 @@ typedef struct {
   double carry[CARRY_SIZE];      /* see C_HNEXT .. CARRY_SIZE; the dense coefficients live at OFF_CONT */
   double carry_bak[CARRY_SIZE];  /* miura_advance's copy at entry: a failed call leaves the workspace as it was */
   double cont[5 * NX];           /* the continuous extension of a step in which monitor() locates a crossing */
-  const double *p, *u;
   /* the arrays of miura_cosim_bind (a co-simulation slave's state, parameters, inputs, options, outputs) */
   int b_method;
   double *b_x, *b_y;
@@ -137,29 +131,22 @@ API void miura_reset(ws_t *ws) {
 API ws_t *miura_new(void) {
   ws_t *ws = (ws_t *)calloc(1, sizeof(ws_t));
   if (!ws) return NULL;
-  casadi_int a = 0, r = 0, i = 0, w = 0;
   static const miura_work_fn needs[] = {mz_mass_work, mz_force_work, mz_power_work, mz_jacobian_work, mz_outputs_work,
                                         mz_kinematics_work, mz_vertices_work, mz_start_work, mz_reference_work,
                                         mz_derived_work, mz_sensitivity_work, mz_jtimes_work, mz_vjp_work};
-  for (size_t k = 0; k < sizeof(needs) / sizeof(needs[0]); ++k) miura_work_max(&a, &r, &i, &w, needs[k]);
-  if (miura_work_alloc(&ws->arg, &ws->res, &ws->iw, &ws->w, a, r, i, w)) { free(ws); return NULL; }
+  if (miura_model_init(&ws->m, needs, sizeof(needs) / sizeof(needs[0]))) { free(ws); return NULL; }
   miura_reset(ws);
   return ws;
 }
 
 API void miura_free(ws_t *ws) {
   if (!ws) return;
-  miura_work_free(ws->arg, ws->res, ws->iw, ws->w);
+  miura_model_free(&ws->m);
   free(ws);
 }
 
 API int miura_carry_get(ws_t *ws, double *buf) { memcpy(buf, ws->carry, sizeof(ws->carry)); return 0; }
 API int miura_carry_set(ws_t *ws, const double *buf) { memcpy(ws->carry, buf, sizeof(ws->carry)); return 0; }
-
-static int all_finite(const double *v, int n) {
-  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
-  return 1;
-}
 
 /* LU with partial pivoting in place (column-major); 0 on success */
 static int lu(double *E, int *piv, int n) {
@@ -186,59 +173,40 @@ static void lu_solve(const double *E, const int *piv, double *b, int n) {
   for (int j = n - 1; j >= 0; --j) { b[j] /= E[j + j * n]; double bj = b[j]; for (int i = 0; i < j; ++i) b[i] -= E[i + j * n] * bj; }
 }
 
-/* mass matrix and its Cholesky factor at q */
-static int eval_mass(ws_t *ws, const double *q) {
-  ws->arg[0] = q; ws->arg[1] = ws->p; ws->res[0] = ws->M;
-  if (mz_mass(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  if (!all_finite(ws->M, MIURA_N * MIURA_N)) return ST_NONFINITE;
-  if (chol(ws->Lc, ws->M, MIURA_N)) return ST_SINGULAR;
-  return ST_OK;
-}
-
 /* x' = F(x) */
 static int rhs(ws_t *ws, const double *x, double *xd) {
   const double *q = x, *qd = x + MIURA_N;
-  int st = eval_mass(ws, q);
+  int st = miura_mass(&ws->m, q);
+  if (!st) st = miura_accel(&ws->m, q, qd, xd + MIURA_N);
   if (st) return st;
-  ws->arg[0] = q; ws->arg[1] = qd; ws->arg[2] = ws->p; ws->arg[3] = ws->u;
-  ws->res[0] = xd + MIURA_N;
-  if (mz_force(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  chol_solve(ws->Lc, xd + MIURA_N, MIURA_N);
 #if MIURA_NQ > 0
-  ws->arg[0] = q; ws->arg[1] = qd; ws->arg[2] = ws->p; ws->arg[3] = ws->u;
-  ws->res[0] = xd + 2 * MIURA_N;
-  if (mz_power(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  ws->m.arg[0] = q; ws->m.arg[1] = qd; ws->m.arg[2] = ws->m.p; ws->m.arg[3] = ws->m.u;
+  ws->m.res[0] = xd + 2 * MIURA_N;
+  if (MIURA_CALL(&ws->m, mz_power)) return ST_NONFINITE;
 #endif
   memmove(xd, qd, sizeof(double) * MIURA_N);
   ws->carry[C_NFEV] += 1;
-  return all_finite(xd, NX) ? ST_OK : ST_NONFINITE;
+  return miura_all_finite(xd, NX) ? ST_OK : ST_NONFINITE;
 }
 
 /* dF/dx into ws->J (column-major); xd = F(x) must be current (uses the acceleration) */
 static int jacobian(ws_t *ws, const double *x, const double *xd) {
   const int n = MIURA_N;
   const double *q = x, *qd = x + n;
-  int st = eval_mass(ws, q);
+  int st = miura_mass(&ws->m, q);
   if (st) return st;
-  ws->arg[0] = q; ws->arg[1] = qd; ws->arg[2] = xd + n; ws->arg[3] = ws->p; ws->arg[4] = ws->u;
-  ws->res[0] = ws->A; ws->res[1] = ws->B; ws->res[2] = ws->Pq; ws->res[3] = ws->Pqd;
-  if (mz_jacobian(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  memset(ws->J, 0, sizeof(ws->J));
-  for (int i = 0; i < n; ++i) ws->J[i + (n + i) * NX] = 1.0;
+  ws->m.arg[0] = q; ws->m.arg[1] = qd; ws->m.arg[2] = xd + n; ws->m.arg[3] = ws->m.p; ws->m.arg[4] = ws->m.u;
+  ws->m.res[0] = ws->A; ws->m.res[1] = ws->B; ws->m.res[2] = ws->Pq; ws->m.res[3] = ws->Pqd;
+  if (MIURA_CALL(&ws->m, mz_jacobian)) return ST_NONFINITE;
+  miura_jacobian_blocks(&ws->m, ws->A, ws->B, ws->J, NX);
   for (int c = 0; c < n; ++c) {
-    chol_solve(ws->Lc, ws->A + c * n, n);
-    chol_solve(ws->Lc, ws->B + c * n, n);
-    for (int r = 0; r < n; ++r) {
-      ws->J[(n + r) + c * NX] = ws->A[r + c * n];
-      ws->J[(n + r) + (n + c) * NX] = ws->B[r + c * n];
-    }
     for (int r = 0; r < MIURA_NQ; ++r) {
       ws->J[(2 * n + r) + c * NX] = ws->Pq[r + c * MIURA_NQ];
       ws->J[(2 * n + r) + (n + c) * NX] = ws->Pqd[r + c * MIURA_NQ];
     }
   }
   ws->carry[C_NJEV] += 1;
-  return all_finite(ws->J, NX * NX) ? ST_OK : ST_NONFINITE;
+  return miura_all_finite(ws->J, NX * NX) ? ST_OK : ST_NONFINITE;
 }
 
 static double err_norm(const double *e, const double *y0, const double *y1, double rtol, double atol) {
@@ -299,7 +267,7 @@ static int step_rk4(ws_t *ws, const double *x, double h) {
   for (int i = 0; i < NX; ++i) yt[i] = x[i] + h * k3[i];
   if ((st = rhs(ws, yt, k4))) return st;
   for (int i = 0; i < NX; ++i) ws->y1[i] = x[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-  return all_finite(ws->y1, NX) ? ST_OK : ST_NONFINITE;
+  return miura_all_finite(ws->y1, NX) ? ST_OK : ST_NONFINITE;
 }
 
 /* Dormand-Prince 5(4); ws->fx holds F(x) on entry (FSAL), ws->f1 = F(y1) on exit */
@@ -379,7 +347,7 @@ static int step_rodas4(ws_t *ws, const double *x, double h, double rtol, double 
   lu_solve(ws->E, ws->piv, k6, NX);
 
   for (int i = 0; i < NX; ++i) ws->y1[i] = yt[i] + k6[i];
-  if (!all_finite(ws->y1, NX)) { *err = INFINITY; return ST_OK; }
+  if (!miura_all_finite(ws->y1, NX)) { *err = INFINITY; return ST_OK; }
   *err = err_norm(k6, x, ws->y1, rtol, atol);
   return ST_OK;
 }
@@ -558,7 +526,7 @@ static int dense_store(ws_t *ws, int method, dense_out_t *d, double t, const dou
       if (!prepared) { dense_prepare(ws, method, x, hs, ws->carry + OFF_CONT); prepared = 1; }
       dense_eval(ws->carry + OFF_CONT, method, (d->tg[d->k] - t) / hs, xk);
     }
-    int st = miura_outputs(ws, xk, ws->p, ws->u, d->Y + (long)d->k * MIURA_NY);
+    int st = miura_outputs(ws, xk, ws->m.p, ws->m.u, d->Y + (long)d->k * MIURA_NY);
     if (st) return st;
     d->k += 1;
   }
@@ -658,11 +626,11 @@ static double first_step(ws_t *ws, int method, const double *x, const double *op
  */
 static int integrate(ws_t *ws, int method, double t0, double t1, double *x, const double *p,
                      const double *u, const double *opts, dense_out_t *dout) {
-  ws->p = p; ws->u = u;
+  ws->m.p = p; ws->m.u = u;
   ws->carry[C_LEAD] = 0; /* the state is the caller's x from here: miura_advance starts anew */
   int st = ST_OK;
   if (!(t1 >= t0) || !isfinite(t0) || !isfinite(t1)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
-  if (!all_finite(x, NX)) return ws->carry[C_LASTSTATUS] = ST_NONFINITE;
+  if (!miura_all_finite(x, NX)) return ws->carry[C_LASTSTATUS] = ST_NONFINITE;
   if (!(opts[O_DENSE] == 0.0 || opts[O_DENSE] == 1.0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
   if (t1 == t0) return ST_OK;
   const double span = t1 - t0;
@@ -745,7 +713,7 @@ static int advance_once(ws_t *ws, int method, double t, double t_target, double 
   if (t_target == c[C_TLEAD]) memcpy(ws->yt, xl, sizeof(double) * NX);
   else if (c[C_LEAD] == 2 && t_target >= c[C_TPREV]) dense_eval(c + OFF_CONT, method, (t_target - c[C_TPREV]) / c[C_HDENSE], ws->yt);
   else return ST_BADARG;
-  if (!all_finite(ws->yt, NX)) return ST_NONFINITE;
+  if (!miura_all_finite(ws->yt, NX)) return ST_NONFINITE;
   memcpy(x, ws->yt, sizeof(double) * NX);
   return ST_OK;
 }
@@ -764,8 +732,8 @@ static int advance_once(ws_t *ws, int method, double t, double t_target, double 
  */
 API int miura_advance(ws_t *ws, int method, double t, double t_target, double t_stop, double *x, const double *p,
                       const double *u, const double *opts, int restart) {
-  ws->p = p; ws->u = u;
-  if (!(t_target > t) || !isfinite(t) || !isfinite(t_target) || !(t_stop >= t_target) || !all_finite(x, NX))
+  ws->m.p = p; ws->m.u = u;
+  if (!(t_target > t) || !isfinite(t) || !isfinite(t_target) || !(t_stop >= t_target) || !miura_all_finite(x, NX))
     return ws->carry[C_LASTSTATUS] = ST_BADARG;
   memcpy(ws->carry_bak, ws->carry, sizeof(ws->carry));
   int st;
@@ -824,13 +792,13 @@ API int miura_cosim_kinematics(ws_t *ws) {
 }
 
 API int miura_rhs(ws_t *ws, const double *x, const double *p, const double *u, double *xd) {
-  ws->p = p; ws->u = u;
+  ws->m.p = p; ws->m.u = u;
   return rhs(ws, x, xd);
 }
 
 /* full Jacobian dF/dx, column-major NX x NX */
 API int miura_jac(ws_t *ws, const double *x, const double *p, const double *u, double *J) {
-  ws->p = p; ws->u = u;
+  ws->m.p = p; ws->m.u = u;
   int st = rhs(ws, x, ws->fx);
   if (st) return st;
   if ((st = jacobian(ws, x, ws->fx))) return st;
@@ -839,36 +807,36 @@ API int miura_jac(ws_t *ws, const double *x, const double *p, const double *u, d
 }
 
 API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *u, double *y) {
-  ws->arg[0] = x; ws->arg[1] = x + MIURA_N; ws->arg[2] = p; ws->arg[3] = u; ws->res[0] = y;
-  if (mz_outputs(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  return all_finite(y, MIURA_NY) ? ST_OK : ST_NONFINITE;
+  ws->m.arg[0] = x; ws->m.arg[1] = x + MIURA_N; ws->m.arg[2] = p; ws->m.arg[3] = u; ws->m.res[0] = y;
+  if (MIURA_CALL(&ws->m, mz_outputs)) return ST_NONFINITE;
+  return miura_all_finite(y, MIURA_NY) ? ST_OK : ST_NONFINITE;
 }
 
 /* the leading MIURA_NK entries of miura_outputs (theta, omega, x[i], y[i]) without the energies */
 API int miura_kinematics(ws_t *ws, const double *x, const double *p, double *y) {
-  ws->arg[0] = x; ws->arg[1] = x + MIURA_N; ws->arg[2] = p; ws->res[0] = y;
-  if (mz_kinematics(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  return all_finite(y, MIURA_NK) ? ST_OK : ST_NONFINITE;
+  ws->m.arg[0] = x; ws->m.arg[1] = x + MIURA_N; ws->m.arg[2] = p; ws->m.res[0] = y;
+  if (MIURA_CALL(&ws->m, mz_kinematics)) return ST_NONFINITE;
+  return miura_all_finite(y, MIURA_NK) ? ST_OK : ST_NONFINITE;
 }
 
 API int miura_vertices(ws_t *ws, const double *x, const double *p, double *v) {
-  ws->arg[0] = x; ws->arg[1] = p; ws->res[0] = v;
-  if (mz_vertices(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  ws->m.arg[0] = x; ws->m.arg[1] = p; ws->m.res[0] = v;
+  if (MIURA_CALL(&ws->m, mz_vertices)) return ST_NONFINITE;
   return ST_OK;
 }
 
 /* the start state x0 (NX values) from the MIURA_NS start values s and the parameters */
 API int miura_start(ws_t *ws, const double *s, const double *p, double *x) {
-  ws->arg[0] = s; ws->arg[1] = p; ws->res[0] = x;
-  if (mz_start(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  return all_finite(x, NX) ? ST_OK : ST_NONFINITE;
+  ws->m.arg[0] = s; ws->m.arg[1] = p; ws->m.res[0] = x;
+  if (MIURA_CALL(&ws->m, mz_start)) return ST_NONFINITE;
+  return miura_all_finite(x, NX) ? ST_OK : ST_NONFINITE;
 }
 
 /* the start reference r (MIURA_NR values: the positions x[i], y[i] and T + V) of the start state x */
 API int miura_reference(ws_t *ws, const double *x, const double *p, double *r) {
-  ws->arg[0] = x; ws->arg[1] = p; ws->res[0] = r;
-  if (mz_reference(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  return all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
+  ws->m.arg[0] = x; ws->m.arg[1] = p; ws->m.res[0] = r;
+  if (MIURA_CALL(&ws->m, mz_reference)) return ST_NONFINITE;
+  return miura_all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
 }
 
 /*
@@ -880,44 +848,44 @@ API int miura_reference(ws_t *ws, const double *x, const double *p, double *r) {
 API int miura_jtimes(ws_t *ws, const double *x, const double *p, const double *u, const double *xd, const double *v,
                      double *out, int factored) {
   const int n = MIURA_N;
-  ws->p = p; ws->u = u;
+  ws->m.p = p; ws->m.u = u;
   if (!factored) {
-    int st = eval_mass(ws, x);
+    int st = miura_mass(&ws->m, x);
     if (st) return st;
   }
-  ws->arg[0] = x; ws->arg[1] = x + n; ws->arg[2] = xd + n; ws->arg[3] = p; ws->arg[4] = u; ws->arg[5] = v;
-  ws->res[0] = out + n; ws->res[1] = out + 2 * n;
-  if (mz_jtimes(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
-  chol_solve(ws->Lc, out + n, n);
+  ws->m.arg[0] = x; ws->m.arg[1] = x + n; ws->m.arg[2] = xd + n; ws->m.arg[3] = p; ws->m.arg[4] = u; ws->m.arg[5] = v;
+  ws->m.res[0] = out + n; ws->m.res[1] = out + 2 * n;
+  if (MIURA_CALL(&ws->m, mz_jtimes)) return ST_NONFINITE;
+  chol_solve(ws->m.L, out + n, n);
   memcpy(out, v + n, sizeof(double) * n);
-  return all_finite(out, NX) ? ST_OK : ST_NONFINITE;
+  return miura_all_finite(out, NX) ? ST_OK : ST_NONFINITE;
 }
 
 /*
  * The reverse product of F = (qd, a, P) at x with the seed w = (w_q, w_a, w_P) over F (an adjoint derivative):
  *     gx = w' dF/dx = (0, w_q, 0) + mu' dh/dz + w_P' dP/dz,  gu = w' dF/du = mu' dh/du + w_P' dP/du,
  * mu = M^-1 w_a (M symmetric; h = f - M a, da/dz = M^-1 dh/dz), from the generated mz_vjp (one reverse sweep of
- * the same graph as the right-hand side); xd = F(x), M's factor in ws->Lc when `factored`. gx has NX entries
+ * the same graph as the right-hand side); xd = F(x), M's factor in ws->m.L when `factored`. gx has NX entries
  * (the accounts' are 0: F does not depend on them), gu MIURA_NU.
  */
 API int miura_vjp(ws_t *ws, const double *x, const double *p, const double *u, const double *xd, const double *w,
                   double *gx, double *gu, int factored) {
   const int n = MIURA_N;
   double mu[MIURA_N], dz[2 * MIURA_N];
-  ws->p = p; ws->u = u;
+  ws->m.p = p; ws->m.u = u;
   if (!factored) {
-    int st = eval_mass(ws, x);
+    int st = miura_mass(&ws->m, x);
     if (st) return st;
   }
   memcpy(mu, w + n, sizeof mu);
-  chol_solve(ws->Lc, mu, n);
-  ws->arg[0] = x; ws->arg[1] = x + n; ws->arg[2] = xd + n; ws->arg[3] = p; ws->arg[4] = u; ws->arg[5] = mu;
-  ws->arg[6] = w + 2 * n;
-  ws->res[0] = dz; ws->res[1] = gu;
-  if (mz_vjp(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  chol_solve(ws->m.L, mu, n);
+  ws->m.arg[0] = x; ws->m.arg[1] = x + n; ws->m.arg[2] = xd + n; ws->m.arg[3] = p; ws->m.arg[4] = u; ws->m.arg[5] = mu;
+  ws->m.arg[6] = w + 2 * n;
+  ws->m.res[0] = dz; ws->m.res[1] = gu;
+  if (MIURA_CALL(&ws->m, mz_vjp)) return ST_NONFINITE;
   for (int i = 0; i < n; ++i) { gx[i] = dz[i]; gx[n + i] = dz[n + i] + w[i]; }
   for (int i = 2 * n; i < NX; ++i) gx[i] = 0.0;
-  return all_finite(gx, NX) && all_finite(gu, MIURA_NU) ? ST_OK : ST_NONFINITE;
+  return miura_all_finite(gx, NX) && miura_all_finite(gu, MIURA_NU) ? ST_OK : ST_NONFINITE;
 }
 
 /*
@@ -931,18 +899,18 @@ API int miura_vjp(ws_t *ws, const double *x, const double *p, const double *u, c
 API int miura_sensitivity(ws_t *ws, const double *x, const double *p, const double *u, const double *r, double *Ju,
                           double *Yx, double *Yu, double *Dx) {
   const int n = MIURA_N;
-  ws->p = p; ws->u = u;
+  ws->m.p = p; ws->m.u = u;
   int st = rhs(ws, x, ws->fx);  /* the accelerations a = fx[n .. 2n), and M's factor */
   if (!st) st = jacobian(ws, x, ws->fx);
   if (st) return st;
-  ws->arg[0] = x; ws->arg[1] = ws->fx + n; ws->arg[2] = p; ws->arg[3] = u; ws->arg[4] = r;
-  ws->res[0] = ws->Hu; ws->res[1] = ws->Pu; ws->res[2] = Yx; ws->res[3] = ws->Ga; ws->res[4] = ws->Gu; ws->res[5] = Dx;
-  if (mz_sensitivity(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+  ws->m.arg[0] = x; ws->m.arg[1] = ws->fx + n; ws->m.arg[2] = p; ws->m.arg[3] = u; ws->m.arg[4] = r;
+  ws->m.res[0] = ws->Hu; ws->m.res[1] = ws->Pu; ws->m.res[2] = Yx; ws->m.res[3] = ws->Ga; ws->m.res[4] = ws->Gu; ws->m.res[5] = Dx;
+  if (MIURA_CALL(&ws->m, mz_sensitivity)) return ST_NONFINITE;
   for (int k = 0; k < MIURA_NU; ++k) {
     double *col = Ju + (long)k * NX;
     memset(col, 0, sizeof(double) * n);
     memcpy(col + n, ws->Hu + (long)k * n, sizeof(double) * n);
-    chol_solve(ws->Lc, col + n, n);
+    chol_solve(ws->m.L, col + n, n);
     for (int i = 0; i < MIURA_NQ; ++i) col[2 * n + i] = ws->Pu[i + (long)k * MIURA_NQ];
   }
   /* the outputs through the accelerations: Yx += Ga J[n .. 2n, :], Yu = Gu + Ga Ju[n .. 2n, :] */
@@ -957,15 +925,15 @@ API int miura_sensitivity(ws_t *ws, const double *x, const double *p, const doub
       for (int j = 0; j < n; ++j) s += ws->Ga[i + (long)j * MIURA_NY] * Ju[(n + j) + (long)k * NX];
       Yu[i + (long)k * MIURA_NY] = s;
     }
-  return all_finite(Ju, NX * MIURA_NU) && all_finite(Yx, MIURA_NY * NX) && all_finite(Yu, MIURA_NY * MIURA_NU) &&
-         all_finite(Dx, MIURA_ND * NX) ? ST_OK : ST_NONFINITE;
+  return miura_all_finite(Ju, NX * MIURA_NU) && miura_all_finite(Yx, MIURA_NY * NX) && miura_all_finite(Yu, MIURA_NY * MIURA_NU) &&
+         miura_all_finite(Dx, MIURA_ND * NX) ? ST_OK : ST_NONFINITE;
 }
 
 /* the MIURA_ND derived outputs at the states X[k*NX], k < n, against the start reference r, into D[k*ND] */
 API int miura_derived(ws_t *ws, int n, const double *X, const double *p, const double *r, double *D) {
   for (int k = 0; k < n; ++k) {
-    ws->arg[0] = X + (long)k * NX; ws->arg[1] = p; ws->arg[2] = r; ws->res[0] = D + (long)k * MIURA_ND;
-    if (mz_derived(ws->arg, ws->res, ws->iw, ws->w, 0)) return ST_NONFINITE;
+    ws->m.arg[0] = X + (long)k * NX; ws->m.arg[1] = p; ws->m.arg[2] = r; ws->m.res[0] = D + (long)k * MIURA_ND;
+    if (MIURA_CALL(&ws->m, mz_derived)) return ST_NONFINITE;
   }
   return ST_OK;
 }

@@ -16,7 +16,6 @@ import ctypes as C
 import hashlib
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,14 +23,14 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from casadi_model.codegen import cached_build, compiler
+from casadi_model.codegen import cached_build, compile_units, compiler
 from ...runtime import CSRC as RUNTIME_CSRC
 from .derivative_library import DERIVATIVE_LIBRARY
 
 _dp = C.POINTER(C.c_double)
-#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h; the Cholesky, the Dormand-Prince
-#: tableau, the statuses and the work arrays are the runtime's csrc/miura_chol.h, miura_dopri5.h, miura_shared.h and
-#: miura_work.h)
+#: the C of the compiled runs (design_cvodes.c, design_adjoint.c, design_common.h; the model's workspace, mass matrix,
+#: acceleration and Jacobian blocks, the Dormand-Prince tableau, the statuses and CVODE's forward problem are the
+#: runtime's: csrc/miura_model.h, miura_dopri5.h, miura_shared.h, miura_cvode_glue.h)
 CSRC = Path(__file__).resolve().parent / "csrc"
 
 
@@ -55,27 +54,31 @@ def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "c
     """The compiled forward run and its adjoint over the derivative library in `folder` (linked to it by its
     path): ``kind`` "cvodes" (``csrc/design_cvodes.c``, CVODES's adjoint module, Debian's
     libsundials-dev) or "dopri5" (``csrc/design_adjoint.c``, the discrete adjoint of Dormand-Prince);
-    compiled at -O2 and cached by a hash of the sources and that library; a second or two."""
+    compiled at -O2 with the project's warnings as errors (`codegen.compile_units`) and cached by a hash of the
+    sources and that library; a second or two."""
     meta = json.loads((folder / "meta.json").read_text())
     source, libs = ADJOINT_KINDS[kind]
-    csrc = CSRC
-    text = b"".join((csrc / n).read_bytes() for n in (source, "design_common.h")) + b"".join(
-        (RUNTIME_CSRC / n).read_bytes() for n in ("miura_chol.h", "miura_dopri5.h", "miura_shared.h", "miura_work.h"))
-    key = f"adjoint-{kind}-" + hashlib.sha256(text + json.dumps([meta["key"], n_dof, n_param, compiler(), libs,
-                                                                 "linked by path"]).encode()).hexdigest()[:20]
+    # the source and every header it may include (the design's and the runtime's), copied beside it to compile
+    files = {p.name: p.read_bytes() for p in [CSRC / source, *sorted(CSRC.glob("*.h")), *sorted(RUNTIME_CSRC.glob("*.h"))]}
+    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+    flags = ["-O2", "-fPIC", "-fno-fast-math", f"-DMDA_N={n_dof}", f"-DMDA_NP={n_param}"]
+    key = f"adjoint-{kind}-" + hashlib.sha256(json.dumps([digests, meta["key"], compiler(), flags, libs, "linked by path"]
+                                                         ).encode()).hexdigest()[:20]
 
     def build(tmp: Path) -> None:
-        cmd = [compiler(), "-O2", "-fPIC", "-shared", "-fno-fast-math", "-Wall", "-Wextra", "-Werror", f"-DMDA_N={n_dof}",
-               f"-DMDA_NP={n_param}", f"-I{RUNTIME_CSRC}", "-o", str(tmp / ADJOINT_LIBRARY), str(csrc / source),
-               # by its path: every model's derivative library has the same file name, and a library needed
-               # by name is the one of that name already loaded (another model's, in a process that has one)
-               str(folder / DERIVATIVE_LIBRARY), *libs, "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
+        # the derivative library by its path: every model's has the same file name, and a library needed by name
+        # is the one of that name already loaded (another model's, in a process that has one)
+        try:
+            compile_units(tmp, [tmp / source], ADJOINT_LIBRARY, flags, 1, hand_written=(source,),
+                          link=(str(folder / DERIVATIVE_LIBRARY), *libs))
+        except RuntimeError as e:
             hint = (" (the CVODES run needs SUNDIALS with CVODES: install Debian's libsundials-dev, or use "
-                    "solver='casadi')") if kind == "cvodes" and "sundials" in proc.stderr else ""
-            raise RuntimeError(f"compiling the design's adjoint failed{hint} ({' '.join(cmd)}):\n{proc.stderr[-3000:]}")
-        (tmp / "meta.json").write_text(json.dumps({"key": key, "derivatives": meta["key"], "library": ADJOINT_LIBRARY}))
+                    "solver='casadi')") if kind == "cvodes" and "sundials" in str(e) else ""
+            raise RuntimeError(f"building the design's adjoint failed{hint}: {e}") from None
+        (tmp / "meta.json").write_text(json.dumps({"key": key, "derivatives": meta["key"], "library": ADJOINT_LIBRARY,
+                                                   "cflags": flags}))
 
     return cached_build(key, ADJOINT_LIBRARY, False, build) / ADJOINT_LIBRARY
 

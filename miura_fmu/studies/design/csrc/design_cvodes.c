@@ -19,7 +19,9 @@
  * generated function (``mz_design_bwd``, design_common.h: one forward sweep of the model for all of them;
  * measured at N = 6, the uniform point, a gradient 0.058 s -> 0.049 s, the same to the last digit).
  * SUNDIALS is Debian's (libsundials-dev), whose CVODES
- * has the adjoint module; the FMU does not use it.
+ * has the adjoint module; the FMU does not use it. The forward problem's memory (BDF, the dense Newton solver with
+ * the compiled Jacobian), what a model call's status tells CVODES and the status of a failed call are those of
+ * the model library's CVODE run (miura_cvode_glue.h); the model's workspace and evaluations are miura_model.h's.
  */
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
@@ -27,16 +29,16 @@
 #include <sunmatrix/sunmatrix_dense.h>
 
 #include "design_common.h"
+#include "miura_cvode_glue.h" /* the forward problem's memory and the statuses, as the model library's CVODE run */
 
 #define MAX_SEEDS 8
 
 typedef struct {
   ws_t ws;
   SUNContext ctx;
-  void *mem;
-  N_Vector y, q;
-  SUNMatrix A;
-  SUNLinearSolver LS;
+  mcv_bdf_t fw; /* the forward problem (miura_cvode_glue.h) */
+  N_Vector q;
+  int model_status; /* the last failure of a model call (mcv_model_return) */
   double rtol, atol;
   int K, used;
   double *tgrid;
@@ -65,7 +67,7 @@ typedef struct seed_t {
 /* the steps of a seed's backward problem, over its restarts */
 static long seed_steps(tape_t *T, seed_t *S) {
   long n = 0;
-  void *mB = S->started ? CVodeGetAdjCVodeBmem(T->mem, S->which) : NULL;
+  void *mB = S->started ? CVodeGetAdjCVodeBmem(T->fw.mem, S->which) : NULL;
   if (mB) CVodeGetNumSteps(mB, &n);
   return S->steps_before + n;
 }
@@ -73,7 +75,7 @@ static long seed_steps(tape_t *T, seed_t *S) {
 static int f_rhs(realtype t, N_Vector y, N_Vector ydot, void *user) {
   (void)t;
   tape_t *T = (tape_t *)user;
-  return rhs(&T->ws, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot)) ? 1 : 0;
+  return mcv_model_return(rhs(&T->ws, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot)), &T->model_status);
 }
 
 static int f_quad(realtype t, N_Vector y, N_Vector qdot, void *user) {
@@ -86,8 +88,9 @@ static int f_jac(realtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *user, N
   (void)t; (void)t1; (void)t2; (void)t3;
   tape_t *T = (tape_t *)user;
   const double *x = N_VGetArrayPointer(y);
-  if (mass(&T->ws, x)) return 1;
-  return jacobian(&T->ws, x, N_VGetArrayPointer(fy) + NQ, SUNDenseMatrix_Data(J)) ? 1 : 0;
+  int st = mass(&T->ws, x);
+  if (!st) st = jacobian(&T->ws, x, N_VGetArrayPointer(fy) + NQ, SUNDenseMatrix_Data(J));
+  return mcv_model_return(st, &T->model_status);
 }
 
 /* lambda' = -(dF/dx)^T lambda - L_J dG/dx; the quadrature's integrand kept for f_quadB */
@@ -96,7 +99,8 @@ static int f_rhsB(realtype t, N_Vector y, N_Vector yB, N_Vector yBdot, void *use
   tape_t *T = S->T;
   const double *x = N_VGetArrayPointer(y), *lam = N_VGetArrayPointer(yB);
   double *out = N_VGetArrayPointer(yBdot), g[NX + NPAR], gq[NQ];
-  if (vjp_fused(&T->ws, x, lam, g)) return 1; /* M, a and the product in one generated function */
+  int st = vjp_fused(&T->ws, x, lam, g); /* M, a and the product in one generated function */
+  if (st) return mcv_model_return(st, &T->model_status);
   if (S->adj_J != 0.0) {
     integrand(&T->ws, t, x, gq, S->gG, S->gG + NPAR);
   } else { /* a limit's seed: the objective's integrand does not enter */
@@ -142,7 +146,9 @@ static int f_jacB(realtype t, N_Vector y, N_Vector yB, N_Vector fyB, SUNMatrix J
   seed_t *S = (seed_t *)user;
   const double *x = N_VGetArrayPointer(y);
   double K[NX], J[NX * NX];
-  if (rhs(&S->T->ws, x, K) || jacobian(&S->T->ws, x, K + NQ, J)) return 1;
+  int st = rhs(&S->T->ws, x, K);
+  if (!st) st = jacobian(&S->T->ws, x, K + NQ, J);
+  if (st) return mcv_model_return(st, &S->T->model_status);
   double *D = SUNDenseMatrix_Data(JB);
   for (int j = 0; j < NX; ++j)
     for (int i = 0; i < NX; ++i) D[i + NX * j] = -J[j + NX * i];
@@ -152,7 +158,7 @@ static int f_jacB(realtype t, N_Vector y, N_Vector yB, N_Vector fyB, SUNMatrix J
 API void mda_free(void *tape) {
   tape_t *T = (tape_t *)tape;
   if (!T) return;
-  if (T->mem) CVodeFree(&T->mem); /* first: it refers to the vectors, matrices and solvers below */
+  mcv_bdf_free(&T->fw); /* first: its memory refers to the vectors, matrices and solvers below */
   for (int s = 0; s < T->S; ++s) {
     seed_t *S = &T->seeds[s];
     if (S->yB) N_VDestroy(S->yB);
@@ -161,19 +167,11 @@ API void mda_free(void *tape) {
     if (S->A) SUNMatDestroy(S->A);
   }
   free(T->seeds);
-  if (T->LS) SUNLinSolFree(T->LS);
-  if (T->A) SUNMatDestroy(T->A);
-  if (T->y) N_VDestroy(T->y);
   if (T->q) N_VDestroy(T->q);
   if (T->ctx) SUNContext_Free(&T->ctx);
   free(T->tgrid);
   ws_free(&T->ws);
   free(T);
-}
-
-static int status_of(int flag) {
-  return flag == CV_TOO_MUCH_WORK ? ST_MAXSTEPS : flag == CV_ERR_FAILURE || flag == CV_CONV_FAILURE ? ST_HMIN
-         : flag == CV_RHSFUNC_FAIL || flag == CV_UNREC_RHSFUNC_ERR ? ST_NONFINITE : ST_BADARG;
 }
 
 /* the forward run: see design_adjoint.c's mda_forward (the same arguments and results). checkpoint_steps: the
@@ -195,30 +193,25 @@ API int mda_forward(const double *x0, const double *p, const double *tf, int K, 
   T->tgrid = (double *)malloc(sizeof(double) * (K + 1));
   if (!T->tgrid) return ST_BADARG;
   memcpy(T->tgrid, tgrid, sizeof(double) * (K + 1));
-  T->y = N_VNew_Serial(NX, T->ctx);
   T->q = N_VNew_Serial(1, T->ctx);
-  memcpy(N_VGetArrayPointer(T->y), x0, sizeof(double) * NX);
+  if (!T->q || mcv_bdf_create(&T->fw, T->ctx, NX, tgrid[0], x0, f_rhs, f_jac, T)) return ST_BADARG;
   N_VConst(0.0, T->q);
-  T->mem = CVodeCreate(CV_BDF, T->ctx);
-  T->A = SUNDenseMatrix(NX, NX, T->ctx);
-  T->LS = SUNLinSol_Dense(T->y, T->A, T->ctx);
-  if (!T->mem || !T->A || !T->LS) return ST_BADARG;
-  if (CVodeInit(T->mem, f_rhs, tgrid[0], T->y) || CVodeSStolerances(T->mem, rtol, atol) ||
-      CVodeSetUserData(T->mem, T) || CVodeSetLinearSolver(T->mem, T->LS, T->A) || CVodeSetJacFn(T->mem, f_jac) ||
-      CVodeSetMaxNumSteps(T->mem, max_steps) || CVodeQuadInit(T->mem, f_quad, T->q) ||
-      CVodeSetQuadErrCon(T->mem, SUNFALSE) || CVodeAdjInit(T->mem, checkpoint_steps, CV_HERMITE))
+  if (CVodeSStolerances(T->fw.mem, rtol, atol) || CVodeSetMaxNumSteps(T->fw.mem, max_steps) ||
+      CVodeQuadInit(T->fw.mem, f_quad, T->q) || CVodeSetQuadErrCon(T->fw.mem, SUNFALSE) ||
+      CVodeAdjInit(T->fw.mem, checkpoint_steps, CV_HERMITE))
     return ST_BADARG;
   double tret;
   int ncheck;
   for (int k = 1; k <= K; ++k) {
-    int flag = CVodeF(T->mem, tgrid[k], T->y, &tret, CV_NORMAL, &ncheck);
-    if (flag < 0) return status_of(flag);
-    memcpy(X + (long)(k - 1) * NX, N_VGetArrayPointer(T->y), sizeof(double) * NX);
+    T->model_status = 0;
+    int flag = CVodeF(T->fw.mem, tgrid[k], T->fw.y, &tret, CV_NORMAL, &ncheck);
+    if (flag < 0) return mcv_status(flag, T->model_status);
+    memcpy(X + (long)(k - 1) * NX, N_VGetArrayPointer(T->fw.y), sizeof(double) * NX);
   }
-  CVodeGetQuad(T->mem, &tret, T->q);
+  CVodeGetQuad(T->fw.mem, &tret, T->q);
   *J = N_VGetArrayPointer(T->q)[0];
   long nst = 0;
-  CVodeGetNumSteps(T->mem, &nst);
+  CVodeGetNumSteps(T->fw.mem, &nst);
   if (stats) { stats[0] = (double)T->ws.n_rhs; stats[1] = (double)nst; stats[2] = (double)T->ws.n_jac; stats[3] = ncheck; }
   return isfinite(*J) ? ST_OK : ST_NONFINITE;
 }
@@ -231,11 +224,11 @@ static int nonzero(const double *v, int n) {
 
 /* a seed's backward problem from tB0 with lambda = S->yB, xi = S->qB (CVODES's memory for it made here) */
 static int start(tape_t *T, seed_t *S, double tB0, double hmax) {
-  if (CVodeCreateB(T->mem, CV_BDF, &S->which) || CVodeInitB(T->mem, S->which, f_rhsB, tB0, S->yB) ||
-      CVodeSStolerancesB(T->mem, S->which, T->rtol, T->atol) || CVodeSetUserDataB(T->mem, S->which, S) ||
-      CVodeSetLinearSolverB(T->mem, S->which, S->LS, S->A) || CVodeSetJacFnB(T->mem, S->which, f_jacB) ||
-      CVodeSetMaxNumStepsB(T->mem, S->which, 1000000) || CVodeSetMaxStepB(T->mem, S->which, hmax) ||
-      CVodeQuadInitB(T->mem, S->which, f_quadB, S->qB) || CVodeSetQuadErrConB(T->mem, S->which, SUNFALSE))
+  if (CVodeCreateB(T->fw.mem, CV_BDF, &S->which) || CVodeInitB(T->fw.mem, S->which, f_rhsB, tB0, S->yB) ||
+      CVodeSStolerancesB(T->fw.mem, S->which, T->rtol, T->atol) || CVodeSetUserDataB(T->fw.mem, S->which, S) ||
+      CVodeSetLinearSolverB(T->fw.mem, S->which, S->LS, S->A) || CVodeSetJacFnB(T->fw.mem, S->which, f_jacB) ||
+      CVodeSetMaxNumStepsB(T->fw.mem, S->which, 1000000) || CVodeSetMaxStepB(T->fw.mem, S->which, hmax) ||
+      CVodeQuadInitB(T->fw.mem, S->which, f_quadB, S->qB) || CVodeSetQuadErrConB(T->fw.mem, S->which, SUNFALSE))
     return 1;
   S->started = 1;
   return 0;
@@ -276,8 +269,9 @@ API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const dou
     int started = 0;
     for (int s = 0; s < nadj; ++s) started |= T->seeds[s].started;
     if (started) {
-      int flag = CVodeB(T->mem, T->tgrid[k], CV_NORMAL);
-      if (flag < 0) return status_of(flag);
+      T->model_status = 0;
+      int flag = CVodeB(T->fw.mem, T->tgrid[k], CV_NORMAL);
+      if (flag < 0) return mcv_status(flag, T->model_status);
     }
     if (k == 0) break;
     for (int s = 0; s < nadj; ++s) { /* the cotangent of x(t_k): a restart of the problems that have one */
@@ -289,21 +283,21 @@ API int mda_backward(void *tape, int nadj, int K, const double *adj_J, const dou
         if (start(T, S, T->tgrid[k], hmax)) return ST_BADARG;
         continue;
       }
-      CVodeGetB(T->mem, S->which, &tret, S->yB);
+      CVodeGetB(T->fw.mem, S->which, &tret, S->yB);
       double *yb = N_VGetArrayPointer(S->yB);
       for (int i = 0; i < NX; ++i) yb[i] += jump[i];
       n_restarts++;
-      CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
+      CVodeGetQuadB(T->fw.mem, S->which, &tret, S->qB);
       S->steps_before = seed_steps(T, S);
-      if (CVodeReInitB(T->mem, S->which, T->tgrid[k], S->yB) || CVodeQuadReInitB(T->mem, S->which, S->qB)) return ST_BADARG;
+      if (CVodeReInitB(T->fw.mem, S->which, T->tgrid[k], S->yB) || CVodeQuadReInitB(T->fw.mem, S->which, S->qB)) return ST_BADARG;
       S->valid = 0;
     }
   }
   for (int s = 0; s < nadj; ++s) {
     seed_t *S = &T->seeds[s];
     if (S->started) { /* else lambda = xi = 0 throughout */
-      CVodeGetB(T->mem, S->which, &tret, S->yB);
-      CVodeGetQuadB(T->mem, S->which, &tret, S->qB);
+      CVodeGetB(T->fw.mem, S->which, &tret, S->yB);
+      CVodeGetQuadB(T->fw.mem, S->which, &tret, S->qB);
     }
     memcpy(adj_x0 + (long)s * NX, N_VGetArrayPointer(S->yB), sizeof(double) * NX);
     const double *xi = N_VGetArrayPointer(S->qB);

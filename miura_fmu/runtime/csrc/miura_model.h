@@ -1,0 +1,98 @@
+/*
+ * The compiled model's C interface: how every compiled run evaluates the tube, i.e. the model library's
+ * integrators (miura_solvers.c; the FMUs and in-process CVODE call them) and the damping design's forward
+ * and adjoint runs (miura_fmu/studies/design/csrc/design_common.h). With x = (q, q'),
+ *
+ *     M(q, p) a = f(q, q', p, u)                   a by the Cholesky factor of M (miura_chol.h)
+ *     F(x) = (q', a)                               (the model library appends the energy quadratures)
+ *     dF/dx = [0, I; M^-1 A, M^-1 B]               A = d(f - M a)/dq (a held), B = df/dq'
+ *
+ * One workspace (`miura_model_t`: the generated functions' work arrays, M and its factor, the parameters and
+ * inputs of the current call), the statuses of miura_shared.h, and the generated functions called the CasADi way
+ * (`MIURA_CALL`).
+ *
+ * Defined before this file is included: MIURA_N (DOF), casadi_int and casadi_real, and the generated
+ * mz_mass(q, p) -> M and mz_force(q, q', p, u) -> f.
+ */
+#ifndef MIURA_MODEL_H
+#define MIURA_MODEL_H
+#include <math.h>
+#include <string.h>
+
+#include "miura_chol.h"   /* chol, chol_solve */
+#include "miura_shared.h" /* the statuses */
+#include "miura_work.h"   /* the generated functions' work arrays */
+
+typedef struct {
+  const casadi_real **arg; /* the generated functions' work arrays (miura_work.h) */
+  casadi_real **res;
+  casadi_int *iw;
+  casadi_real *w;
+  double M[MIURA_N * MIURA_N], L[MIURA_N * MIURA_N]; /* M(q) and its lower Cholesky factor */
+  const double *p, *u;                               /* the parameters and inputs of the current call */
+} miura_model_t;
+
+/* a generated function `f` over the workspace's arrays, its arguments in m->arg and results in m->res; nonzero
+   if it failed */
+#define MIURA_CALL(m, f) f((m)->arg, (m)->res, (m)->iw, (m)->w, 0)
+
+/* the work arrays for the largest need of the n functions' `_work` in `needs`; nonzero if memory ran out */
+static inline int miura_model_init(miura_model_t *m, const miura_work_fn *needs, size_t n) {
+  casadi_int a = 0, r = 0, i = 0, w = 0;
+  for (size_t k = 0; k < n; ++k) miura_work_max(&a, &r, &i, &w, needs[k]);
+  return miura_work_alloc(&m->arg, &m->res, &m->iw, &m->w, a, r, i, w);
+}
+
+static inline void miura_model_free(miura_model_t *m) {
+  miura_work_free(m->arg, m->res, m->iw, m->w);
+  m->arg = NULL; m->res = NULL; m->iw = NULL; m->w = NULL;
+}
+
+static inline int miura_all_finite(const double *v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
+/* M(q) and its factor (ST_NONFINITE, or ST_SINGULAR where M is not positive definite) */
+static inline int miura_mass(miura_model_t *m, const double *q) {
+  m->arg[0] = q; m->arg[1] = m->p; m->res[0] = m->M;
+  if (MIURA_CALL(m, mz_mass)) return ST_NONFINITE;
+  if (!miura_all_finite(m->M, MIURA_N * MIURA_N)) return ST_NONFINITE;
+  return chol(m->L, m->M, MIURA_N) ? ST_SINGULAR : ST_OK;
+}
+
+/* a = M^-1 f(q, q'), M factored at q (miura_mass) */
+static inline int miura_accel(miura_model_t *m, const double *q, const double *qd, double *a) {
+  m->arg[0] = q; m->arg[1] = qd; m->arg[2] = m->p; m->arg[3] = m->u; m->res[0] = a;
+  if (MIURA_CALL(m, mz_force)) return ST_NONFINITE;
+  chol_solve(m->L, a, MIURA_N);
+  return ST_OK;
+}
+
+/* F(x) = (q', a) into xd[0 .. 2N): M factored at q and the acceleration (the caller checks xd is finite) */
+static inline int miura_dynamics(miura_model_t *m, const double *x, double *xd) {
+  int st = miura_mass(m, x);
+  if (!st) st = miura_accel(m, x, x + MIURA_N, xd + MIURA_N);
+  if (!st) memmove(xd, x + MIURA_N, sizeof(double) * MIURA_N);
+  return st;
+}
+
+/* dF/dx's blocks of q and q' into J (leading dimension ld >= 2N, zeroed first: the rows and columns past 2N are
+   the caller's): the identity and M^-1 A, M^-1 B from the partial derivatives A and B (N x N, column-major, solved
+   in place), M factored at the state */
+static inline void miura_jacobian_blocks(const miura_model_t *m, double *A, double *B, double *J, int ld) {
+  const int n = MIURA_N;
+  memset(J, 0, sizeof(double) * ld * ld);
+  for (int i = 0; i < n; ++i) J[i + (n + i) * ld] = 1.0;
+  for (int c = 0; c < n; ++c) {
+    chol_solve(m->L, A + c * n, n);
+    chol_solve(m->L, B + c * n, n);
+    for (int r = 0; r < n; ++r) {
+      J[(n + r) + c * ld] = A[r + c * n];
+      J[(n + r) + (n + c) * ld] = B[r + c * n];
+    }
+  }
+}
+
+#endif
