@@ -54,12 +54,17 @@ static inline int miura_all_finite(const double *v, int n) {
   return 1;
 }
 
-/* M(q) and its factor (ST_NONFINITE, or ST_SINGULAR where M is not positive definite) */
+/* M(q) and its factor: ST_SINGULAR where M is not positive definite, ST_NONFINITE where a value of M's lower
+   triangle (the one the factorization reads; M is symmetric) is not finite. After a factorization that succeeded
+   the diagonal of the factor tells: an infinite or NaN entry of the lower triangle leaves an infinite diagonal
+   entry or makes the factorization fail (a NaN, or minus an infinite square, on a later diagonal) */
 static inline int miura_mass(miura_model_t *m, const double *q) {
   m->arg[0] = q; m->arg[1] = m->p; m->res[0] = m->M;
   if (MIURA_CALL(m, mz_mass)) return ST_NONFINITE;
-  if (!miura_all_finite(m->M, MIURA_N * MIURA_N)) return ST_NONFINITE;
-  return chol(m->L, m->M, MIURA_N) ? ST_SINGULAR : ST_OK;
+  if (chol(m->L, m->M, MIURA_N)) return miura_all_finite(m->M, MIURA_N * MIURA_N) ? ST_SINGULAR : ST_NONFINITE;
+  for (int j = 0; j < MIURA_N; ++j)
+    if (!isfinite(m->L[j + j * MIURA_N])) return ST_NONFINITE;
+  return ST_OK;
 }
 
 /* a = M^-1 f(q, q'), M factored at q (miura_mass) */

@@ -1,0 +1,54 @@
+/* miura_model.h over a stand-in model (tests/test_model_interface.py): mz_mass returns the matrix M_IN, mz_force the
+ * vector F_IN, so the statuses, the acceleration and dF/dx's blocks can be checked against known answers.
+ * Prints, per case, the status of miura_mass, then (status 0) a = M^-1 f and the 2N x 2N blocks of dF/dx for
+ * A = I, B = 2 I. */
+#include <stdio.h>
+
+#define MIURA_N 3
+typedef long long int casadi_int;
+typedef double casadi_real;
+
+static double M_IN[MIURA_N * MIURA_N], F_IN[MIURA_N];
+static int mz_mass(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem) {
+  (void)arg; (void)iw; (void)w; (void)mem;
+  for (int i = 0; i < MIURA_N * MIURA_N; ++i) res[0][i] = M_IN[i];
+  return 0;
+}
+static int mz_force(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem) {
+  (void)arg; (void)iw; (void)w; (void)mem;
+  for (int i = 0; i < MIURA_N; ++i) res[0][i] = F_IN[i];
+  return 0;
+}
+static int needs(casadi_int *a, casadi_int *r, casadi_int *i, casadi_int *w) {
+  *a = 4; *r = 1; *i = 0; *w = 0;
+  return 0;
+}
+
+#include "miura_model.h"
+
+int main(void) {
+  miura_model_t m = {0};
+  const miura_work_fn fns[] = {needs};
+  if (miura_model_init(&m, fns, 1)) return 1;
+  double M[MIURA_N * MIURA_N];
+  while (1) { /* a case a line: 9 entries of M (column-major), 3 of f; "inf", "nan" as strtod reads them */
+    int k = 0;
+    for (; k < MIURA_N * MIURA_N; ++k) if (scanf("%lf", &M[k]) != 1) break;
+    if (k < MIURA_N * MIURA_N) break;
+    for (int i = 0; i < MIURA_N; ++i) if (scanf("%lf", &F_IN[i]) != 1) return 2;
+    for (int i = 0; i < MIURA_N * MIURA_N; ++i) M_IN[i] = M[i];
+    double q[MIURA_N] = {0}, qd[MIURA_N] = {0}, a[MIURA_N];
+    int st = miura_mass(&m, q);
+    printf("%d", st);
+    if (!st && !miura_accel(&m, q, qd, a)) {
+      double A[MIURA_N * MIURA_N] = {0}, B[MIURA_N * MIURA_N] = {0}, J[4 * MIURA_N * MIURA_N];
+      for (int i = 0; i < MIURA_N; ++i) { A[i + i * MIURA_N] = 1.0; B[i + i * MIURA_N] = 2.0; }
+      miura_jacobian_blocks(&m, A, B, J, 2 * MIURA_N);
+      for (int i = 0; i < MIURA_N; ++i) printf(" %.17g", a[i]);
+      for (int i = 0; i < 4 * MIURA_N * MIURA_N; ++i) printf(" %.17g", J[i]);
+    }
+    printf("\n");
+  }
+  miura_model_free(&m);
+  return 0;
+}
