@@ -13,12 +13,22 @@ import math
 
 from .declaration import Account, EffectDeclaration, Input, Output, Parameter
 
+#: the largest lambda the model resolves in double precision (benchmarks/lambda_limit.py, docs/hard-cases.md): up to
+#: it the tube converges to its rigid-folding limit (the scene stiff-creases-rigid) like 1/lambda down to the
+#: integration error; beyond it the soft rigid-folding mode drowns in the rounding of k* = lambda k (1 mm): the
+#: difference from the limit grows again (7.9x the integration error at 1e16), the work grows 2-3x per half decade
+#: from 1e16, and from about 1e50 a run "succeeds" with the tube frozen at its start
+LAMBDA_MAX = 1e15
+LAMBDA_RULE = (f"> 0 and <= {LAMBDA_MAX:g}: beyond {LAMBDA_MAX:g} double precision no longer resolves the soft "
+                "rigid-folding mode beside k* = lambda k (1 mm); for stiffer creases take the rigid-folding limit "
+                "lambda -> infinity, the scene `stiff-creases-rigid` (transverse = false)")
+
 #: casadi_model/effects/transverse.py
 TRANSVERSE = EffectDeclaration(
     name="transverse", order=10,
     description="2N-DOF model with non-ideal shared creases (V_theta, Eq. 16)",
     parameters=(Parameter("lambda", "1", "ratio k*/k of the shared-crease deviation stiffness (k* = lambda k 1 mm)",
-                          2e4, lower=0.0, lower_open=True),),
+                          2e4, lower=0.0, lower_open=True, upper=LAMBDA_MAX, rule=LAMBDA_RULE),),
 )
 
 #: casadi_model/effects/damping.py

@@ -27,13 +27,13 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 from .declaration import EffectDeclaration, Parameter
+from .effect_declarations import DECLARATIONS, LAMBDA_MAX, LAMBDA_RULE
 
 #: parameters that may be given per half-cell (a 2N list) instead of one number
 PER_HALF_CELL = ("c0",)
 
 #: reference length that turns lambda into k* = lambda * k * LAMBDA_REFERENCE_LENGTH (m)
 LAMBDA_REFERENCE_LENGTH = 1e-3
-
 DEG = math.pi / 180.0
 
 #: the parameters of every model: name -> (unit, meaning); `lambda` and `c0` (declared by the
@@ -60,7 +60,7 @@ CORE_RANGES: dict[str, Parameter] = {
     for n, lo, hi, lo_open, hi_open, rule in (
         ("a_A", 0.0, None, True, False, None), ("b", 0.0, None, True, False, None),
         ("k", 0.0, None, True, False, None), ("rho", 0.0, None, True, False, None),
-        ("mu", 0.0, None, True, False, None), ("lambda", 0.0, None, True, False, None),
+        ("mu", 0.0, None, True, False, None), ("lambda", 0.0, LAMBDA_MAX, True, False, LAMBDA_RULE),
         ("c0", 0.0, None, False, False, None),
         ("gamma_A", 0.0, math.pi / 2, True, True, _SECTOR_RULE), ("gamma_B", 0.0, math.pi / 2, True, True, _SECTOR_RULE),
         ("theta0", -math.pi / 2, math.pi / 2, True, True, _ANGLE_RULE),
@@ -102,8 +102,6 @@ def _generic() -> list[Parameter]:
 
 # every effect's parameters, from the declarations' data (whatever was imported first; inside the FMU the
 # model's meta.json declares those built in again, to the same values)
-from .effect_declarations import DECLARATIONS  # noqa: E402  (the data imports `declaration` only)
-
 declare_parameters([p for d in DECLARATIONS for p in d.parameters])
 
 
