@@ -7,6 +7,7 @@ solver's status and work counts, and warnings such as fold-through (a half-cell 
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from .runtime.library import CompiledModel, monitor_columns
 from .runtime.methods import Method
 from .runtime.solver_options import SolverOptions
 from .scenes import Scene, load_scene
+from .stiffness import auto_method
 from casadi_model.effects import EFFECTS, EffectSet
 
 HALF_PI = math.pi / 2
@@ -80,6 +82,8 @@ class SimulationResult:
     #: the generated derived outputs by name (meta.json's ``derived``): the accounts, energy_residual,
     #: dx[i], dy[i] (since the start), tip_x, tip_y, length
     derived: dict = field(default_factory=dict)
+    #: the method that ran: the options', or what ``auto`` chose for this scene (`miura_fmu.stiffness`)
+    method: str = ""
 
     def __getattr__(self, name: str) -> np.ndarray:
         """Every declared energy account reads as an attribute, J over t (`r.E_dissipated`, `r.E_contact`,
@@ -144,7 +148,7 @@ class SimulationResult:
             "status": "success" if self.success else "failure",
             "status_code": self.status,
             "message": self.message,
-            "method": self.scene.solver.method,
+            "method": self.method or self.scene.solver.method,
             "rtol": self.scene.solver.rtol,
             "atol": self.scene.solver.atol,
             "rhs_evaluations": self.stats["rhs_evaluations"],
@@ -239,18 +243,20 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     opts = options or scene.solver
     folder = Path(library) if library else model_library(scene.params.N, scene.effects, scene.params.per_half_cell)
     model = CompiledModel.load(folder)
-    if opts.method_info.needs_jacobian:
-        model.ensure_jacobian()  # a second cached library, built on first use (not timed as integration)
     if model.N != scene.params.N or tuple(model.effects) != tuple(scene.effects):
         raise ValueError(f"the model library in {folder} is for N={model.N}, effects={model.effects}, "
                          f"not the scene's N={scene.params.N}, effects={scene.effects}")
-    inst = instance_for(opts.method_info, model)
     p = np.array(scene.params.values_for(model.param_names))
     x0 = initial_state(scene, model)
     nt = scene.grid_size
     t = np.linspace(0.0, scene.dt_out * (nt - 1), nt)
     t[-1] = min(t[-1], scene.t_end) if abs(t[-1] - scene.t_end) < 1e-9 * scene.t_end else t[-1]
     tt, segs = _segments(scene, model, t)
+    if opts.method_info.runs_in == "auto":  # cvode or rodas4, from the stiffness at the start
+        opts = dataclasses.replace(opts, method=_auto_method(model, x0, p, segs[0][1]))
+    if opts.method_info.needs_jacobian:
+        model.ensure_jacobian()  # a second cached library, built on first use (not timed as integration)
+    inst = instance_for(opts.method_info, model)
     X = np.full((tt.size, model.n_state), np.nan)
     Y = np.full((tt.size, model.n_out), np.nan)
     xs0 = x0
@@ -304,7 +310,16 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
         warnings.append(message)
     return SimulationResult(scene=scene, t=t, theta=theta, theta_dot=omega, x=xs, y=ys, T=Tk, V=Vp, status=st,
                             message=message, stats=stats, wall_time=wall, indexes=idx, events=events,
-                            warnings=warnings, outputs=extra, accounts=accounts, derived=derived)
+                            warnings=warnings, outputs=extra, accounts=accounts, derived=derived, method=opts.method)
+
+
+def _auto_method(model: CompiledModel, x0: np.ndarray, p: np.ndarray, u: np.ndarray) -> str:
+    """What ``auto`` runs for this model at its start state (`miura_fmu.stiffness.auto_method`)."""
+    inst = model.instance()
+    try:
+        return auto_method(lambda x: inst.rhs(x, p, u), x0, model.n_dof)
+    finally:
+        inst.close()
 
 
 __all__ = ["simulate", "SimulationResult", "model_library", "initial_state"]

@@ -116,7 +116,8 @@ def test_stability_geometry(quick):
 def test_lambda_stiff_points_use_rodas4(quick):
     from miura_fmu.scenes import load_scene
 
-    default = load_scene("paper-nominal").solver.method
+    assert load_scene("paper-nominal").solver.method == "auto"
+    default = "cvode"  # what the scene's auto runs below STIFF_LAMBDA (tests/test_stiffness.py)
     rows = read_csv(quick["fig7"].csv)
     for r in rows:
         assert r["method"] == ("rodas4" if r["lambda"] >= studies.STIFF_LAMBDA else default)

@@ -12,6 +12,8 @@ A method runs in one of two places:
   the FMU;
 - ``sundials``: SUNDIALS CVODE over the compiled model (``csrc/miura_cvode.c``, `miura_fmu.cvode`): in
   process only.
+- ``auto``: not a method of its own: `simulate` runs ``cvode`` or ``rodas4`` in its place, from the stiffness of
+  the model at the start state (`miura_fmu.stiffness`); in process only.
 
 Adding a method is a row here plus its C (and, for a new place, the instance that runs it).
 """
@@ -70,6 +72,9 @@ METHODS: Mapping[str, Method] = {m.name: m for m in (
     Method("cvode", "SUNDIALS CVODE, variable-order BDF over the compiled model (miura_fmu.cvode)",
            "the in-process default of the mildly stiff scenes: fewest RHS evaluations per accuracy", "sundials",
            "optional", True, True, None, ("rtol", "atol", "h_max", "max_steps", "h_init")),
+    Method("auto", "cvode, or rodas4 where the tube has stiff, lightly damped modes (chosen at the start: "
+           "miura_fmu.stiffness)", "the in-process default of the shipped scenes: fastest at equal tip error over "
+           "lambda's range", "auto", "none", True, True, None, _ADAPTIVE),
 )}
 
 #: the methods of the model library (in process and in the FMU), in the order of their codes

@@ -99,7 +99,7 @@ def simulate_point(scene: Scene, overrides: Mapping, *, study: str, point: str, 
     r = simulate(sc)
     th1 = r.theta[:, 0]
     k = int(np.nanargmax(np.abs(th1)))
-    row = {"study": study, "point": point, "method": sc.solver.method, **{c: r.indexes[c] for c in INDEX_NAMES},
+    row = {"study": study, "point": point, "method": r.method, **{c: r.indexes[c] for c in INDEX_NAMES},
            "x_tip_final": float(r.tip_x[-1]), "y_tip_final": float(r.tip_y[-1]),
            "max_theta_1": float(th1[k]), "time_max_theta_1": float(r.t[k]), "final_theta_1": float(th1[-1]),
            "fold_through": any(e["kind"] == "fold_through" for e in r.events),
@@ -149,8 +149,7 @@ def study_lambda(n: int = 50, *, quick: bool = False, workers: int | None = None
     for solver, part in ((None, [v for v in lams if v < STIFF_LAMBDA]), (STIFF, [v for v in lams if v >= STIFF_LAMBDA])):
         if part:
             sc = scene if solver is None else replace(scene, solver=solver)
-            rows += [{**r, "method": sc.solver.method} for r in
-                     _run_sweep(sc, points=[{"lambda": v} for v in part], workers=workers, progress=progress)]
+            rows += _run_sweep(sc, points=[{"lambda": v} for v in part], workers=workers, progress=progress)
     rows = _sorted(rows, "lambda")
     csv_path = _write(results_dir / "paper_fig7_lambda.csv", rows, ("lambda", "method") + STUDY_COLUMNS)
     named = {p: P_POINTS_PAPER[p] for p in QUICK_P} if quick else P_POINTS_PAPER

@@ -46,7 +46,7 @@ from .sweep_points import (KEY_DIGITS, SweepError, grid_points, make_points, par
 INDEX_COLUMNS = (
     "settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus", "overshoot_y_minus",
     "settled", "x_tip_final", "y_tip_final", "max_theta", "status", "status_code", "message",
-    "warnings", "rhs_evaluations", "steps", "wall_time", "point_time",
+    "warnings", "method", "rhs_evaluations", "steps", "wall_time", "point_time",
 )
 #: what joins a point's warnings in its `warnings` cell
 WARNING_SEPARATOR = " | "
