@@ -27,6 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from md_report import Report  # noqa: E402
 from miura_fmu.runtime import SolverOptions, params  # noqa: E402
 from miura_fmu.runtime.params import LAMBDA_MAX  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
@@ -55,11 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     opts = SolverOptions("rodas4", rtol=args.rtol, atol=args.rtol / 100, max_steps=args.max_steps)
     rigid = simulate(dataclasses.replace(base, effects=("damping",)), options=dataclasses.replace(opts, rtol=1e-10,
                                                                                                    atol=1e-12))
-    rows, lines = [], []
-
-    def say(text: str) -> None:
-        print(text, flush=True)
-        lines.append(text)
+    rows = []
+    report = Report()
+    say = report.say
 
     say(f"RODAS4 rtol {args.rtol:g}, {base.t_end:g} s of the nominal release against the rigid-folding limit "
           f"(LAMBDA_MAX = {LAMBDA_MAX:g})\n")
@@ -92,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"rtol": args.rtol, "t_end": base.t_end, "max_steps": args.max_steps,
                                "lambda_max": LAMBDA_MAX, "rows": rows}, indent=1))
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    report.write(out.with_suffix(".md"))
     return 0
 
 

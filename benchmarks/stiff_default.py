@@ -25,6 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from md_report import Report  # noqa: E402
 from miura_fmu.runtime import SolverOptions  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import simulate  # noqa: E402
@@ -69,11 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         base = dataclasses.replace(base, t_end=1.0)
         lambdas, rtols = (2e4, 2e8), {m: (1e-6, 1e-8) for m in ("cvode", "rodas4")}
-    lines, out = [], []
-
-    def say(text: str) -> None:
-        print(text, flush=True)
-        lines.append(text)
+    out = []
+    report = Report()
+    say = report.say
 
     say(f"{base.t_end:g} s of the nominal release; tip error against RODAS4 at rtol 1e-10, atol 1e-12; "
         f"atol = rtol / 100; best of {args.repeats}\n")
@@ -114,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     path = ROOT / "benchmarks" / "results" / f"stiff_default{'_quick' if args.quick else ''}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"runs": out, "summary": summary}, indent=1))
-    path.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    report.write(path.with_suffix(".md"))
     return 0
 
 

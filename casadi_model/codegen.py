@@ -366,5 +366,27 @@ def compile_units(folder: Path, units: list[Path], library: str, flags: list[str
     return times
 
 
+def build_c_library(kind: str, files: dict[str, bytes], source: str, library: str, flags: list[str], *,
+                    link: tuple[str, ...] = (), depends: tuple = (), meta: dict | None = None,
+                    force: bool = False) -> Path:
+    """A library of hand-written C: `files` (name -> text: `source` and every header it may include) copied into
+    a cache entry and compiled there with `flags` and the project's warnings as errors (`compile_units`), linked
+    with `link`; cached under ``kind-<hash>`` of the files, the compiler, the flags, the link and `depends` (what
+    else the library depends on, e.g. the key of a library it links). ``meta.json`` holds the key, the flags and
+    `meta`. Returns the entry's folder."""
+    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+    key = f"{kind}-" + hashlib.sha256(json.dumps({"src": digests, "cc": compiler(), "flags": flags, "link": list(link),
+                                                  "depends": list(depends)}).encode()).hexdigest()[:20]
+
+    def build(tmp: Path) -> None:
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
+        compile_units(tmp, [tmp / source], library, flags, 1, hand_written=(source,), link=link)
+        (tmp / "meta.json").write_text(json.dumps({"key": key, "library": library, "cflags": flags,
+                                                   "compiler": compiler(), **(meta or {})}, indent=1))
+
+    return cached_build(key, library, force, build)
+
+
 # a model library built without its Jacobian gets it from here when a method needs it
 set_jacobian_builder(build_jacobian_library)

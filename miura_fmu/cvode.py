@@ -14,8 +14,6 @@ FMU keeps its own methods). `CvodeInstance` is what `miura_fmu.simulate` drives,
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import json
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
@@ -121,25 +119,14 @@ def index_bytes() -> int:
 def glue_library(index: int | None = None, force: bool = False) -> Path:
     """The compiled glue (cached by a hash of its source and headers, the compiler, its flags and the
     index width)."""
-    from casadi_model.codegen import cached_build, compile_units, compiler  # it imports casadi: only to build the glue
+    from casadi_model.codegen import build_c_library  # it imports casadi: only to build the glue
 
     index = index_bytes() if index is None else index
     if index not in (4, 8):
         raise ValueError(f"`index` = {index!r} is invalid: sunindextype has 4 or 8 bytes")
     flags = CFLAGS + [f"-DMCV_INDEX={'int' if index == 4 else 'long long'}"]
     files = {f.name: f.read_bytes() for f in (SOURCE, *HEADERS)}
-    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
-    key = "cvode-" + hashlib.sha256(json.dumps({"src": digests, "cc": compiler(),
-                                                "flags": flags}).encode()).hexdigest()[:20]
-
-    def build(tmp: Path) -> None:
-        for name, data in files.items():
-            (tmp / name).write_bytes(data)
-        compile_units(tmp, [tmp / SOURCE.name], LIBRARY, flags, 1)
-        (tmp / "meta.json").write_text(json.dumps({"key": key, "library": LIBRARY, "index_bytes": index,
-                                                   "cflags": flags, "compiler": compiler()}, indent=1))
-
-    return cached_build(key, LIBRARY, force, build)
+    return build_c_library("cvode", files, SOURCE.name, LIBRARY, flags, meta={"index_bytes": index}, force=force)
 
 
 def glue_layout(lib: ctypes.CDLL) -> dict[str, tuple[str, ...]]:

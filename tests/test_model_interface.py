@@ -5,13 +5,13 @@ a = M^-1 f and the blocks of dF/dx = [0, I; M^-1 A, M^-1 B]."""
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fmu_helpers import tool
 from miura_fmu.runtime import C_WARNINGS, CSRC
 
 HERE = Path(__file__).resolve().parent
@@ -21,9 +21,7 @@ SPD = np.array([[4.0, 1.0, 0.5], [1.0, 3.0, 0.25], [0.5, 0.25, 2.0]])
 
 @pytest.fixture(scope="module")
 def check(tmp_path_factory) -> Path:
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        pytest.skip("no C compiler")
+    cc = tool("gcc", "cc", package="gcc")
     exe = tmp_path_factory.mktemp("model_interface") / "check"
     subprocess.run([cc, "-O2", "-std=c99", *C_WARNINGS, f"-I{CSRC}", "-o", str(exe), str(HERE / "model_interface_check.c"),
                     "-lm"], check=True)

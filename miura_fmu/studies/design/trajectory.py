@@ -13,7 +13,6 @@ through this one. Counts of the work (RHS evaluations, steps, adjoint products) 
 from __future__ import annotations
 
 import ctypes as C
-import hashlib
 import json
 import os
 import sys
@@ -23,7 +22,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from casadi_model.codegen import cached_build, compile_units, compiler
+from casadi_model.codegen import build_c_library
 from ...runtime import CSRC as RUNTIME_CSRC
 from .derivative_library import DERIVATIVE_LIBRARY
 
@@ -54,33 +53,25 @@ def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "c
     """The compiled forward run and its adjoint over the derivative library in `folder` (linked to it by its
     path): ``kind`` "cvodes" (``csrc/design_cvodes.c``, CVODES's adjoint module, Debian's
     libsundials-dev) or "dopri5" (``csrc/design_adjoint.c``, the discrete adjoint of Dormand-Prince);
-    compiled at -O2 with the project's warnings as errors (`codegen.compile_units`) and cached by a hash of the
-    sources and that library; a second or two."""
+    compiled at -O2 with the project's warnings as errors and cached by a hash of the sources and that library
+    (`codegen.build_c_library`); a second or two."""
     meta = json.loads((folder / "meta.json").read_text())
     source, libs = ADJOINT_KINDS[kind]
     # the source and every header it may include (the design's and the runtime's), copied beside it to compile
     files = {p.name: p.read_bytes() for p in [CSRC / source, *sorted(CSRC.glob("*.h")), *sorted(RUNTIME_CSRC.glob("*.h"))]}
-    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
     flags = ["-O2", "-fPIC", "-fno-fast-math", f"-DMDA_N={n_dof}", f"-DMDA_NP={n_param}"]
-    key = f"adjoint-{kind}-" + hashlib.sha256(json.dumps([digests, meta["key"], compiler(), flags, libs, "linked by path"]
-                                                         ).encode()).hexdigest()[:20]
+    # the derivative library by its path: every model's has the same file name, and a library needed by name is
+    # the one of that name already loaded (another model's, in a process that has one)
+    try:
+        entry = build_c_library(f"adjoint-{kind}", files, source, ADJOINT_LIBRARY, flags,
+                                link=(str(folder / DERIVATIVE_LIBRARY), *libs), depends=(meta["key"],),
+                                meta={"derivatives": meta["key"]})
+    except RuntimeError as e:
+        hint = (" (the CVODES run needs SUNDIALS with CVODES: install Debian's libsundials-dev, or use "
+                "solver='casadi')") if kind == "cvodes" and "sundials" in str(e) else ""
+        raise RuntimeError(f"building the design's adjoint failed{hint}: {e}") from None
+    return entry / ADJOINT_LIBRARY
 
-    def build(tmp: Path) -> None:
-        for name, data in files.items():
-            (tmp / name).write_bytes(data)
-        # the derivative library by its path: every model's has the same file name, and a library needed by name
-        # is the one of that name already loaded (another model's, in a process that has one)
-        try:
-            compile_units(tmp, [tmp / source], ADJOINT_LIBRARY, flags, 1, hand_written=(source,),
-                          link=(str(folder / DERIVATIVE_LIBRARY), *libs))
-        except RuntimeError as e:
-            hint = (" (the CVODES run needs SUNDIALS with CVODES: install Debian's libsundials-dev, or use "
-                    "solver='casadi')") if kind == "cvodes" and "sundials" in str(e) else ""
-            raise RuntimeError(f"building the design's adjoint failed{hint}: {e}") from None
-        (tmp / "meta.json").write_text(json.dumps({"key": key, "derivatives": meta["key"], "library": ADJOINT_LIBRARY,
-                                                   "cflags": flags}))
-
-    return cached_build(key, ADJOINT_LIBRARY, False, build) / ADJOINT_LIBRARY
 
 
 def _ptr(a: np.ndarray):

@@ -100,9 +100,8 @@ static inline int vjp_fused(ws_t *W, const double *y, const double *N, double *g
   W->m.arg[0] = y; W->m.arg[1] = y + NQ; W->m.arg[2] = W->p; W->m.arg[3] = N + NQ; W->m.res[0] = g;
   if (MIURA_CALL(&W->m, mz_design_bwd)) return ST_NONFINITE;
   W->n_vjp++;
-  for (int i = 0; i < NX + NPAR; ++i)
-    if (!isfinite(g[i])) return ST_NONFINITE; /* M not positive definite gives NaN there */
-  return ST_OK;
+  /* M not positive definite gives NaN there */
+  return miura_all_finite(g, NX + NPAR) ? ST_OK : ST_NONFINITE;
 }
 
 /* J = dF/dx at x (NX x NX, column-major), with a = the acceleration there and M factored at x */
