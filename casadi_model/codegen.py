@@ -59,7 +59,7 @@ LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 #: CasADi's code generator settings for every generated file
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 
-GENERATED = ("mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices", "start", "reference",
+GENERATED = ("dynamics", "inertia", "mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices", "start", "reference",
              "derived", "sensitivity", "jtimes", "vjp")
 #: the functions only the FMU's Model Exchange and FMI 3.0 products call (`miura_sensitivity`, `miura_jtimes`,
 #: `miura_vjp`): compiled into the FMU's library (``jacobian=True``) only; elsewhere glue.c defines them as stubs that
@@ -173,6 +173,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         "#define CASADI_SYMBOL_EXPORT",
         '#include "model_all.h"',
         f"#define MIURA_N {model.n_dof}",
+        f"#define MIURA_MASS_RANK {model.mass_rank}",
         f"#define MIURA_NQ {len(model.quad_names)}",
         f"#define MIURA_NP {len(model.param_names)}",
         f"#define MIURA_NU {len(model.input_names)}",
@@ -313,7 +314,7 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
         meta = {
             "key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
             "jacobian": "linked" if jacobian else "separate",
-            "n_dof": model.n_dof,
+            "n_dof": model.n_dof, "mass_rank": model.mass_rank,
             "n_state": model.n_state, "param_names": list(model.param_names),
             "input_names": list(model.input_names), "quad_names": list(model.quad_names),
             "output_names": list(model.output_names), "state_names": model.state_names(),

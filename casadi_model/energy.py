@@ -16,6 +16,15 @@ Potential energy (stress-free angles phi^0 at theta_A^0 for every half-cell)::
         k* = lambda k (1 mm)                                                                     (16)
 
 V_theta belongs to the `transverse` effect (it is identically zero in the rigid-folding limit).
+
+The mass matrix is semiseparable of rank 2. With the rates of the dimensions r_i = d_i theta_i' (d_i = dd_i/dtheta_i
+when each half-cell has its own fold angle), half-cell i sees the half-cells before it only through
+(X_i, Y_i) = sum_{j<i} (L_j', u_j'), so for j < k::
+
+    M_jk = u_j . v_k,   u_j = (dL_j, du_j),   v_k = H_Xr d_k + (sum_{i>k} H_XX) u_k
+
+with the constant H_XX = d2T_i/d(X, Y)^2 and H_Xr = d2T_i/d(X, Y) dr_i (`mass_generators`): M is its diagonal and
+two n-by-2 generators, and M a = f is solved in O(n) (miura_fmu/runtime/csrc/miura_chol.h).
 """
 from __future__ import annotations
 
@@ -30,19 +39,45 @@ def kinetic_energy(cells: list[HalfCell], rates: list[dict], g: Geometry, rho):
 
     ``rates[i]`` holds the time derivatives 'L', 'u', 'W', 'H_A', 'H_B' of half-cell i+1.
     """
-    m = {k: rho * g.a(k) * g.b * ca.sin(g.gamma(k)) for k in ("A", "B")}
-    mm = m["A"] + m["B"]
     T = 0
     X = 0  # xdot of vertex (i-1,1)
     Y = 0  # ydot of vertex (i-1,1)
     for r in rates:
-        Ld, ud, Wd = r["L"], r["u"], r["W"]
-        T += mm * (Ld * Ld / 3 + X * X + Ld * X)
-        T += mm * (ud * ud / 3 + 4.0 / 3.0 * Wd * Wd + Y * Y + 2 * Wd * Y + ud * Y + Wd * ud)
-        T += m["A"] * r["H_A"] ** 2 / 3 + m["B"] * r["H_B"] ** 2 / 3
-        X = X + Ld
-        Y = Y + ud
+        T += half_cell_kinetic_energy(r, X, Y, g, rho)
+        X = X + r["L"]
+        Y = Y + r["u"]
     return T
+
+
+def half_cell_kinetic_energy(r: dict, X, Y, g: Geometry, rho):
+    """T_i of one half-cell (Eq. 10-12) from its dimensions' rates ``r`` and the velocity (X, Y) of vertex (i-1,1):
+    the half-cells couple only through (X, Y), the sums of the rates L' and u' of the half-cells before."""
+    m = {k: rho * g.a(k) * g.b * ca.sin(g.gamma(k)) for k in ("A", "B")}
+    mm = m["A"] + m["B"]
+    Ld, ud, Wd = r["L"], r["u"], r["W"]
+    T = mm * (Ld * Ld / 3 + X * X + Ld * X)
+    T += mm * (ud * ud / 3 + 4.0 / 3.0 * Wd * Wd + Y * Y + 2 * Wd * Y + ud * Y + Wd * ud)
+    return T + m["A"] * r["H_A"] ** 2 / 3 + m["B"] * r["H_B"] ** 2 / 3
+
+
+def mass_generators(J, g: Geometry, rho, diagonal):
+    """M's semiseparable form (module docstring) as an n x 5 matrix [diag(M), u_j, v_j] from J = dd/dq (5 rows per
+    half-cell, half-cell j moved by q_j alone) and M's diagonal."""
+    n = J.shape[1]
+    keys = ("L", "u", "W", "H_A", "H_B")
+    r, XY = ca.SX.sym("r", 5), ca.SX.sym("XY", 2)
+    Ti = half_cell_kinetic_energy({k: r[j] for j, k in enumerate(keys)}, XY[0], XY[1], g, rho)
+    H_XX = ca.hessian(Ti, XY)[0]
+    H_Xr = ca.jacobian(ca.gradient(Ti, XY), r)
+    rows = [None] * n
+    after = ca.SX.zeros(2, 2)  # sum over the half-cells after k of H_XX
+    for k in reversed(range(n)):
+        d = J[5 * k:5 * k + 5, k]
+        u = ca.vertcat(d[0], d[1])
+        v = ca.mtimes(H_Xr, d) + ca.mtimes(after, u)
+        rows[k] = ca.horzcat(diagonal[k], u.T, v.T)
+        after = after + H_XX
+    return ca.densify(ca.vertcat(*rows))
 
 
 def dimension_vector(cells: list[HalfCell]):

@@ -86,12 +86,14 @@ class HalfCell:
 
 
 def theta_B_of(theta_A, g: Geometry):
-    """Eq. (2) on the branch theta_B >= 0."""
+    """Eq. (2) on the branch theta_B >= 0: (theta_B, sin(theta_B), cos(theta_B)), the sine and cosine as the
+    atan2's own arguments (sqrt(1 - c^2) >= 0 and c), so no trigonometry of theta_B is computed again."""
     c = ca.cos(theta_A) * ca.tan(g.gamma_A) / ca.tan(g.gamma_B)
-    return ca.atan2(ca.sqrt(1 - c * c), c)
+    s = ca.sqrt(1 - c * c)
+    return ca.atan2(s, c), s, c
 
 
-def phi2_of(theta_k, gamma_k):
+def phi2_of(theta_k, gamma_k, sin_theta=None, cos_theta=None):
     """Eq. (3) in its smooth form: phi_k2 in (0, pi) for theta_k > 0, in (pi, 2 pi) for theta_k < 0.
 
     pi - 2 atan2(sin(theta) cos(gamma), cos(theta)) equals 2 atan2(cos(theta),
@@ -100,11 +102,13 @@ def phi2_of(theta_k, gamma_k):
     through the bulged-out flat state theta = -pi/2 (the other form meets atan2's branch cut there
     and jumps by 4 pi, which breaks energy conservation at such a fold-through).
     """
-    return PI - 2 * ca.atan2(ca.sin(theta_k) * ca.cos(gamma_k), ca.cos(theta_k))
+    s = ca.sin(theta_k) if sin_theta is None else sin_theta
+    c = ca.cos(theta_k) if cos_theta is None else cos_theta
+    return PI - 2 * ca.atan2(s * ca.cos(gamma_k), c)
 
 
 def half_cell(theta_A, g: Geometry) -> HalfCell:
-    theta_B = theta_B_of(theta_A, g)
+    theta_B, sB, cB = theta_B_of(theta_A, g)
     sA = ca.sin(theta_A)
     D = ca.sqrt(1 - (sA * ca.sin(g.gamma_A)) ** 2)
     return HalfCell(
@@ -113,13 +117,13 @@ def half_cell(theta_A, g: Geometry) -> HalfCell:
         phi_A1=PI - 2 * theta_A,
         phi_B1=PI - 2 * theta_B,
         phi_A2=phi2_of(theta_A, g.gamma_A),
-        phi_B2=phi2_of(theta_B, g.gamma_B),
+        phi_B2=phi2_of(theta_B, g.gamma_B, sB, cB),
         phi_C=theta_B - theta_A,
         L=g.b * ca.sin(g.gamma_A) * ca.cos(theta_A) / D,
         W=g.a_A * D,
         S=g.b * ca.cos(g.gamma_A) / D,
         H_A=g.a_A * sA * ca.sin(g.gamma_A),
-        H_B=g.a_B * ca.sin(theta_B) * ca.sin(g.gamma_B),
+        H_B=g.a_B * sB * ca.sin(g.gamma_B),
         xi_A=ca.asin(ca.sin(g.gamma_A) * sA),
         xi_B=ca.acos(ca.cos(g.gamma_B) / ca.cos(g.gamma_A) * D),
     )

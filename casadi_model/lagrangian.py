@@ -9,11 +9,22 @@ and with M(q) = d2T/dq'2 (dense, symmetric positive definite)::
 
     M(q) q'' = f(q, q'),   f = dT/dq - (d/dq dT/dq') q' - dV/dq - dR/dq'
 
-CasADi builds T, V, R symbolically; M and f come from its AD (jacobian / jtimes), never by hand.
+T is a quadratic form in the rates r = J(q) q' of the half-cells' dimensions d(q) (L, u, W, H_A, H_B per
+half-cell, J = dd/dq), T = 1/2 r^T K r with K constant in q (Eq. 10-12: the parameters only). Since
+dJ_ij/dq_l = d2 d_i / dq_j dq_l is symmetric in j and l, the Coriolis terms of Lagrange's equations cancel to
+one product (Kane's form of the same equations)::
+
+    M = J^T K J,    f = Q - J^T K (J' q'),    J' q' = d2d/dq2 [q', q'],    Q = -dV/dq - dR/dq' + Q_applied
+
+so that f and h = f - M a = Q - J^T K (J a + J' q') cost O(N) (K r is the gradient of T(r), a prefix sum
+over the half-cells) where the same equations by AD of T(q, q') cost about twice the operations.
+CasADi builds T, V, R, d(q) symbolically and every derivative above by its AD, never by hand.
 The integrated state is x = (q, q', E): E are energy quadratures (E_dissipated' = 2R).
 
 The generated functions (all dense, column-major, see `codegen`):
 
+    dynamics(q, qd, p, u) -> M's form, f, dE/dt      (one evaluation of the right-hand side)
+    inertia(q, p)         -> M's form                (semiseparable generators, or tril(M): `mass_rank`)
     mass(q, p)            -> M                       (n x n)
     force(q, qd, p, u)    -> f                       (n)
     power(q, qd, p, u)    -> dE/dt                   (nq)
@@ -31,8 +42,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from .derived import build_derived
+from .sensitivity import fmu_sensitivity
 from .effects import BASE_PARAMETERS, EFFECTS, Output, accounts, normalize_effects
-from .energy import crease_energy, dimension_vector, kinetic_energy, mass_points
+from .energy import crease_energy, dimension_vector, kinetic_energy, mass_generators, mass_points
 from .kinematics import Geometry, half_cell, picture_vertices, vertex_positions
 from miura_fmu.runtime.params import PER_HALF_CELL
 
@@ -86,6 +98,9 @@ class SymbolicModel:
     #: the outputs of ``derived`` (accounts, energy balance, displacements, tip) and those equal to an output
     derived_names: tuple[str, ...] = ()
     same_as: dict = field(default_factory=dict)
+    #: the form of M the compiled solve takes (``inertia``, ``dynamics``): 2 its semiseparable generators, 0 its
+    #: lower triangle (energy.py)
+    mass_rank: int = 0
 
     @property
     def n_half_cells(self) -> int:
@@ -172,8 +187,9 @@ def input_names(effects) -> list[str]:
 def assemble(N: int, effects, pnames, unames):
     """Coordinates, symbols, kinematics and the kinetic energy of a tube with these effects.
 
-    Returns (ctx, p, u, T): the ModelContext the effects see, the parameter and input symbols (in the
-    order of `pnames`, `unames`) and T(q, q') (Eq. 8-12, rates of the dimensions by forward AD).
+    Returns (ctx, p, u, kin): the ModelContext the effects see, the parameter and input symbols (in the
+    order of `pnames`, `unames`) and the kinetic energy's parts (Eq. 8-12): ``T`` = T(q, q'), ``J`` = dd/dq of the
+    dimensions d(q), ``Jdqd`` = J' q' and ``Kr(v)``, the product K v of T's constant matrix in the rates with v.
     """
     n2 = 2 * N
     n = n2 if "transverse" in effects else 1
@@ -194,37 +210,19 @@ def assemble(N: int, effects, pnames, unames):
     ctx = ModelContext(N, q, qd, p, u, g, theta, theta_dot, cells, xs=xs, ys=ys, mass_points=mpts,
                        total_mass=mtot, r_cm=r_cm, qdd=ca.SX.sym("qdd", n))
     dims = dimension_vector(cells)
-    drate = ca.jtimes(dims, q, qd)
+    J = ca.jacobian(dims, q)
+    Jdqd = ca.jtimes(ca.jtimes(dims, q, qd), q, qd)  # d2d/dq2 [q', q']
+    r = ca.SX.sym("r", dims.numel())
     keys = ("L", "u", "W", "H_A", "H_B")
-    rates = [{k: drate[5 * i + j] for j, k in enumerate(keys)} for i in range(n2)]
-    T = kinetic_energy(cells, rates, g, p["rho"])
-    return ctx, psym, usym, T
+    rates = [{k: r[5 * i + j] for j, k in enumerate(keys)} for i in range(n2)]
+    T_r = kinetic_energy(cells, rates, g, p["rho"])
+    K_r = ca.gradient(T_r, r)  # K r: linear in r, K depends on the parameters only
 
+    def Kr(v):
+        return ca.substitute(K_r, r, v)
 
-def fmu_sensitivity(q, qd, qdd, psym, usym, f, P, outputs, derived_fun: ca.Function, n_quad: int,
-                    n_ref: int) -> ca.Function:
-    """The FMU's directional derivatives (Model Exchange) in one SX function of (x, a, p, u, r), a = qdd:
-
-        Hu = df/du, Pu = dP/du          (the inputs' part of x' = (qd, M^-1 f, P); M^-1 is applied in C)
-        Gx = dg/dx, Ga = dg/da, Gu = dg/du   (the outputs y = g(q, qd, a, p, u) of mz_outputs; C adds the
-                                         accelerations' part, Ga da/dx and Ga da/du, from the Jacobian)
-        Dx = dd/dx                      (the derived outputs d of mz_derived: accounts, balance, displacements)
-
-    from the same graph as the right-hand side and the outputs (CasADi's AD), dense."""
-    n, nu = q.numel(), usym.numel()
-    E = ca.SX.sym("E", n_quad)
-    x = ca.vertcat(q, qd, E)
-    r = ca.SX.sym("r", n_ref)
-    zero = lambda rows, cols: ca.SX(rows, cols)  # noqa: E731
-    hu = ca.jacobian(f, usym) if nu else zero(n, 0)
-    pu = ca.jacobian(P, usym) if nu and n_quad else zero(n_quad, nu)
-    gx = ca.jacobian(outputs, x)
-    ga = ca.jacobian(outputs, qdd)
-    gu = ca.jacobian(outputs, usym) if nu else zero(outputs.numel(), 0)
-    d = derived_fun(x, psym, r)
-    dx = ca.jacobian(d, x)
-    return ca.Function("mz_sensitivity", [x, qdd, psym, usym, r], [ca.densify(o) for o in (hu, pu, gx, ga, gu, dx)],
-                       ["x", "a", "p", "u", "r"], ["Hu", "Pu", "Gx", "Ga", "Gu", "Dx"], CSE)
+    T = ca.substitute(T_r, r, ca.mtimes(J, qd))
+    return ctx, psym, usym, {"T": T, "J": J, "Jdqd": Jdqd, "Kr": Kr, "K": ca.jacobian(K_r, r)}
 
 
 def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> SymbolicModel:
@@ -239,7 +237,8 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     per_half_cell = check_per_half_cell(N, effects, per_half_cell)
     active = [EFFECTS[e] for e in effects]
     pnames, unames = parameter_names(effects, N, per_half_cell), input_names(effects)
-    ctx, psym, usym, T = assemble(N, effects, pnames, unames)
+    ctx, psym, usym, kin = assemble(N, effects, pnames, unames)
+    T, J = kin["T"], kin["J"]
     q, qd, p, g, cells, xs, ys = ctx.q, ctx.qd, ctx.p, ctx.geometry, ctx.cells, ctx.xs, ctx.ys
     theta, theta_dot = ctx.theta, ctx.theta_dot
     n2, n = 2 * N, ctx.q.numel()
@@ -268,24 +267,24 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     R = ca.SX(sum(rayleigh.values())) if rayleigh else ca.SX(0)
     has_applied = any(EFFECTS[e].inputs for e in effects)
 
-    dTdqd = ca.gradient(T, qd)
-    M = ca.densify(ca.jacobian(dTdqd, qd))
-    f = ca.gradient(T, q) - ca.jtimes(dTdqd, q, qd) - ca.gradient(V, q)
+    # Kane's form (module docstring): the generalized forces Q, then f and h = f - M a through K's product
+    Q = -ca.gradient(V, q)
     if rayleigh:
-        f = f - ca.gradient(R, qd)
+        Q = Q - ca.gradient(R, qd)
     if has_applied:
-        f = f + Q_applied
+        Q = Q + Q_applied
+    M = ca.densify(ca.mtimes(J.T, ca.mtimes(kin["K"], J)))
+    f = ca.densify(Q - ca.mtimes(J.T, kin["Kr"](kin["Jdqd"])))
     quad_names = [a.name for a in accounts(effects) if a.name in power]
     powers = [power[a] for a in quad_names]
     P = ca.vertcat(*powers) if powers else ca.SX(0, 1)
-    f = ca.densify(f)
 
     # The Jacobian of (f - M a, P) for the stiff solver. Up to EXPANDED_JACOBIAN_MAX_DOF it is one
-    # expanded SX function (with CSE: 44k instructions at N = 6, about 10x cheaper to evaluate than
-    # the loop below); beyond, its O(N^2) size would dominate compile time, so it is 2n forward-AD
-    # columns evaluated in a loop (CasADi map), whose generated code is O(N).
+    # expanded SX function (with CSE, about 10x cheaper to evaluate than the loop below); beyond, its
+    # O(N^2) size would dominate compile time, so it is 2n forward-AD columns evaluated in a loop
+    # (CasADi map), whose generated code is O(N).
     a = ca.SX.sym("a", n)
-    h = f - ca.gradient(ca.dot(dTdqd, a), qd)  # f - M a  (dT/dqd = M qd is linear in qd)
+    h = ca.densify(Q - ca.mtimes(J.T, kin["Kr"](ca.mtimes(J, a) + kin["Jdqd"])))  # f - M a
     z = ca.vertcat(q, qd)
     dz = ca.SX.sym("dz", 2 * n)
     dh = ca.jtimes(h, z, dz)
@@ -348,10 +347,20 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     derived = build_derived(N, q, qd, psym, xs[1:], ys[1:], T, V,
                             [(a.name, a.sign) for a in accounts(effects) if a.name in quad_names], CSE)
     ins4 = [q, qd, psym, usym]
+    # M as the compiled solve takes it: with a fold angle per half-cell its semiseparable form (energy.py: the
+    # diagonal and two generators, solved in O(n)); in the rigid-folding limit (one DOF) its lower triangle
+    if n == n2:
+        mass_form, mass_rank = mass_generators(J, g, p["rho"], ca.diag(M)), 2
+    else:
+        mass_form, mass_rank = ca.densify(ca.tril(M)), 0
     names4 = ["q", "qd", "p", "u"]
     sensitivity = fmu_sensitivity(q, qd, ctx.qdd, psym, usym, f, P, outputs, derived["functions"]["derived"],
                                   len(quad_names), derived["functions"]["reference"].size1_out(0))
     F = {
+        # what one right-hand side needs in one generated function, so that the fold angles' trigonometry is
+        # computed once for the mass, the force and the power: M in the solve's form, f and P
+        "dynamics": ca.Function("mz_dynamics", ins4, [mass_form, f, ca.densify(P)], names4, ["M", "f", "P"], CSE),
+        "inertia": ca.Function("mz_inertia", [q, psym], [mass_form], ["q", "p"], ["M"], CSE),
         "mass": ca.Function("mz_mass", [q, psym], [M], ["q", "p"], ["M"], CSE),
         "force": ca.Function("mz_force", ins4, [f], names4, ["f"], CSE),
         "power": ca.Function("mz_power", ins4, [ca.densify(P)], names4, ["P"], CSE),
@@ -374,5 +383,5 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
               "tip": ca.vertcat(xs[-1], ys[-1]), "derived": derived["expressions"], "P": P, "r_cm": ctx.r_cm, "total_mass": ctx.total_mass,
               "F_ext": ca.vertcat(*[sum(f[c] for f in ctx.external_forces) if ctx.external_forces else 0
                                     for c in range(3)])},
-        per_half_cell=per_half_cell,
+        per_half_cell=per_half_cell, mass_rank=mass_rank,
     )

@@ -2,6 +2,14 @@
  * The Cholesky factor of a mass matrix and the solve with it, for every compiled run that needs M^-1: the
  * model library's integrators (miura_solvers.c) and the damping design's runs
  * (miura_fmu/studies/design/csrc/design_common.h). Column-major, lower factor; n is the matrix size.
+ *
+ * Two forms of M: dense (its lower triangle; chol, chol_solve) and semiseparable of rank r (casadi_model/energy.py:
+ * M_jk = u_j . v_k for j < k), given as G = [diag(M), U, V] (n x (1 + 2r), column-major). Its Cholesky factor is
+ * semiseparable too, L_kj = v_k . w_j for k > j (sschol, sschol_solve: O(n r^2) work, O(n r) storage)::
+ *
+ *     L_jj = sqrt(M_jj - v_j^T P_j v_j),   w_j = (u_j - P_j v_j) / L_jj,   P_{j+1} = P_j + w_j w_j^T,  P_0 = 0
+ *     L y = b:    y_k = (b_k - v_k . s_k) / L_kk,  s_{k+1} = s_k + w_k y_k
+ *     L^T x = y:  x_j = (y_j - w_j . t_j) / L_jj,  t_{j-1} = t_j + v_j x_j
  */
 #ifndef MIURA_CHOL_H
 #define MIURA_CHOL_H
@@ -37,6 +45,48 @@ static inline void chol_solve(const double *Lc, double *b, int n) {
     double s = b[i];
     for (int k = i + 1; k < n; ++k) s -= Lc[k + i * n] * b[k];
     b[i] = s / Lc[i + i * n];
+  }
+}
+
+/* the factor of the semiseparable G = [diag, U, V] (n x (1 + 2r)) into F = [diag(L), W] (n x (1 + r)); 0 on
+   success, 1 where M is not positive definite (a pivot not > 0) */
+static inline int sschol(double *F, const double *G, int n, int r) {
+  double P[16] = {0}, Pv[4]; /* r <= 4 */
+  if (r > 4) return 1;
+  for (int j = 0; j < n; ++j) {
+    double d = G[j];
+    for (int a = 0; a < r; ++a) {
+      Pv[a] = 0.0;
+      for (int b = 0; b < r; ++b) Pv[a] += P[a + b * r] * G[j + (1 + r + b) * n];
+      d -= G[j + (1 + r + a) * n] * Pv[a];
+    }
+    if (!(d > 0.0)) return 1;
+    d = sqrt(d);
+    F[j] = d;
+    for (int a = 0; a < r; ++a) F[j + (1 + a) * n] = (G[j + (1 + a) * n] - Pv[a]) / d;
+    for (int a = 0; a < r; ++a)
+      for (int b = 0; b < r; ++b) P[a + b * r] += F[j + (1 + a) * n] * F[j + (1 + b) * n];
+  }
+  return 0;
+}
+
+/* b = M^-1 b with the factor F of sschol (V the generators of M, G + (1 + r) n) */
+static inline void sschol_solve(const double *F, const double *V, double *b, int n, int r) {
+  double s[4] = {0};
+  for (int k = 0; k < n; ++k) {
+    double y = b[k];
+    for (int a = 0; a < r; ++a) y -= V[k + a * n] * s[a];
+    y /= F[k];
+    b[k] = y;
+    for (int a = 0; a < r; ++a) s[a] += F[k + (1 + a) * n] * y;
+  }
+  for (int a = 0; a < r; ++a) s[a] = 0.0;
+  for (int j = n - 1; j >= 0; --j) {
+    double x = b[j];
+    for (int a = 0; a < r; ++a) x -= F[j + (1 + a) * n] * s[a];
+    x /= F[j];
+    b[j] = x;
+    for (int a = 0; a < r; ++a) s[a] += V[j + a * n] * x;
   }
 }
 

@@ -3,7 +3,7 @@
  * integrators (miura_solvers.c; the FMUs and in-process CVODE call them) and the damping design's forward
  * and adjoint runs (miura_fmu/studies/design/csrc/design_common.h). With x = (q, q'),
  *
- *     M(q, p) a = f(q, q', p, u)                   a by the Cholesky factor of M (miura_chol.h)
+ *     M(q, p) a = f(q, q', p, u)                   a by the Cholesky factor of M (miura_chol.h: dense or semiseparable)
  *     F(x) = (q', a)                               (the model library appends the energy quadratures)
  *     dF/dx = [0, I; M^-1 A, M^-1 B]               A = d(f - M a)/dq (a held), B = df/dq'
  *
@@ -11,8 +11,11 @@
  * inputs of the current call), the statuses of miura_shared.h, and the generated functions called the CasADi way
  * (`MIURA_CALL`).
  *
- * Defined before this file is included: MIURA_N (DOF), casadi_int and casadi_real, and the generated
- * mz_mass(q, p) -> M and mz_force(q, q', p, u) -> f.
+ * Defined before this file is included: MIURA_N (DOF), MIURA_MASS_RANK (M's form: 0 its lower triangle, r > 0 its
+ * semiseparable generators [diag(M), U, V], miura_chol.h), casadi_int and casadi_real, and the generated
+ * mz_inertia(q, p) -> M's form, mz_force(q, q', p, u) -> f and mz_dynamics(q, q', p, u) -> (M's form, f, P): what
+ * one right-hand side needs in one call (the trigonometry of the fold angles computed once; P the energy
+ * quadratures' rates, where the model has them).
  */
 #ifndef MIURA_MODEL_H
 #define MIURA_MODEL_H
@@ -23,12 +26,21 @@
 #include "miura_shared.h" /* the statuses */
 #include "miura_work.h"   /* the generated functions' work arrays */
 
+#ifndef MIURA_MASS_RANK
+#error "MIURA_MASS_RANK (the form of M the generated functions give) must be defined"
+#endif
+#if MIURA_MASS_RANK > 0
+#define MIURA_MASS_SIZE ((1 + 2 * MIURA_MASS_RANK) * MIURA_N)
+#else
+#define MIURA_MASS_SIZE (MIURA_N * MIURA_N)
+#endif
+
 typedef struct {
   const casadi_real **arg; /* the generated functions' work arrays (miura_work.h) */
   casadi_real **res;
   casadi_int *iw;
   casadi_real *w;
-  double M[MIURA_N * MIURA_N], L[MIURA_N * MIURA_N]; /* M(q) and its lower Cholesky factor */
+  double M[MIURA_MASS_SIZE], L[MIURA_MASS_SIZE]; /* M(q) in its form and its Cholesky factor (miura_chol.h) */
   const double *p, *u;                               /* the parameters and inputs of the current call */
 } miura_model_t;
 
@@ -54,33 +66,59 @@ static inline int miura_all_finite(const double *v, int n) {
   return 1;
 }
 
-/* M(q) and its factor: ST_SINGULAR where M is not positive definite, ST_NONFINITE where a value of M's lower
+/* the factor of m->M: ST_SINGULAR where M is not positive definite, ST_NONFINITE where a value of M's lower
    triangle (the one the factorization reads; M is symmetric) is not finite. After a factorization that succeeded
    the diagonal of the factor tells: an infinite or NaN entry of the lower triangle leaves an infinite diagonal
    entry or makes the factorization fail (a NaN, or minus an infinite square, on a later diagonal) */
-static inline int miura_mass(miura_model_t *m, const double *q) {
-  m->arg[0] = q; m->arg[1] = m->p; m->res[0] = m->M;
-  if (MIURA_CALL(m, mz_mass)) return ST_NONFINITE;
+static inline int miura_factor(miura_model_t *m) {
+#if MIURA_MASS_RANK > 0
+  /* the semiseparable form: every generator is read, so all are checked */
+  if (!miura_all_finite(m->M, MIURA_MASS_SIZE)) return ST_NONFINITE;
+  return sschol(m->L, m->M, MIURA_N, MIURA_MASS_RANK) ? ST_SINGULAR : ST_OK;
+#else
   if (chol(m->L, m->M, MIURA_N)) return miura_all_finite(m->M, MIURA_N * MIURA_N) ? ST_SINGULAR : ST_NONFINITE;
   for (int j = 0; j < MIURA_N; ++j)
     if (!isfinite(m->L[j + j * MIURA_N])) return ST_NONFINITE;
   return ST_OK;
+#endif
+}
+
+/* b = M^-1 b, M factored (miura_factor) */
+static inline void miura_solve(const miura_model_t *m, double *b) {
+#if MIURA_MASS_RANK > 0
+  sschol_solve(m->L, m->M + (1 + MIURA_MASS_RANK) * MIURA_N, b, MIURA_N, MIURA_MASS_RANK);
+#else
+  chol_solve(m->L, b, MIURA_N);
+#endif
+}
+
+/* M(q) and its factor (miura_factor's statuses) */
+static inline int miura_mass(miura_model_t *m, const double *q) {
+  m->arg[0] = q; m->arg[1] = m->p; m->res[0] = m->M;
+  if (MIURA_CALL(m, mz_inertia)) return ST_NONFINITE;
+  return miura_factor(m);
 }
 
 /* a = M^-1 f(q, q'), M factored at q (miura_mass) */
 static inline int miura_accel(miura_model_t *m, const double *q, const double *qd, double *a) {
   m->arg[0] = q; m->arg[1] = qd; m->arg[2] = m->p; m->arg[3] = m->u; m->res[0] = a;
   if (MIURA_CALL(m, mz_force)) return ST_NONFINITE;
-  chol_solve(m->L, a, MIURA_N);
+  miura_solve(m, a);
   return ST_OK;
 }
 
-/* F(x) = (q', a) into xd[0 .. 2N): M factored at q and the acceleration (the caller checks xd is finite) */
-static inline int miura_dynamics(miura_model_t *m, const double *x, double *xd) {
-  int st = miura_mass(m, x);
-  if (!st) st = miura_accel(m, x, x + MIURA_N, xd + MIURA_N);
-  if (!st) memmove(xd, x + MIURA_N, sizeof(double) * MIURA_N);
-  return st;
+/* F(x) = (q', a) into xd[0 .. 2N) and, where P is not NULL, the quadratures' rates into P, from one call of
+   mz_dynamics: M factored at q (the caller checks xd and P are finite) */
+static inline int miura_dynamics(miura_model_t *m, const double *x, double *xd, double *P) {
+  double *a = xd + MIURA_N;
+  m->arg[0] = x; m->arg[1] = x + MIURA_N; m->arg[2] = m->p; m->arg[3] = m->u;
+  m->res[0] = m->M; m->res[1] = a; m->res[2] = P;
+  if (MIURA_CALL(m, mz_dynamics)) return ST_NONFINITE;
+  int st = miura_factor(m);
+  if (st) return st;
+  miura_solve(m, a);
+  memmove(xd, x + MIURA_N, sizeof(double) * MIURA_N);
+  return ST_OK;
 }
 
 /* dF/dx's blocks of q and q' into J (leading dimension ld >= 2N, zeroed first: the rows and columns past 2N are
@@ -91,8 +129,8 @@ static inline void miura_jacobian_blocks(const miura_model_t *m, double *A, doub
   memset(J, 0, sizeof(double) * ld * ld);
   for (int i = 0; i < n; ++i) J[i + (n + i) * ld] = 1.0;
   for (int c = 0; c < n; ++c) {
-    chol_solve(m->L, A + c * n, n);
-    chol_solve(m->L, B + c * n, n);
+    miura_solve(m, A + c * n);
+    miura_solve(m, B + c * n);
     for (int r = 0; r < n; ++r) {
       J[(n + r) + c * ld] = A[r + c * n];
       J[(n + r) + (n + c) * ld] = B[r + c * n];

@@ -131,7 +131,7 @@ API void miura_reset(ws_t *ws) {
 API ws_t *miura_new(void) {
   ws_t *ws = (ws_t *)calloc(1, sizeof(ws_t));
   if (!ws) return NULL;
-  static const miura_work_fn needs[] = {mz_mass_work, mz_force_work, mz_power_work, mz_jacobian_work, mz_outputs_work,
+  static const miura_work_fn needs[] = {mz_dynamics_work, mz_inertia_work, mz_mass_work, mz_force_work, mz_power_work, mz_jacobian_work, mz_outputs_work,
                                         mz_kinematics_work, mz_vertices_work, mz_start_work, mz_reference_work,
                                         mz_derived_work, mz_sensitivity_work, mz_jtimes_work, mz_vjp_work};
   if (miura_model_init(&ws->m, needs, sizeof(needs) / sizeof(needs[0]))) { free(ws); return NULL; }
@@ -175,16 +175,8 @@ static void lu_solve(const double *E, const int *piv, double *b, int n) {
 
 /* x' = F(x) */
 static int rhs(ws_t *ws, const double *x, double *xd) {
-  const double *q = x, *qd = x + MIURA_N;
-  int st = miura_mass(&ws->m, q);
-  if (!st) st = miura_accel(&ws->m, q, qd, xd + MIURA_N);
+  int st = miura_dynamics(&ws->m, x, xd, MIURA_NQ > 0 ? xd + 2 * MIURA_N : NULL);
   if (st) return st;
-#if MIURA_NQ > 0
-  ws->m.arg[0] = q; ws->m.arg[1] = qd; ws->m.arg[2] = ws->m.p; ws->m.arg[3] = ws->m.u;
-  ws->m.res[0] = xd + 2 * MIURA_N;
-  if (MIURA_CALL(&ws->m, mz_power)) return ST_NONFINITE;
-#endif
-  memmove(xd, qd, sizeof(double) * MIURA_N);
   ws->carry[C_NFEV] += 1;
   return miura_all_finite(xd, NX) ? ST_OK : ST_NONFINITE;
 }
@@ -856,7 +848,7 @@ API int miura_jtimes(ws_t *ws, const double *x, const double *p, const double *u
   ws->m.arg[0] = x; ws->m.arg[1] = x + n; ws->m.arg[2] = xd + n; ws->m.arg[3] = p; ws->m.arg[4] = u; ws->m.arg[5] = v;
   ws->m.res[0] = out + n; ws->m.res[1] = out + 2 * n;
   if (MIURA_CALL(&ws->m, mz_jtimes)) return ST_NONFINITE;
-  chol_solve(ws->m.L, out + n, n);
+  miura_solve(&ws->m, out + n);
   memcpy(out, v + n, sizeof(double) * n);
   return miura_all_finite(out, NX) ? ST_OK : ST_NONFINITE;
 }
@@ -878,7 +870,7 @@ API int miura_vjp(ws_t *ws, const double *x, const double *p, const double *u, c
     if (st) return st;
   }
   memcpy(mu, w + n, sizeof mu);
-  chol_solve(ws->m.L, mu, n);
+  miura_solve(&ws->m, mu);
   ws->m.arg[0] = x; ws->m.arg[1] = x + n; ws->m.arg[2] = xd + n; ws->m.arg[3] = p; ws->m.arg[4] = u; ws->m.arg[5] = mu;
   ws->m.arg[6] = w + 2 * n;
   ws->m.res[0] = dz; ws->m.res[1] = gu;
@@ -910,7 +902,7 @@ API int miura_sensitivity(ws_t *ws, const double *x, const double *p, const doub
     double *col = Ju + (long)k * NX;
     memset(col, 0, sizeof(double) * n);
     memcpy(col + n, ws->Hu + (long)k * n, sizeof(double) * n);
-    chol_solve(ws->m.L, col + n, n);
+    miura_solve(&ws->m, col + n);
     for (int i = 0; i < MIURA_NQ; ++i) col[2 * n + i] = ws->Pu[i + (long)k * MIURA_NQ];
   }
   /* the outputs through the accelerations: Yx += Ga J[n .. 2n, :], Yu = Gu + Ga Ju[n .. 2n, :] */

@@ -61,7 +61,7 @@ def derivative_functions(model: SymbolicModel) -> list:
             for step in spec.split("."):
                 g = {"jac": lambda h: h.jacobian(), "fwd": lambda h: h.forward(1), "adj": lambda h: h.reverse(1)}[step](g)
             out.append(g)
-    return out + [model.functions["start"], *ode_functions(model), *adjoint_functions(model)]
+    return out + [model.functions["start"], model.functions["dynamics"], model.functions["inertia"], *ode_functions(model), *adjoint_functions(model)]
 
 
 def adjoint_functions(model: SymbolicModel) -> list:
@@ -104,9 +104,9 @@ def adjoint_functions(model: SymbolicModel) -> list:
 
 
 def chol_solve_sx(M: ca.SX, B: ca.SX) -> ca.SX:
-    """M^-1 B by the Cholesky factor M = L L^T, operation for operation as the compiled runs' ``chol`` and
-    ``chol_solve`` (miura_fmu/runtime/csrc/miura_chol.h), so a generated function that solves with the
-    mass matrix gives the values the compiled runs' factor gives."""
+    """M^-1 B by the dense Cholesky factor M = L L^T, operation for operation as ``chol`` and ``chol_solve``
+    (miura_fmu/runtime/csrc/miura_chol.h); the compiled runs of a model with a fold angle per half-cell solve by
+    M's semiseparable factor instead, which agrees with it to rounding (tests/test_model_interface.py)."""
     n = M.shape[0]
     L = [[ca.SX(0)] * n for _ in range(n)]
     for j in range(n):
@@ -196,7 +196,7 @@ def build_derivative_library(N: int, effects=("transverse", "damping"), *, per_h
         times = compile_units(tmp, units, DERIVATIVE_LIBRARY, DERIVATIVE_CFLAGS + ["-fPIC"], jobs)
         t3 = time.perf_counter()
         meta = {"key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
-                "n_dof": model.n_dof, "param_names": list(model.param_names), "input_names": list(model.input_names),
+                "n_dof": model.n_dof, "mass_rank": model.mass_rank, "param_names": list(model.param_names), "input_names": list(model.input_names),
                 "functions": {**{k: f"mz_{k}" for k in DERIVATIVE_FUNCTIONS}, "start": "mz_start", "ode": "mz_ode"},
                 "instructions": sizes, "compile_seconds": times, "time_symbolic": t1 - t0, "time_codegen": t2 - t1,
                 "time_compile": t3 - t2, "jobs": jobs, "library": DERIVATIVE_LIBRARY,

@@ -59,7 +59,8 @@ def build_adjoint_library(folder: Path, n_dof: int, n_param: int, kind: str = "c
     source, libs = ADJOINT_KINDS[kind]
     # the source and every header it may include (the design's and the runtime's), copied beside it to compile
     files = {p.name: p.read_bytes() for p in [CSRC / source, *sorted(CSRC.glob("*.h")), *sorted(RUNTIME_CSRC.glob("*.h"))]}
-    flags = ["-O2", "-fPIC", "-fno-fast-math", f"-DMDA_N={n_dof}", f"-DMDA_NP={n_param}"]
+    flags = ["-O2", "-fPIC", "-fno-fast-math", f"-DMDA_N={n_dof}", f"-DMDA_NP={n_param}",
+             f"-DMDA_MASS_RANK={int(meta['mass_rank'])}"]
     # the derivative library by its path: every model's has the same file name, and a library needed by name is
     # the one of that name already loaded (another model's, in a process that has one)
     try:

@@ -9,7 +9,7 @@
  *     dF/dx = [0, I; M^-1 A, M^-1 B],  A = dh/dq, B = dh/dq'              (h = f - M a, a fixed)
  * (the products given a and the factor of M: mz_design_vjp1/2; given only the state: mz_design_bwd)
  *
- * Compiled with -DMDA_N (DOF) and -DMDA_NP (parameters).
+ * Compiled with -DMDA_N (DOF), -DMDA_NP (parameters) and -DMDA_MASS_RANK (the form of M, miura_model.h).
  */
 #ifndef DESIGN_COMMON_H
 #define DESIGN_COMMON_H
@@ -19,13 +19,14 @@
 
 #define API __attribute__((visibility("default")))
 #define MIURA_N MDA_N
+#define MIURA_MASS_RANK MDA_MASS_RANK
 #define NQ MDA_N
 #define NX (2 * MDA_N)
 #define NPAR MDA_NP
 typedef long long int casadi_int;
 typedef double casadi_real;
 
-#define GENERATED(X) X(mz_mass) X(mz_force) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac) \
+#define GENERATED(X) X(mz_dynamics) X(mz_inertia) X(mz_mass) X(mz_force) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac) \
   X(mz_design_bwd)
 #define DECLARE(f) int f(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int); \
   int f##_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
@@ -65,7 +66,7 @@ static int mass(ws_t *W, const double *q) {
 
 /* K = F(x) = (q', a), M factored at q */
 static int rhs(ws_t *W, const double *x, double *K) {
-  int st = miura_dynamics(&W->m, x, K);
+  int st = miura_dynamics(&W->m, x, K, NULL);
   if (st) return st;
   W->n_rhs++;
   return miura_all_finite(K, NX) ? ST_OK : ST_NONFINITE;
@@ -85,7 +86,7 @@ static inline int vjp_raw(ws_t *W, const double *y, const double *a, int nseed, 
   double Wv[2 * NQ];
   for (int c = 0; c < nseed; ++c) {
     memcpy(Wv + c * NQ, N + (long)c * NX + NQ, sizeof(double) * NQ);
-    chol_solve(W->m.L, Wv + c * NQ, NQ);
+    miura_solve(&W->m, Wv + c * NQ);
   }
   W->m.arg[0] = y; W->m.arg[1] = y + NQ; W->m.arg[2] = W->p; W->m.arg[3] = a; W->m.arg[4] = Wv; W->m.res[0] = g;
   if (nseed == 2 ? MIURA_CALL(&W->m, mz_design_vjp2) : MIURA_CALL(&W->m, mz_design_vjp1)) return ST_NONFINITE;
