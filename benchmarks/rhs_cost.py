@@ -7,7 +7,7 @@ right-hand side, by N: the model library of each built for the nominal effects, 
     python3 benchmarks/rhs_cost.py --baseline none  # the code now alone
 
 Per N and entry point: ns per call (the minimum over ``--rounds`` alternating rounds, each the best of 5 runs of
-``--calls`` calls), the ratio new/old, and the generated functions' instruction counts (the work of one call, from
+``--calls`` calls, fewer where a run would exceed 0.1 s), the ratio new/old, and the generated functions' instruction counts (the work of one call, from
 each library's meta.json). Results: benchmarks/results/rhs_cost[_quick].json and .md.
 """
 from __future__ import annotations
@@ -43,6 +43,8 @@ BUILD = ("import sys; from casadi_model.codegen import build_library, build_jaco
          "N, e = int(sys.argv[1]), tuple(e for e in sys.argv[2].split(',') if e); "
          "print(build_library(N, e)); print(build_jacobian_library(N, e))")
 JACOBIAN_LIBRARY = "libmiura_jacobian.so"
+#: the longest run of calls timed (s)
+RUN_SECONDS = 0.1
 
 
 def timer(folder: Path) -> Path:
@@ -85,7 +87,8 @@ def main() -> None:
     base = load_scene("paper-nominal")
     rows = []
     rep.say(f"# One call of the model library's entry points: now against {args.baseline}\n")
-    rep.say(f"`python3 benchmarks/rhs_cost.py{' --quick' if args.quick else ''}`: {calls} calls a run, best of 5 runs, "
+    rep.say(f"`python3 benchmarks/rhs_cost.py{' --quick' if args.quick else ''}`: {calls} calls a run (fewer where a run "
+            f"would exceed {RUN_SECONDS} s), best of 5 runs, "
             f"minimum over {rounds} alternating rounds; paper-nominal's effects, its start state.\n")
     rep.say("| N | DOF | call | before (ns) | now (ns) | now / before | instructions before | instructions now |")
     rep.say("|---:|---:|---|---:|---:|---:|---:|---:|")
@@ -105,12 +108,15 @@ def main() -> None:
                 raise RuntimeError(f"the baseline's parameters differ: {old_params} against {model.param_names}")
         for what in WHAT:
             best = {"new": np.inf, "old": np.inf}
+            # calls per run: ``calls``, fewer where one run would take over RUN_SECONDS (the Jacobians at N >= 12)
+            ns = time_call(exe, new, what, x, p, u, 20)
+            n_calls = int(max(20, min(calls, RUN_SECONDS * 1e9 / ns)))
             for _ in range(rounds):
                 for tag, folder in (("old", old), ("new", new)):
                     if folder is not None:
-                        best[tag] = min(best[tag], time_call(exe, folder, what, x, p, u, calls))
+                        best[tag] = min(best[tag], time_call(exe, folder, what, x, p, u, n_calls))
             row = {"N": N, "dof": model.n_dof, "call": what, "ns_new": best["new"],
-                   "instructions_new": instructions(new[0], WORK[what]), "calls": calls, "rounds": rounds}
+                   "instructions_new": instructions(new[0], WORK[what]), "calls": n_calls, "rounds": rounds}
             if old is not None:
                 row |= {"ns_old": best["old"], "ratio": best["new"] / best["old"],
                         "instructions_old": instructions(old[0], WORK_BEFORE[what])}
