@@ -29,8 +29,9 @@ from miura_fmu import runtime
 from miura_fmu.runtime.library import set_jacobian_builder
 
 from .compile import cache_root, cached_build, run_compiles
+from .stubs import absent_stub, jacobian_stub
 from .effects import accounts, declarations, normalize_effects
-from .lagrangian import SymbolicModel, build_model
+from .lagrangian import EXPANDED_JACOBIAN_MAX_DOF, SymbolicModel, build_model
 from .layout import output_layout
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -60,7 +61,10 @@ LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 
 GENERATED = ("dynamics", "inertia", "mass", "force", "power", "jacobian", "outputs", "kinematics", "vertices", "start", "reference",
-             "derived", "sensitivity", "jtimes", "vjp")
+             "derived", "post", "sensitivity", "jtimes", "vjp")
+#: the separate mass, force and power: declared and counted (meta.json's instructions), not compiled: every compiled
+#: run evaluates them through ``mz_dynamics`` and ``mz_inertia`` (CasADi users call the symbolic ones)
+NOT_COMPILED = ("mass", "force", "power")
 #: the functions only the FMU's Model Exchange and FMI 3.0 products call (`miura_sensitivity`, `miura_jtimes`,
 #: `miura_vjp`): compiled into the FMU's library (``jacobian=True``) only; elsewhere glue.c defines them as stubs that
 #: return 5 (a bad argument) and need no work space
@@ -134,14 +138,16 @@ def progress(msg: str) -> None:
     print(f"miura: {msg}", file=sys.stderr, flush=True)
 
 
-def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dict:
+def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_products: bool | None = None) -> dict:
     """Write model.c (CasADi), one unit per function and glue.c into ``folder``; return sizes.
 
     ``jacobian`` False leaves the stiff solver's Jacobian out of the library: glue.c then defines
     `mz_jacobian` as a call through a pointer that `miura_set_jacobian` binds to the separate
-    Jacobian library (`build_jacobian_library`), built on first use by a method that needs it; and it
-    leaves out the FMU's products (`FMU_ONLY`), which glue.c defines as stubs.
+    Jacobian library (`build_jacobian_library`), built on first use by a method that needs it.
+    ``fmu_products`` (default: as ``jacobian``) False leaves out the FMU's products (`FMU_ONLY`), which glue.c
+    then defines as stubs.
     """
+    fmu_products = jacobian if fmu_products is None else fmu_products
     cg = ca.CodeGenerator("model.c", CODEGEN_OPTIONS)
     sizes = {}
     for key in GENERATED:
@@ -161,7 +167,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
     for key in GENERATED:
         f = model.functions[key]
         hg.add(f)
-        if (key == "jacobian" or key in FMU_ONLY) and not jacobian:
+        if (key == "jacobian" and not jacobian) or (key in FMU_ONLY and not fmu_products) or key in NOT_COMPILED:
             continue
         write_unit(f, f"unit_{key}.c", folder)
     hg.generate(str(folder) + os.sep)
@@ -183,8 +189,8 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
         f"#define MIURA_NS {model.functions['start'].size1_in(0)}",
         f"#define MIURA_NR {model.functions['reference'].size1_out(0)}",
         f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
-        *([] if jacobian else _jacobian_stub(model.functions["jacobian"])),
-        *([] if jacobian else [line for key in FMU_ONLY for line in _absent_stub(f"mz_{key}")]),
+        *([] if jacobian else jacobian_stub(model.functions["jacobian"])),
+        *([] if fmu_products else [line for key in FMU_ONLY for line in absent_stub(f"mz_{key}")]),
         f'#include "{SOLVER_SOURCE.name}"',
         "",
     ])
@@ -195,44 +201,6 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True) -> dic
     return {"instructions": sizes, "instructions_total": sum(sizes.values()),
             "model_c_bytes": len(code.encode()), "model_c_lines": code.count("\n"),
             "n_outputs": n_out, "n_vertices": n_vert}
-
-
-def _absent_stub(name: str) -> list[str]:
-    """C of a generated function this library leaves out (`FMU_ONLY`): it returns 5 and needs no work space."""
-    return [
-        f"int {name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {{",
-        "  (void)arg; (void)res; (void)iw; (void)w; (void)mem;",
-        "  return 5;",
-        "}",
-        f"int {name}_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {{",
-        "  if (sz_arg) *sz_arg = 0;",
-        "  if (sz_res) *sz_res = 0;",
-        "  if (sz_iw) *sz_iw = 0;",
-        "  if (sz_w) *sz_w = 0;",
-        "  return 0;",
-        "}",
-    ]
-
-
-def _jacobian_stub(jac: ca.Function) -> list[str]:
-    """C of an `mz_jacobian` that calls the separately compiled one through a pointer (work sizes fixed
-    here, from the symbolic function); 5 (a bad argument) until `miura_set_jacobian` binds it."""
-    return [
-        "typedef int (*miura_jac_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);",
-        "static miura_jac_fn miura_jacobian_impl = 0;",
-        "__attribute__((visibility(\"default\"))) void miura_set_jacobian(void *f) { miura_jacobian_impl = (miura_jac_fn)f; }",
-        "__attribute__((visibility(\"default\"))) int miura_has_jacobian(void) { return miura_jacobian_impl != 0; }",
-        "int mz_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {",
-        "  return miura_jacobian_impl ? miura_jacobian_impl(arg, res, iw, w, mem) : 5;",
-        "}",
-        "int mz_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {",
-        f"  if (sz_arg) *sz_arg = {int(jac.sz_arg())};",
-        f"  if (sz_res) *sz_res = {int(jac.sz_res())};",
-        f"  if (sz_iw) *sz_iw = {int(jac.sz_iw())};",
-        f"  if (sz_w) *sz_w = {int(jac.sz_w())};",
-        "  return 0;",
-        "}",
-    ]
 
 
 def jacobian_library_key(N: int, effects, per_half_cell=()) -> str:
@@ -289,17 +257,29 @@ def rough_seconds(N: int, effects, jacobian: bool = True) -> float:
     return 1.0 + 0.7 * n if n <= 16 else 1.2 * n + 20.0
 
 
+def links_jacobian(N: int, effects) -> bool:
+    """Whether the in-process model library links the stiff solver's Jacobian: where it is generated expanded (up to
+    EXPANDED_JACOBIAN_MAX_DOF), the cheaper Jacobian for CVODE too (`miura_fmu.cvode.cheaper_jacobian`, from the
+    operation counts; measured in benchmarks/rhs_cost.py), so the first run needs no second library; beyond it the
+    Jacobian is a loop of forward-AD columns that rodas4 alone runs, a second library built on its first use."""
+    n = 2 * N if "transverse" in normalize_effects(effects) else 1
+    return n <= EXPANDED_JACOBIAN_MAX_DOF
+
+
 def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(), jacobian: bool = False,
                   force: bool = False) -> Path:
     """Generate and compile the model for (N, effects) unless cached; return the entry folder.
 
     ``per_half_cell``: parameters given per half-cell (``("c0",)``), a build of its own.
-    ``jacobian``: compile the stiff solver's Jacobian into the library (the FMU's build); without it
-    (in process) the Jacobian is a second library built on first use by rodas4. While a model is
+    ``jacobian``: compile the stiff solver's Jacobian and the FMU's products into the library (the FMU's build);
+    without it (in process) the Jacobian is linked where `links_jacobian` says, else a second library built on
+    first use by rodas4. While a model is
     generated and compiled, stderr says so (a cache hit is silent).
     """
     effects = normalize_effects(effects)
-    key = model_key(N, effects, per_half_cell, kind="model" if jacobian else "model:lazy-jacobian")
+    link = jacobian or links_jacobian(N, effects)
+    key = model_key(N, effects, per_half_cell,
+                    kind="model" if jacobian else ("model:linked-jacobian" if link else "model:lazy-jacobian"))
 
     def build(tmp: Path) -> None:
         progress(f"compiling the model ({describe(N, effects, per_half_cell)}), once per model: "
@@ -307,13 +287,13 @@ def build_library(N: int, effects=("transverse", "damping"), *, per_half_cell=()
         t0 = time.perf_counter()
         model = build_model(N, effects, per_half_cell)
         t1 = time.perf_counter()
-        sizes = generate_c(model, tmp, jacobian=jacobian)
+        sizes = generate_c(model, tmp, jacobian=link, fmu_products=jacobian)
         t2 = time.perf_counter()
         unit_seconds = compile_library(tmp)
         t3 = time.perf_counter()
         meta = {
             "key": key, "N": N, "effects": list(effects), "per_half_cell": list(model.per_half_cell),
-            "jacobian": "linked" if jacobian else "separate",
+            "jacobian": "linked" if link else "separate",
             "n_dof": model.n_dof, "mass_rank": model.mass_rank,
             "n_state": model.n_state, "param_names": list(model.param_names),
             "input_names": list(model.input_names), "quad_names": list(model.quad_names),

@@ -93,3 +93,18 @@ def initial_dependencies(outputs: ca.Function, start: ca.Function, d_start, s, p
     y0 = ca.Function("y0", [sm, pm, um], [outputs(x0[:n_dof], x0[n_dof:2 * n_dof], pm, um)])
     f0 = ca.Function("d0", [s, p], [d_start])
     return [y0.jac_sparsity(0, i) for i in range(3)], [f0.jac_sparsity(0, i) for i in range(2)]
+
+
+def post_function(outputs, outputs_fun: ca.Function, derived: dict, psym, usym, options: dict) -> ca.Function:
+    """``mz_post(x, p, u, r) -> (y, d)``: the outputs and the derived outputs of a stored state, what a run computes
+    after its integration. One SX function where the outputs are one (the kinematics and the energies they share
+    computed once), else the two called in turn."""
+    e = derived["expressions"]
+    names = (["x", "p", "u", "r"], ["y", "d"])
+    if outputs_fun.is_a("SXFunction"):
+        return ca.Function("mz_post", [e["x"], psym, usym, e["r"]], [outputs, e["d"]], *names, options)
+    n = outputs_fun.size1_in(0)
+    x, r = ca.MX.sym("x", e["x"].numel()), ca.MX.sym("r", e["r"].numel())
+    pm, um = ca.MX.sym("p", psym.numel()), ca.MX.sym("u", usym.numel())
+    y = outputs_fun(x[:n], x[n:2 * n], pm, um)
+    return ca.Function("mz_post", [x, pm, um, r], [y, derived["functions"]["derived"](x, pm, r)], *names)

@@ -33,6 +33,7 @@ The generated functions (all dense, column-major, see `codegen`):
     start(s, p)           -> x0                      (the start state; `derived`)
     reference(x, p)       -> r                       (the start reference: positions, T + V)
     derived(x, p, r)      -> accounts, energy residual, dx, dy, tip (`derived`)
+    post(x, p, u, r)      -> outputs, derived         (after the integration, from the stored states)
     vertices(q, p)        -> positions of vertices (i,1..4), i = 0..2N, for pictures
 """
 from __future__ import annotations
@@ -41,7 +42,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .derived import build_derived
+from .derived import build_derived, post_function
 from .sensitivity import fmu_sensitivity
 from .effects import BASE_PARAMETERS, EFFECTS, Output, accounts, normalize_effects
 from .energy import crease_energy, dimension_vector, kinetic_energy, mass_generators, mass_points
@@ -347,6 +348,7 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
     derived = build_derived(N, q, qd, psym, xs[1:], ys[1:], T, V,
                             [(a.name, a.sign) for a in accounts(effects) if a.name in quad_names], CSE)
     ins4 = [q, qd, psym, usym]
+    post = post_function(outputs, outputs_fun, derived, psym, usym, CSE)
     # M as the compiled solve takes it: with a fold angle per half-cell its semiseparable form (energy.py: the
     # diagonal and two generators, solved in O(n)); in the rigid-folding limit (one DOF) its lower triangle
     if n == n2:
@@ -373,6 +375,7 @@ def build_model(N: int, effects=("transverse", "damping"), per_half_cell=()) -> 
         "vertices": ca.Function("mz_vertices", [q, psym], [verts], ["q", "p"], ["v"], CSE),
         "energy": ca.Function("mz_energy", [q, qd, psym], [T, V], ["q", "qd", "p"], ["T", "V"], CSE),
         "sensitivity": sensitivity,
+        "post": post,
         **derived["functions"],
     }
     return SymbolicModel(

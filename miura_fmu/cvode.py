@@ -36,9 +36,21 @@ CFLAGS = ["-O2", "-fPIC", "-fvisibility=hidden", "-fno-fast-math"]
 STAT_FIELDS = ("accepted_steps", "rhs_evaluations_cvode", "rhs_evaluations_jacobian_dq", "jacobian_evaluations",
                "lu_decompositions", "error_test_failures", "convergence_failures", "nonlinear_iterations",
                "root_function_evaluations", "h_last", "h_next", "order_last", "last_status")
-JACOBIANS = ("analytic", "dq")
+JACOBIANS = ("auto", "analytic", "dq")
 #: the settings `simulate` runs CVODE with (see CvodeInstance; `settings` changes them for a block)
-SETTINGS = {"jacobian": "dq", "max_order": 5, "stability_detection": True}
+SETTINGS = {"jacobian": "auto", "max_order": 5, "stability_detection": True}
+
+
+def cheaper_jacobian(model: CompiledModel) -> str:
+    """What ``jacobian="auto"`` runs for this model: "analytic" where one generated Jacobian (a right-hand side, M and
+    dF/dx: what miura_jac evaluates) takes fewer operations than CVODE's difference quotients (one right-hand side
+    per state), else "dq". The operation counts are the generated functions' (meta.json), so the choice depends on
+    the model alone, not on the machine or on what the cache holds. Measured (benchmarks/rhs_cost.py, N = 6, 12, 20):
+    the times order the two as the counts do, the generated one 0.2x of the quotients' at N = 6 (expanded, up to
+    16 DOF) and 1.6x at N = 12 and 20 (a loop over forward-AD columns)."""
+    n = model.meta["instructions"]
+    generated = n["dynamics"] + n["inertia"] + n["jacobian"]
+    return "analytic" if generated <= model.n_state * n["dynamics"] else "dq"
 
 _dp = ctypes.POINTER(ctypes.c_double)
 _glue: ctypes.CDLL | None = None
@@ -198,8 +210,9 @@ def settings(**kw):
 class CvodeInstance(Closing):
     """CVODE over one workspace of a compiled model; statistics and monitors add up over `simulate` calls.
 
-    ``jacobian``: "analytic" (the model's generated Jacobian, a library built on first use) or "dq"
-    (CVODE's difference quotients, one RHS evaluation per state). ``max_order``: BDF's maximum order
+    ``jacobian``: "analytic" (the model's generated Jacobian, a library built on first use), "dq"
+    (CVODE's difference quotients, one RHS evaluation per state) or "auto" (the one of fewer operations for this
+    model, `cheaper_jacobian`). ``max_order``: BDF's maximum order
     (1..5; 2 keeps BDF A-stable, for lightly damped stiff modes). ``stability_detection``: CVODE's BDF
     stability limit detection (lowers the order when it sees the orders 3..5 go unstable). None: the
     value in SETTINGS.
@@ -211,6 +224,10 @@ class CvodeInstance(Closing):
         max_order = SETTINGS["max_order"] if max_order is None else max_order
         stability_detection = SETTINGS["stability_detection"] if stability_detection is None else stability_detection
         _check(jacobian, max_order, stability_detection)
+        if jacobian == "auto":
+            jacobian = cheaper_jacobian(model)
+        #: the Jacobian CVODE runs with ("analytic" or "dq")
+        self.jacobian = jacobian
         lib = glue()
         if jacobian == "analytic":
             model.ensure_jacobian()
@@ -246,8 +263,9 @@ class CvodeInstance(Closing):
             self.model.lib.miura_free(self._ws)
             self._ws = None
 
-    def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
-        """States and outputs at the grid t (inputs u constant); returns (X, Y, status, reached index)."""
+    def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions, outputs: bool = True):
+        """States and outputs at the grid t (inputs u constant); returns (X, Y, status, reached index). ``outputs``
+        False: the states only (Y None)."""
         m = self.model
         if options.method_info.runs_in != "sundials":
             raise ValueError(f"solver `method` = {options.method!r}: CvodeInstance runs method 'cvode' only")
@@ -258,11 +276,11 @@ class CvodeInstance(Closing):
             raise ValueError(f"`p` must have {m.n_param} values and `u` {m.n_input}, got {p.size} and {u.size}")
         X = np.zeros((t.size, m.n_state))
         X[0] = np.asarray(x0, dtype=float).reshape(-1)
-        Y = np.full((t.size, m.n_out), np.nan)
+        Y = np.full((t.size, m.n_out), np.nan) if outputs else None
         reached = ctypes.c_int(0)
         opts = np.array([float(getattr(options, n)) for n in self._option_names])
         st = self._lib.mcv_simulate(self._s, as_pointer(t), int(t.size), as_pointer(p), as_pointer(u), as_pointer(opts),
-                                    as_pointer(X), as_pointer(Y), ctypes.byref(reached))
+                                    as_pointer(X), None if Y is None else as_pointer(Y), ctypes.byref(reached))
         self.detail = self._lib.mcv_message(self._s).decode(errors="replace") if st else ""
         r = reached.value
         if r + 1 < t.size:

@@ -257,21 +257,28 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     if opts.method_info.needs_jacobian:
         model.ensure_jacobian()  # a second cached library, built on first use (not timed as integration)
     inst = instance_for(opts.method_info, model)
+    ev = model.instance()  # the outputs after the integration, from the stored states (generated, one call a segment)
+    ref = ev.reference(x0, p)  # the start reference of the derived outputs
     X = np.full((tt.size, model.n_state), np.nan)
     Y = np.full((tt.size, model.n_out), np.nan)
+    D = np.full((tt.size, model.n_derived), np.nan)
     xs0 = x0
     wall, st, reached = 0.0, 0, 0
     for idx, u in segs:
         t0 = time.perf_counter()
-        Xs, Ys, st, r = inst.simulate(tt[idx], xs0, p, u, opts)
+        Xs, _, st, r = inst.simulate(tt[idx], xs0, p, u, opts, outputs=False)
+        Ys, Ds, post_status, bad = ev.post(Xs[: r + 1], p, u, ref)
         wall += time.perf_counter() - t0
-        X[idx[: r + 1]], Y[idx[: r + 1]] = Xs[: r + 1], Ys[: r + 1]
+        if post_status:  # an output that is not finite ends the run at the state before it
+            st, r = post_status, max(bad - 1, 0)
+        X[idx[: r + 1]], Y[idx[: r + 1]], D[idx[: r + 1]] = Xs[: r + 1], Ys[: r + 1], Ds[: r + 1]
         reached = int(idx[r])
         if st:
             break
         xs0 = Xs[-1]
+    ev.close()
     keep = np.isin(tt, t)
-    X, Y = X[keep], Y[keep]
+    X, Y, D = X[keep], Y[keep], D[keep]
     reached = int(np.count_nonzero(keep[: reached + 1])) - 1
     stats = inst.stats()
     mon = monitor_columns(inst.monitors(), inst.monitor_names)
@@ -284,11 +291,6 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     xs = np.hstack([np.zeros((nt, 1)), per_cell("x")])
     ys = np.hstack([np.zeros((nt, 1)), per_cell("y")])
     Tk, Vp = Y[:, col["T"]], Y[:, col["V"]]
-    ev = model.instance()  # the derived outputs against the start reference (generated, one foreign call)
-    try:
-        D = ev.derived(X, p, ev.reference(X[0], p))
-    finally:
-        ev.close()
     derived = {nm: D[:, k] for k, nm in enumerate(model.derived_names)}
     accounts = {a["name"]: (derived[a["name"]], float(a["sign"])) for a in model.meta["accounts"]}
     core = ("theta", "omega", "x", "y", "T", "V")

@@ -1,8 +1,8 @@
 /* miura_model.h over a stand-in model (tests/test_model_interface.py): mz_inertia returns M's form M_IN (compiled
- * with -DMIURA_MASS_RANK=0: the matrix, column-major; 2: the semiseparable generators [diag, U, V]), mz_force the
- * vector F_IN, mz_dynamics both (for the dense form M's lower triangle, as the generated one), so the statuses, the
+ * with -DMIURA_MASS_RANK=0: the matrix, column-major; 2: the semiseparable generators [diag, U, V]), mz_dynamics
+ * M's form and the vector F_IN (for the dense form M's lower triangle, as the generated one), so the statuses, the
  * acceleration and dF/dx's blocks can be checked against known answers.
- * Prints two lines per case: the status of miura_mass, then (status 0) a = M^-1 f and the 2N x 2N blocks of dF/dx
+ * Prints two lines per case: the status of miura_mass, then (status 0) a = M^-1 f (miura_solve) and the 2N x 2N blocks of dF/dx
  * for A = I, B = 2 I; the status of miura_dynamics at x = (0, 1, 2, 3, 4, 5), then (status 0) F(x). */
 #include <stdio.h>
 
@@ -19,11 +19,6 @@ static double M_IN[SIZE], F_IN[MIURA_N];
 static int mz_inertia(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem) {
   (void)arg; (void)iw; (void)w; (void)mem;
   for (int i = 0; i < SIZE; ++i) res[0][i] = M_IN[i];
-  return 0;
-}
-static int mz_force(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem) {
-  (void)arg; (void)iw; (void)w; (void)mem;
-  for (int i = 0; i < MIURA_N; ++i) res[0][i] = F_IN[i];
   return 0;
 }
 static int mz_dynamics(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem) {
@@ -55,10 +50,12 @@ int main(void) {
     if (k < SIZE) break;
     for (int i = 0; i < MIURA_N; ++i) if (scanf("%lf", &F_IN[i]) != 1) return 2;
     for (int i = 0; i < SIZE; ++i) M_IN[i] = M[i];
-    double q[MIURA_N] = {0}, qd[MIURA_N] = {0}, a[MIURA_N];
+    double q[MIURA_N] = {0}, a[MIURA_N];
     int st = miura_mass(&m, q);
     printf("%d", st);
-    if (!st && !miura_accel(&m, q, qd, a)) {
+    if (!st) {
+      for (int i = 0; i < MIURA_N; ++i) a[i] = F_IN[i];
+      miura_solve(&m, a);
       double A[MIURA_N * MIURA_N] = {0}, B[MIURA_N * MIURA_N] = {0}, J[4 * MIURA_N * MIURA_N];
       for (int i = 0; i < MIURA_N; ++i) { A[i + i * MIURA_N] = 1.0; B[i + i * MIURA_N] = 2.0; }
       miura_jacobian_blocks(&m, A, B, J, 2 * MIURA_N);

@@ -190,9 +190,9 @@ def test_bad_options_give_clear_errors():
     with pytest.raises(TypeError, match="unknown cvode setting.*order"):
         with cvode.settings(order=2):
             pass
-    with pytest.raises(ValueError, match="`jacobian` = 'exact'.*analytic, dq"):
+    with pytest.raises(ValueError, match="`jacobian` = 'exact'.*auto, analytic, dq"):
         cvode.CvodeInstance(CompiledModel.load(model_library(6, ("transverse", "damping"))), jacobian="exact")
-    assert cvode.SETTINGS == {"jacobian": "dq", "max_order": 5, "stability_detection": True}
+    assert cvode.SETTINGS == {"jacobian": "auto", "max_order": 5, "stability_detection": True}
     with pytest.raises(ValueError, match="runs method 'cvode' only"):
         m = CompiledModel.load(model_library(6, ("transverse", "damping")))
         cvode.CvodeInstance(m, jacobian="dq").simulate(np.array([0.0, 1e-3]), np.zeros(m.n_state),
@@ -205,3 +205,26 @@ def test_the_fmu_refuses_an_in_process_method(tmp_path):
     sc = replace(load_scene("paper-nominal"), solver=SolverOptions("cvode"), fmu_method=None)
     with pytest.raises(FmuBuildError, match="'cvode'.*in process only.*rk4, dopri5, rodas4"):
         build_fmu(sc, output=tmp_path / "x.fmu")
+
+
+def test_auto_jacobian_is_the_one_of_fewer_operations():
+    """``jacobian="auto"`` (the default) takes the generated Jacobian where it costs fewer operations than n_state
+    right-hand sides, from the model's own counts: at N = 6 (expanded Jacobian) the generated one, and a model whose
+    Jacobian counts more than that gets the difference quotients."""
+    m = CompiledModel.load(model_library(6, ("transverse", "damping")))
+    n = m.meta["instructions"]
+    assert n["dynamics"] + n["inertia"] + n["jacobian"] < 0.3 * m.n_state * n["dynamics"]
+    assert cvode.cheaper_jacobian(m) == "analytic"
+    inst = cvode.CvodeInstance(m)
+    try:
+        assert inst.jacobian == "analytic"
+    finally:
+        inst.close()
+
+    class Costly:  # the counts of a looped Jacobian (N > 8): more than n_state right-hand sides
+        n_state = 49
+        meta = {"instructions": {"dynamics": 7876, "inertia": 700, "jacobian": 885098 - 7876 - 700}}
+
+    assert cvode.cheaper_jacobian(Costly()) == "dq"
+    r = simulate(load_scene("paper-nominal").with_overrides({"t_end": 0.5}))
+    assert r.method == "cvode" and r.stats["rhs_evaluations_jacobian_dq"] == 0 < r.stats["jacobian_evaluations"]

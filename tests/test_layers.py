@@ -137,7 +137,7 @@ def test_every_package_says_what_it_is_for_and_what_it_may_import():
 ONE_PLACE = (
     ("the Cholesky factor of M", r"\bint chol\(", "miura_chol.h"),
     ("the generated functions' work arrays allocated", r"\bmiura_work_alloc\(&", "miura_model.h"),
-    ("M(q) and f evaluated", r"MIURA_CALL\([^;]*\bmz_(mass|force)\)|\bmz_(mass|force)\(\w+->", "miura_model.h"),
+    ("M(q) and f evaluated", r"MIURA_CALL\([^;]*\bmz_(mass|force|inertia|dynamics)\)|\bmz_(mass|force|inertia|dynamics)\(\w+->", "miura_model.h"),
     ("dF/dx's blocks assembled", r"J\[\(n \+ r\) \+ \(n \+ c\)", "miura_model.h"),
     ("the Dormand-Prince tableau", r"35\.0 / 384", "miura_dopri5.h"),
     ("a CVODE forward problem made", r"\bCVodeCreate\((?!int )", "miura_cvode_glue.h"),

@@ -231,7 +231,8 @@ def test_dask_cluster_gives_the_same_rows_as_local(tmp_path, local_csv, capsys):
 def test_every_build_happens_before_the_progress_bar(tmp_path):
     """A cold sweep of a rodas4 scene builds the model and its Jacobian once, in the parent, before the
     bar: every build message is a line of its own (the workers used to build the Jacobian each, and
-    their messages ran into the bar's line)."""
+    their messages ran into the bar's line). At N = 1 (2 DOF) the Jacobian is linked into the model library
+    (`casadi_model.codegen.links_jacobian`): one build, no second library."""
     import os
     import subprocess
     import sys
@@ -244,6 +245,7 @@ def test_every_build_happens_before_the_progress_bar(tmp_path):
     lines = proc.stderr.replace("\r", "\n").splitlines()
     builds = [ln for ln in lines if "miura:" in ln]
     assert builds and all(ln.startswith("miura: ") for ln in builds), builds
-    assert sum("compiled the Jacobian" in ln for ln in builds) == 1, builds
+    assert sum("compiled model" in ln for ln in builds) == 1, builds
+    assert sum("compiled the Jacobian" in ln for ln in builds) == 0, builds
     first_bar = next(i for i, ln in enumerate(lines) if ln.startswith("sweep:"))
     assert all(lines.index(ln) < first_bar for ln in builds), lines

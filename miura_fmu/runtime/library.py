@@ -147,6 +147,7 @@ class CompiledModel:
                            ("miura_rhs", [vp, _dp, _dp, _dp, _dp]), ("miura_jac", [vp, _dp, _dp, _dp, _dp]),
                            ("miura_outputs", [vp, _dp, _dp, _dp, _dp]), ("miura_start", [vp, _dp, _dp, _dp]),
                            ("miura_reference", [vp, _dp, _dp, _dp]), ("miura_derived", [vp, i, _dp, _dp, _dp, _dp]),
+                           ("miura_post", [vp, i, _dp, _dp, _dp, _dp, _dp, _dp, ctypes.POINTER(i)]),
                            ("miura_carry_get", [vp, _dp]), ("miura_carry_set", [vp, _dp])):
             getattr(L, name).argtypes = args
         dims = (ctypes.c_int * 13)()
@@ -327,6 +328,20 @@ class Instance(Closing):
                             as_pointer(self._vec(r, m.n_ref, "r")), as_pointer(D))
         return D
 
+    def post(self, X, p, u, r) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """The outputs Y and the derived outputs D at the stored states X (one per row) against the start reference
+        r, from one generated function: (Y, D, status, the first row whose values are not finite or -1)."""
+        m = self.model
+        X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
+        if X.shape[1] != m.n_state:
+            raise ValueError(f"`X` must have {m.n_state} columns (the state), got {X.shape[1]}")
+        Y, D = np.empty((X.shape[0], m.n_out)), np.empty((X.shape[0], m.n_derived))
+        bad = ctypes.c_int(-1)
+        u = self._vec(u, m.n_input, "u") if m.n_input else np.zeros(1)
+        st = m.lib.miura_post(self._ws, X.shape[0], as_pointer(X), as_pointer(self._vec(p, m.n_param, "p")), as_pointer(u),
+                              as_pointer(self._vec(r, m.n_ref, "r")), as_pointer(Y), as_pointer(D), ctypes.byref(bad))
+        return Y, D, int(st), bad.value
+
     # -- integration ------------------------------------------------------------------------
     def integrate(self, t0: float, t1: float, x: np.ndarray, p: np.ndarray, u: np.ndarray, opts: np.ndarray,
                   method: int) -> int:
@@ -344,8 +359,9 @@ class Instance(Closing):
         return self.model.lib.miura_advance(self._ws, method, t, t_target, t_stop, as_pointer(x), as_pointer(p), as_pointer(u),
                                             as_pointer(opts), int(restart))
 
-    def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions):
-        """States and outputs at the grid t; returns (X, Y, status, reached index)."""
+    def simulate(self, t: np.ndarray, x0, p, u, options: SolverOptions, outputs: bool = True):
+        """States and outputs at the grid t; returns (X, Y, status, reached index). ``outputs`` False: the states
+        only (Y None; `post` computes the outputs from them)."""
         m = self.model
         if options.method_info.needs_jacobian:
             m.ensure_jacobian()
@@ -354,10 +370,11 @@ class Instance(Closing):
         u = self._vec(u, m.n_input, "u") if m.n_input else np.zeros(1)
         X = np.zeros((t.size, m.n_state))
         X[0] = self._vec(x0, m.n_state, "x0")
-        Y = np.full((t.size, m.n_out), np.nan)
+        Y = np.full((t.size, m.n_out), np.nan) if outputs else None
         reached = ctypes.c_int(0)
         st = m.lib.miura_simulate(self._ws, m.methods[options.method], as_pointer(t), int(t.size), as_pointer(p), as_pointer(u),
-                                  as_pointer(options.vector()), as_pointer(X), as_pointer(Y), ctypes.byref(reached))
+                                  as_pointer(options.vector()), as_pointer(X), None if Y is None else as_pointer(Y),
+                                  ctypes.byref(reached))
         r = reached.value
         if r + 1 < t.size:
             X[r + 1:] = np.nan

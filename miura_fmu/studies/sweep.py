@@ -176,11 +176,25 @@ def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
     for N, eff, phc in sorted(needed):
         try:
             libs[(N, eff, phc)] = str(model_library(N, eff, phc))
-            if scene.solver.method_info.needs_jacobian:  # its second library too, before any progress bar
-                CompiledModel.load(libs[(N, eff, phc)]).ensure_jacobian()
+            model = CompiledModel.load(libs[(N, eff, phc)])
+            if _may_need_jacobian(scene, model):  # its second library too, before any progress bar
+                model.ensure_jacobian()
         except Exception as e:
             errors[(N, eff, phc)] = f"building the model for N = {N}, effects = {list(eff)} failed: {type(e).__name__}: {e}"
     return libs, errors
+
+
+def _may_need_jacobian(scene: Scene, model: CompiledModel) -> bool:
+    """Whether a point of this scene may run the generated Jacobian: its method needs it (rodas4), is ``auto``
+    (which may choose rodas4), or is cvode over a model whose generated Jacobian is the cheaper one."""
+    info = scene.solver.method_info
+    if info.needs_jacobian or info.runs_in == "auto":
+        return True
+    if info.runs_in == "sundials":
+        from ..cvode import SETTINGS, cheaper_jacobian
+
+        return SETTINGS["jacobian"] == "analytic" or (SETTINGS["jacobian"] == "auto" and cheaper_jacobian(model) == "analytic")
+    return False
 
 
 def _progress(total: int, enabled: bool, desc: str):

@@ -283,7 +283,7 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
         memcpy(xk, N_VGetArrayPointer(yk), sizeof(double) * nx);
       }
       sample_max(s, t[k], xk);
-      if ((st = s->outputs(s->ws, xk, s->p, s->u, Y + (long)k * s->ny))) goto done;
+      if (Y && (st = s->outputs(s->ws, xk, s->p, s->u, Y + (long)k * s->ny))) goto done;
       *reached = k++;
       if (!dense) base = steps;
       if (!dense && k < nt && (f2 = CVodeSetStopTime(mem, t[k]))) { st = mcv_status(f2, s->model_status); goto done; }
@@ -311,7 +311,8 @@ done:
 
 /*
  * Integrate over the output grid t[0..nt-1] (increasing) from x0 = X[0..nx-1] with the inputs u held
- * constant: states into X[k*nx], outputs into Y[k*ny]; *reached is the last grid index stored.
+ * constant: states into X[k*nx], outputs into Y[k*ny] (Y NULL: the states only, their outputs computed after the
+ * integration, miura_post); *reached is the last grid index stored.
  * opts: SolverOptions.vector() (rtol, atol, h_max, -, max_steps, h_init, dense: 1 the outputs are
  * interpolated (CVodeGetDky) and max_steps counts for this call, 0 every output time is a step end and
  * max_steps counts per output interval, as in miura_simulate). Statistics and monitors
@@ -329,7 +330,7 @@ API int mcv_simulate(mcv_t *s, const double *t, int nt, const double *p, const d
     if (!(t[k] > t[k - 1])) return s->stats[S_STATUS] = ST_BADARG;
   for (int i = 0; i < s->nx; ++i)
     if (!isfinite(X[i])) return s->stats[S_STATUS] = ST_NONFINITE;
-  int st = s->outputs(s->ws, X, p, u, Y);
+  int st = Y ? s->outputs(s->ws, X, p, u, Y) : ST_OK;
   if (st || nt == 1) return s->stats[S_STATUS] = st;
   mcv_bdf_t b;
   N_Vector yk = N_VNew_Serial(s->nx, s->ctx);

@@ -13,8 +13,8 @@
  *
  * Defined before this file is included: MIURA_N (DOF), MIURA_MASS_RANK (M's form: 0 its lower triangle, r > 0 its
  * semiseparable generators [diag(M), U, V], miura_chol.h), casadi_int and casadi_real, and the generated
- * mz_inertia(q, p) -> M's form, mz_force(q, q', p, u) -> f and mz_dynamics(q, q', p, u) -> (M's form, f, P): what
- * one right-hand side needs in one call (the trigonometry of the fold angles computed once; P the energy
+ * mz_inertia(q, p) -> M's form and mz_dynamics(q, q', p, u) -> (M's form, f, P): what one right-hand side needs in
+ * one call (the trigonometry of the fold angles computed once; P the energy
  * quadratures' rates, where the model has them).
  */
 #ifndef MIURA_MODEL_H
@@ -97,14 +97,6 @@ static inline int miura_mass(miura_model_t *m, const double *q) {
   m->arg[0] = q; m->arg[1] = m->p; m->res[0] = m->M;
   if (MIURA_CALL(m, mz_inertia)) return ST_NONFINITE;
   return miura_factor(m);
-}
-
-/* a = M^-1 f(q, q'), M factored at q (miura_mass) */
-static inline int miura_accel(miura_model_t *m, const double *q, const double *qd, double *a) {
-  m->arg[0] = q; m->arg[1] = qd; m->arg[2] = m->p; m->arg[3] = m->u; m->res[0] = a;
-  if (MIURA_CALL(m, mz_force)) return ST_NONFINITE;
-  miura_solve(m, a);
-  return ST_OK;
 }
 
 /* F(x) = (q', a) into xd[0 .. 2N) and, where P is not NULL, the quadratures' rates into P, from one call of

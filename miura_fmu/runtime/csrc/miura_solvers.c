@@ -11,12 +11,13 @@
  *             [ M^-1 A       M^-1 B       0 ]   A = d(f - M a)/dq (a fixed), B = df/dq'
  *             [ dP/dq        dP/dq'       0 ]
  *
- * This file is included by the generated glue, which defines MIURA_N (DOF), MIURA_NQ, MIURA_NP,
+ * This file is included by the generated glue, which defines MIURA_N (DOF), MIURA_MASS_RANK, MIURA_NQ, MIURA_NP,
  * MIURA_NU, MIURA_NY, MIURA_NK, MIURA_NV, MIURA_NS, MIURA_NR, MIURA_ND and the generated functions
- * mz_mass, mz_force, mz_power, mz_jacobian, mz_outputs, mz_kinematics (the leading MIURA_NK outputs:
- * theta, omega, x[i], y[i]), mz_vertices, mz_start (the start state from the MIURA_NS start values),
- * mz_reference (the MIURA_NR values of the start reference) and mz_derived (the MIURA_ND derived
- * outputs: energy accounts and balance, displacements, tip) (CasADi calling convention).
+ * mz_dynamics (M's form, f and P in one call), mz_inertia (M's form), mz_jacobian, mz_outputs, mz_kinematics (the
+ * leading MIURA_NK outputs: theta, omega, x[i], y[i]), mz_vertices, mz_start (the start state from the MIURA_NS
+ * start values), mz_reference (the MIURA_NR values of the start reference), mz_derived (the MIURA_ND derived
+ * outputs: energy accounts and balance, displacements, tip) and mz_post (outputs and derived outputs together)
+ * (CasADi calling convention).
  *
  * Dense output (miura_simulate with opts[O_DENSE] = 1, adaptive methods): the integration runs
  * continuously over the whole grid and the states at the output times are interpolated inside the
@@ -131,9 +132,9 @@ API void miura_reset(ws_t *ws) {
 API ws_t *miura_new(void) {
   ws_t *ws = (ws_t *)calloc(1, sizeof(ws_t));
   if (!ws) return NULL;
-  static const miura_work_fn needs[] = {mz_dynamics_work, mz_inertia_work, mz_mass_work, mz_force_work, mz_power_work, mz_jacobian_work, mz_outputs_work,
+  static const miura_work_fn needs[] = {mz_dynamics_work, mz_inertia_work, mz_jacobian_work, mz_outputs_work,
                                         mz_kinematics_work, mz_vertices_work, mz_start_work, mz_reference_work,
-                                        mz_derived_work, mz_sensitivity_work, mz_jtimes_work, mz_vjp_work};
+                                        mz_derived_work, mz_post_work, mz_sensitivity_work, mz_jtimes_work, mz_vjp_work};
   if (miura_model_init(&ws->m, needs, sizeof(needs) / sizeof(needs[0]))) { free(ws); return NULL; }
   miura_reset(ws);
   return ws;
@@ -518,8 +519,10 @@ static int dense_store(ws_t *ws, int method, dense_out_t *d, double t, const dou
       if (!prepared) { dense_prepare(ws, method, x, hs, ws->carry + OFF_CONT); prepared = 1; }
       dense_eval(ws->carry + OFF_CONT, method, (d->tg[d->k] - t) / hs, xk);
     }
-    int st = miura_outputs(ws, xk, ws->m.p, ws->m.u, d->Y + (long)d->k * MIURA_NY);
-    if (st) return st;
+    if (d->Y) {
+      int st = miura_outputs(ws, xk, ws->m.p, ws->m.u, d->Y + (long)d->k * MIURA_NY);
+      if (st) return st;
+    }
     d->k += 1;
   }
   return ST_OK;
@@ -804,6 +807,21 @@ API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *
   return miura_all_finite(y, MIURA_NY) ? ST_OK : ST_NONFINITE;
 }
 
+/* the outputs Y (MIURA_NY each) and the derived outputs D (MIURA_ND each) at n stored states X (NX each) against
+   the start reference r, from one generated function (mz_post: the kinematics and energies they share computed
+   once); the status of the first row whose values are not finite, its index in *bad (-1: none) */
+API int miura_post(ws_t *ws, int n, const double *X, const double *p, const double *u, const double *r, double *Y,
+                   double *D, int *bad) {
+  *bad = -1;
+  for (int k = 0; k < n; ++k) {
+    double *y = Y + (long)k * MIURA_NY, *d = D + (long)k * MIURA_ND;
+    ws->m.arg[0] = X + (long)k * NX; ws->m.arg[1] = p; ws->m.arg[2] = u; ws->m.arg[3] = r;
+    ws->m.res[0] = y; ws->m.res[1] = d;
+    if (MIURA_CALL(&ws->m, mz_post) || !miura_all_finite(y, MIURA_NY)) { *bad = k; return ST_NONFINITE; }
+  }
+  return ST_OK;
+}
+
 /* the leading MIURA_NK entries of miura_outputs (theta, omega, x[i], y[i]) without the energies */
 API int miura_kinematics(ws_t *ws, const double *x, const double *p, double *y) {
   ws->m.arg[0] = x; ws->m.arg[1] = x + MIURA_N; ws->m.arg[2] = p; ws->m.res[0] = y;
@@ -931,8 +949,9 @@ API int miura_derived(ws_t *ws, int n, const double *X, const double *p, const d
 }
 
 /*
- * Integrate over an output grid t[0..nt-1] from x0 = X[0..NX-1], storing the state X[k*NX] and the
- * outputs Y[k*NY] at every grid time. Returns the status; *reached is the last grid index stored.
+ * Integrate over an output grid t[0..nt-1] from x0 = X[0..NX-1], storing the state X[k*NX] and (Y not NULL)
+ * the outputs Y[k*NY] at every grid time; with Y NULL the states only, their outputs computed after the
+ * integration (miura_post). Returns the status; *reached is the last grid index stored.
  * opts[O_DENSE] = 0: one miura_integrate call per output interval (every output time is a step end;
  * max_steps counts per interval). opts[O_DENSE] = 1 (dopri5, rodas4): one continuous integration
  * over the whole grid with the outputs interpolated (max_steps counts for the whole run); RK4 is
@@ -942,7 +961,7 @@ API int miura_simulate(ws_t *ws, int method, const double *tgrid, int nt, const 
                        const double *opts, double *X, double *Y, int *reached) {
   *reached = 0;
   if (!(opts[O_DENSE] == 0.0 || opts[O_DENSE] == 1.0)) return ws->carry[C_LASTSTATUS] = ST_BADARG;
-  int st = miura_outputs(ws, X, p, u, Y);
+  int st = Y ? miura_outputs(ws, X, p, u, Y) : ST_OK;
   if (st) return st;
   if (opts[O_DENSE] == 1.0 && (method == M_DOPRI5 || method == M_RODAS4) && nt > 1) {
     for (int k = 1; k < nt; ++k)
@@ -959,8 +978,7 @@ API int miura_simulate(ws_t *ws, int method, const double *tgrid, int nt, const 
     memcpy(X + (long)k * NX, X + (long)(k - 1) * NX, sizeof(double) * NX);
     st = miura_integrate(ws, method, tgrid[k - 1], tgrid[k], X + (long)k * NX, p, u, opts);
     if (st) return st;
-    st = miura_outputs(ws, X + (long)k * NX, p, u, Y + (long)k * MIURA_NY);
-    if (st) return st;
+    if (Y && (st = miura_outputs(ws, X + (long)k * NX, p, u, Y + (long)k * MIURA_NY))) return st;
     *reached = k;
   }
   return ST_OK;

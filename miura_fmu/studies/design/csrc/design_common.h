@@ -26,7 +26,7 @@
 typedef long long int casadi_int;
 typedef double casadi_real;
 
-#define GENERATED(X) X(mz_dynamics) X(mz_inertia) X(mz_mass) X(mz_force) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac) \
+#define GENERATED(X) X(mz_dynamics) X(mz_inertia) X(mz_design_g) X(mz_design_vjp1) X(mz_design_vjp2) X(mz_design_jac) \
   X(mz_design_bwd)
 #define DECLARE(f) int f(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int); \
   int f##_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
