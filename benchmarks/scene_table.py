@@ -6,7 +6,7 @@ an optional effect out saves.
 For every scene of `miura_fmu.scenes.list_scenes()` (effects as shipped) it measures:
 
 - the generated code: CasADi instructions in total and per generated function (meta.json of the
-  compiled model; the Jacobian counted as its 2n forward-AD columns) and the lines of model.c;
+  compiled model; the Jacobian counted as its 2n forward-AD columns) and the lines of the generated C it compiles;
 - the number of states (q, q', energy accounts) and of DOF;
 - the integration time of the scene: the minimum over `--repeats` runs of `simulate()` of its
   `wall_time` (the compiled integrator only), with the steps and RHS evaluations of that run.
@@ -106,7 +106,7 @@ def markdown(rows: list[dict], repeats: int, measured: bool = True) -> str:
            "CPU time of the whole call (with its Python set-up and reduction), less disturbed by other load than the "
            "wall time; steps, RHS evaluations and code sizes are deterministic.", "",
            "| scene | effects | DOF | states | instructions (total) | mass / force / power / jacobian / outputs / vertices "
-           "| model.c lines | method | integration | CPU of simulate() | steps | RHS evals | us / RHS |",
+           "| generated C lines | method | integration | CPU of simulate() | steps | RHS evals | us / RHS |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in shipped:
         per = " / ".join(str(r[f"instructions_{f}"]) for f in FUNCTIONS)
@@ -116,7 +116,7 @@ def markdown(rows: list[dict], repeats: int, measured: bool = True) -> str:
                    f"| {r['rhs_evaluations']} | {r['us_per_rhs']:.2f} |")
     out += ["", "Time saved by leaving an optional effect out (ratios with / without: > 1 means leaving it out is "
             "cheaper; the time ratio includes the change of the motion, the ratio per RHS evaluation only the model code):",
-            "", "| scene | without | effects left | instructions | code ratio | model.c lines | integration "
+            "", "| scene | without | effects left | instructions | code ratio | generated C lines | integration "
             "| time ratio | CPU ratio | steps | RHS evals | us / RHS | per-RHS ratio | tip x final |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:

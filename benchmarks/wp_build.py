@@ -2,7 +2,7 @@
 
 Not run by itself: `benchmarks/work_precision.py` (the main run and `--fmu-only`) imports it.
 `build_times` rebuilds the paper model (``force``) in a temporary model cache and records the stages
-of its meta.json (symbolic model, code generation, compilation, model.c lines); `cached_build_rows`
+of its meta.json (symbolic model, code generation, compilation, lines of generated C); `cached_build_rows`
 reads the same stages of the cached models of the scaling study. The FMU's build, instantiation and
 round-trip rows come from `wp_runners.fmu_rows`.
 

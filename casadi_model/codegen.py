@@ -7,7 +7,7 @@ solver loop compile into one translation unit. The result lives in a cache folde
 of everything it depends on (N, effects, casadi version, the sources of this package, the compiler
 and its flags): an unchanged model is never generated twice, and nothing generated is committed.
 
-Cache folder: $MIURA_CACHE_DIR, else ~/.cache/miura-fmu. Each entry holds ``model.c``, ``glue.c``,
+Cache folder: $MIURA_CACHE_DIR, else ~/.cache/miura-fmu. Each entry holds the units ``unit_*.c``, ``glue.c``,
 ``libmiura.so`` and ``meta.json`` (names, sizes, timings) that `miura_fmu.runtime.library` reads; ``units/``
 holds the objects of generated units by content (`casadi_model.compile`), shared by every entry that compiles them.
 """
@@ -29,7 +29,7 @@ from miura_fmu import runtime
 from miura_fmu.runtime.library import set_jacobian_builder
 
 from .compile import cache_root, cached_build, run_compiles
-from .stubs import absent_stub, jacobian_stub
+from .stubs import absent_stub, header, jacobian_stub
 from .effects import accounts, declarations, normalize_effects
 from .lagrangian import EXPANDED_JACOBIAN_MAX_DOF, SymbolicModel, build_model
 from .layout import output_layout
@@ -139,7 +139,7 @@ def progress(msg: str) -> None:
 
 
 def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_products: bool | None = None) -> dict:
-    """Write model.c (CasADi), one unit per function and glue.c into ``folder``; return sizes.
+    """Write one unit per generated function (CasADi), their header and glue.c into ``folder``; return sizes.
 
     ``jacobian`` False leaves the stiff solver's Jacobian out of the library: glue.c then defines
     `mz_jacobian` as a call through a pointer that `miura_set_jacobian` binds to the separate
@@ -148,11 +148,9 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
     then defines as stubs.
     """
     fmu_products = jacobian if fmu_products is None else fmu_products
-    cg = ca.CodeGenerator("model.c", CODEGEN_OPTIONS)
     sizes = {}
     for key in GENERATED:
         f = model.functions[key]
-        cg.add(f)
         if f.is_a("SXFunction"):
             sizes[key] = int(f.n_instructions())
     if not model.functions["jacobian"].is_a("SXFunction"):
@@ -161,17 +159,14 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
         sizes["jacobian"] = int(col.n_instructions()) * 2 * model.n_dof
     sizes["jacobian_code"] = sizes["jacobian"] if model.functions["jacobian"].is_a("SXFunction") else int(
         model.functions["jac_column"].n_instructions())
-    cg.generate(str(folder) + os.sep)  # model.c: the whole model in one file (its size is reported)
-    # one translation unit per function, compiled in parallel, and a header that declares them all
-    hg = ca.CodeGenerator("model_all.c", {**CODEGEN_OPTIONS, "with_header": True})
+    # one translation unit per function compiled into this library, compiled in parallel, and a header that
+    # declares every generated function (the ones left out are stubs in glue.c, or not called)
+    units = []
     for key in GENERATED:
-        f = model.functions[key]
-        hg.add(f)
         if (key == "jacobian" and not jacobian) or (key in FMU_ONLY and not fmu_products) or key in NOT_COMPILED:
             continue
-        write_unit(f, f"unit_{key}.c", folder)
-    hg.generate(str(folder) + os.sep)
-    (folder / "model_all.c").unlink()
+        units.append(write_unit(model.functions[key], f"unit_{key}.c", folder))
+    (folder / "model_all.h").write_text(header([model.functions[key] for key in GENERATED]))
     n_out = model.functions["outputs"].size1_out(0)
     n_vert = model.functions["vertices"].size1_out(0)
     glue = "\n".join([
@@ -197,9 +192,9 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
     (folder / "glue.c").write_text(glue)
     for name in SOLVER_FILES:
         shutil.copyfile(runtime.CSRC / name, folder / name)
-    code = (folder / "model.c").read_text()
+    code = [u.read_bytes() for u in units]  # the generated code this library compiles
     return {"instructions": sizes, "instructions_total": sum(sizes.values()),
-            "model_c_bytes": len(code.encode()), "model_c_lines": code.count("\n"),
+            "model_c_bytes": sum(len(c) for c in code), "model_c_lines": sum(c.count(b"\n") for c in code),
             "n_outputs": n_out, "n_vertices": n_vert}
 
 

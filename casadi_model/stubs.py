@@ -1,5 +1,6 @@
-"""C of the generated functions a model library leaves out (`codegen.generate_c`): the FMU's products as stubs, and
-the stiff solver's Jacobian as a call through a pointer to its separate library."""
+"""C beside the generated units of a model library (`codegen.generate_c`): the header that declares the generated
+functions, and those the library leaves out: the FMU's products as stubs, the stiff solver's Jacobian as a call
+through a pointer to its separate library."""
 from __future__ import annotations
 
 import casadi as ca
@@ -41,3 +42,15 @@ def jacobian_stub(jac: ca.Function) -> list[str]:
         "  return 0;",
         "}",
     ]
+
+
+def header(functions) -> str:
+    """The header of the generated functions: each one's entry point and work sizes (CasADi's calling convention,
+    what the integrators call), so no second code generation of the whole model is needed to declare them."""
+    lines = ["/* generated: the model's functions (casadi_model.codegen) */", "#ifndef casadi_real",
+             "#define casadi_real double", "#endif", "#ifndef casadi_int", "#define casadi_int long long int", "#endif"]
+    for f in functions:
+        name = f.name()
+        lines += [f"int {name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);",
+                  f"int {name}_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);"]
+    return "\n".join(lines) + "\n"

@@ -34,7 +34,10 @@ def test_disabled_effect_generates_the_same_code(tmp_path):
     a.mkdir(), b.mkdir()
     generate_c(build_model(6, sc.effects), a)
     generate_c(build_model(6, ("damping", "transverse")), b)
-    assert (a / "model.c").read_bytes() == (b / "model.c").read_bytes()
+    units = sorted(u.name for u in a.glob("unit_*.c"))
+    assert units and units == sorted(u.name for u in b.glob("unit_*.c"))
+    for name in [*units, "model_all.h", "glue.c"]:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
     # and the model has none of the effect's parameters, inputs or outputs
     m = build_model(6, sc.effects)
     assert not any(n.startswith("contact") for n in m.param_names + m.output_names)
