@@ -318,8 +318,12 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
 def _auto_method(model: CompiledModel, x0: np.ndarray, p: np.ndarray, u: np.ndarray) -> str:
     """What ``auto`` runs for this model at its start state (`miura_fmu.stiffness.auto_method`)."""
     inst = model.instance()
+    # the generated Jacobian where the library links it (`casadi_model.codegen.links_jacobian`: a property of the
+    # model, so the choice does not depend on what the cache holds)
+    linked = model.meta.get("jacobian") == "linked"
     try:
-        return auto_method(lambda x: inst.rhs(x, p, u), x0, model.n_dof)
+        return auto_method(lambda x: inst.rhs(x, p, u), x0, model.n_dof,
+                           (lambda x: inst.jacobian(x, p, u)) if linked else None)
     finally:
         inst.close()
 

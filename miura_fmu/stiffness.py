@@ -7,8 +7,9 @@ An eigenvalue z of dF/dx outside the order-5 wedge is an oscillatory mode with d
 cos(51.84 deg) = 0.618; where it is also stiff, |z| above `STIFF_RATE`, CVODE's order-5 steps are unstable on it,
 and it keeps lowering its order and its steps: at lambda = 2e8 (a kHz transverse mode with damping ratio 0.075)
 463,405 steps for 6 s at rtol 1e-8, against RODAS4's 12,344 (L-stable: no wedge) at a 5.6x smaller tip error
-(benchmarks/stiff_default.py; docs/solvers.md). So ``auto`` looks at dF/dx at the start state (difference
-quotients of the compiled right-hand side: 2 n evaluations, no Jacobian library needed) and runs
+(benchmarks/stiff_default.py; docs/solvers.md). So ``auto`` looks at dF/dx at the start state (the generated
+Jacobian where the model library links it, else difference quotients of the compiled right-hand side: 2 n
+evaluations, no Jacobian library needed) and runs
 
     rodas4  if some eigenvalue z has |z| > STIFF_RATE and |arg(-z)| > ALPHA_BDF5,
     cvode   otherwise.
@@ -49,10 +50,13 @@ def stiff_modes(J: np.ndarray) -> np.ndarray:
     return z[(np.abs(z) > STIFF_RATE) & (angle > ALPHA_BDF5) & (z.real <= 0)]
 
 
-def auto_method(rhs, x0: np.ndarray, n_dof: int) -> str:
+def auto_method(rhs, x0: np.ndarray, n_dof: int, jacobian=None) -> str:
     """"rodas4" or "cvode" for the model whose right-hand side is `rhs` (x -> F(x)), from dF/dx at x0 over the
-    mechanical states (q, q'): see the module's docstring."""
-    J = jacobian_dq(rhs, np.asarray(x0, dtype=float), 2 * n_dof)
+    mechanical states (q, q'): see the module's docstring. ``jacobian`` (x -> dF/dx), where given, is the
+    generated one (one compiled call instead of 2 n right-hand sides)."""
+    x0 = np.asarray(x0, dtype=float)
+    n = 2 * n_dof
+    J = jacobian_dq(rhs, x0, n) if jacobian is None else np.asarray(jacobian(x0))[:n, :n]
     return "rodas4" if stiff_modes(J).size else "cvode"
 
 

@@ -68,3 +68,23 @@ def test_auto_is_in_process_only():
     with pytest.raises(ValueError, match="the FMU runs"):
         replace(load_scene("paper-nominal"), fmu_method="auto")
     assert SolverOptions("auto").method_info.runs_in == "auto"
+
+
+@pytest.mark.parametrize("lam", [2e4, 2e8])
+def test_the_generated_jacobian_gives_the_difference_quotients_choice(lam):
+    """Where the model library links the generated Jacobian, ``auto`` reads dF/dx from it: the same matrix as the
+    difference quotients to their error, and the same method, at both ends of the paper's lambda."""
+    sc = load_scene("paper-nominal").with_overrides({"lambda": lam})
+    model = CompiledModel.load(model_library(sc.params.N, sc.effects))
+    assert model.meta["jacobian"] == "linked"
+    inst = model.instance()
+    try:
+        p, x0, u = np.array(sc.params.values_for(model.param_names)), initial_state(sc, model), ()
+        n = 2 * model.n_dof
+        J_dq = jacobian_dq(lambda x: inst.rhs(x, p, u), x0, n)
+        J = inst.jacobian(x0, p, u)[:n, :n]
+        assert np.max(np.abs(J - J_dq)) <= 1e-5 * np.max(np.abs(J))
+        rhs = lambda x: inst.rhs(x, p, u)  # noqa: E731
+        assert auto_method(rhs, x0, model.n_dof, lambda x: inst.jacobian(x, p, u)) == auto_method(rhs, x0, model.n_dof)
+    finally:
+        inst.close()
