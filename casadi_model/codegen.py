@@ -29,6 +29,7 @@ from miura_fmu import runtime
 from miura_fmu.runtime.library import set_jacobian_builder
 
 from .compile import cache_root, cached_build, run_compiles
+from .lanes import LANES_FLAGS, LANES_LINK, NotVectorizable, lanes_available, lanes_c
 from .stubs import absent_stub, header, jacobian_stub
 from .effects import accounts, declarations, normalize_effects
 from .lagrangian import EXPANDED_JACOBIAN_MAX_DOF, SymbolicModel, build_model
@@ -56,6 +57,9 @@ UNIT_WARNINGS = [*runtime.C_WARNINGS, "-Wno-unused-parameter", "-Wno-int-convers
 #: warnings of the hand-written C (glue.c, which includes the integrators, and the design's runs)
 HAND_WARNINGS = list(runtime.C_WARNINGS)
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
+#: the units of the outputs (and the start reference they are taken against) four states at a time
+#: (`casadi_model.lanes`), where the machine has them
+LANES_UNITS = {"post": "unit_post4.c", "reference": "unit_reference4.c"}
 
 #: CasADi's code generator settings for every generated file
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
@@ -167,6 +171,16 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
             continue
         units.append(write_unit(model.functions[key], f"unit_{key}.c", folder))
     (folder / "model_all.h").write_text(header([model.functions[key] for key in GENERATED]))
+    lanes = not fmu_products and lanes_available()
+    if lanes:  # the outputs after the integration four states at a time (in process only: the FMUs stay portable)
+        try:
+            code = {unit: lanes_c(model.functions[key], f"mz_{key}4") for key, unit in LANES_UNITS.items()}
+        except NotVectorizable:
+            lanes = False
+        else:
+            for unit, text in code.items():
+                (folder / unit).write_text(text)
+                units.append(folder / unit)
     n_out = model.functions["outputs"].size1_out(0)
     n_vert = model.functions["vertices"].size1_out(0)
     glue = "\n".join([
@@ -184,6 +198,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
         f"#define MIURA_NS {model.functions['start'].size1_in(0)}",
         f"#define MIURA_NR {model.functions['reference'].size1_out(0)}",
         f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
+        *(["#define MIURA_POST4 1"] if lanes else []),
         *([] if jacobian else jacobian_stub(model.functions["jacobian"])),
         *([] if fmu_products else [line for key in FMU_ONLY for line in absent_stub(f"mz_{key}")]),
         f'#include "{SOLVER_SOURCE.name}"',
@@ -240,7 +255,9 @@ def compile_library(folder: Path) -> dict:
     the seconds each unit took."""
     units = sorted(folder.glob("unit_*.c"), key=lambda u: -u.stat().st_size) + [folder / "glue.c"]
     flags = [f for f in CFLAGS if f != "-shared"]
-    return compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION)
+    lanes = all((folder / u).exists() for u in LANES_UNITS.values())
+    return compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION,
+                         extra={u: LANES_FLAGS for u in LANES_UNITS.values()}, link=LANES_LINK if lanes else ())
 
 
 def rough_seconds(N: int, effects, jacobian: bool = True) -> float:
@@ -318,15 +335,16 @@ def write_unit(f: ca.Function, name: str, folder: Path) -> Path:
 
 def compile_units(folder: Path, units: list[Path], library: str, flags: list[str], jobs: int,
                   levels: dict | None = None, *, hand_written: tuple[str, ...] = ("glue.c",),
-                  link: tuple[str, ...] = ()) -> dict:
+                  link: tuple[str, ...] = (), extra: dict | None = None) -> dict:
     """Compile translation units in `folder` in parallel (``jobs`` at a time; a generated unit's object comes
     from the content cache of `casadi_model.compile` when it is there), then link them with ``link`` (libraries,
-    before libm); return seconds per unit. ``levels`` overrides the optimisation flag of units by file name.
+    before libm); return seconds per unit. ``levels`` overrides the optimisation flag of units by file name, ``extra``
+    adds flags to units by file name.
     Generated units compile with `UNIT_WARNINGS`, as the native FMU's objects do (so both share their objects),
     the ``hand_written`` ones (by file name) with `HAND_WARNINGS`."""
     opt = next((f for f in flags if f.startswith("-O")), "-O2")
     cmds = [[compiler(), *[f for f in flags if not f.startswith("-O")], (levels or {}).get(src.name, opt),
-             *(HAND_WARNINGS if src.name in hand_written else UNIT_WARNINGS), "-c", "-o", str(src.with_suffix(".o")),
+             *(extra or {}).get(src.name, ()), *(HAND_WARNINGS if src.name in hand_written else UNIT_WARNINGS), "-c", "-o", str(src.with_suffix(".o")),
              str(src)]
             for src in units]
     try:

@@ -1,7 +1,9 @@
-"""Outputs computed after the integration, from the stored states (`Instance.post`, the generated ``mz_post``): the
-integrators store states only (``outputs=False``), and the outputs and derived outputs of those states are the
-values the outputs inside the integration gave, bit for bit, for every method; a state whose outputs are not finite
-is reported with its row."""
+"""Outputs computed after the integration, from the stored states (`Instance.post`, the generated ``mz_post``, four
+states at a time where the machine has the lanes code: casadi_model/lanes.py): the integrators store states only
+(``outputs=False``), the states are bit for bit those of a run that computes its outputs inside, and the outputs
+and derived outputs of those states are the values the outputs inside the integration gave, to 1e-12 of each
+output's scale (libmvec's transcendentals against libm's; bit for bit without the lanes code), for every method; a
+state whose outputs are not finite is reported with its row."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,6 +14,13 @@ import pytest
 from miura_fmu.runtime import CompiledModel, SolverOptions
 from miura_fmu.scenes import load_scene
 from miura_fmu.simulate import instance_for, initial_state, model_library, simulate
+
+
+def assert_same_outputs(a: np.ndarray, b: np.ndarray) -> None:
+    """Equal to 1e-12 of the outputs' largest value (the lanes code's libmvec against libm; the energy residual is a
+    difference of energies, so its error is one of theirs)."""
+    scale = np.max(np.abs(b))
+    assert np.max(np.abs(a - b)) <= 1e-12 * scale, np.max(np.abs(a - b)) / scale
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +52,8 @@ def test_outputs_after_the_integration_equal_those_inside_it(nominal, method, de
         ref = ev.reference(x0, p)
         Y, D, st, bad = ev.post(X2, p, u, ref)
         assert st == 0 and bad == -1
-        np.testing.assert_array_equal(Y, Y1)
-        np.testing.assert_array_equal(D, ev.derived(X2, p, ref))
+        assert_same_outputs(Y, Y1)
+        assert_same_outputs(D, ev.derived(X2, p, ref))
     finally:
         ev.close()
 
@@ -59,11 +68,11 @@ def test_simulate_results_are_the_outputs_of_the_states(nominal):
         inst.close()
     col = {nm: k for k, nm in enumerate(model.output_names)}
     assert st == 0 and r.method == "cvode"
-    np.testing.assert_array_equal(r.theta, Y[:, [col[f"theta[{i}]"] for i in range(1, 13)]])
-    np.testing.assert_array_equal(r.x[:, 1:], Y[:, [col[f"x[{i}]"] for i in range(1, 13)]])
-    np.testing.assert_array_equal(r.T, Y[:, col["T"]])
-    np.testing.assert_array_equal(r.V, Y[:, col["V"]])
-    np.testing.assert_array_equal(r.derived["tip_x"], r.tip_x)
+    np.testing.assert_array_equal(r.theta, Y[:, [col[f"theta[{i}]"] for i in range(1, 13)]])  # copies of states
+    assert_same_outputs(r.x[:, 1:], Y[:, [col[f"x[{i}]"] for i in range(1, 13)]])
+    assert_same_outputs(r.T[:, None], Y[:, [col["T"]]])
+    assert_same_outputs(r.V[:, None], Y[:, [col["V"]]])
+    assert_same_outputs(r.derived["tip_x"][:, None], r.tip_x[:, None])
 
 
 def test_a_state_without_finite_outputs_is_reported_with_its_row(nominal):

@@ -810,10 +810,30 @@ API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *
 /* the outputs Y (MIURA_NY each) and the derived outputs D (MIURA_ND each) at n stored states X (NX each) against
    the start reference r, from one generated function (mz_post: the kinematics and energies they share computed
    once); the status of the first row whose values are not finite, its index in *bad (-1: none) */
+#ifdef MIURA_POST4
+void mz_post4(const double **arg, double **res); /* four states at a time (casadi_model/lanes.py: AVX2, libmvec) */
+#endif
+
 API int miura_post(ws_t *ws, int n, const double *X, const double *p, const double *u, const double *r, double *Y,
                    double *D, int *bad) {
   *bad = -1;
-  for (int k = 0; k < n; ++k) {
+  int k = 0;
+#ifdef MIURA_POST4
+  if (__builtin_cpu_supports("avx2")) {
+    for (; k + 4 <= n; k += 4) {
+      const double *arg[16];
+      double *res[8];
+      for (int l = 0; l < 4; ++l) {
+        arg[l] = X + (long)(k + l) * NX; arg[4 + l] = p; arg[8 + l] = u; arg[12 + l] = r;
+        res[l] = Y + (long)(k + l) * MIURA_NY; res[4 + l] = D + (long)(k + l) * MIURA_ND;
+      }
+      mz_post4(arg, res);
+      for (int l = 0; l < 4; ++l)
+        if (!miura_all_finite(res[l], MIURA_NY)) { *bad = k + l; return ST_NONFINITE; }
+    }
+  }
+#endif
+  for (; k < n; ++k) {
     double *y = Y + (long)k * MIURA_NY, *d = D + (long)k * MIURA_ND;
     ws->m.arg[0] = X + (long)k * NX; ws->m.arg[1] = p; ws->m.arg[2] = u; ws->m.arg[3] = r;
     ws->m.res[0] = y; ws->m.res[1] = d;
@@ -843,7 +863,22 @@ API int miura_start(ws_t *ws, const double *s, const double *p, double *x) {
 }
 
 /* the start reference r (MIURA_NR values: the positions x[i], y[i] and T + V) of the start state x */
+#ifdef MIURA_POST4
+void mz_reference4(const double **arg, double **res); /* casadi_model/lanes.py, as mz_post4 */
+#endif
+
+/* the start reference; where the outputs after the integration are the lanes code's (miura_post), by the lanes code
+   too, so that the derived outputs at the start (x - x(0), the energy balance) are exactly 0 */
 API int miura_reference(ws_t *ws, const double *x, const double *p, double *r) {
+#ifdef MIURA_POST4
+  if (__builtin_cpu_supports("avx2")) {
+    double rr[4][MIURA_NR];
+    const double *arg[8] = {x, x, x, x, p, p, p, p};
+    double *res[4] = {r, rr[1], rr[2], rr[3]};
+    mz_reference4(arg, res);
+    return miura_all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
+  }
+#endif
   ws->m.arg[0] = x; ws->m.arg[1] = p; ws->m.res[0] = r;
   if (MIURA_CALL(&ws->m, mz_reference)) return ST_NONFINITE;
   return miura_all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
