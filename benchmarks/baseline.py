@@ -1,7 +1,6 @@
 """The code before a change, beside the code now, in one benchmark run: a commit of this repository unpacked into
 a temporary folder (``git archive``) and run through its own Python modules (``PYTHONPATH``), so old and new are
-timed in the same session on the same machine (benchmarks/rhs_cost.py, benchmarks/sweep_fig8.py --baseline,
-benchmarks/reproduce_paper.py --baseline).
+timed in the same session on the same machine (benchmarks/rhs_cost.py, benchmarks/before_after.py).
 
 Both share the model cache ($MIURA_CACHE_DIR): the cache keys hash the sources, so each builds its own entries.
 """
@@ -20,9 +19,9 @@ BEFORE_FUSED_RHS = "b12cec9"
 
 
 def checkout(rev: str) -> Path:
-    """The tree of commit ``rev`` of this repository in a new temporary folder (removed at exit of the process
-    that asks for it only if the caller removes it: it is small). Raises ValueError naming the commit if git or
-    the commit is not there (a shallow clone lacks it: fetch it, or pass another commit)."""
+    """The tree of commit ``rev`` of this repository in a new temporary folder (the caller removes it). Raises
+    ValueError naming the commit if git or the commit is not there (a shallow clone lacks it: fetch it, or pass
+    another commit)."""
     folder = Path(tempfile.mkdtemp(prefix=f"miura-baseline-{rev}-"))
     try:
         data = subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", rev], check=True,
@@ -45,9 +44,3 @@ def run_python(tree: Path, code: str, *args: str, timeout: float | None = None) 
     out = subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env, check=True, capture_output=True,
                          text=True, timeout=timeout)
     return out.stdout
-
-
-def run_script(tree: Path, script: str, *args: str) -> int:
-    """Run ``tree``/``script`` with ``tree`` first on the import path (its output to this terminal)."""
-    env = dict(os.environ, PYTHONPATH=str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, str(tree / script), *args], cwd=tree, env=env).returncode

@@ -8,7 +8,8 @@ right-hand side, by N: the model library of each built for the nominal effects, 
 
 Per N and entry point: ns per call (the minimum over ``--rounds`` alternating rounds, each the best of 5 runs of
 ``--calls`` calls, fewer where a run would exceed 0.1 s), the ratio new/old, and the generated functions' instruction counts (the work of one call, from
-each library's meta.json). Results: benchmarks/results/rhs_cost[_quick].json and .md.
+each library's meta.json). "post" is the outputs and derived outputs of one stored state after the integration (4 a
+call), against the outputs of one state inside it before. Results: benchmarks/results/rhs_cost[_quick].json, .md.
 """
 from __future__ import annotations
 
@@ -34,11 +35,14 @@ from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import initial_state  # noqa: E402
 
 NS = (6, 12, 20)
-WHAT = ("rhs", "jac", "outputs")
+#: the entry points timed; "post" (the outputs after the integration, per state) now against "outputs" (per state,
+#: inside the integration) before
+WHAT = ("rhs", "jac", "outputs", "post")
+BEFORE = {"post": "outputs"}
 #: what one call of each entry point evaluates (the instruction counts of meta.json that make it up)
-WORK = {"rhs": ("dynamics",), "jac": ("dynamics", "mass", "jacobian"), "outputs": ("outputs",)}
+WORK = {"rhs": ("dynamics",), "jac": ("dynamics", "inertia", "jacobian"), "outputs": ("outputs",), "post": ("post",)}
 WORK_BEFORE = {"rhs": ("mass", "force", "power"), "jac": ("mass", "force", "power", "mass", "jacobian"),
-               "outputs": ("outputs",)}
+               "outputs": ("outputs",), "post": ("outputs", "derived")}
 BUILD = ("import sys; from casadi_model.codegen import build_library, build_jacobian_library; "
          "N, e = int(sys.argv[1]), tuple(e for e in sys.argv[2].split(',') if e); "
          "print(build_library(N, e)); print(build_jacobian_library(N, e))")
@@ -57,7 +61,8 @@ def time_call(exe: Path, libs: tuple[Path, Path], what: str, x, p, u, calls: int
     """ns per call of ``what`` of the model library libs[0] (libs[1]: its Jacobian library)."""
     data = " ".join(repr(float(v)) for v in [*x, *p, *u])
     lib = libs[0] / LIBRARY_NAME
-    jac = [str(libs[1] / JACOBIAN_LIBRARY)] if what == "jac" else []
+    separate = json.loads((libs[0] / "meta.json").read_text()).get("jacobian") == "separate"
+    jac = [str(libs[1] / JACOBIAN_LIBRARY)] if what == "jac" and separate else []  # else linked in
     out = subprocess.run([str(exe), str(lib), what, str(len(x)), str(len(p)), str(len(u)), str(calls), "5", *jac],
                          input=data, capture_output=True, text=True, check=True).stdout.split()
     if out[1] != "0":
@@ -114,7 +119,8 @@ def main() -> None:
             for _ in range(rounds):
                 for tag, folder in (("old", old), ("new", new)):
                     if folder is not None:
-                        best[tag] = min(best[tag], time_call(exe, folder, what, x, p, u, n_calls))
+                        call = BEFORE.get(what, what) if tag == "old" else what
+                        best[tag] = min(best[tag], time_call(exe, folder, call, x, p, u, n_calls))
             row = {"N": N, "dof": model.n_dof, "call": what, "ns_new": best["new"],
                    "instructions_new": instructions(new[0], WORK[what]), "calls": n_calls, "rounds": rounds}
             if old is not None:

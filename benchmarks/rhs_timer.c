@@ -4,9 +4,10 @@
  *     rhs_timer LIBRARY WHAT NX NP NU CALLS REPEATS [JACOBIAN_LIBRARY] < "x[0..NX) p[0..NP) u[0..NU)"
  *
  * (the stiff solver's Jacobian is a library of its own, bound as CompiledModel.bind_jacobian binds it)
- * WHAT is rhs (miura_rhs: x' = F(x)), jac (miura_jac: F and dF/dx) or outputs (miura_outputs). The state moves by
- * 1e-9 rad in its first fold angle per call, so no call repeats the last one. Prints the best of REPEATS runs of
- * CALLS calls: "ns_per_call STATUS CHECKSUM".
+ * WHAT is rhs (miura_rhs: x' = F(x)), jac (miura_jac: F and dF/dx), outputs (miura_outputs) or post (miura_post, the
+ * outputs and derived outputs after the integration, of 4 stored states a call: the time is per state). The state
+ * moves by 1e-9 rad in its first fold angle per call, so no call repeats the last one. Prints the best of REPEATS
+ * runs of CALLS calls: "ns_per_call STATUS CHECKSUM".
  */
 #include <dlfcn.h>
 #include <stdio.h>
@@ -16,6 +17,8 @@
 
 typedef void *(*new_fn)(void);
 typedef int (*call_fn)(void *, const double *, const double *, const double *, double *);
+typedef int (*post_fn)(void *, int, const double *, const double *, const double *, const double *, double *, double *,
+                       int *);
 
 static double now(void) {
   struct timespec t;
@@ -35,7 +38,9 @@ int main(int argc, char **argv) {
     set(jf);
   }
   const char *what = argv[2];
-  const char *entry = !strcmp(what, "rhs") ? "miura_rhs" : !strcmp(what, "jac") ? "miura_jac" : "miura_outputs";
+  const int post = !strcmp(what, "post");
+  const char *entry = !strcmp(what, "rhs") ? "miura_rhs" : !strcmp(what, "jac") ? "miura_jac"
+                      : post ? "miura_post" : "miura_outputs";
   int nx = atoi(argv[3]), np = atoi(argv[4]), nu = atoi(argv[5]);
   long calls = atol(argv[6]), repeats = atol(argv[7]);
   new_fn mk = (new_fn)dlsym(lib, "miura_new");
@@ -47,19 +52,30 @@ int main(int argc, char **argv) {
   for (int i = 0; i < np; ++i) if (scanf("%lf", &p[i]) != 1) return 3;
   for (int i = 0; i < nu; ++i) if (scanf("%lf", &u[i]) != 1) return 3;
   void *ws = mk();
+  double *X4 = calloc(4 * (size_t)nx, sizeof(double)), *Y4 = calloc(4 * 4096, sizeof(double));
+  double *D4 = calloc(4 * 4096, sizeof(double)), *ref = calloc(4096, sizeof(double));
+  int bad = 0;
+  if (post && ((int (*)(void *, const double *, const double *, double *))dlsym(lib, "miura_reference"))(ws, x, p, ref))
+    return 4;
   double best = 1e300, sum = 0.0;
   int st = 0;
   for (long r = 0; r < repeats; ++r) {
     double x0 = x[0], t0 = now();
     for (long k = 0; k < calls; ++k) {
       x[0] += 1e-9;
-      st |= fn(ws, x, p, u, out);
-      sum += out[nx / 2];
+      if (post) {
+        for (int l = 0; l < 4; ++l) { memcpy(X4 + l * nx, x, sizeof(double) * nx); X4[l * nx] += 1e-10 * l; }
+        st |= ((post_fn)(void *)fn)(ws, 4, X4, p, u, ref, Y4, D4, &bad);
+        sum += Y4[0];
+      } else {
+        st |= fn(ws, x, p, u, out);
+        sum += out[nx / 2];
+      }
     }
     double dt = now() - t0;
     x[0] = x0;
     if (dt < best) best = dt;
   }
-  printf("%.2f %d %.17g\n", best / calls * 1e9, st, sum);
+  printf("%.2f %d %.17g\n", best / calls * 1e9 / (post ? 4 : 1), st, sum);
   return 0;
 }

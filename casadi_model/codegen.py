@@ -58,8 +58,8 @@ UNIT_WARNINGS = [*runtime.C_WARNINGS, "-Wno-unused-parameter", "-Wno-int-convers
 HAND_WARNINGS = list(runtime.C_WARNINGS)
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 #: the units of the outputs (and the start reference they are taken against) four states at a time
-#: (`casadi_model.lanes`), where the machine has them
-LANES_UNITS = {"post": "unit_post4.c", "reference": "unit_reference4.c"}
+#: (`casadi_model.lanes`), where the machine has them: ``mz_post4``
+LANES_UNITS = {"post": "unit_post4.c"}
 
 #: CasADi's code generator settings for every generated file
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
@@ -165,22 +165,24 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
         model.functions["jac_column"].n_instructions())
     # one translation unit per function compiled into this library, compiled in parallel, and a header that
     # declares every generated function (the ones left out are stubs in glue.c, or not called)
+    # the outputs after the integration four states at a time (in process only: the FMUs stay portable), in place of
+    # their scalar code
+    lanes = {}
+    if not fmu_products and lanes_available():
+        try:
+            lanes = {key: lanes_c(model.functions[key], f"mz_{key}4") for key in LANES_UNITS}
+        except NotVectorizable:
+            lanes = {}
     units = []
     for key in GENERATED:
-        if (key == "jacobian" and not jacobian) or (key in FMU_ONLY and not fmu_products) or key in NOT_COMPILED:
+        if (key == "jacobian" and not jacobian) or (key in FMU_ONLY and not fmu_products) or key in NOT_COMPILED \
+                or key in lanes:
             continue
         units.append(write_unit(model.functions[key], f"unit_{key}.c", folder))
+    for key, text in lanes.items():
+        (folder / LANES_UNITS[key]).write_text(text)
+        units.append(folder / LANES_UNITS[key])
     (folder / "model_all.h").write_text(header([model.functions[key] for key in GENERATED]))
-    lanes = not fmu_products and lanes_available()
-    if lanes:  # the outputs after the integration four states at a time (in process only: the FMUs stay portable)
-        try:
-            code = {unit: lanes_c(model.functions[key], f"mz_{key}4") for key, unit in LANES_UNITS.items()}
-        except NotVectorizable:
-            lanes = False
-        else:
-            for unit, text in code.items():
-                (folder / unit).write_text(text)
-                units.append(folder / unit)
     n_out = model.functions["outputs"].size1_out(0)
     n_vert = model.functions["vertices"].size1_out(0)
     glue = "\n".join([

@@ -103,18 +103,28 @@ def run_compiles(cmds: list[list[str]], cwd: Path, jobs: int, error: type[Except
         while pending or running:
             while pending and len(running) < jobs:
                 cmd, key = pending.pop(0)
-                running.append((cmd, key, subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                                           text=True), time.perf_counter()))
-            cmd, key, proc, t0 = running.pop(0)
-            _, err = proc.communicate()
+                log = tempfile.TemporaryFile(mode="w+")  # the compiler's messages (a pipe could fill and block it)
+                running.append((cmd, key, subprocess.Popen(cmd, cwd=cwd, stdout=log, stderr=log), time.perf_counter(), log))
+            # the next job starts as soon as any one finishes (not the oldest: the largest unit runs first, beside
+            # the many small ones)
+            done = next((job for job in running if job[2].poll() is not None), None)
+            if done is None:
+                time.sleep(0.002)
+                continue
+            running.remove(done)
+            cmd, key, proc, t0, log = done
             times[Path(cmd[-1]).name] = time.perf_counter() - t0
+            log.seek(0)
+            err = log.read()
+            log.close()
             if proc.returncode != 0:
                 raise error(f"{what} failed ({' '.join(cmd)}):\n{err[-4000:]}")
             if key is not None:
                 _store(key, cwd / _parts(cmd)[2])
     finally:
-        for _, _, proc, _ in running:
+        for _, _, proc, _, log in running:
             proc.kill()
+            log.close()
     return times
 
 

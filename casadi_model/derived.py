@@ -73,7 +73,7 @@ def build_derived(N: int, q, qd, psym, xs, ys, T, V, accounts, options: dict) ->
             "reference": ca.Function("mz_reference", [x, psym], [ref], ["x", "p"], ["r"], options),
             "derived": ca.Function("mz_derived", [x, psym, r], [d], ["x", "p", "r"], ["d"], options),
         },
-        "names": names, "expressions": {"d": d, "d_start": d_start, "x": x, "s": s, "r": r},
+        "names": names, "expressions": {"d": d, "d_start": d_start, "x": x, "s": s, "r": r, "ref": ref},
         "same_as": same_as(names, d, xs, ys),
     }
 
@@ -96,15 +96,18 @@ def initial_dependencies(outputs: ca.Function, start: ca.Function, d_start, s, p
 
 
 def post_function(outputs, outputs_fun: ca.Function, derived: dict, psym, usym, options: dict) -> ca.Function:
-    """``mz_post(x, p, u, r) -> (y, d)``: the outputs and the derived outputs of a stored state, what a run computes
-    after its integration. One SX function where the outputs are one (the kinematics and the energies they share
-    computed once), else the two called in turn."""
+    """``mz_post(x, p, u, r) -> (y, d, r_x)``: the outputs and the derived outputs of a stored state against the start
+    reference r, what a run computes after its integration, and the state's own start reference r_x (what
+    ``mz_reference`` gives; the start state's, computed by the same code as its outputs, makes the derived outputs at
+    the start exactly 0 however the code evaluates them). One SX function where the outputs are one (the kinematics
+    and the energies they share computed once), else the functions called in turn."""
     e = derived["expressions"]
-    names = (["x", "p", "u", "r"], ["y", "d"])
+    names = (["x", "p", "u", "r"], ["y", "d", "r_x"])
     if outputs_fun.is_a("SXFunction"):
-        return ca.Function("mz_post", [e["x"], psym, usym, e["r"]], [outputs, e["d"]], *names, options)
+        return ca.Function("mz_post", [e["x"], psym, usym, e["r"]], [outputs, e["d"], e["ref"]], *names, options)
     n = outputs_fun.size1_in(0)
     x, r = ca.MX.sym("x", e["x"].numel()), ca.MX.sym("r", e["r"].numel())
     pm, um = ca.MX.sym("p", psym.numel()), ca.MX.sym("u", usym.numel())
     y = outputs_fun(x[:n], x[n:2 * n], pm, um)
-    return ca.Function("mz_post", [x, pm, um, r], [y, derived["functions"]["derived"](x, pm, r)], *names)
+    fns = derived["functions"]
+    return ca.Function("mz_post", [x, pm, um, r], [y, fns["derived"](x, pm, r), fns["reference"](x, pm)], *names)

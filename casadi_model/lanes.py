@@ -1,14 +1,15 @@
 """A generated function over four evaluations at once: C whose every operation acts on four lanes (AVX2), with
 glibc's vector math (libmvec) for the transcendental functions.
 
-The outputs of a run are evaluated at thousands of stored states with the same parameters (`mz_post`; its start
-reference `mz_reference` the same way, so that the derived outputs at the start are exactly 0): four at a time,
+The outputs of a run are evaluated at thousands of stored states with the same parameters (`mz_post`, which gives
+the start reference too, so that the derived outputs at the start are exactly 0): four at a time,
 each arithmetic operation of the function is one vector instruction and each libm call (atan2, asin, acos, sin,
 cos, tan of the fold angles) one libmvec call for four. `lanes_c(f, name)` writes that C from the SX
 function's algorithm (CasADi's instruction list, in its order), the same operations on the same operands as
 CasADi's own code::
 
     void NAME(const double **arg, double **res)     arg[4 i + l]: input i of lane l, res[4 o + l]: output o
+                                                    of lane l (NULL: not written)
 
 Arithmetic (+, -, *, /, sqrt, negation) is IEEE and the same per lane as the scalar code (no FMA contraction:
 ``-ffp-contract=off``); libmvec's functions are within 4 ulp of libm's, so the results agree with the scalar
@@ -68,7 +69,8 @@ def lanes_c(f: ca.Function, name: str) -> str:
             body.append(f"  w[{res[0]}] = (v4){{{lanes}}};")
         elif op == ca.OP_OUTPUT:
             o, nz = res
-            body += [f"  res[{LANES * o + lane}][{nz}] = w[{arg[0]}][{lane}];" for lane in range(LANES)]
+            body += [f"  if (res[{LANES * o + lane}]) res[{LANES * o + lane}][{nz}] = w[{arg[0]}][{lane}];"
+                     for lane in range(LANES)]
         elif op == ca.OP_CONST:
             c = float(f.instruction_constant(k))
             body.append(f"  w[{res[0]}] = (v4){{{', '.join([repr(c)] * LANES)}}};".replace("inf", "__builtin_inf()"))

@@ -134,7 +134,11 @@ API ws_t *miura_new(void) {
   if (!ws) return NULL;
   static const miura_work_fn needs[] = {mz_dynamics_work, mz_inertia_work, mz_jacobian_work, mz_outputs_work,
                                         mz_kinematics_work, mz_vertices_work, mz_start_work, mz_reference_work,
-                                        mz_derived_work, mz_post_work, mz_sensitivity_work, mz_jtimes_work, mz_vjp_work};
+                                        mz_derived_work,
+#ifndef MIURA_POST4
+                                        mz_post_work,
+#endif
+                                        mz_sensitivity_work, mz_jtimes_work, mz_vjp_work};
   if (miura_model_init(&ws->m, needs, sizeof(needs) / sizeof(needs[0]))) { free(ws); return NULL; }
   miura_reset(ws);
   return ws;
@@ -807,37 +811,49 @@ API int miura_outputs(ws_t *ws, const double *x, const double *p, const double *
   return miura_all_finite(y, MIURA_NY) ? ST_OK : ST_NONFINITE;
 }
 
-/* the outputs Y (MIURA_NY each) and the derived outputs D (MIURA_ND each) at n stored states X (NX each) against
-   the start reference r, from one generated function (mz_post: the kinematics and energies they share computed
-   once); the status of the first row whose values are not finite, its index in *bad (-1: none) */
 #ifdef MIURA_POST4
 void mz_post4(const double **arg, double **res); /* four states at a time (casadi_model/lanes.py: AVX2, libmvec) */
 #endif
 
+/* the outputs Y (MIURA_NY each) and the derived outputs D (MIURA_ND each) at n stored states X (NX each) against
+   the start reference r, from one generated function (mz_post: the kinematics and energies they share computed
+   once; four states a call where the library has the lanes code, mz_post4, and the processor AVX2, the last call's
+   unused lanes repeating the last state; else mz_outputs and mz_derived where the library has only the lanes code);
+   the status of the first row whose values are not finite, its index in *bad (-1: none) */
 API int miura_post(ws_t *ws, int n, const double *X, const double *p, const double *u, const double *r, double *Y,
                    double *D, int *bad) {
   *bad = -1;
-  int k = 0;
 #ifdef MIURA_POST4
   if (__builtin_cpu_supports("avx2")) {
-    for (; k + 4 <= n; k += 4) {
+    double ys[MIURA_NY], ds[MIURA_ND]; /* the unused lanes' outputs */
+    for (int k = 0; k < n; k += 4) {
       const double *arg[16];
-      double *res[8];
+      double *res[12] = {NULL};
       for (int l = 0; l < 4; ++l) {
-        arg[l] = X + (long)(k + l) * NX; arg[4 + l] = p; arg[8 + l] = u; arg[12 + l] = r;
-        res[l] = Y + (long)(k + l) * MIURA_NY; res[4 + l] = D + (long)(k + l) * MIURA_ND;
+        const int row = k + l < n ? k + l : n - 1;
+        arg[l] = X + (long)row * NX; arg[4 + l] = p; arg[8 + l] = u; arg[12 + l] = r;
+        res[l] = k + l < n ? Y + (long)row * MIURA_NY : ys;
+        res[4 + l] = k + l < n ? D + (long)row * MIURA_ND : ds;
       }
       mz_post4(arg, res);
-      for (int l = 0; l < 4; ++l)
+      for (int l = 0; l < 4 && k + l < n; ++l)
         if (!miura_all_finite(res[l], MIURA_NY)) { *bad = k + l; return ST_NONFINITE; }
     }
+    return ST_OK;
   }
 #endif
-  for (; k < n; ++k) {
+  for (int k = 0; k < n; ++k) {
+    const double *x = X + (long)k * NX;
     double *y = Y + (long)k * MIURA_NY, *d = D + (long)k * MIURA_ND;
-    ws->m.arg[0] = X + (long)k * NX; ws->m.arg[1] = p; ws->m.arg[2] = u; ws->m.arg[3] = r;
-    ws->m.res[0] = y; ws->m.res[1] = d;
+#ifdef MIURA_POST4
+    int st = miura_outputs(ws, x, p, u, y);
+    ws->m.arg[0] = x; ws->m.arg[1] = p; ws->m.arg[2] = r; ws->m.res[0] = d;
+    if (st || MIURA_CALL(&ws->m, mz_derived)) { *bad = k; return ST_NONFINITE; }
+#else
+    ws->m.arg[0] = x; ws->m.arg[1] = p; ws->m.arg[2] = u; ws->m.arg[3] = r;
+    ws->m.res[0] = y; ws->m.res[1] = d; ws->m.res[2] = NULL;
     if (MIURA_CALL(&ws->m, mz_post) || !miura_all_finite(y, MIURA_NY)) { *bad = k; return ST_NONFINITE; }
+#endif
   }
   return ST_OK;
 }
@@ -863,19 +879,16 @@ API int miura_start(ws_t *ws, const double *s, const double *p, double *x) {
 }
 
 /* the start reference r (MIURA_NR values: the positions x[i], y[i] and T + V) of the start state x */
-#ifdef MIURA_POST4
-void mz_reference4(const double **arg, double **res); /* casadi_model/lanes.py, as mz_post4 */
-#endif
-
-/* the start reference; where the outputs after the integration are the lanes code's (miura_post), by the lanes code
-   too, so that the derived outputs at the start (x - x(0), the energy balance) are exactly 0 */
+/* the start reference; where the outputs after the integration are the lanes code's (miura_post), by the same code
+   (mz_post4's third output), so that the derived outputs at the start (x - x(0), the energy balance) are exactly 0 */
 API int miura_reference(ws_t *ws, const double *x, const double *p, double *r) {
 #ifdef MIURA_POST4
   if (__builtin_cpu_supports("avx2")) {
-    double rr[4][MIURA_NR];
-    const double *arg[8] = {x, x, x, x, p, p, p, p};
-    double *res[4] = {r, rr[1], rr[2], rr[3]};
-    mz_reference4(arg, res);
+    double u[MIURA_NU + 1], r0[MIURA_NR];
+    memset(u, 0, sizeof(u)); memset(r0, 0, sizeof(r0));
+    const double *arg[16] = {x, x, x, x, p, p, p, p, u, u, u, u, r0, r0, r0, r0};
+    double *res[12] = {NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, r, NULL, NULL, NULL};
+    mz_post4(arg, res);
     return miura_all_finite(r, MIURA_NR) ? ST_OK : ST_NONFINITE;
   }
 #endif
