@@ -31,7 +31,7 @@ from miura_fmu.tables import write_csv
 
 #: the columns of a run row (work_precision.csv)
 FIELDS = ["scene", "family", "method", "variant", "rtol", "atol", "h", "dense", "status", "message", "wall_s",
-          "repeats", "rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps", "rejected_steps",
+          "outputs_s", "repeats", "rhs_evaluations", "jacobian_evaluations", "lu_decompositions", "steps", "rejected_steps",
           "tip_error_max", "err_Ts_x", "err_Ts_y", "err_xhat", "err_yhat_plus", "err_yhat_minus",
           "Ts_x", "Ts_y", "note"]
 REF_H = 2e-5  # s, the reference RK4 step
@@ -80,7 +80,8 @@ def compiled_row(scene_name, scene, options, ref, repeats, family="compiled", va
     return {"scene": scene_name, "family": family, "method": options.method, "variant": variant,
             "rtol": options.rtol if options.method != "rk4" else "", "atol": options.atol if options.method != "rk4" else "",
             "h": options.h if options.method == "rk4" else "", "dense": options.dense if options.method != "rk4" else "",
-            "status": "success" if ok else "failure", "message": "" if ok else r.message, "wall_s": w, "repeats": n,
+            "status": "success" if ok else "failure", "message": "" if ok else r.message, "wall_s": w,
+            "outputs_s": r.outputs_wall_time, "repeats": n,
             "rhs_evaluations": s["rhs_evaluations"], "jacobian_evaluations": s["jacobian_evaluations"],
             "lu_decompositions": s["lu_decompositions"], "steps": s["steps"], "rejected_steps": s["rejected_steps"],
             **e, "note": note}
@@ -185,7 +186,18 @@ def _cvodes_row(scene_name, scene, ref, rtol, opts, variant, repeats, graph: str
         return time.perf_counter() - t0, (Xo, err, I.stats())
 
     w, (X, err, st), n_rep = timed(go, repeats)
-    status, message, tx, ty = "success", "", None, None
+    status, message, tx, ty, w_out = "success", "", None, None, ""
+    if X is not None and np.all(np.isfinite(X)) and graph == "sx":
+        # the outputs as a CasADi user computes them: the model's output function mapped over the stored states
+        Xa = np.vstack([x0, X])
+        n = m.n_dof
+        out = m.functions["outputs"].map(Xa.shape[0])
+        best = math.inf
+        for _ in range(max(repeats, 1)):
+            t0 = time.perf_counter()
+            out(Xa[:, :n].T, Xa[:, n:2 * n].T, p, u)
+            best = min(best, time.perf_counter() - t0)
+        w_out, w = best, w + best  # wall_s: with its outputs, as the compiled runs' is
     if X is not None and np.all(np.isfinite(X)):
         Y = np.array([inst.outputs(xi, p, u) for xi in np.vstack([x0, X])])
         n2 = 2 * P.N
@@ -196,7 +208,8 @@ def _cvodes_row(scene_name, scene, ref, rtol, opts, variant, repeats, graph: str
     family, note = (("casadi-vm", "MX function, no code generation") if graph == "mx"
                     else ("casadi-sx", "SX expression graph (the strong baseline)"))
     return {"scene": scene_name, "family": family, "method": "cvodes", "variant": variant, "rtol": rtol,
-            "atol": rtol / 100, "h": "", "dense": "", "status": status, "message": message, "wall_s": w, "repeats": n_rep,
+            "atol": rtol / 100, "h": "", "dense": "", "status": status, "message": message, "wall_s": w,
+            "outputs_s": w_out, "repeats": n_rep,
             "rhs_evaluations": st.get("nfevals", ""), "jacobian_evaluations": st.get("n_call_jacF", ""),
             "lu_decompositions": st.get("nlinsetups", ""), "steps": st.get("nsteps", ""),
             "rejected_steps": st.get("netfails", ""), **e, "note": note}

@@ -7,7 +7,8 @@ compiled dopri5 (dense) at rtol 1e-5, 1e-6, 1e-8, method cvode (CVODE's BDF over
 at rtol 1e-4 .. 1e-9, and CasADi's CVODES on the model as one SX expression graph (BDF at rtol
 1e-4 .. 1e-8, Adams 1e-6, 1e-8), against RK4 at h = 20 us. Writes work_precision_sx.csv and prints
 the markdown table of benchmarks/REPORT.md's strong-baseline section and the ratios at tip error
-<= 1e-6 m and <= 1e-8 m.
+<= 1e-6 m and <= 1e-8 m, with the outputs each computes (the compiled runs' after their integration, the
+baseline's by the model's output function mapped over its states) and of the states alone.
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from pathlib import Path
 from miura_fmu.runtime import SolverOptions
 from miura_fmu.scenes import load_scene
 from miura_fmu.tables import write_csv
-from wp_runners import CVODES_VARIANTS, FIELDS, cheapest, compiled_row, cvode_row, cvodes_sx_row, reference
+from wp_runners import CVODES_VARIANTS, FIELDS, compiled_row, cvode_row, cvodes_sx_row, reference
 
 
 def strong_baseline(out: Path, repeats: int) -> int:
@@ -31,18 +32,23 @@ def strong_baseline(out: Path, repeats: int) -> int:
     rows += [cvodes_sx_row("paper-nominal", sc, ref, rt, CVODES_VARIANTS["adams functional"], "adams functional", repeats)
              for rt in (1e-6, 1e-8)]
     write_csv(out / "work_precision_sx.csv", rows, FIELDS)
-    print("| run | rtol | wall (ms) | tip error (m) | RHS evaluations | steps |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("| run | rtol | states only (ms) | with the outputs (ms) | tip error (m) | RHS evaluations | steps |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     label = {"compiled": "compiled dopri5, dense", "cvode": "cvode (CVODE BDF, compiled model)"}
+    states = lambda r: r["wall_s"] - (r["outputs_s"] or 0.0)  # noqa: E731
     for r in rows:
         name = label.get(r["family"], f"SX + CVODES ({r['variant']})")
-        print(f"| {name} | {r['rtol']:g} | {r['wall_s'] * 1e3:.1f} | {r['tip_error_max']:.2g} | {r['rhs_evaluations']} | {r['steps']} |")
+        print(f"| {name} | {r['rtol']:g} | {states(r) * 1e3:.1f} | {r['wall_s'] * 1e3:.1f} | {r['tip_error_max']:.2g} | "
+              f"{r['rhs_evaluations']} | {r['steps']} |")
     for tol in (1e-6, 1e-8):
-        b = cheapest(rows, "paper-nominal", lambda r: r["family"] == "casadi-sx", tol)
-        for fam in ("compiled", "cvode"):
-            c = cheapest(rows, "paper-nominal", lambda r, fam=fam: r["family"] == fam, tol)
-            if c and b:
-                print(f"tip error <= {tol:g} m: {label[fam]} {c['wall_s'] * 1e3:.1f} ms (rtol {c['rtol']:g}, "
-                      f"{c['rhs_evaluations']} RHS) against SX + CVODES {b['wall_s'] * 1e3:.1f} ms ({b['variant']}, "
-                      f"rtol {b['rtol']:g}, {b['rhs_evaluations']} RHS): {b['wall_s'] / c['wall_s']:.1f}x")
+        for what, key in (("with the outputs", lambda r: r["wall_s"]), ("states only", states)):
+            b = min((r for r in rows if r["family"] == "casadi-sx" and r["status"] == "success"
+                     and r["tip_error_max"] <= tol), key=key, default=None)
+            for fam in ("compiled", "cvode"):
+                c = min((r for r in rows if r["family"] == fam and r["status"] == "success" and r["tip_error_max"] <= tol),
+                        key=key, default=None)
+                if c and b:
+                    print(f"tip error <= {tol:g} m, {what}: {label[fam]} {key(c) * 1e3:.1f} ms (rtol {c['rtol']:g}, "
+                          f"{c['rhs_evaluations']} RHS) against SX + CVODES {key(b) * 1e3:.1f} ms ({b['variant']}, "
+                          f"rtol {b['rtol']:g}, {b['rhs_evaluations']} RHS): {key(b) / key(c):.1f}x")
     return 0

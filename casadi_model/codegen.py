@@ -46,9 +46,10 @@ SOLVER_FILES = ("miura_solvers.c", "miura_model.h", "miura_shared.h", "miura_cho
 #: (tests/test_layers.py checks that this package imports nothing else of the runtime)
 RUNTIME_SOURCES = ("csrc", "declaration.py", "effect_declarations.py", "params.py", "variables.py")
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
-#: optimisation level per translation unit where it differs from CFLAGS (measured: the expanded Jacobian,
-#: the largest unit and used by rodas4 alone, compiles in half the time at -O1)
-UNIT_OPTIMIZATION = {"unit_jacobian.c": "-O1"}
+#: optimisation level per translation unit where it differs from CFLAGS (measured at N = 6: the expanded Jacobian,
+#: the largest unit, compiles in 0.65 s at -Og against 0.89 s at -O1 and 1.33 s at -O2, and runs as fast as at -O1,
+#: 7.34 us a call with its right-hand side)
+UNIT_OPTIMIZATION = {"unit_jacobian.c": "-Og"}
 #: warnings of every generated unit: CasADi's units leave parameters unused (mem, the work arrays of
 #: functions that need none), and its mapped Jacobian (N > 16 DOF) copies zero elements with an integer
 #: 0 for the pointer (`casadi_copy(0, 0, 0+ i*0)`); the native FMU's objects compile with the same flags,

@@ -72,7 +72,7 @@ class SimulationResult:
     status: int
     message: str
     stats: dict
-    wall_time: float
+    wall_time: float           # s: the integration and the outputs (outputs_wall_time of it the outputs)
     indexes: dict
     events: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
@@ -84,6 +84,8 @@ class SimulationResult:
     derived: dict = field(default_factory=dict)
     #: the method that ran: the options', or what ``auto`` chose for this scene (`miura_fmu.stiffness`)
     method: str = ""
+    #: s: the part of wall_time spent computing the outputs from the stored states, after the integration
+    outputs_wall_time: float = 0.0
 
     def __getattr__(self, name: str) -> np.ndarray:
         """Every declared energy account reads as an attribute, J over t (`r.E_dissipated`, `r.E_contact`,
@@ -263,12 +265,14 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     Y = np.full((tt.size, model.n_out), np.nan)
     D = np.full((tt.size, model.n_derived), np.nan)
     xs0 = x0
-    wall, st, reached = 0.0, 0, 0
+    wall, wall_outputs, st, reached = 0.0, 0.0, 0, 0
     for idx, u in segs:
         t0 = time.perf_counter()
         Xs, _, st, r = inst.simulate(tt[idx], xs0, p, u, opts, outputs=False)
+        t1 = time.perf_counter()
         Ys, Ds, post_status, bad = ev.post(Xs[: r + 1], p, u, ref)
         wall += time.perf_counter() - t0
+        wall_outputs += time.perf_counter() - t1
         if post_status:  # an output that is not finite ends the run at the state before it
             st, r = post_status, max(bad - 1, 0)
         X[idx[: r + 1]], Y[idx[: r + 1]], D[idx[: r + 1]] = Xs[: r + 1], Ys[: r + 1], Ds[: r + 1]
@@ -312,7 +316,8 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
         warnings.append(message)
     return SimulationResult(scene=scene, t=t, theta=theta, theta_dot=omega, x=xs, y=ys, T=Tk, V=Vp, status=st,
                             message=message, stats=stats, wall_time=wall, indexes=idx, events=events,
-                            warnings=warnings, outputs=extra, accounts=accounts, derived=derived, method=opts.method)
+                            warnings=warnings, outputs=extra, accounts=accounts, derived=derived, method=opts.method,
+                            outputs_wall_time=wall_outputs)
 
 
 def _auto_method(model: CompiledModel, x0: np.ndarray, p: np.ndarray, u: np.ndarray) -> str:
