@@ -261,9 +261,11 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     inst = instance_for(opts.method_info, model)
     ev = model.instance()  # the outputs after the integration, from the stored states (generated, one call a segment)
     ref = ev.reference(x0, p)  # the start reference of the derived outputs
-    X = np.full((tt.size, model.n_state), np.nan)
-    Y = np.full((tt.size, model.n_out), np.nan)
-    D = np.full((tt.size, model.n_derived), np.nan)
+    single = len(segs) == 1 and tt is t  # one segment over the grid itself: its arrays are the result's
+    if not single:
+        X = np.full((tt.size, model.n_state), np.nan)
+        Y = np.full((tt.size, model.n_out), np.nan)
+        D = np.full((tt.size, model.n_derived), np.nan)
     xs0 = x0
     wall, wall_outputs, st, reached = 0.0, 0.0, 0, 0
     for idx, u in segs:
@@ -275,15 +277,20 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
         wall_outputs += time.perf_counter() - t1
         if post_status:  # an output that is not finite ends the run at the state before it
             st, r = post_status, max(bad - 1, 0)
-        X[idx[: r + 1]], Y[idx[: r + 1]], D[idx[: r + 1]] = Xs[: r + 1], Ys[: r + 1], Ds[: r + 1]
+        if single:
+            X, Y, D = Xs, _rows(Ys[: r + 1], tt.size), _rows(Ds[: r + 1], tt.size)
+            X[r + 1:] = np.nan
+        else:
+            X[idx[: r + 1]], Y[idx[: r + 1]], D[idx[: r + 1]] = Xs[: r + 1], Ys[: r + 1], Ds[: r + 1]
         reached = int(idx[r])
         if st:
             break
         xs0 = Xs[-1]
     ev.close()
-    keep = np.isin(tt, t)
-    X, Y, D = X[keep], Y[keep], D[keep]
-    reached = int(np.count_nonzero(keep[: reached + 1])) - 1
+    if tt is not t:  # the breakpoints of the inputs are not output times
+        keep = np.isin(tt, t)
+        X, Y, D = X[keep], Y[keep], D[keep]
+        reached = int(np.count_nonzero(keep[: reached + 1])) - 1
     stats = inst.stats()
     mon = monitor_columns(inst.monitors(), inst.monitor_names)
     inst.close()
@@ -318,6 +325,11 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
                             message=message, stats=stats, wall_time=wall, indexes=idx, events=events,
                             warnings=warnings, outputs=extra, accounts=accounts, derived=derived, method=opts.method,
                             outputs_wall_time=wall_outputs)
+
+
+def _rows(A: np.ndarray, n: int) -> np.ndarray:
+    """A with NaN rows appended up to n rows (a run that stopped early has no outputs past its last state)."""
+    return A if A.shape[0] == n else np.vstack([A, np.full((n - A.shape[0], A.shape[1]), np.nan)])
 
 
 def _auto_method(model: CompiledModel, x0: np.ndarray, p: np.ndarray, u: np.ndarray) -> str:
