@@ -38,9 +38,13 @@ def checkout(rev: str) -> Path:
     return folder
 
 
+def env_for(tree: Path) -> dict:
+    """The environment of a process that runs ``tree``'s modules: ``tree`` first on the import path."""
+    return dict(os.environ, PYTHONPATH=str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
 def run_python(tree: Path, code: str, *args: str, timeout: float | None = None) -> str:
     """Run ``code`` (python -c) with ``tree`` first on the import path, from inside it; return its stdout."""
-    env = dict(os.environ, PYTHONPATH=str(tree) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env, check=True, capture_output=True,
-                         text=True, timeout=timeout)
+    out = subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env_for(tree), check=True,
+                         capture_output=True, text=True, timeout=timeout)
     return out.stdout

@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
-from baseline import BEFORE_FUSED_RHS, checkout, run_python  # noqa: E402
+from baseline import BEFORE_FUSED_RHS, checkout, env_for, run_python  # noqa: E402
 from md_report import Report  # noqa: E402
 
 WARM = """
@@ -66,18 +66,12 @@ with tempfile.TemporaryDirectory() as d:
 def sweep(tree: Path, grid: str) -> dict:
     """The Fig. 8 grid by the tree's own benchmarks/sweep_fig8.py; its timing row."""
     subprocess.run([sys.executable, str(tree / "benchmarks" / "sweep_fig8.py"), "--grid", grid, "--no-dask", "--no-plot",
-                    "--no-progress"], cwd=tree, env=_env(tree), check=True, capture_output=True)
+                    "--no-progress"], cwd=tree, env=env_for(tree), check=True, capture_output=True)
     rows = (tree / "benchmarks" / "results" / "sweep_fig8_timing.csv").read_text().splitlines()
     head, last = rows[0].split(","), rows[-1].split(",")
     row = dict(zip(head, last))
     return {f"Fig. 8 grid {grid}": {"seconds": float(row["wall_time_s"]), "rhs_evaluations": int(row["rhs_evaluations"]),
                                     "steps": int(row["steps"]), "integration_seconds": float(row["sum_integration_s"])}}
-
-
-def _env(tree: Path) -> dict:
-    import os
-
-    return dict(os.environ, PYTHONPATH=str(tree))
 
 
 def part(tree: Path, code: str) -> dict:

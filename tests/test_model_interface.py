@@ -20,11 +20,14 @@ N = 3
 SPD = np.array([[4.0, 1.0, 0.5], [1.0, 3.0, 0.25], [0.5, 0.25, 2.0]])
 
 
-def compile_check(folder: Path, rank: int) -> Path:
+def compile_check(folder: Path, rank: int, n: int = N) -> Path:
+    """The stand-in check compiled for M's form ``rank`` and n DOF."""
     cc = tool("gcc", "cc", package="gcc")
-    exe = folder / f"check_rank{rank}"
+    src = folder / f"check_{n}.c"
+    src.write_text((HERE / "model_interface_check.c").read_text().replace(f"#define MIURA_N {N}", f"#define MIURA_N {n}"))
+    exe = folder / f"check_rank{rank}_{n}"
     subprocess.run([cc, "-O2", "-std=c99", *C_WARNINGS, f"-DMIURA_MASS_RANK={rank}", f"-I{CSRC}", "-o", str(exe),
-                    str(HERE / "model_interface_check.c"), "-lm"], check=True)
+                    str(src), "-lm"], check=True)
     return exe
 
 
@@ -127,11 +130,7 @@ def test_semiseparable_solve_of_a_larger_random_matrix(tmp_path):
     U, V = rng.standard_normal((n, r)), rng.standard_normal((n, r))
     low = np.tril(V @ U.T, -1)
     d = np.abs(low).sum(axis=0) + np.abs(low).sum(axis=1) + rng.uniform(0.5, 2.0, n)  # diagonally dominant
-    src = (HERE / "model_interface_check.c").read_text().replace("#define MIURA_N 3", f"#define MIURA_N {n}")
-    (tmp_path / "check.c").write_text(src)
-    exe = tmp_path / "check40"
-    subprocess.run([tool("gcc", "cc", package="gcc"), "-O2", "-std=c99", *C_WARNINGS, "-DMIURA_MASS_RANK=2",
-                    f"-I{CSRC}", "-o", str(exe), str(tmp_path / "check.c"), "-lm"], check=True)
+    exe = compile_check(tmp_path, 2, n)
     G = np.column_stack([d, U, V])
     M = np.diag(d) + low + low.T
     f = rng.standard_normal(n)
