@@ -40,7 +40,8 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 SOLVER_SOURCE = runtime.CSRC / "miura_solvers.c"
 #: the hand-written C a cache entry carries beside its generated code: glue.c includes them by name, so
 #: an entry compiles wherever it is (a checkout moved or removed after the entry was built included)
-SOLVER_FILES = ("miura_solvers.c", "miura_model.h", "miura_shared.h", "miura_chol.h", "miura_dopri5.h", "miura_work.h")
+SOLVER_FILES = ("miura_solvers.c", "miura_model.h", "miura_shared.h", "miura_chol.h", "miura_dopri5.h", "miura_lu.h",
+                "miura_work.h")
 #: what a model library is made of beyond this package: the C compiled into it and the run-time
 #: modules this package imports (the declarations and the parameter object); the cache key hashes them
 #: (tests/test_layers.py checks that this package imports nothing else of the runtime)
@@ -59,8 +60,11 @@ UNIT_WARNINGS = [*runtime.C_WARNINGS, "-Wno-unused-parameter", "-Wno-int-convers
 HAND_WARNINGS = list(runtime.C_WARNINGS)
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 #: the units of the outputs (and the start reference they are taken against) four states at a time
-#: (`casadi_model.lanes`), where the machine has them: ``mz_post4``
-LANES_UNITS = {"post": "unit_post4.c"}
+#: (`casadi_model.lanes`), where the machine has them: ``mz_post4`` (in place of the scalar ``mz_post``), and the
+#: right-hand side's ``mz_dynamics4`` (beside the scalar one) for the sweeps' lockstep runs (`miura_fmu.lockstep`)
+LANES_UNITS = {"post": "unit_post4.c", "dynamics": "unit_dynamics4.c"}
+#: the lanes units that replace their scalar unit
+LANES_REPLACE = ("post",)
 
 #: CasADi's code generator settings for every generated file
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
@@ -166,18 +170,18 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
         model.functions["jac_column"].n_instructions())
     # one translation unit per function compiled into this library, compiled in parallel, and a header that
     # declares every generated function (the ones left out are stubs in glue.c, or not called)
-    # the outputs after the integration four states at a time (in process only: the FMUs stay portable), in place of
-    # their scalar code
+    # the outputs after the integration and the lockstep runs' right-hand side four states at a time (in process
+    # only: the FMUs stay portable), each where its function has a lanes form
     lanes = {}
-    if not fmu_products and lanes_available():
+    for key in LANES_UNITS if not fmu_products and lanes_available() else ():
         try:
-            lanes = {key: lanes_c(model.functions[key], f"mz_{key}4") for key in LANES_UNITS}
+            lanes[key] = lanes_c(model.functions[key], f"mz_{key}4")
         except NotVectorizable:
-            lanes = {}
+            pass
     units = []
     for key in GENERATED:
         if (key == "jacobian" and not jacobian) or (key in FMU_ONLY and not fmu_products) or key in NOT_COMPILED \
-                or key in lanes:
+                or key in set(lanes) & set(LANES_REPLACE):
             continue
         units.append(write_unit(model.functions[key], f"unit_{key}.c", folder))
     for key, text in lanes.items():
@@ -201,7 +205,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
         f"#define MIURA_NS {model.functions['start'].size1_in(0)}",
         f"#define MIURA_NR {model.functions['reference'].size1_out(0)}",
         f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
-        *(["#define MIURA_POST4 1"] if lanes else []),
+        *[f"#define MIURA_{key.upper()}4 1" for key in lanes],
         *([] if jacobian else jacobian_stub(model.functions["jacobian"])),
         *([] if fmu_products else [line for key in FMU_ONLY for line in absent_stub(f"mz_{key}")]),
         f'#include "{SOLVER_SOURCE.name}"',
@@ -258,7 +262,7 @@ def compile_library(folder: Path) -> dict:
     the seconds each unit took."""
     units = sorted(folder.glob("unit_*.c"), key=lambda u: -u.stat().st_size) + [folder / "glue.c"]
     flags = [f for f in CFLAGS if f != "-shared"]
-    lanes = all((folder / u).exists() for u in LANES_UNITS.values())
+    lanes = any((folder / u).exists() for u in LANES_UNITS.values())
     return compile_units(folder, units, LIBRARY_NAME, flags, max(1, os.cpu_count() or 1), UNIT_OPTIMIZATION,
                          extra={u: LANES_FLAGS for u in LANES_UNITS.values()}, link=LANES_LINK if lanes else ())
 

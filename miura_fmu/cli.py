@@ -6,7 +6,7 @@
     miura animate SCENE -o FILE.gif|.mp4|.png [--fps N] [--every K] [--t-end T] [--times T1,T2,...]
                   [--set NAME=VALUE ...]
     miura sweep [SCENE] --grid NAME=a:b:n[:log] | --grid NAME=v1,v2 | --list POINTS.csv [--set NAME=VALUE]
-                --out FILE.csv [--workers N] [--scheduler ADDRESS] [--no-progress]
+                --out FILE.csv [--workers N] [--scheduler ADDRESS] [--batch B] [--no-progress]
     miura optimize-damping [SCENE] [--per-half-cell] [--set NAME=VALUE] [--xhat-max M|none] [--json] ...
     miura build-fmu [--scene SCENE | --ssp SCENE] [--set NAME=VALUE ...] [--step-size H] [-o FILE]
 
@@ -161,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="results CSV; rows are appended as points finish and points already in it are skipped (resume)")
     sw.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all cores)")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
+    sw.add_argument("--batch", type=int, default=4, metavar="B",
+                    help="points a worker takes at a time, integrated in lockstep where they can share a run "
+                         "(1..4, default 4; 1: every point alone)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
     from .studies.design.cli import add_parser as add_optimize_damping  # lazy (miura optimize-damping): `import miura_fmu.cli` stays light

@@ -27,7 +27,7 @@ from .runtime.solver_options import SolverOptions
 SOURCE = CSRC / "miura_cvode.c"
 #: the headers it shares with the model library's integrators and the design's CVODES run (copied beside it to
 #: compile, hashed with it)
-HEADERS = (CSRC / "miura_shared.h", CSRC / "miura_cvode_glue.h")
+HEADERS = (CSRC / "miura_shared.h", CSRC / "miura_cvode_glue.h", CSRC / "miura_cvode_lanes.h", CSRC / "miura_lu.h")
 LIBRARY = "libmiura_cvode.so"
 #: the SUNDIALS libraries of the scikit-sundae wheel this method needs, in load order
 SUNDIALS_LIBRARIES = ("core", "nvecserial", "sunmatrixdense", "sunlinsoldense", "cvode")
@@ -169,6 +169,12 @@ def glue() -> ctypes.CDLL:
         lib.mcv_configure.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
         lib.mcv_simulate.argtypes = [ctypes.c_void_p, _dp, ctypes.c_int, _dp, _dp, _dp, _dp, _dp,
                                      ctypes.POINTER(ctypes.c_int)]
+        lib.mcv_new_lanes.restype = ctypes.c_void_p
+        lib.mcv_new_lanes.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_void_p), ctypes.c_void_p, ctypes.c_void_p,
+                                      ctypes.c_int, ctypes.c_int]
+        lib.mcv_simulate_lanes.argtypes = [ctypes.c_void_p, _dp, ctypes.c_int, ctypes.POINTER(_dp), _dp, _dp, _dp,
+                                           ctypes.POINTER(ctypes.c_int)]
+        lib.mcv_bad_lane.argtypes = [ctypes.c_void_p]
         lib.mcv_stats.argtypes = [ctypes.c_void_p, _dp]
         lib.mcv_monitors.argtypes = [ctypes.c_void_p, _dp]
         lib.mcv_message.restype = ctypes.c_char_p
@@ -205,6 +211,20 @@ def settings(**kw):
     finally:
         SETTINGS.clear()
         SETTINGS.update(old)
+
+
+def session_stats(lib: ctypes.CDLL, session, model: CompiledModel, ws) -> dict:
+    """The work counts of a CVODE session (`CvodeInstance.stats`), the model's RHS evaluations those of workspace
+    `ws` (a lane's own, in a lockstep session)."""
+    buf = np.zeros(len(STAT_FIELDS))
+    lib.mcv_stats(session, as_pointer(buf))
+    s = {k: (float(v) if k in ("h_last", "h_next") else int(v)) for k, v in zip(STAT_FIELDS, buf)}
+    carry = np.empty(model.n_carry)
+    model.lib.miura_carry_get(ws, as_pointer(carry))
+    s["rhs_evaluations"] = int(carry[model.layout.carry.index("rhs_evaluations")])
+    s["rejected_steps"] = s["error_test_failures"] + s["convergence_failures"]
+    s["steps"] = s["accepted_steps"] + s["rejected_steps"]
+    return s
 
 
 class CvodeInstance(Closing):
@@ -291,15 +311,7 @@ class CvodeInstance(Closing):
         """Work counts: RHS evaluations of the model (CVODE's, its difference-quotient Jacobians', and
         one per analytic Jacobian), Jacobian evaluations, LU decompositions, step attempts (accepted and
         rejected: error-test and convergence failures), and CVODE's other counters."""
-        buf = np.zeros(len(STAT_FIELDS))
-        self._lib.mcv_stats(self._s, as_pointer(buf))
-        s = {k: (float(v) if k in ("h_last", "h_next") else int(v)) for k, v in zip(STAT_FIELDS, buf)}
-        carry = np.empty(self.model.n_carry)
-        self.model.lib.miura_carry_get(self._ws, as_pointer(carry))
-        s["rhs_evaluations"] = int(carry[self.model.layout.carry.index("rhs_evaluations")])
-        s["rejected_steps"] = s["error_test_failures"] + s["convergence_failures"]
-        s["steps"] = s["accepted_steps"] + s["rejected_steps"]
-        return s
+        return session_stats(self._lib, self._s, self.model, self._ws)
 
     def monitors(self) -> np.ndarray:
         """One row per DOF, the columns `monitor_names` (fold first time (-1: never), fold count, max |q|,
@@ -310,5 +322,5 @@ class CvodeInstance(Closing):
         return buf.reshape(self.model.n_dof, n)
 
 
-__all__ = ["CvodeInstance", "CvodeUnavailable", "HEADERS", "SETTINGS", "STAT_FIELDS", "glue", "glue_layout",
+__all__ = ["CvodeInstance", "CvodeUnavailable", "HEADERS", "SETTINGS", "STAT_FIELDS", "glue", "glue_layout", "session_stats",
            "glue_library", "index_bytes", "load_sundials", "settings", "sundials_libraries"]

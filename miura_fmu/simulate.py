@@ -235,9 +235,23 @@ def _segments(scene: Scene, model: CompiledModel, t: np.ndarray):
     return tt, segs
 
 
-def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None = None,
-             library: str | Path | None = None) -> SimulationResult:
-    """Simulate a scene (a Scene, a scene name or path; default paper-nominal)."""
+@dataclass
+class Prepared:
+    """A scene ready to integrate: its compiled model, parameters p, start state x0, output grid t, the grid with the
+    inputs' breakpoints tt and its segments [(grid indexes, u), ...], and the options with ``auto`` resolved."""
+    scene: Scene
+    model: CompiledModel
+    p: np.ndarray
+    x0: np.ndarray
+    t: np.ndarray
+    tt: np.ndarray
+    segs: list
+    opts: SolverOptions
+
+
+def prepare(scene: Scene | str | None = None, options: SolverOptions | None = None,
+            library: str | Path | None = None) -> Prepared:
+    """What `simulate` integrates (`Prepared`), from the same arguments."""
     if scene is None or isinstance(scene, (str, Path)):
         scene = load_scene(scene or "paper-nominal")
     if not isinstance(scene, Scene):
@@ -256,6 +270,14 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     tt, segs = _segments(scene, model, t)
     if opts.method_info.runs_in == "auto":  # cvode or rodas4, from the stiffness at the start
         opts = dataclasses.replace(opts, method=_auto_method(model, x0, p, segs[0][1]))
+    return Prepared(scene, model, p, x0, t, tt, segs, opts)
+
+
+def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None = None,
+             library: str | Path | None = None) -> SimulationResult:
+    """Simulate a scene (a Scene, a scene name or path; default paper-nominal)."""
+    pr = prepare(scene, options, library)
+    scene, model, p, x0, t, tt, segs, opts = pr.scene, pr.model, pr.p, pr.x0, pr.t, pr.tt, pr.segs, pr.opts
     if opts.method_info.needs_jacobian:
         model.ensure_jacobian()  # a second cached library, built on first use (not timed as integration)
     inst = instance_for(opts.method_info, model)
@@ -293,8 +315,18 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
         reached = int(np.count_nonzero(keep[: reached + 1])) - 1
     stats = inst.stats()
     mon = monitor_columns(inst.monitors(), inst.monitor_names)
+    detail = getattr(inst, "detail", "") if st else ""
     inst.close()
+    return result(pr, Y, D, st, reached, stats, mon, detail, wall, wall_outputs)
 
+
+def result(pr: Prepared, Y: np.ndarray, D: np.ndarray, st: int, reached: int, stats: dict, mon: dict, detail: str,
+           wall: float, wall_outputs: float) -> SimulationResult:
+    """The `SimulationResult` of an integration of `pr`: its outputs Y and derived outputs D on the grid (rows past
+    `reached` NaN), status, work counts, monitors by name (`monitor_columns`), the integrator's detail on a failure,
+    and the wall times of the integration with the outputs and of the outputs."""
+    scene, model, t, opts = pr.scene, pr.model, pr.t, pr.opts
+    nt = t.size
     n2 = 2 * model.N
     col = {nm: k for k, nm in enumerate(model.output_names)}
     per_cell = lambda base: Y[:, [col[f"{base}[{i}]"] for i in range(1, n2 + 1)]]  # noqa: E731
@@ -308,7 +340,6 @@ def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None 
     extra = {nm: Y[:, k] for nm, k in col.items() if nm.partition("[")[0] not in core}
     message = model.layout.status_message(st)
     if st:
-        detail = getattr(inst, "detail", "")
         message = f"integration failed at t = {t[reached]:.6g} s: {message}" + (f" ({detail})" if detail else "")
     ok = slice(0, reached + 1)
     idx = transient_indexes(t[ok], xs[ok, -1], ys[ok, -1]) if reached >= 1 else {
@@ -345,4 +376,4 @@ def _auto_method(model: CompiledModel, x0: np.ndarray, p: np.ndarray, u: np.ndar
         inst.close()
 
 
-__all__ = ["simulate", "SimulationResult", "model_library", "initial_state"]
+__all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "prepare", "Prepared", "result"]

@@ -1,9 +1,10 @@
 """Parameter sweeps (miura_fmu.studies.sweep, `miura sweep`): rows equal direct simulate() calls, failed
 points are recorded, resume computes only the missing points, a Dask cluster gives the same rows.
 
-Tolerance: none. Every point runs the same compiled library with the same inputs, so a sweep row
-must be bit-identical to a direct `simulate()` of that point (the CSV stores floats with repr,
-which round-trips exactly); only `wall_time` and `point_time` differ.
+Tolerance: none, with ``batch=1``: every point runs the same compiled library with the same inputs, so a sweep row
+must be bit-identical to a direct `simulate()` of that point (the CSV stores floats with repr, which round-trips
+exactly); only `wall_time` and `point_time` differ. The batched (lockstep) rows, the default, are checked against
+these in tests/test_lockstep.py.
 """
 import csv
 import math
@@ -51,7 +52,7 @@ def direct(scene):
 @pytest.fixture(scope="module")
 def local_csv(tmp_path_factory, scene):
     out = tmp_path_factory.mktemp("sweep") / "local.csv"
-    res = sweep(scene, {"c0": C0}, fixed=FIXED, out=out, workers=2, progress=False)
+    res = sweep(scene, {"c0": C0}, fixed=FIXED, out=out, workers=2, progress=False, batch=1)
     assert (res.total, res.computed, res.failed, res.skipped) == (4, 4, 0, 0)
     return out
 
@@ -76,7 +77,7 @@ def test_local_sweep_rows_equal_direct_simulate(local_csv, direct):
 def test_failed_point_is_recorded_and_others_complete(tmp_path, scene, direct):
     out = tmp_path / "fail.csv"
     res = sweep(scene, points=[{"c0": 0.005, "k": 0.02}, {"c0": 0.005, "k": -1.0}, {"c0": 0.01, "k": 0.02}],
-                fixed=FIXED, out=out, workers=2, progress=False)
+                fixed=FIXED, out=out, workers=2, progress=False, batch=1)
     assert (res.computed, res.failed) == (3, 1)
     rows = {(r["k"], r["c0"]): r for r in read_csv(out)}
     bad = rows[(-1.0, 0.005)]
@@ -103,7 +104,7 @@ def test_resume_computes_only_missing_points(tmp_path, scene):
     out = tmp_path / "resume.csv"
     grid = {"c0": [0.005, 0.01, 0.02], "mu": [5.0, 20.0]}
     fixed = {"t_end": 0.5}
-    first = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False)
+    first = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False, batch=1)
     assert (first.total, first.computed, first.skipped) == (6, 6, 0)
     names = ["c0", "mu", "t_end"]
     full = _by_key(read_csv(out, parse=False), names)
@@ -116,7 +117,7 @@ def test_resume_computes_only_missing_points(tmp_path, scene):
     out.write_text("".join(kept[:-1]) + torn[: len(torn) // 2])
     missing = {point_key(r, names) for r in csv.DictReader([lines[0], *removed, torn])}
 
-    second = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False)
+    second = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False, batch=1)
     assert (second.total, second.computed, second.skipped) == (6, 3, 3)
     assert {point_key(r, names) for r in second.rows} == missing
 
@@ -126,7 +127,7 @@ def test_resume_computes_only_missing_points(tmp_path, scene):
         for c in FLOATS + ("steps", "rhs_evaluations", "status"):
             assert r[c] == full[k][c], f"{k}: `{c}` changed on recomputation"
 
-    third = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False)
+    third = sweep(scene, grid, fixed=fixed, out=out, workers=2, progress=False, batch=1)
     assert (third.computed, third.skipped) == (0, 6)
     assert len(read_csv(out, parse=False)) == 6
 
@@ -204,6 +205,8 @@ def test_invalid_list_files(tmp_path):
         read_points_csv(tmp_path / "nope.csv")
     with pytest.raises(SweepError, match=r"`workers` = 0"):
         sweep(None, {"mu": [1]}, workers=0, progress=False)
+    with pytest.raises(SweepError, match=r"`batch` = 5 is invalid: it must be a whole number from 1 to 4"):
+        sweep(None, {"mu": [1]}, batch=5, progress=False)
 
 
 def test_dask_cluster_gives_the_same_rows_as_local(tmp_path, local_csv, capsys):
@@ -214,7 +217,7 @@ def test_dask_cluster_gives_the_same_rows_as_local(tmp_path, local_csv, capsys):
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
         rc = cli.main(["sweep", "--grid", "c0=" + ",".join(map(str, C0)), "--set", "t_end=1.0",
-                       "--scheduler", address, "--out", str(out), "--no-progress"])
+                       "--scheduler", address, "--out", str(out), "--no-progress", "--batch", "1"])
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "done 4 (0 failed)" in text and "2 Dask workers" in text

@@ -17,6 +17,12 @@ Resume: with `out=FILE.csv`, rows are appended and flushed as points finish; on 
 existing rows are read and every point already present (matched on its parameter values, each
 rounded to 12 significant digits, `point_key`) is skipped, so only the missing points are computed.
 
+Batches: a worker takes `batch` consecutive points at a time (default `LANES` = 4) and simulates them with
+`miura_fmu.lockstep.simulate_many`: points that can share a run (one model, grid, inputs and solver options, run by
+cvode) are integrated in lockstep, four in one vector right-hand side, each held to the sweep's tolerances; the rest,
+and a batch whose lockstep run fails, run alone. `batch=1` runs every point alone. A batched point's `wall_time` and
+`point_time` are its share of its batch's (the batch's divided by its points).
+
 Execution: `workers` processes on this machine (concurrent.futures), or `scheduler="tcp://..."`
 for a Dask distributed cluster. The parent builds (or finds in the cache) each distinct compiled
 model before any worker starts, so workers never compile the same model concurrently; the
@@ -25,7 +31,6 @@ is `miura_fmu.studies.sweep_cli`.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -35,66 +40,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
+from ..lockstep import LANES
 from ..runtime.library import CompiledModel
 from ..scenes import Scene, load_scene
-from ..simulate import model_library, simulate
+from ..simulate import model_library
 from ..tables import CsvAppender, read_records, write_csv
+from .sweep_rows import INDEX_COLUMNS, WARNING_SEPARATOR, error_row, keep_heap, model_key, run_point, run_points
 from .sweep_points import (KEY_DIGITS, SweepError, grid_points, make_points, parse_grid, parse_set,
                            parse_values, point_key, read_points_csv)
 
-#: the columns after the parameter columns, in order
-INDEX_COLUMNS = (
-    "settling_time_x", "settling_time_y", "overshoot_x", "overshoot_y_plus", "overshoot_y_minus",
-    "settled", "x_tip_final", "y_tip_final", "max_theta", "status", "status_code", "message",
-    "warnings", "method", "rhs_evaluations", "steps", "wall_time", "point_time",
-)
-#: what joins a point's warnings in its `warnings` cell
-WARNING_SEPARATOR = " | "
 #: how long a sweep waits for the first worker of a Dask cluster, and to connect to its scheduler (s)
 DASK_WORKER_TIMEOUT = 30
 DASK_CONNECT_TIMEOUT = "20s"
-
-
-# -- one point ----------------------------------------------------------------------------------
-_LIBRARIES: dict[tuple, Path] = {}
-
-
-def _model_key(scene: Scene) -> tuple:
-    """What selects a scene's compiled model: (N, effects, the per-half-cell parameters)."""
-    return scene.params.N, tuple(scene.effects), tuple(scene.params.per_half_cell)
-
-
-def _library(key: tuple, hint: str | None) -> Path:
-    """The compiled model's folder: the parent's hint if it exists here, else build/find it once per process."""
-    if key not in _LIBRARIES:
-        if hint and (Path(hint) / "meta.json").exists():
-            _LIBRARIES[key] = Path(hint)
-        else:
-            _LIBRARIES[key] = model_library(*key)
-    return _LIBRARIES[key]
-
-
-def _error_row(message: str, t0: float | None = None) -> dict:
-    row = {c: math.nan for c in INDEX_COLUMNS}
-    row.update(settled=False, status="error", status_code=-1, message=message, warnings="",
-               rhs_evaluations=0, steps=0, point_time=0.0 if t0 is None else time.perf_counter() - t0)
-    return row
-
-
-def run_point(scene: Scene, point: Mapping[str, Any], libraries: Mapping | None = None) -> dict:
-    """Simulate one point and reduce it to a row (parameters then INDEX_COLUMNS); never raises."""
-    t0 = time.perf_counter()
-    try:
-        sc = scene.with_overrides(dict(point))
-        key = _model_key(sc)
-        r = simulate(sc, library=_library(key, (libraries or {}).get(key)))
-        s = r.summary()
-        row = {c: s[c] for c in INDEX_COLUMNS if c in s}
-        row["warnings"] = WARNING_SEPARATOR.join(s["warnings"])
-        row["point_time"] = time.perf_counter() - t0
-    except Exception as e:  # a study keeps going past a failed run and records it
-        row = _error_row(f"{type(e).__name__}: {e}", t0)
-    return {**dict(point), **row}
 
 
 # -- results ------------------------------------------------------------------------------------
@@ -164,12 +121,12 @@ def _prepare_out(path: Path, columns: list[str], parameters: list[str]) -> set[t
 
 def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
     """Build each distinct compiled model once, in this process (with the Jacobian library if the scene's
-    method needs it), so that no build message runs into the progress bar: {_model_key: folder},
-    {_model_key: error}."""
+    method needs it), so that no build message runs into the progress bar: {model_key: folder},
+    {model_key: error}."""
     needed = set()
     for p in points:
         try:
-            needed.add(_model_key(scene.with_overrides(dict(p))))
+            needed.add(model_key(scene.with_overrides(dict(p))))
         except Exception:  # the worker records this point's error
             continue
     libs, errors = {}, {}
@@ -206,7 +163,7 @@ def _progress(total: int, enabled: bool, desc: str):
 def sweep(scene: Scene | str | None = None, grid: Mapping[str, Iterable] | None = None,
           points: Sequence[Mapping] | None = None, fixed: Mapping[str, Any] | None = None, *,
           out: str | Path | None = None, workers: int | None = None, scheduler: str | Any | None = None,
-          progress: bool = True) -> SweepResult:
+          progress: bool = True, batch: int = LANES) -> SweepResult:
     """Run a parameter sweep; see the module docstring.
 
     scene:     a Scene, scene name or path (default paper-nominal).
@@ -217,6 +174,7 @@ def sweep(scene: Scene | str | None = None, grid: Mapping[str, Iterable] | None 
     workers:   local processes (default: all cores); 1 runs in this process.
     scheduler: a Dask scheduler address ("tcp://host:port") or a dask.distributed.Client.
     progress:  show a tqdm progress bar on stderr.
+    batch:     points a worker takes at a time (module docstring; 1: every point alone).
     """
     t_start = time.perf_counter()
     if scene is None or isinstance(scene, (str, Path)):
@@ -225,6 +183,8 @@ def sweep(scene: Scene | str | None = None, grid: Mapping[str, Iterable] | None 
         raise TypeError(f"`scene` must be a Scene, a scene name or a path, got {type(scene).__name__}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise SweepError(f"`workers` = {workers!r} is invalid: it must be a whole number >= 1")
+    if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= LANES:
+        raise SweepError(f"`batch` = {batch!r} is invalid: it must be a whole number from 1 to {LANES}")
     all_points = make_points(grid, points, fixed)
     parameters = list(all_points[0])
     columns = parameters + list(INDEX_COLUMNS)
@@ -260,20 +220,20 @@ def sweep(scene: Scene | str | None = None, grid: Mapping[str, Iterable] | None 
             for p in todo:
                 err = None
                 try:
-                    err = build_errors.get(_model_key(scene.with_overrides(dict(p))))
+                    err = build_errors.get(model_key(scene.with_overrides(dict(p))))
                 except Exception:  # the worker records this point's error
                     pass
                 if err:
-                    record({**p, **_error_row(err)})
+                    record({**p, **error_row(err)})
                 else:
                     runnable.append(p)
             if scheduler is not None:
                 res.scheduler = scheduler if isinstance(scheduler, str) else str(scheduler.scheduler.address)
-                res.workers = _run_dask(scene, runnable, libs, scheduler, record, progress)
+                res.workers = _run_dask(scene, runnable, libs, scheduler, record, progress, batch)
             else:
                 n = workers or os.cpu_count() or 1
                 res.workers = min(n, max(len(runnable), 1))
-                _run_local(scene, runnable, libs, res.workers, record, progress)
+                _run_local(scene, runnable, libs, res.workers, record, progress, batch)
     finally:
         if appender:
             appender.close()
@@ -281,38 +241,49 @@ def sweep(scene: Scene | str | None = None, grid: Mapping[str, Iterable] | None 
     return res
 
 
-def _run_local(scene, todo, libs, workers, record, progress) -> None:
+def _batches(todo: list, batch: int) -> list[list]:
+    return [todo[i:i + batch] for i in range(0, len(todo), batch)]
+
+
+def _run_batch(scene: Scene, points: list, libs: Mapping) -> list[dict]:
+    """A worker's task: one point alone (`run_point`, as a sweep of batch 1 runs it) or a batch (`run_points`)."""
+    return [run_point(scene, points[0], libs)] if len(points) == 1 else run_points(scene, points, libs)
+
+
+def _run_local(scene, todo, libs, workers, record, progress, batch=LANES) -> None:
     bar = _progress(len(todo), progress, "sweep")
     try:
         if workers == 1:
-            for p in todo:
-                record(run_point(scene, p, libs))
-                bar.update()
+            for chunk in _batches(todo, batch):
+                for row in _run_batch(scene, chunk, libs):
+                    record(row)
+                    bar.update()
             return
-        ex = ProcessPoolExecutor(max_workers=workers)
+        ex = ProcessPoolExecutor(max_workers=workers, initializer=keep_heap)
         try:
-            futs = {ex.submit(run_point, scene, p, libs): p for p in todo}
+            futs = {ex.submit(_run_batch, scene, chunk, libs): chunk for chunk in _batches(todo, batch)}
             pending = set(futs)
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in finished:
                     try:
-                        row = f.result()
+                        rows = f.result()
                     except BrokenProcessPool as e:  # every pending point fails with it: keep them for a resume
                         raise RuntimeError(
                             f"a worker process died ({e}); the finished points are saved: rerun to compute the "
                             "rest (with --workers 1 to see which point kills it)") from e
-                    except Exception as e:  # the point could not be sent or returned (pickling, ...)
-                        row = {**futs[f], **_error_row(f"{type(e).__name__}: {e}")}
-                    record(row)
-                    bar.update()
+                    except Exception as e:  # the points could not be sent or returned (pickling, ...)
+                        rows = [{**p, **error_row(f"{type(e).__name__}: {e}")} for p in futs[f]]
+                    for row in rows:
+                        record(row)
+                        bar.update()
         finally:  # on Ctrl-C do not run the rest: the finished rows are in the CSV already
             ex.shutdown(wait=True, cancel_futures=True)
     finally:
         bar.close()
 
 
-def _run_dask(scene, todo, libs, scheduler, record, progress) -> int:
+def _run_dask(scene, todo, libs, scheduler, record, progress, batch=LANES) -> int:
     try:
         from dask.distributed import Client, as_completed  # optional: dask
     except ImportError:
@@ -341,15 +312,16 @@ def _run_dask(scene, todo, libs, scheduler, record, progress) -> int:
         if not todo:
             return n_workers
         scene_f = client.scatter(scene, broadcast=True)
-        futs = {client.submit(run_point, scene_f, p, libs, pure=False): p for p in todo}
+        futs = {client.submit(_run_batch, scene_f, chunk, libs, pure=False): chunk for chunk in _batches(todo, batch)}
         for f in as_completed(list(futs)):
-            p = futs.pop(f)
+            chunk = futs.pop(f)
             try:
-                row = f.result()
+                rows = f.result()
             except Exception as e:  # a worker died or the task could not run
-                row = {**p, **_error_row(f"{type(e).__name__}: {e}")}
-            record(row)
-            bar.update()
+                rows = [{**p, **error_row(f"{type(e).__name__}: {e}")} for p in chunk]
+            for row in rows:
+                record(row)
+                bar.update()
         return n_workers
     except BaseException:
         client.cancel(list(futs))
@@ -360,7 +332,7 @@ def _run_dask(scene, todo, libs, scheduler, record, progress) -> int:
             client.close()
 
 
-__all__ = ["sweep", "SweepResult", "run_point", "INDEX_COLUMNS", "WARNING_SEPARATOR",
+__all__ = ["sweep", "SweepResult", "run_point", "run_points", "INDEX_COLUMNS", "WARNING_SEPARATOR", "LANES",
            # the specification (miura_fmu.studies.sweep_points)
            "SweepError", "make_points", "grid_points", "parse_grid", "parse_values", "parse_set", "read_points_csv",
            "point_key", "KEY_DIGITS"]

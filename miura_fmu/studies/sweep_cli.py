@@ -1,7 +1,7 @@
 """`miura sweep` (registered in miura_fmu/cli.py): the command over `sweep`, and its summary.
 
     miura sweep [SCENE] --grid NAME=a:b:n[:log] | --grid NAME=v1,v2 | --list POINTS.csv [--set NAME=VALUE]
-                --out FILE.csv [--workers N] [--scheduler ADDRESS] [--no-progress]
+                --out FILE.csv [--workers N] [--scheduler ADDRESS] [--batch B] [--no-progress]
 
 Exit codes: 0 every point succeeded, 1 some failed, 130 interrupted (rerun to resume); a
 SweepError (bad input) is exit 2 in cli.main.
@@ -42,7 +42,7 @@ def cli_sweep(args) -> int:
     fixed = parse_set(args.set) if args.set else None
     try:
         res = sweep(args.scene, grid, points, fixed, out=args.out, workers=args.workers, scheduler=args.scheduler,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress, batch=args.batch)
     except KeyboardInterrupt:
         print(f"miura sweep: interrupted; the finished points are in {args.out}: rerun the same command to "
               "compute the rest", file=sys.stderr)

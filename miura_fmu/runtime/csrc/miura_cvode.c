@@ -97,6 +97,13 @@ int CVodeGetLastStep(void *mem, sunrealtype *h);
 int CVodeGetCurrentStep(void *mem, sunrealtype *h);
 int CVodeGetLastOrder(void *mem, int *q);
 char *CVodeGetReturnFlagName(long flag);
+typedef int (*CVEwtFn)(N_Vector y, N_Vector ewt, void *user_data);
+int CVodeWFtolerances(void *mem, CVEwtFn efun);
+SUNLinearSolver SUNLinSolNewEmpty(SUNContext ctx);
+/* the dense solver's operations, to find their places in a linear solver's table of operations (lanes_slots) */
+int SUNLinSolGetType_Dense(SUNLinearSolver S);
+int SUNLinSolSetup_Dense(SUNLinearSolver S, SUNMatrix A);
+int SUNLinSolSolve_Dense(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b, sunrealtype tol);
 void CVodeFree(void **mem);
 
 #define CV_ONE_STEP 2
@@ -125,6 +132,10 @@ enum { S_NST, S_NFE, S_NFELS, S_NJE, S_NSETUPS, S_NETF, S_NSF, S_NNI, S_NGE, S_H
        S_NSTATS };
 
 typedef int (*model_fn)(void *ws, const double *x, const double *p, const double *u, double *out);
+/* miura_rhs4 of miura_solvers.c: F at L states at once, each lane in its own workspace with its own parameters */
+typedef int (*lanes_fn)(void *const *ws, int L, const double *const *p, const double *u, const double *X, double *XD,
+                        int *bad);
+#define MCV_LANES 4
 
 typedef struct {
   void *ws;                 /* the model workspace (ws_t of miura_solvers.c) */
@@ -133,10 +144,20 @@ typedef struct {
   const double *p, *u;
   int model_status;         /* the last failure status of a model call */
   SUNContext ctx;
-  double *mon;              /* NMON per DOF */
-  double stats[S_NSTATS];
+  double *mon;              /* NMON per DOF, per lane */
+  double stats[S_NSTATS], rtol, atol;
   char msg[600];
+  /* L > 1: lanes in lockstep (miura_cvode_lanes.h), lane l the states [l nx, (l + 1) nx) of CVODE's system */
+  int L, bad_lane;          /* bad_lane: the lane whose model call failed last (-1 none) */
+  void *wsl[MCV_LANES];
+  const double *pl[MCV_LANES];
+  lanes_fn rhs4;
+  double *E, *Jl, wscale;   /* the diagonal blocks' LU factors, one lane's dF/dx, the error weights' factor */
+  int *piv;
 } mcv_t;
+
+#include "miura_cvode_lanes.h" /* the lanes' Jacobian, error weights and block-diagonal linear solver */
+API void mcv_free(mcv_t *s);
 
 static void err_handler(int line, const char *func, const char *file, const char *msg, SUNErrCode code,
                         void *data, SUNContext ctx) {
@@ -146,8 +167,8 @@ static void err_handler(int line, const char *func, const char *file, const char
 }
 
 static void monitors_reset(mcv_t *s) {
-  memset(s->mon, 0, sizeof(double) * NMON * s->ndof);
-  for (int i = 0; i < s->ndof; ++i) { s->mon[NMON * i + MON_FOLD_T] = -1.0; s->mon[NMON * i + MON_ZERO_T] = -1.0; }
+  memset(s->mon, 0, sizeof(double) * NMON * s->ndof * s->L);
+  for (int i = 0; i < s->ndof * s->L; ++i) { s->mon[NMON * i + MON_FOLD_T] = -1.0; s->mon[NMON * i + MON_ZERO_T] = -1.0; }
 }
 
 API mcv_t *mcv_new(void *ws, void *rhs, void *jac, void *outputs, int nx, int ndof, int ny) {
@@ -155,7 +176,7 @@ API mcv_t *mcv_new(void *ws, void *rhs, void *jac, void *outputs, int nx, int nd
   mcv_t *s = (mcv_t *)calloc(1, sizeof(mcv_t));
   if (!s) return NULL;
   s->ws = ws; s->rhs = (model_fn)rhs; s->jac = (model_fn)jac; s->outputs = (model_fn)outputs;
-  s->nx = nx; s->ndof = ndof; s->ny = ny; s->max_order = 5; s->stab_detect = 0;
+  s->nx = nx; s->ndof = ndof; s->ny = ny; s->max_order = 5; s->stab_detect = 0; s->L = 1; s->bad_lane = -1;
   s->mon = (double *)calloc(NMON * ndof, sizeof(double));
   if (!s->mon || SUNContext_Create(0, &s->ctx)) { free(s->mon); free(s); return NULL; }
   SUNContext_ClearErrHandlers(s->ctx);
@@ -164,10 +185,37 @@ API mcv_t *mcv_new(void *ws, void *rhs, void *jac, void *outputs, int nx, int nd
   return s;
 }
 
+/* lanes in lockstep (miura_cvode_lanes.h): L (2..4) workspaces of one model library, its miura_rhs4 and its
+   miura_jac (NULL: difference quotients, over the whole system), nx states and ndof DOF a lane; NULL on failure
+   (also where the SUNDIALS loaded has no dense solver operations to take the places of) */
+API mcv_t *mcv_new_lanes(int L, void *const *ws, void *rhs4, void *jac, int nx, int ndof) {
+  if (L < 2 || L > MCV_LANES || !rhs4 || !jac) return NULL;
+  for (int l = 0; l < L; ++l)
+    if (!ws[l]) return NULL;
+  mcv_t *s = (mcv_t *)calloc(1, sizeof(mcv_t));
+  if (!s) return NULL;
+  s->nx = nx; s->ndof = ndof; s->ny = 0; s->max_order = 5; s->L = L; s->bad_lane = -1;
+  s->rhs4 = (lanes_fn)rhs4; s->jac = (model_fn)jac; s->wscale = sqrt((double)L);
+  memcpy(s->wsl, ws, sizeof(void *) * L);
+  s->mon = (double *)calloc((size_t)NMON * ndof * L, sizeof(double));
+  s->E = (double *)malloc(sizeof(double) * nx * nx * L);
+  s->Jl = (double *)malloc(sizeof(double) * nx * nx);
+  s->piv = (int *)malloc(sizeof(int) * nx * L);
+  if (!s->mon || !s->E || !s->Jl || !s->piv || SUNContext_Create(0, &s->ctx)) {
+    free(s->mon); free(s->E); free(s->Jl); free(s->piv); free(s);
+    return NULL;
+  }
+  SUNContext_ClearErrHandlers(s->ctx);
+  SUNContext_PushErrHandler(s->ctx, err_handler, s);
+  if (lanes_slots(s->ctx)) { mcv_free(s); return NULL; }
+  monitors_reset(s);
+  return s;
+}
+
 API void mcv_free(mcv_t *s) {
   if (!s) return;
   SUNContext_Free(&s->ctx);
-  free(s->mon);
+  free(s->mon); free(s->E); free(s->Jl); free(s->piv);
   free(s);
 }
 
@@ -179,13 +227,16 @@ API int mcv_configure(mcv_t *s, int max_order, int stab_detect) {
 }
 
 API void mcv_stats(const mcv_t *s, double *out) { memcpy(out, s->stats, sizeof(s->stats)); }
-API void mcv_monitors(const mcv_t *s, double *out) { memcpy(out, s->mon, sizeof(double) * NMON * s->ndof); }
+API void mcv_monitors(const mcv_t *s, double *out) { memcpy(out, s->mon, sizeof(double) * NMON * s->ndof * s->L); }
 API const char *mcv_message(const mcv_t *s) { return s->msg; }
 API int mcv_nstats(void) { return S_NSTATS; }
 
 static int rhs_cb(sunrealtype t, N_Vector y, N_Vector yd, void *data) {
   (void)t;
   mcv_t *s = (mcv_t *)data;
+  if (s->L > 1)
+    return mcv_model_return(s->rhs4(s->wsl, s->L, s->pl, s->u, N_VGetArrayPointer(y), N_VGetArrayPointer(yd),
+                                    &s->bad_lane), &s->model_status);
   return mcv_model_return(s->rhs(s->ws, N_VGetArrayPointer(y), s->p, s->u, N_VGetArrayPointer(yd)), &s->model_status);
 }
 
@@ -193,7 +244,8 @@ static int jac_cb(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *dat
                   N_Vector t3) {
   (void)t; (void)fy; (void)t1; (void)t2; (void)t3;
   mcv_t *s = (mcv_t *)data;
-  /* column-major nx x nx */
+  /* column-major nx x nx; with lanes (L nx)^2, zeroed by CVODE, lane l's dF/dx its l-th diagonal block */
+  if (s->L > 1) return lanes_jacobian(s, N_VGetArrayPointer(y), SUNDenseMatrix_Data(J));
   return mcv_model_return(s->jac(s->ws, N_VGetArrayPointer(y), s->p, s->u, SUNDenseMatrix_Data(J)), &s->model_status);
 }
 
@@ -202,19 +254,22 @@ static int jac_cb(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix J, void *dat
 static int root_cb(sunrealtype t, N_Vector y, sunrealtype *g, void *data) {
   (void)t;
   const mcv_t *s = (const mcv_t *)data;
-  const double *q = N_VGetArrayPointer(y);
-  for (int i = 0; i < s->ndof; ++i) {
-    const double a = fabs(q[i]);
-    g[i] = a - MIURA_FOLD_ANGLE + MIURA_FOLD_OFFSET;
-    g[s->ndof + i] = q[i];
-    g[2 * s->ndof + i] = a - MIURA_DOMAIN_ANGLE + MIURA_DOMAIN_OFFSET;
+  for (int l = 0; l < s->L; ++l, g += 3 * s->ndof) { /* lane l: its 3 ndof functions */
+    const double *q = N_VGetArrayPointer(y) + (long)l * s->nx;
+    for (int i = 0; i < s->ndof; ++i) {
+      const double a = fabs(q[i]);
+      g[i] = a - MIURA_FOLD_ANGLE + MIURA_FOLD_OFFSET;
+      g[s->ndof + i] = q[i];
+      g[2 * s->ndof + i] = a - MIURA_DOMAIN_ANGLE + MIURA_DOMAIN_OFFSET;
+    }
   }
   return 0;
 }
 
-static void sample_max(mcv_t *s, double t, const double *x) {
+/* max |q| of lane l's state x */
+static void sample_max(mcv_t *s, int l, double t, const double *x) {
   for (int i = 0; i < s->ndof; ++i) {
-    double *m = s->mon + NMON * i, a = fabs(x[i]);
+    double *m = s->mon + NMON * (l * s->ndof + i), a = fabs(x[i]);
     if (a > m[MON_QMAX]) { m[MON_QMAX] = a; m[MON_QMAX_T] = t; }
   }
 }
@@ -237,16 +292,19 @@ static void add_stats(mcv_t *s, void *mem) {
    statistics are added to s->stats */
 static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const double *t, int nt, const double *opts,
                        double *X, double *Y, int *reached) {
-  const int nx = s->nx, ndof = s->ndof, dense = opts[O_DENSE] == 1.0;
-  const long maxsteps = (long)opts[O_MAXSTEPS];
+  const int nx = s->nx, ndof = s->ndof, L = s->L, nr = 3 * ndof * L, dense = opts[O_DENSE] == 1.0;
+  const long maxsteps = (long)opts[O_MAXSTEPS], lane = (long)nt * nx; /* lane l's states at X + l lane */
   int flag, k = 1, st = ST_OK;
-  int *dir = (int *)malloc(sizeof(int) * 3 * ndof), *found = (int *)malloc(sizeof(int) * 3 * ndof);
+  int *dir = (int *)malloc(sizeof(int) * nr), *found = (int *)malloc(sizeof(int) * nr);
   if (!dir || !found) { free(dir); free(found); return ST_BADARG; }
-  for (int i = 0; i < ndof; ++i) { dir[i] = 1; dir[ndof + i] = 0; dir[2 * ndof + i] = 1; }
+  for (int j = 0; j < nr; j += 3 * ndof)
+    for (int i = 0; i < ndof; ++i) { dir[j + i] = 1; dir[j + ndof + i] = 0; dir[j + 2 * ndof + i] = 1; }
+  s->rtol = opts[O_RTOL]; s->atol = opts[O_ATOL];
   if ((flag = CVodeSetUserData(mem, s)) ||
-      (flag = CVodeSStolerances(mem, opts[O_RTOL], opts[O_ATOL])) || (flag = CVodeSetMaxOrd(mem, s->max_order)) ||
+      (flag = L > 1 ? CVodeWFtolerances(mem, lanes_weights) : CVodeSStolerances(mem, opts[O_RTOL], opts[O_ATOL])) ||
+      (flag = CVodeSetMaxOrd(mem, s->max_order)) ||
       (flag = CVodeSetStabLimDet(mem, s->stab_detect)) || (flag = CVodeSetMaxNumSteps(mem, 2000000000L)) ||
-      (flag = CVodeSetMaxHnilWarns(mem, -1)) || (flag = CVodeRootInit(mem, 3 * ndof, root_cb)) ||
+      (flag = CVodeSetMaxHnilWarns(mem, -1)) || (flag = CVodeRootInit(mem, nr, root_cb)) ||
       (flag = CVodeSetRootDirection(mem, dir)) || (flag = CVodeSetNoInactiveRootWarn(mem)) ||
       (opts[O_HMAX] > 0 && (flag = CVodeSetMaxStep(mem, opts[O_HMAX]))) ||
       (opts[O_HINIT] > 0 && (flag = CVodeSetInitStep(mem, opts[O_HINIT]))) ||
@@ -254,7 +312,7 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
     st = mcv_status(flag, s->model_status);
     goto done;
   }
-  sample_max(s, t[0], X);
+  for (int l = 0; l < L; ++l) sample_max(s, l, t[0], X + l * lane);
   long steps = 0, base = 0; /* steps taken, and at the last output time (dense = 0 counts per interval) */
   while (k < nt) {
     if (steps - base >= maxsteps) { st = ST_MAXSTEPS; snprintf(s->msg, sizeof(s->msg), "max_steps = %ld reached", maxsteps); break; }
@@ -275,29 +333,37 @@ static int run_segment(mcv_t *s, void *mem, N_Vector y, N_Vector yk, const doubl
     const double *x = N_VGetArrayPointer(y);
     /* the grid times this step (or the part of it up to a root) covers */
     while (k < nt && t[k] <= tret) {
-      double *xk = X + (long)k * nx;
       int f2 = 0;
-      if (t[k] == tret) memcpy(xk, x, sizeof(double) * nx);
-      else {
+      const double *src = x;
+      if (t[k] != tret) {
         if ((f2 = CVodeGetDky(mem, t[k], 0, yk))) { st = mcv_status(f2, s->model_status); goto done; }
-        memcpy(xk, N_VGetArrayPointer(yk), sizeof(double) * nx);
+        src = N_VGetArrayPointer(yk);
       }
-      sample_max(s, t[k], xk);
+      for (int l = 0; l < L; ++l) {
+        double *xk = X + l * lane + (long)k * nx;
+        memcpy(xk, src + (long)l * nx, sizeof(double) * nx);
+        sample_max(s, l, t[k], xk);
+      }
+      const double *xk = X + (long)k * nx;
       if (Y && (st = s->outputs(s->ws, xk, s->p, s->u, Y + (long)k * s->ny))) goto done;
       *reached = k++;
       if (!dense) base = steps;
       if (!dense && k < nt && (f2 = CVodeSetStopTime(mem, t[k]))) { st = mcv_status(f2, s->model_status); goto done; }
     }
-    sample_max(s, tret, x);
+    for (int l = 0; l < L; ++l) sample_max(s, l, tret, x + (long)l * nx);
     if (flag == CV_ROOT_RETURN) {
       CVodeGetRootInfo(mem, found);
-      for (int i = 0; i < ndof; ++i) {
-        double *m = s->mon + NMON * i;
-        if (found[i] > 0) { if (m[MON_FOLD_T] < 0) m[MON_FOLD_T] = tret; m[MON_FOLD_N] += 1; }
-        if (found[ndof + i]) { if (m[MON_ZERO_T] < 0) m[MON_ZERO_T] = tret; m[MON_ZERO_N] += 1; }
-        if (found[2 * ndof + i] > 0) {
-          st = ST_DOMAIN;
-          snprintf(s->msg, sizeof(s->msg), "|theta| of DOF %d reached 180 deg at t = %.9g s", i + 1, tret);
+      for (int l = 0; l < L; ++l) {
+        const int *fl = found + 3 * ndof * l;
+        for (int i = 0; i < ndof; ++i) {
+          double *m = s->mon + NMON * (l * ndof + i);
+          if (fl[i] > 0) { if (m[MON_FOLD_T] < 0) m[MON_FOLD_T] = tret; m[MON_FOLD_N] += 1; }
+          if (fl[ndof + i]) { if (m[MON_ZERO_T] < 0) m[MON_ZERO_T] = tret; m[MON_ZERO_N] += 1; }
+          if (fl[2 * ndof + i] > 0) {
+            st = ST_DOMAIN;
+            s->bad_lane = l;
+            snprintf(s->msg, sizeof(s->msg), "|theta| of DOF %d reached 180 deg at t = %.9g s", i + 1, tret);
+          }
         }
       }
       if (st) break;
@@ -307,6 +373,41 @@ done:
   add_stats(s, mem);
   free(dir); free(found);
   return st;
+}
+
+/* mcv_simulate over s->L lanes (their states at X + l nt nx) */
+static int simulate_lanes(mcv_t *s, const double *t, int nt, const double *u, const double *opts, double *X,
+                          double *Y, int *reached) {
+  *reached = 0;
+  s->msg[0] = 0;
+  s->u = u;
+  s->bad_lane = -1;
+  if (nt < 1 || !(opts[O_RTOL] > 0) || !(opts[O_ATOL] > 0) || !(opts[O_MAXSTEPS] >= 1) ||
+      !(opts[O_DENSE] == 0.0 || opts[O_DENSE] == 1.0))
+    return s->stats[S_STATUS] = ST_BADARG;
+  for (int k = 1; k < nt; ++k)
+    if (!(t[k] > t[k - 1])) return s->stats[S_STATUS] = ST_BADARG;
+  const int L = s->L, n = L * s->nx;
+  double *x0 = (double *)malloc(sizeof(double) * n);
+  if (!x0) return s->stats[S_STATUS] = ST_BADARG;
+  for (int l = 0; l < L; ++l) memcpy(x0 + l * s->nx, X + (long)l * nt * s->nx, sizeof(double) * s->nx);
+  int st = ST_OK;
+  for (int i = 0; i < n; ++i)
+    if (!isfinite(x0[i])) { st = ST_NONFINITE; s->bad_lane = i / s->nx; }
+  if (!st && Y) st = s->outputs(s->ws, X, s->p, u, Y);
+  if (st || nt == 1) { free(x0); return s->stats[S_STATUS] = st; }
+  mcv_bdf_t b;
+  memset(&b, 0, sizeof(b));
+  SUNLinearSolver LS = L > 1 ? lanes_solver(s) : NULL;
+  N_Vector yk = N_VNew_Serial(n, s->ctx);
+  if (L > 1 && !LS) st = ST_BADARG;
+  else if (mcv_bdf_create_ls(&b, s->ctx, n, t[0], x0, rhs_cb, s->jac ? jac_cb : NULL, s, LS) || !yk)
+    st = ST_BADARG;
+  else st = run_segment(s, b.mem, b.y, yk, t, nt, opts, X, Y, reached);
+  mcv_bdf_free(&b);
+  if (yk) N_VDestroy(yk);
+  free(x0);
+  return s->stats[S_STATUS] = st;
 }
 
 /*
@@ -320,26 +421,25 @@ done:
  */
 API int mcv_simulate(mcv_t *s, const double *t, int nt, const double *p, const double *u, const double *opts,
                      double *X, double *Y, int *reached) {
-  *reached = 0;
-  s->msg[0] = 0;
-  s->p = p; s->u = u;
-  if (nt < 1 || !(opts[O_RTOL] > 0) || !(opts[O_ATOL] > 0) || !(opts[O_MAXSTEPS] >= 1) ||
-      !(opts[O_DENSE] == 0.0 || opts[O_DENSE] == 1.0))
-    return s->stats[S_STATUS] = ST_BADARG;
-  for (int k = 1; k < nt; ++k)
-    if (!(t[k] > t[k - 1])) return s->stats[S_STATUS] = ST_BADARG;
-  for (int i = 0; i < s->nx; ++i)
-    if (!isfinite(X[i])) return s->stats[S_STATUS] = ST_NONFINITE;
-  int st = Y ? s->outputs(s->ws, X, p, u, Y) : ST_OK;
-  if (st || nt == 1) return s->stats[S_STATUS] = st;
-  mcv_bdf_t b;
-  N_Vector yk = N_VNew_Serial(s->nx, s->ctx);
-  if (mcv_bdf_create(&b, s->ctx, s->nx, t[0], X, rhs_cb, s->jac ? jac_cb : NULL, s) || !yk) st = ST_BADARG;
-  else st = run_segment(s, b.mem, b.y, yk, t, nt, opts, X, Y, reached);
-  mcv_bdf_free(&b);
-  if (yk) N_VDestroy(yk);
-  return s->stats[S_STATUS] = st;
+  if (s->L != 1) return s->stats[S_STATUS] = ST_BADARG;
+  s->p = p;
+  return simulate_lanes(s, t, nt, u, opts, X, Y, reached);
 }
+
+/*
+ * mcv_simulate of the L lanes of mcv_new_lanes in lockstep: lane l with the parameters p[l] from its start state
+ * X + l nt nx, its states at the grid times into X + l nt nx (the states only); *reached the last grid index stored
+ * (every lane's). On failure mcv_bad_lane names the lane whose model call failed or that left the domain (-1: a
+ * failure of the whole, such as too many steps).
+ */
+API int mcv_simulate_lanes(mcv_t *s, const double *t, int nt, const double *const *p, const double *u,
+                           const double *opts, double *X, int *reached) {
+  if (s->L < 2) return s->stats[S_STATUS] = ST_BADARG;
+  memcpy(s->pl, p, sizeof(double *) * s->L);
+  return simulate_lanes(s, t, nt, u, opts, X, NULL, reached);
+}
+
+API int mcv_bad_lane(const mcv_t *s) { return s->bad_lane; }
 
 /*
  * Checks the declarations above against the loaded SUNDIALS: the serial vector's and the dense matrix's

@@ -32,17 +32,18 @@ static void mcv_bdf_free(mcv_bdf_t *b) {
   memset(b, 0, sizeof(*b));
 }
 
-/* BDF for x' = rhs(t, x) of nx states from (t0, x0), the dense Newton solver with `jac` (NULL: difference
-   quotients), `user` passed to both; the CVODE flag of the first call that failed (-20, CV_MEM_FAIL, where a
-   vector, matrix, solver or the memory could not be made), 0 on success. b is zeroed first and owns what was
-   made either way (mcv_bdf_free). */
-static int mcv_bdf_create(mcv_bdf_t *b, SUNContext ctx, int nx, double t0, const double *x0, CVRhsFn rhs,
-                          CVLsJacFn jac, void *user) {
+/* BDF for x' = rhs(t, x) of nx states from (t0, x0), the Newton iteration's linear solver `LS` over the dense nx x nx
+   matrix (NULL: SUNDIALS' dense LU; else b owns it from here) with `jac` (NULL: difference quotients), `user` passed
+   to both; the CVODE flag of the first call that failed (-20, CV_MEM_FAIL, where a vector, matrix, solver or the
+   memory could not be made), 0 on success. b is zeroed first and owns what was made either way (mcv_bdf_free). */
+static inline int mcv_bdf_create_ls(mcv_bdf_t *b, SUNContext ctx, int nx, double t0, const double *x0, CVRhsFn rhs,
+                                    CVLsJacFn jac, void *user, SUNLinearSolver LS) {
   memset(b, 0, sizeof(*b));
+  b->LS = LS;
   b->y = N_VNew_Serial(nx, ctx);
   b->A = b->y ? SUNDenseMatrix(nx, nx, ctx) : NULL;
-  b->LS = b->A ? SUNLinSol_Dense(b->y, b->A, ctx) : NULL;
-  b->mem = b->LS ? CVodeCreate(2 /* CV_BDF */, ctx) : NULL;
+  if (!b->LS && b->A) b->LS = SUNLinSol_Dense(b->y, b->A, ctx);
+  b->mem = b->LS && b->A ? CVodeCreate(2 /* CV_BDF */, ctx) : NULL;
   if (!b->mem) return -20;
   memcpy(N_VGetArrayPointer(b->y), x0, sizeof(double) * nx);
   int flag = CVodeInit(b->mem, rhs, t0, b->y);
@@ -50,6 +51,12 @@ static int mcv_bdf_create(mcv_bdf_t *b, SUNContext ctx, int nx, double t0, const
   if (!flag) flag = CVodeSetLinearSolver(b->mem, b->LS, b->A);
   if (!flag && jac) flag = CVodeSetJacFn(b->mem, jac);
   return flag;
+}
+
+/* mcv_bdf_create_ls with SUNDIALS' dense LU */
+static inline int mcv_bdf_create(mcv_bdf_t *b, SUNContext ctx, int nx, double t0, const double *x0, CVRhsFn rhs,
+                                 CVLsJacFn jac, void *user) {
+  return mcv_bdf_create_ls(b, ctx, nx, t0, x0, rhs, jac, user, NULL);
 }
 
 /* a model call's status for CVODE: 0 success, 1 recoverable (a non-finite value or a matrix that is not positive

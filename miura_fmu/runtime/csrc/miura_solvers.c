@@ -47,6 +47,7 @@
 #include "miura_shared.h" /* the statuses, the monitors (MIURA_MONITORS, NMON), the fold-angle thresholds */
 #include "miura_model.h"  /* the workspace of the generated functions, M, its factor, a and dF/dx's blocks */
 #include "miura_dopri5.h" /* the Dormand-Prince tableau */
+#include "miura_lu.h"     /* lu, lu_solve: RODAS4's iteration matrix */
 
 #define API __attribute__((visibility("default")))
 
@@ -152,31 +153,6 @@ API void miura_free(ws_t *ws) {
 
 API int miura_carry_get(ws_t *ws, double *buf) { memcpy(buf, ws->carry, sizeof(ws->carry)); return 0; }
 API int miura_carry_set(ws_t *ws, const double *buf) { memcpy(ws->carry, buf, sizeof(ws->carry)); return 0; }
-
-/* LU with partial pivoting in place (column-major); 0 on success */
-static int lu(double *E, int *piv, int n) {
-  for (int j = 0; j < n; ++j) {
-    int pr = j;
-    double mx = fabs(E[j + j * n]);
-    for (int i = j + 1; i < n; ++i) if (fabs(E[i + j * n]) > mx) { mx = fabs(E[i + j * n]); pr = i; }
-    piv[j] = pr;
-    if (!(mx > 0.0) || !isfinite(mx)) return 1;
-    if (pr != j) for (int k = 0; k < n; ++k) { double t = E[j + k * n]; E[j + k * n] = E[pr + k * n]; E[pr + k * n] = t; }
-    double d = E[j + j * n];
-    for (int i = j + 1; i < n; ++i) E[i + j * n] /= d;
-    for (int k = j + 1; k < n; ++k) {
-      double ejk = E[j + k * n];
-      if (ejk != 0.0) for (int i = j + 1; i < n; ++i) E[i + k * n] -= E[i + j * n] * ejk;
-    }
-  }
-  return 0;
-}
-
-static void lu_solve(const double *E, const int *piv, double *b, int n) {
-  for (int j = 0; j < n; ++j) { int pr = piv[j]; if (pr != j) { double t = b[j]; b[j] = b[pr]; b[pr] = t; } }
-  for (int j = 0; j < n; ++j) { double bj = b[j]; for (int i = j + 1; i < n; ++i) b[i] -= E[i + j * n] * bj; }
-  for (int j = n - 1; j >= 0; --j) { b[j] /= E[j + j * n]; double bj = b[j]; for (int i = 0; i < j; ++i) b[i] -= E[i + j * n] * bj; }
-}
 
 /* x' = F(x) */
 static int rhs(ws_t *ws, const double *x, double *xd) {
@@ -795,6 +771,82 @@ API int miura_rhs(ws_t *ws, const double *x, const double *p, const double *u, d
   return rhs(ws, x, xd);
 }
 
+#if defined(MIURA_POST4) || defined(MIURA_DYNAMICS4)
+/* whether the lanes code runs here: the processor has AVX2 and the environment does not say MIURA_LANES=0 (which
+   runs the scalar code in its place, to compare the two on one machine); read once */
+static int lanes_run(void) {
+  static int run = -1;
+  if (run < 0) {
+    const char *env = getenv("MIURA_LANES");
+    run = __builtin_cpu_supports("avx2") && !(env && strcmp(env, "0") == 0);
+  }
+  return run;
+}
+#endif
+#ifdef MIURA_DYNAMICS4
+void mz_dynamics4(const double **arg, double **res); /* four states at a time (casadi_model/lanes.py: AVX2, libmvec) */
+#endif
+
+/* how many states miura_rhs4 evaluates in one vector call: 4 where the library has mz_dynamics4 and the lanes code
+   runs (lanes_run), else 0 (miura_rhs4 then evaluates them one at a time) */
+API int miura_lanes(void) {
+#ifdef MIURA_DYNAMICS4
+  return lanes_run() ? 4 : 0;
+#else
+  return 0;
+#endif
+}
+
+/*
+ * F at L (1..4) states at once, for the sweeps' lockstep runs (miura_cvode_lanes.h): lane l is the state
+ * X + l NX with the parameters p[l], evaluated in its own workspace ws[l] (which counts the evaluation), F into
+ * XD + l NX. mz_dynamics4 gives M's form, f and P of the four lanes in one call (unused lanes repeat the last);
+ * each lane's factor and solve are its own, as in rhs(). The status of the first lane that failed, its index in
+ * *bad (-1: none).
+ */
+API int miura_rhs4(ws_t *const *ws, int L, const double *const *p, const double *u, const double *X, double *XD,
+                   int *bad) {
+  *bad = -1;
+  if (L < 1 || L > 4) return ST_BADARG;
+#ifdef MIURA_DYNAMICS4
+  if (lanes_run()) {
+    const double *arg[16];
+    double *res[12];
+    double M[MIURA_MASS_SIZE], f[MIURA_N], P[MIURA_NQ + 1]; /* the unused lanes' values */
+    for (int l = 0; l < 4; ++l) {
+      const int k = l < L ? l : L - 1;
+      const double *x = X + (long)k * NX;
+      double *xd = XD + (long)k * NX;
+      arg[l] = x; arg[4 + l] = x + MIURA_N; arg[8 + l] = p[k]; arg[12 + l] = u;
+      res[l] = l < L ? ws[l]->m.M : M;
+      res[4 + l] = l < L ? xd + MIURA_N : f;
+      res[8 + l] = MIURA_NQ > 0 ? (l < L ? xd + 2 * MIURA_N : P) : NULL;
+    }
+    mz_dynamics4(arg, res);
+    for (int l = 0; l < L; ++l) {
+      ws_t *w = ws[l];
+      double *xd = XD + (long)l * NX;
+      w->m.p = p[l]; w->m.u = u;
+      w->carry[C_NFEV] += 1;
+      int st = miura_factor(&w->m);
+      if (!st) {
+        miura_solve(&w->m, xd + MIURA_N);
+        memcpy(xd, X + (long)l * NX + MIURA_N, sizeof(double) * MIURA_N);
+        if (!miura_all_finite(xd, NX)) st = ST_NONFINITE;
+      }
+      if (st) { *bad = l; return st; }
+    }
+    return ST_OK;
+  }
+#endif
+  for (int l = 0; l < L; ++l) {
+    ws[l]->m.p = p[l]; ws[l]->m.u = u;
+    const int st = rhs(ws[l], X + (long)l * NX, XD + (long)l * NX);
+    if (st) { *bad = l; return st; }
+  }
+  return ST_OK;
+}
+
 /* full Jacobian dF/dx, column-major NX x NX */
 API int miura_jac(ws_t *ws, const double *x, const double *p, const double *u, double *J) {
   ws->m.p = p; ws->m.u = u;
@@ -817,14 +869,14 @@ void mz_post4(const double **arg, double **res); /* four states at a time (casad
 
 /* the outputs Y (MIURA_NY each) and the derived outputs D (MIURA_ND each) at n stored states X (NX each) against
    the start reference r, from one generated function (mz_post: the kinematics and energies they share computed
-   once; four states a call where the library has the lanes code, mz_post4, and the processor AVX2, the last call's
+   once; four states a call where the library has the lanes code, mz_post4, and it runs (lanes_run), the last call's
    unused lanes repeating the last state; else mz_outputs and mz_derived where the library has only the lanes code);
    the status of the first row whose values are not finite, its index in *bad (-1: none) */
 API int miura_post(ws_t *ws, int n, const double *X, const double *p, const double *u, const double *r, double *Y,
                    double *D, int *bad) {
   *bad = -1;
 #ifdef MIURA_POST4
-  if (__builtin_cpu_supports("avx2")) {
+  if (lanes_run()) {
     double ys[MIURA_NY], ds[MIURA_ND]; /* the unused lanes' outputs */
     for (int k = 0; k < n; k += 4) {
       const double *arg[16];
