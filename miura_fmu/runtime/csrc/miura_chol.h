@@ -90,4 +90,56 @@ static inline void sschol_solve(const double *F, const double *V, double *b, int
   }
 }
 
+/* sschol of L <= 4 lanes at once, F[l] the factor of G[l]: their recurrences interleaved (one lane's latency hides
+   behind the others'), the same operations in the same order per lane, so bit for bit sschol's; -1 on success, else
+   the first lane whose M is not positive definite */
+static inline int sschol_lanes(double *const *F, const double *const *G, int L, int n, int r) {
+  double P[4][16] = {{0}}, Pv[4][4], d[4];
+  if (r > 4 || L > 4) return 0;
+  for (int j = 0; j < n; ++j) {
+    for (int l = 0; l < L; ++l) d[l] = G[l][j];
+    for (int a = 0; a < r; ++a) {
+      for (int l = 0; l < L; ++l) Pv[l][a] = 0.0;
+      for (int b = 0; b < r; ++b)
+        for (int l = 0; l < L; ++l) Pv[l][a] += P[l][a + b * r] * G[l][j + (1 + r + b) * n];
+      for (int l = 0; l < L; ++l) d[l] -= G[l][j + (1 + r + a) * n] * Pv[l][a];
+    }
+    for (int l = 0; l < L; ++l) {
+      if (!(d[l] > 0.0)) return l;
+      d[l] = sqrt(d[l]);
+      F[l][j] = d[l];
+    }
+    for (int a = 0; a < r; ++a)
+      for (int l = 0; l < L; ++l) F[l][j + (1 + a) * n] = (G[l][j + (1 + a) * n] - Pv[l][a]) / d[l];
+    for (int a = 0; a < r; ++a)
+      for (int b = 0; b < r; ++b)
+        for (int l = 0; l < L; ++l) P[l][a + b * r] += F[l][j + (1 + a) * n] * F[l][j + (1 + b) * n];
+  }
+  return -1;
+}
+
+/* sschol_solve of L <= 4 lanes at once (b[l] = M_l^-1 b[l]), interleaved as sschol_lanes: bit for bit sschol_solve */
+static inline void sschol_solve_lanes(const double *const *F, const double *const *V, double *const *b, int L, int n,
+                                      int r) {
+  double s[4][4] = {{0}}, y[4];
+  for (int k = 0; k < n; ++k) {
+    for (int l = 0; l < L; ++l) y[l] = b[l][k];
+    for (int a = 0; a < r; ++a)
+      for (int l = 0; l < L; ++l) y[l] -= V[l][k + a * n] * s[l][a];
+    for (int l = 0; l < L; ++l) { y[l] /= F[l][k]; b[l][k] = y[l]; }
+    for (int a = 0; a < r; ++a)
+      for (int l = 0; l < L; ++l) s[l][a] += F[l][k + (1 + a) * n] * y[l];
+  }
+  for (int l = 0; l < L; ++l)
+    for (int a = 0; a < r; ++a) s[l][a] = 0.0;
+  for (int j = n - 1; j >= 0; --j) {
+    for (int l = 0; l < L; ++l) y[l] = b[l][j];
+    for (int a = 0; a < r; ++a)
+      for (int l = 0; l < L; ++l) y[l] -= F[l][j + (1 + a) * n] * s[l][a];
+    for (int l = 0; l < L; ++l) { y[l] /= F[l][j]; b[l][j] = y[l]; }
+    for (int a = 0; a < r; ++a)
+      for (int l = 0; l < L; ++l) s[l][a] += V[l][j + a * n] * y[l];
+  }
+}
+
 #endif

@@ -152,8 +152,10 @@ typedef struct {
   void *wsl[MCV_LANES];
   const double *pl[MCV_LANES];
   lanes_fn rhs4;
-  double *E, *Jl, wscale;   /* the diagonal blocks' LU factors, one lane's dF/dx, the error weights' factor */
-  int *piv;
+  double *E, *Sc, *Jl, wscale; /* the diagonal blocks, their Schur complements' factors, one lane's dF/dx, the error
+                                  weights' factor */
+  double gam[MCV_LANES];       /* gamma of each block's last factorization */
+  int *piv, schur[MCV_LANES];  /* the pivots; whether a block's factor is its Schur complement's */
 } mcv_t;
 
 #include "miura_cvode_lanes.h" /* the lanes' Jacobian, error weights and block-diagonal linear solver */
@@ -199,10 +201,11 @@ API mcv_t *mcv_new_lanes(int L, void *const *ws, void *rhs4, void *jac, int nx, 
   memcpy(s->wsl, ws, sizeof(void *) * L);
   s->mon = (double *)calloc((size_t)NMON * ndof * L, sizeof(double));
   s->E = (double *)malloc(sizeof(double) * nx * nx * L);
+  s->Sc = (double *)malloc(sizeof(double) * ndof * ndof * L);
   s->Jl = (double *)malloc(sizeof(double) * nx * nx);
   s->piv = (int *)malloc(sizeof(int) * nx * L);
-  if (!s->mon || !s->E || !s->Jl || !s->piv || SUNContext_Create(0, &s->ctx)) {
-    free(s->mon); free(s->E); free(s->Jl); free(s->piv); free(s);
+  if (!s->mon || !s->E || !s->Sc || !s->Jl || !s->piv || SUNContext_Create(0, &s->ctx)) {
+    free(s->mon); free(s->E); free(s->Sc); free(s->Jl); free(s->piv); free(s);
     return NULL;
   }
   SUNContext_ClearErrHandlers(s->ctx);
@@ -215,7 +218,7 @@ API mcv_t *mcv_new_lanes(int L, void *const *ws, void *rhs4, void *jac, int nx, 
 API void mcv_free(mcv_t *s) {
   if (!s) return;
   SUNContext_Free(&s->ctx);
-  free(s->mon); free(s->E); free(s->Jl); free(s->piv);
+  free(s->mon); free(s->E); free(s->Sc); free(s->Jl); free(s->piv);
   free(s);
 }
 

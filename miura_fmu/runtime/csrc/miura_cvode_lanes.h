@@ -4,8 +4,14 @@
  * one vector call (miura_rhs4 of miura_solvers.c: mz_dynamics4, casadi_model/lanes.py). The lanes do not couple:
  *
  *   - dF/dx is block diagonal, lane l's dF/dx (the model library's miura_jac) its l-th diagonal block, and the
- *     Newton iteration's linear solver factors and solves the L blocks of I - gamma J on their own (dense LU,
- *     miura_lu.h): L nx^3 / 3 operations instead of the (L nx)^3 / 3 of a dense LU of the whole;
+ *     Newton iteration's linear solver factors and solves the L blocks of I - gamma J on their own. A lane's
+ *     F = (q', a, P) makes its block, with n DOF,
+ *         E = [ I        -g I      0 ]      x2 = S^-1 (b2 - E21 b1),  S = E22 + g E21  (n x n, dense LU, miura_lu.h)
+ *             [ E21      E22       0 ]      x1 = b1 + g x2
+ *             [ E31      E32       I ]      x3 = b3 - E31 x1 - E32 x2
+ *     (g = gamma): the Schur complement of the identity, an n x n LU instead of the (2n + nq)^2 block's (the
+ *     block is checked to have this form, else it is factored whole); either way L small LUs instead of one of
+ *     the whole system;
  *   - the error weights are sqrt(L) / (rtol |x_i| + atol), so that CVODE's norm over the whole system,
  *     sqrt(sum over lanes of ||e_l||^2), at most 1, holds every lane's own weighted RMS error (CVODE's test for
  *     a run alone) at most 1: each lane meets the tolerances of its scalar run;
@@ -88,19 +94,42 @@ static int lanes_jacobian(mcv_t *s, const double *y, double *J) {
   return 0;
 }
 
-/* the linear solver's operations: its type (SUNLINEARSOLVER_DIRECT), the LU of each diagonal block of A, and the
-   block solves x = A^-1 b */
+/* the linear solver's operations: its type (SUNLINEARSOLVER_DIRECT), the factors of each diagonal block of A, and
+   the block solves x = A^-1 b */
 static int lanes_ls_type(SUNLinearSolver S) { (void)S; return 0; }
+
+/* whether the block E (nx x nx) has the form above: g from E12, the identities and zeros exact (CVODE's I - gamma J
+   of miura_jac's dF/dx, whose q-rows and energy columns are exact) */
+static int schur_form(const double *E, int n, int nx, double *g) {
+  *g = -E[n * nx];
+  if (!(*g > 0)) return 0;
+  for (int c = 0; c < nx; ++c)
+    for (int r = 0; r < nx; ++r) {
+      const double e = E[r + (long)c * nx];
+      if (r < n && c < n && e != (r == c)) return 0;
+      if (r < n && c >= n && c < 2 * n && e != (r == c - n ? -*g : 0.0)) return 0;
+      if (c >= 2 * n && e != (r == c)) return 0;
+    }
+  return 1;
+}
 
 static int lanes_ls_setup(SUNLinearSolver S, SUNMatrix A) {
   mcv_t *s = *(mcv_t **)*content_of(S);
-  const int nx = s->nx, ld = s->L * nx;
+  const int nx = s->nx, n = s->ndof, ld = s->L * nx;
   const double *a = SUNDenseMatrix_Data(A);
   for (int l = 0; l < s->L; ++l) {
-    double *E = s->E + (long)l * nx * nx;
+    double *E = s->E + (long)l * nx * nx, *Sc = s->Sc + (long)l * n * n;
     const double *blk = a + (long)l * nx * (ld + 1);
     for (int c = 0; c < nx; ++c) memcpy(E + (long)c * nx, blk + (long)c * ld, sizeof(double) * nx);
-    if (lu(E, s->piv + l * nx, nx)) return 808; /* SUNLS_LUFACT_FAIL: recoverable, CVODE retries */
+    s->schur[l] = schur_form(E, n, nx, &s->gam[l]);
+    if (s->schur[l]) {
+      const double g = s->gam[l];
+      for (int c = 0; c < n; ++c)
+        for (int r = 0; r < n; ++r) Sc[r + c * n] = E[(n + r) + (long)(n + c) * nx] + g * E[(n + r) + (long)c * nx];
+      if (lu(Sc, s->piv + l * nx, n)) return 808; /* SUNLS_LUFACT_FAIL: recoverable, CVODE retries */
+    } else if (lu(E, s->piv + l * nx, nx)) {
+      return 808;
+    }
   }
   return 0;
 }
@@ -108,10 +137,20 @@ static int lanes_ls_setup(SUNLinearSolver S, SUNMatrix A) {
 static int lanes_ls_solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b, sunrealtype tol) {
   (void)A; (void)tol;
   const mcv_t *s = *(const mcv_t **)*content_of(S);
-  const int nx = s->nx;
+  const int nx = s->nx, n = s->ndof;
   double *xv = N_VGetArrayPointer(x);
   memcpy(xv, N_VGetArrayPointer(b), sizeof(double) * s->L * nx);
-  for (int l = 0; l < s->L; ++l) lu_solve(s->E + (long)l * nx * nx, s->piv + l * nx, xv + (long)l * nx, nx);
+  for (int l = 0; l < s->L; ++l) {
+    const double *E = s->E + (long)l * nx * nx;
+    double *v = xv + (long)l * nx, *x1 = v, *x2 = v + n, *x3 = v + 2 * n;
+    if (!s->schur[l]) { lu_solve(E, s->piv + l * nx, v, nx); continue; }
+    for (int c = 0; c < n; ++c) /* x2 = b2 - E21 b1 */
+      for (int r = 0; r < n; ++r) x2[r] -= E[(n + r) + (long)c * nx] * x1[c];
+    lu_solve(s->Sc + (long)l * n * n, s->piv + l * nx, x2, n);
+    for (int i = 0; i < n; ++i) x1[i] += s->gam[l] * x2[i];
+    for (int c = 0; c < 2 * n; ++c) /* x3 = b3 - E31 x1 - E32 x2 */
+      for (int r = 0; r < nx - 2 * n; ++r) x3[r] -= E[(2 * n + r) + (long)c * nx] * v[c];
+  }
   return 0;
 }
 

@@ -130,4 +130,53 @@ static inline void miura_jacobian_blocks(const miura_model_t *m, double *A, doub
   }
 }
 
+#ifdef MIURA_DYNAMICS4
+void mz_dynamics4(const double **arg, double **res); /* four states at a time (casadi_model/lanes.py: AVX2, libmvec) */
+
+/*
+ * miura_dynamics of L (1..4) lanes at once: lane l's state X + l `stride`, its F into XD + l `stride` and, where P,
+ * its MIURA_NQ quadratures' rates after its 2N values, with the parameters and inputs of its workspace m[l]; one call of mz_dynamics4
+ * for the four (the unused lanes repeat the last) and the lanes' factors and solves interleaved (bit for bit one
+ * lane's at a time). The caller checks XD is finite and that the processor runs the lanes code. The status of the
+ * first lane that failed, its index in *bad (-1: none).
+ */
+static inline int miura_dynamics_lanes(miura_model_t *const *m, int L, const double *X, long stride, double *XD,
+                                       int P, int *bad) {
+  const double *arg[16];
+  double *res[12], *a[4];
+  double M[MIURA_MASS_SIZE], f[MIURA_N], Pu[MIURA_NQ + 1]; /* the unused lanes' values */
+  *bad = -1;
+  for (int l = 0; l < 4; ++l) {
+    const int k = l < L ? l : L - 1;
+    const double *x = X + k * stride;
+    double *xd = XD + k * stride;
+    arg[l] = x; arg[4 + l] = x + MIURA_N; arg[8 + l] = m[k]->p; arg[12 + l] = m[k]->u;
+    res[l] = l < L ? m[l]->M : M;
+    res[4 + l] = l < L ? xd + MIURA_N : f;
+    res[8 + l] = P ? (l < L ? xd + 2 * MIURA_N : Pu) : NULL;
+    if (l < L) a[l] = xd + MIURA_N;
+  }
+  mz_dynamics4(arg, res);
+#if MIURA_MASS_RANK > 0
+  const double *G[4], *V[4];
+  double *F[4];
+  for (int l = 0; l < L; ++l) {
+    if (!miura_all_finite(m[l]->M, MIURA_MASS_SIZE)) { *bad = l; return ST_NONFINITE; }
+    G[l] = m[l]->M; V[l] = m[l]->M + (1 + MIURA_MASS_RANK) * MIURA_N; F[l] = m[l]->L;
+  }
+  const int sing = sschol_lanes(F, G, L, MIURA_N, MIURA_MASS_RANK);
+  if (sing >= 0) { *bad = sing; return ST_SINGULAR; }
+  sschol_solve_lanes((const double *const *)F, V, a, L, MIURA_N, MIURA_MASS_RANK);
+#else
+  for (int l = 0; l < L; ++l) {
+    const int st = miura_factor(m[l]);
+    if (st) { *bad = l; return st; }
+    miura_solve(m[l], a[l]);
+  }
+#endif
+  for (int l = 0; l < L; ++l) memcpy(XD + l * stride, X + l * stride + MIURA_N, sizeof(double) * MIURA_N);
+  return ST_OK;
+}
+#endif
+
 #endif

@@ -783,9 +783,6 @@ static int lanes_run(void) {
   return run;
 }
 #endif
-#ifdef MIURA_DYNAMICS4
-void mz_dynamics4(const double **arg, double **res); /* four states at a time (casadi_model/lanes.py: AVX2, libmvec) */
-#endif
 
 /* how many states miura_rhs4 evaluates in one vector call: 4 where the library has mz_dynamics4 and the lanes code
    runs (lanes_run), else 0 (miura_rhs4 then evaluates them one at a time) */
@@ -800,9 +797,9 @@ API int miura_lanes(void) {
 /*
  * F at L (1..4) states at once, for the sweeps' lockstep runs (miura_cvode_lanes.h): lane l is the state
  * X + l NX with the parameters p[l], evaluated in its own workspace ws[l] (which counts the evaluation), F into
- * XD + l NX. mz_dynamics4 gives M's form, f and P of the four lanes in one call (unused lanes repeat the last);
- * each lane's factor and solve are its own, as in rhs(). The status of the first lane that failed, its index in
- * *bad (-1: none).
+ * XD + l NX: miura_dynamics_lanes (miura_model.h: mz_dynamics4 for the four, the lanes' factors and solves
+ * interleaved) where the lanes code runs, else rhs() a lane at a time. The status of the first lane that failed, its
+ * index in *bad (-1: none).
  */
 API int miura_rhs4(ws_t *const *ws, int L, const double *const *p, const double *u, const double *X, double *XD,
                    int *bad) {
@@ -810,31 +807,16 @@ API int miura_rhs4(ws_t *const *ws, int L, const double *const *p, const double 
   if (L < 1 || L > 4) return ST_BADARG;
 #ifdef MIURA_DYNAMICS4
   if (lanes_run()) {
-    const double *arg[16];
-    double *res[12];
-    double M[MIURA_MASS_SIZE], f[MIURA_N], P[MIURA_NQ + 1]; /* the unused lanes' values */
-    for (int l = 0; l < 4; ++l) {
-      const int k = l < L ? l : L - 1;
-      const double *x = X + (long)k * NX;
-      double *xd = XD + (long)k * NX;
-      arg[l] = x; arg[4 + l] = x + MIURA_N; arg[8 + l] = p[k]; arg[12 + l] = u;
-      res[l] = l < L ? ws[l]->m.M : M;
-      res[4 + l] = l < L ? xd + MIURA_N : f;
-      res[8 + l] = MIURA_NQ > 0 ? (l < L ? xd + 2 * MIURA_N : P) : NULL;
-    }
-    mz_dynamics4(arg, res);
+    miura_model_t *m[4];
     for (int l = 0; l < L; ++l) {
-      ws_t *w = ws[l];
-      double *xd = XD + (long)l * NX;
-      w->m.p = p[l]; w->m.u = u;
-      w->carry[C_NFEV] += 1;
-      int st = miura_factor(&w->m);
-      if (!st) {
-        miura_solve(&w->m, xd + MIURA_N);
-        memcpy(xd, X + (long)l * NX + MIURA_N, sizeof(double) * MIURA_N);
-        if (!miura_all_finite(xd, NX)) st = ST_NONFINITE;
-      }
-      if (st) { *bad = l; return st; }
+      ws[l]->m.p = p[l]; ws[l]->m.u = u;
+      m[l] = &ws[l]->m;
+    }
+    const int st = miura_dynamics_lanes(m, L, X, NX, XD, MIURA_NQ > 0, bad);
+    if (st) return st;
+    for (int l = 0; l < L; ++l) {
+      ws[l]->carry[C_NFEV] += 1;
+      if (!miura_all_finite(XD + (long)l * NX, NX)) { *bad = l; return ST_NONFINITE; }
     }
     return ST_OK;
   }
