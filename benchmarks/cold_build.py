@@ -34,7 +34,8 @@ OUT = ROOT / "benchmarks" / "results" / "work_precision_build.csv"
 
 BUILD = """
 import json, sys, time
-from casadi_model.codegen import build_jacobian_library, build_library
+from casadi_model.codegen import build_library
+from casadi_model.separate import build_jacobian_library
 N, what = int(sys.argv[1]), sys.argv[2]
 t0 = time.perf_counter()
 if what == "model":

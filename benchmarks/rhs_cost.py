@@ -29,7 +29,8 @@ import numpy as np  # noqa: E402
 
 from baseline import BEFORE_FUSED_RHS, checkout, run_python  # noqa: E402
 from md_report import Report  # noqa: E402
-from casadi_model.codegen import LIBRARY_NAME, build_jacobian_library, build_library  # noqa: E402
+from casadi_model.codegen import LIBRARY_NAME, build_library  # noqa: E402
+from casadi_model.separate import build_jacobian_library  # noqa: E402
 from miura_fmu.runtime.library import CompiledModel  # noqa: E402
 from miura_fmu.scenes import load_scene  # noqa: E402
 from miura_fmu.simulate import initial_state  # noqa: E402

@@ -26,11 +26,10 @@ from pathlib import Path
 import casadi as ca
 
 from miura_fmu import runtime
-from miura_fmu.runtime.library import set_jacobian_builder
 
 from .compile import cache_root, cached_build, run_compiles
 from .lanes import LANES_FLAGS, LANES_LINK, NotVectorizable, lanes_available, lanes_c
-from .stubs import absent_stub, header, jacobian_stub
+from .stubs import absent_stub, bound_stub, header, jacobian_stub
 from .effects import accounts, declarations, normalize_effects
 from .lagrangian import EXPANDED_JACOBIAN_MAX_DOF, SymbolicModel, build_model
 from .layout import output_layout
@@ -49,8 +48,9 @@ RUNTIME_SOURCES = ("csrc", "declaration.py", "effect_declarations.py", "params.p
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-fast-math"]
 #: optimisation level per translation unit where it differs from CFLAGS (measured at N = 6: the expanded Jacobian,
 #: the largest unit, compiles in 0.65 s at -Og against 0.89 s at -O1 and 1.33 s at -O2, and runs as fast as at -O1,
-#: 7.34 us a call with its right-hand side)
-UNIT_OPTIMIZATION = {"unit_jacobian.c": "-Og"}
+#: 7.34 us a call with its right-hand side); the lanes code (straight-line vector code) runs at -O1 as fast as at -O2
+#: and compiles in 0.34 s instead of 0.52 s
+UNIT_OPTIMIZATION = {"unit_jacobian.c": "-Og", "unit_post4.c": "-O1"}
 #: warnings of every generated unit: CasADi's units leave parameters unused (mem, the work arrays of
 #: functions that need none), and its mapped Jacobian (N > 16 DOF) copies zero elements with an integer
 #: 0 for the pointer (`casadi_copy(0, 0, 0+ i*0)`); the native FMU's objects compile with the same flags,
@@ -60,11 +60,9 @@ UNIT_WARNINGS = [*runtime.C_WARNINGS, "-Wno-unused-parameter", "-Wno-int-convers
 HAND_WARNINGS = list(runtime.C_WARNINGS)
 LIBRARY_NAME = "libmiura.so" if sys.platform != "win32" else "miura.dll"
 #: the units of the outputs (and the start reference they are taken against) four states at a time
-#: (`casadi_model.lanes`), where the machine has them: ``mz_post4`` (in place of the scalar ``mz_post``), and the
-#: right-hand side's ``mz_dynamics4`` (beside the scalar one) for the sweeps' lockstep runs (`miura_fmu.lockstep`)
-LANES_UNITS = {"post": "unit_post4.c", "dynamics": "unit_dynamics4.c"}
-#: the lanes units that replace their scalar unit
-LANES_REPLACE = ("post",)
+#: (`casadi_model.lanes`), where the machine has them: ``mz_post4``, in place of the scalar ``mz_post`` (the lockstep
+#: runs' four-lane right-hand side is a library of its own, `casadi_model.separate`)
+LANES_UNITS = {"post": "unit_post4.c"}
 
 #: CasADi's code generator settings for every generated file
 CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
@@ -152,7 +150,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
 
     ``jacobian`` False leaves the stiff solver's Jacobian out of the library: glue.c then defines
     `mz_jacobian` as a call through a pointer that `miura_set_jacobian` binds to the separate
-    Jacobian library (`build_jacobian_library`), built on first use by a method that needs it.
+    Jacobian library (`casadi_model.separate`), built on first use by a method that needs it.
     ``fmu_products`` (default: as ``jacobian``) False leaves out the FMU's products (`FMU_ONLY`), which glue.c
     then defines as stubs.
     """
@@ -181,7 +179,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
     units = []
     for key in GENERATED:
         if (key == "jacobian" and not jacobian) or (key in FMU_ONLY and not fmu_products) or key in NOT_COMPILED \
-                or key in set(lanes) & set(LANES_REPLACE):
+                or key in lanes:
             continue
         units.append(write_unit(model.functions[key], f"unit_{key}.c", folder))
     for key, text in lanes.items():
@@ -206,6 +204,8 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
         f"#define MIURA_NR {model.functions['reference'].size1_out(0)}",
         f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
         *[f"#define MIURA_{key.upper()}4 1" for key in lanes],
+        # the lockstep runs' four-lane right-hand side, bound from its own library on first use (casadi_model.separate)
+        *(["#define MIURA_DYNAMICS4 1", *bound_stub("dynamics4")] if lanes else []),
         *([] if jacobian else jacobian_stub(model.functions["jacobian"])),
         *([] if fmu_products else [line for key in FMU_ONLY for line in absent_stub(f"mz_{key}")]),
         f'#include "{SOLVER_SOURCE.name}"',
@@ -218,43 +218,6 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
     return {"instructions": sizes, "instructions_total": sum(sizes.values()),
             "model_c_bytes": sum(len(c) for c in code), "model_c_lines": sum(c.count(b"\n") for c in code),
             "n_outputs": n_out, "n_vertices": n_vert}
-
-
-def jacobian_library_key(N: int, effects, per_half_cell=()) -> str:
-    return model_key(N, effects, per_half_cell, kind="jacobian")
-
-
-def build_jacobian_library(N: int, effects=("transverse", "damping"), *, per_half_cell=(), force: bool = False) -> Path:
-    """The stiff solver's Jacobian of the model alone, as a library that exports `miura_jacobian`
-    (cached like the model); `miura_fmu.runtime.CompiledModel.bind_jacobian` plugs it in."""
-    effects = normalize_effects(effects)
-    key = jacobian_library_key(N, effects, per_half_cell)
-    lib = "libmiura_jacobian.so" if sys.platform != "win32" else "miura_jacobian.dll"
-
-    def build(tmp: Path) -> None:
-        progress(f"compiling the model's Jacobian for rodas4 ({describe(N, effects, per_half_cell)}), once per "
-                  f"model: about {rough_seconds(N, effects) - rough_seconds(N, effects, False):.0f} s ...")
-        t0 = time.perf_counter()
-        model = build_model(N, effects, per_half_cell)
-        unit = write_unit(model.functions["jacobian"], "unit_jacobian.c", tmp)
-        t1 = time.perf_counter()
-        # the model library's flags, so both share the unit's object; mz_jacobian is hidden in it, so a
-        # second unit exports it as miura_jacobian (what `CompiledModel.bind_jacobian` binds)
-        (tmp / "glue.c").write_text("\n".join([
-            "/* generated: the Jacobian library's entry point */",
-            "int mz_jacobian(const double** arg, double** res, long long int* iw, double* w, int mem);",
-            "__attribute__((visibility(\"default\"))) int miura_jacobian(const double** arg, double** res, long long int* iw,"
-            " double* w, int mem) {", "  return mz_jacobian(arg, res, iw, w, mem);", "}", ""]))
-        flags = [f for f in CFLAGS if f != "-shared"]
-        times = compile_units(tmp, [unit, tmp / "glue.c"], lib, flags, 2, UNIT_OPTIMIZATION)
-        t2 = time.perf_counter()
-        (tmp / "meta.json").write_text(json.dumps({"key": key, "N": N, "effects": list(effects),
-                                                   "per_half_cell": list(per_half_cell), "library": lib,
-                                                   "time_codegen": t1 - t0, "time_compile": t2 - t1,
-                                                   "compile_seconds": times}, indent=1))
-        progress(f"compiled the Jacobian {key} in {t2 - t0:.1f} s")
-
-    return cached_build(key, lib, force, build)
 
 
 def compile_library(folder: Path) -> dict:
@@ -388,6 +351,3 @@ def build_c_library(kind: str, files: dict[str, bytes], source: str, library: st
 
     return cached_build(key, library, force, build)
 
-
-# a model library built without its Jacobian gets it from here when a method needs it
-set_jacobian_builder(build_jacobian_library)

@@ -93,7 +93,10 @@ def lanes_c(f: ca.Function, name: str) -> str:
                       f"static inline v4 mv_{fn}({sig}) {{ return (v4)_ZGVdN4{v}_{fn}({args}); }}"]
     text = _PRELUDE.format(decls="\n".join(decls))
     text += f"void {name}(const double **arg, double **res) {{\n  v4 w[{max(int(f.sz_w()), 1)}];\n"
-    return text + "\n".join(body) + "\n}\n"
+    # the upper halves of the vector registers cleared before returning to code without AVX (which otherwise pays the
+    # AVX-SSE transition on every instruction: 1.5x the whole lockstep run when the unit is compiled at -O1, where the
+    # compiler does not insert it)
+    return text + "\n".join(body) + "\n  _mm256_zeroupper();\n}\n"
 
 
 def lanes_available() -> bool:

@@ -44,6 +44,19 @@ def jacobian_stub(jac: ca.Function) -> list[str]:
     ]
 
 
+def bound_stub(name: str) -> list[str]:
+    """C of a four-lane function ``mz_NAME(arg, res)`` (casadi_model/lanes.py) that calls the one compiled in a library
+    of its own (`casadi_model.separate`) through a pointer, which ``miura_set_NAME`` binds and ``miura_has_NAME``
+    tells; until then the library runs the scalar code in its place."""
+    return [
+        f"static void (*miura_{name}_impl)(const double **, double **) = 0;",
+        f"__attribute__((visibility(\"default\"))) void miura_set_{name}(void *f) {{ miura_{name}_impl = "
+        "(void (*)(const double **, double **))f; }",
+        f"__attribute__((visibility(\"default\"))) int miura_has_{name}(void) {{ return miura_{name}_impl != 0; }}",
+        f"void mz_{name}(const double **arg, double **res) {{ miura_{name}_impl(arg, res); }}",
+    ]
+
+
 def header(functions) -> str:
     """The header of the generated functions: each one's entry point and work sizes (CasADi's calling convention,
     what the integrators call), so no second code generation of the whole model is needed to declare them."""

@@ -34,12 +34,14 @@ _dp = ctypes.POINTER(ctypes.c_double)
 
 
 def lanes_available(model: CompiledModel) -> bool:
-    """Whether this model library runs scenes in lockstep here: it has the four-lane right-hand side, the processor
-    AVX2, and cvode runs it with the generated Jacobian (`miura_fmu.cvode.cheaper_jacobian`: the lanes' Jacobian is
-    one lane's at a time)."""
+    """Whether this model library runs scenes in lockstep here: cvode runs it with the generated Jacobian
+    (`miura_fmu.cvode.cheaper_jacobian`: the lanes' Jacobian is one lane's at a time), and it has the four-lane
+    right-hand side (`CompiledModel.ensure_lanes`: its library built on first use) and the processor AVX2."""
     from .cvode import cheaper_jacobian
 
-    return int(model.lib.miura_lanes()) == LANES and cheaper_jacobian(model) == "analytic"
+    if cheaper_jacobian(model) != "analytic" or not model.ensure_lanes():
+        return False
+    return int(model.lib.miura_lanes()) == LANES
 
 
 def can_share(a: Prepared, b: Prepared) -> bool:
@@ -124,7 +126,7 @@ def simulate_many(scenes: Sequence[Scene | str | Path], library: str | Path | No
     i = 0
     while i < len(prepared):
         j = i + 1
-        if lanes > 1 and lanes_available(prepared[i].model):
+        if lanes > 1 and prepared[i].opts.method_info.runs_in == "sundials" and lanes_available(prepared[i].model):
             while j < len(prepared) and j - i < lanes and can_share(prepared[i], prepared[j]):
                 j += 1
         got = _lockstep(prepared[i:j]) if j - i > 1 else None

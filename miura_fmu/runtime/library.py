@@ -6,11 +6,10 @@ This is what runs inside the FMU. A model library (built by `casadi_model.codege
     miura_integrate(ws, method, t0, t1, x, p, u, opts)      x in place
     miura_advance(ws, method, t, t_target, t_stop, x, p, u, opts, restart)   x in place, from the lead point
     miura_simulate(ws, method, t[], nt, p, u, opts, X, Y, &reached)
-    miura_rhs / miura_jac / miura_outputs / miura_kinematics / miura_vertices
+    miura_rhs / miura_jac / miura_outputs / miura_kinematics / miura_vertices / miura_post / miura_rhs4
     miura_carry_get / miura_carry_set             solver state carried between calls
     miura_cosim_bind / _step / _outputs           miura_advance and miura_outputs on arrays bound once
-    miura_dims / miura_layout                     sizes; the names of the enums (statuses, methods,
-                                                  options, carry fields, monitors) in code order
+    miura_dims / miura_layout                     sizes; the enums' names (statuses, methods, options, carry, monitors)
 
 State x = (q, q', E) as listed in ``meta.json`` ('state_names').
 """
@@ -62,16 +61,14 @@ def as_pointer(a: np.ndarray):
     return a.ctypes.data_as(_dp)
 
 
-#: builds a model's separate Jacobian library: (N, effects, per_half_cell) -> its cache folder. Set by
-#: `casadi_model.codegen` when imported (in process, where models are built); None in the FMU, whose
-#: library links its Jacobian.
-_jacobian_builder = None
+#: what builds a model's functions compiled apart (`casadi_model.separate`: "jacobian", "dynamics4"), by kind:
+#: (N, effects, per_half_cell) -> its cache folder. Set when casadi_model is imported; empty in the FMU.
+_builders: dict = {}
 
 
-def set_jacobian_builder(build) -> None:
-    """Make `build(N, effects, per_half_cell=...)` the way a library without its Jacobian gets one."""
-    global _jacobian_builder
-    _jacobian_builder = build
+def set_builder(kind: str, build) -> None:
+    """Make `build(N, effects, per_half_cell=...)` the way a library without its function `kind` gets it."""
+    _builders[kind] = build
 
 
 class SolverError(RuntimeError):
@@ -168,6 +165,7 @@ class CompiledModel:
         self.derived_names = tuple(self.meta["derived_names"])
         # the stiff solver's Jacobian: linked in (the FMU), or a second library bound on first use
         self._jacobian_lib = None
+        self._lanes_lib = None  # the lockstep runs' four-lane right-hand side (ensure_lanes); False: none here
         if self.meta.get("jacobian", "linked") == "separate":
             L.miura_set_jacobian.argtypes = [ctypes.c_void_p]
             L.miura_has_jacobian.restype = ctypes.c_int
@@ -176,7 +174,7 @@ class CompiledModel:
             self.jacobian_bound = True
 
     def bind_jacobian(self, folder: str | Path) -> None:
-        """Plug in the separately compiled Jacobian (``casadi_model.codegen.build_jacobian_library``)."""
+        """Plug in the separately compiled Jacobian (``casadi_model.separate.build_jacobian_library``)."""
         meta = json.loads((Path(folder) / "meta.json").read_text())
         if (meta["N"], tuple(meta["effects"]), tuple(meta.get("per_half_cell", ()))) != (
                 self.N, self.effects, tuple(self.meta.get("per_half_cell", ()))):
@@ -191,10 +189,27 @@ class CompiledModel:
         needs casadi and a C compiler: in process, never in the FMU, whose library links it)."""
         if self.jacobian_bound:
             return
-        if _jacobian_builder is None:
+        if "jacobian" not in _builders:
             raise RuntimeError("this model library has no Jacobian (needed by rodas4) and nothing here can build "
                                "it (that needs casadi_model and a C compiler); build the model with its Jacobian linked")
-        self.bind_jacobian(_jacobian_builder(self.N, self.effects, per_half_cell=tuple(self.meta.get("per_half_cell", ()))))
+        self.bind_jacobian(_builders["jacobian"](self.N, self.effects, per_half_cell=tuple(self.meta.get("per_half_cell", ()))))
+
+    def ensure_lanes(self) -> bool:
+        """Bind the four-lane right-hand side of the lockstep runs (`miura_fmu.lockstep`), building its library on
+        first use; whether the library has it bound (False: it has no lanes code, or this machine or model none)."""
+        if not hasattr(self.lib, "miura_set_dynamics4"):
+            return False
+        if self._lanes_lib is None:
+            try:
+                folder = Path(_builders["dynamics4"](self.N, self.effects,
+                                                     per_half_cell=tuple(self.meta.get("per_half_cell", ()))))
+            except (KeyError, RuntimeError, ValueError):  # no builder here, no lanes code, or no lanes form
+                self._lanes_lib = False
+            else:
+                self._lanes_lib = ctypes.CDLL(str(folder / json.loads((folder / "meta.json").read_text())["library"]))
+                self.lib.miura_set_dynamics4.argtypes = [ctypes.c_void_p]
+                self.lib.miura_set_dynamics4(ctypes.cast(self._lanes_lib.miura_dynamics4, ctypes.c_void_p))
+        return self._lanes_lib is not False
 
     @classmethod
     def load(cls, folder: str | Path) -> "CompiledModel":
@@ -382,4 +397,4 @@ class Instance(Closing):
 
 
 __all__ = ["Closing", "CompiledModel", "Instance", "STATUS_INFO", "SolverError", "SolverLayout", "as_pointer",
-           "monitor_columns", "set_jacobian_builder"]
+           "monitor_columns", "set_builder"]

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from ..lockstep import LANES
+from ..lockstep import LANES, lanes_available
 from ..runtime.library import CompiledModel
 from ..scenes import Scene, load_scene
 from ..simulate import model_library
@@ -119,10 +119,10 @@ def _prepare_out(path: Path, columns: list[str], parameters: list[str]) -> set[t
 
 # -- the sweep ----------------------------------------------------------------------------------
 
-def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
+def _prebuild(scene: Scene, points: Sequence[Mapping], batch: int = 1) -> tuple[dict, dict]:
     """Build each distinct compiled model once, in this process (with the Jacobian library if the scene's
-    method needs it), so that no build message runs into the progress bar: {model_key: folder},
-    {model_key: error}."""
+    method needs it, and the four-lane right-hand side if batches may run in lockstep), so that no build message
+    runs into the progress bar: {model_key: folder}, {model_key: error}."""
     needed = set()
     for p in points:
         try:
@@ -136,6 +136,8 @@ def _prebuild(scene: Scene, points: Sequence[Mapping]) -> tuple[dict, dict]:
             model = CompiledModel.load(libs[(N, eff, phc)])
             if _may_need_jacobian(scene, model):  # its second library too, before any progress bar
                 model.ensure_jacobian()
+            if batch > 1 and scene.solver.method_info.runs_in in ("auto", "sundials"):
+                lanes_available(model)  # builds the lockstep runs' right-hand side where they may run
         except Exception as e:
             errors[(N, eff, phc)] = f"building the model for N = {N}, effects = {list(eff)} failed: {type(e).__name__}: {e}"
     return libs, errors
@@ -215,7 +217,7 @@ def sweep(scene: Scene | str | None = None, grid: Mapping[str, Iterable] | None 
 
     try:
         if todo:
-            libs, build_errors = _prebuild(scene, todo)
+            libs, build_errors = _prebuild(scene, todo, batch)
             runnable = []
             for p in todo:
                 err = None

@@ -784,11 +784,12 @@ static int lanes_run(void) {
 }
 #endif
 
-/* how many states miura_rhs4 evaluates in one vector call: 4 where the library has mz_dynamics4 and the lanes code
-   runs (lanes_run), else 0 (miura_rhs4 then evaluates them one at a time) */
+/* how many states miura_rhs4 evaluates in one vector call: 4 where the lanes code runs (lanes_run) and mz_dynamics4
+   is bound (its library of its own, casadi_model/separate.py: miura_set_dynamics4), else 0 (miura_rhs4 then
+   evaluates them one at a time) */
 API int miura_lanes(void) {
 #ifdef MIURA_DYNAMICS4
-  return lanes_run() ? 4 : 0;
+  return lanes_run() && miura_has_dynamics4() ? 4 : 0;
 #else
   return 0;
 #endif
@@ -806,7 +807,7 @@ API int miura_rhs4(ws_t *const *ws, int L, const double *const *p, const double 
   *bad = -1;
   if (L < 1 || L > 4) return ST_BADARG;
 #ifdef MIURA_DYNAMICS4
-  if (lanes_run()) {
+  if (miura_lanes()) {
     miura_model_t *m[4];
     for (int l = 0; l < L; ++l) {
       ws[l]->m.p = p[l]; ws[l]->m.u = u;
