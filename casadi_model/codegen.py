@@ -26,6 +26,7 @@ from pathlib import Path
 import casadi as ca
 
 from miura_fmu import runtime
+from miura_fmu.runtime.library import set_builder
 
 from .compile import cache_root, cached_build, run_compiles
 from .lanes import LANES_FLAGS, LANES_LINK, NotVectorizable, lanes_available, lanes_c
@@ -351,3 +352,18 @@ def build_c_library(kind: str, files: dict[str, bytes], source: str, library: st
 
     return cached_build(key, library, force, build)
 
+
+def _build_apart(kind: str):
+    """The builder of the function compiled apart `kind` (`casadi_model.separate`, imported on first use: it builds
+    on this module)."""
+    def build(N: int, effects, *, per_half_cell=(), force: bool = False) -> Path:
+        from . import separate
+
+        fn = separate.build_jacobian_library if kind == "jacobian" else separate.build_lanes_library
+        return fn(N, effects, per_half_cell=per_half_cell, force=force)
+    return build
+
+
+# a model library without its Jacobian, or its four-lane right-hand side, gets it from here when a run needs it
+for _kind in ("jacobian", "dynamics4"):
+    set_builder(_kind, _build_apart(_kind))

@@ -5,8 +5,8 @@ size), and the four-lane right-hand side of the sweeps' lockstep runs (``mz_dyna
 
 Each library holds one generated unit and a glue unit that exports it under the name the model library binds
 (`miura_fmu.runtime.CompiledModel.ensure_jacobian`, ``ensure_lanes``), and is cached like the model: by a hash of
-the model, its sources, the compiler and the flags (`codegen.model_key` with its own kind). Importing this module
-registers both builders with the runtime (`miura_fmu.runtime.library.set_builder`).
+the model, its sources, the compiler and the flags (`codegen.model_key` with its own kind). codegen registers both
+builders with the runtime (`miura_fmu.runtime.library.set_builder`).
 """
 from __future__ import annotations
 
@@ -14,8 +14,6 @@ import json
 import sys
 import time
 from pathlib import Path
-
-from miura_fmu.runtime.library import set_builder
 
 from .codegen import (CFLAGS, UNIT_OPTIMIZATION, build_model, cached_build, compile_units, describe, model_key,
                       normalize_effects, progress, rough_seconds, write_unit)
@@ -92,8 +90,5 @@ def build_lanes_library(N: int, effects=("transverse", "damping"), *, per_half_c
         raise RuntimeError("this machine has no lanes code (x86-64 Linux with glibc >= 2.35's libmvec)")
     return _library(N, effects, per_half_cell, "dynamics4", force)
 
-
-set_builder("jacobian", build_jacobian_library)
-set_builder("dynamics4", build_lanes_library)
 
 __all__ = ["build_jacobian_library", "build_lanes_library", "jacobian_library_key", "lanes_library_key"]
