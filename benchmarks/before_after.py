@@ -1,9 +1,11 @@
 """The code now against a commit before it, end to end, in one session: warm `simulate()` of paper-nominal per method,
-the damping designs, the cold first `miura simulate` (an empty model cache) and a Fig. 8 grid sweep
-(`benchmarks/sweep_fig8.py`), each run in its own process for old and new in turn (`baseline.py`), alternating.
+the damping designs, the cold first `miura simulate` (an empty model cache), a Fig. 8 grid sweep
+(`benchmarks/sweep_fig8.py`) and, with --paper, the whole of Section IV (`benchmarks/reproduce_paper.py`, its full
+grids, Fig. 8 swept 19 x 25), each run in its own process for old and new in turn (`baseline.py`), alternating.
 
     python3 benchmarks/before_after.py                   # against baseline.BEFORE_FUSED_RHS, 2 rounds, 12 x 12 grid
     python3 benchmarks/before_after.py --grid 46x50      # the whole Fig. 8 grid
+    python3 benchmarks/before_after.py --paper           # and Section IV (about 10 minutes a round)
     python3 benchmarks/before_after.py --quick           # one round, no designs, a 4 x 4 grid (a smoke test)
 
 Per part: the minimum over the rounds (each round's own value the best of 5 runs where a part repeats), the ratio
@@ -17,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -74,6 +77,16 @@ def sweep(tree: Path, grid: str) -> dict:
                                     "steps": int(row["steps"]), "integration_seconds": float(row["sum_integration_s"])}}
 
 
+def paper(tree: Path) -> dict:
+    """Section IV by the tree's own benchmarks/reproduce_paper.py (full grids, Fig. 8 19 x 25, CSVs and figures into a
+    temporary folder); its wall time."""
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, str(tree / "benchmarks" / "reproduce_paper.py"), "--no-reuse", "--results", d,
+                        "--figures", d], cwd=tree, env=env_for(tree), check=True, capture_output=True)
+        return {"Section IV (reproduce_paper.py)": {"seconds": time.perf_counter() - t0}}
+
+
 def part(tree: Path, code: str) -> dict:
     return json.loads(run_python(tree, code).strip().splitlines()[-1])
 
@@ -84,6 +97,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2, help="alternating rounds (the minimum is kept)")
     ap.add_argument("--grid", default=None, help="the Fig. 8 grid N_KxN_MU (default 12x12, --quick 4x4)")
     ap.add_argument("--no-designs", action="store_true", help="skip the damping designs")
+    ap.add_argument("--paper", action="store_true", help="also the whole of Section IV (reproduce_paper.py)")
     ap.add_argument("--quick", action="store_true", help="one round, no designs, a 4 x 4 grid")
     args = ap.parse_args()
     rounds, grid = (1, args.grid or "4x4") if args.quick else (args.rounds, args.grid or "12x12")
@@ -100,6 +114,8 @@ def main() -> None:
             res = {**part(tree, WARM), **part(tree, COLD), **sweep(tree, grid)}
             if designs:
                 res |= part(tree, DESIGNS)
+            if args.paper:
+                res |= paper(tree)
             for k, v in res.items():
                 if k not in best[tag] or v["seconds"] < best[tag][k]["seconds"]:
                     best[tag][k] = v

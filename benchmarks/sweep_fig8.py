@@ -8,6 +8,7 @@ solver: cvode at rtol 1e-8). The full grid is 46 x 50 = 2300 points (k in steps 
     python3 benchmarks/sweep_fig8.py --quick    # 5 x 5 grid, and 1 vs 2 Dask workers on 4 x 4
     python3 benchmarks/sweep_fig8.py --workers 2 --dask-grid 8x8 --no-plot
     python3 benchmarks/sweep_fig8.py --set dt_out=0.01 --no-dask   # output every 10 ms instead of 1 ms
+    python3 benchmarks/sweep_fig8.py --batch 1,4 --no-dask         # every point alone, then in lockstep batches of 4
 
 Writes to benchmarks/results/: fig8_<grid>.csv (one row per point, `miura sweep` format),
 fig8_dask_<n>w.csv, sweep_fig8_timing<suffix>.csv (one row per run: wall time, points, failures,
@@ -66,12 +67,12 @@ def _row(run: str, executor: str, res, csv_path: Path) -> dict:
     }
 
 
-def run_local(shape, workers, progress, fixed=None) -> tuple[dict, Path]:
+def run_local(shape, workers, progress, fixed=None, batch=4) -> tuple[dict, Path]:
     grid = fig8_grid(*shape)
     tag = "".join(f"_{k}{v:g}" for k, v in (fixed or {}).items())
     out = _fresh(RESULTS / f"fig8_{shape[0]}x{shape[1]}{tag}.csv")
-    res = sweep("paper-nominal", grid, fixed=fixed, out=out, workers=workers, progress=progress)
-    return _row(f"fig8 {shape[0]}x{shape[1]}{tag}", "local processes", res, out), out
+    res = sweep("paper-nominal", grid, fixed=fixed, out=out, workers=workers, progress=progress, batch=batch)
+    return _row(f"fig8 {shape[0]}x{shape[1]}{tag} batch {batch}", "local processes", res, out), out
 
 
 def run_dask(shape, n_workers_list, progress) -> list[dict]:
@@ -114,7 +115,7 @@ def plot(csv_path: Path, png: Path) -> None:
 
 
 def print_table(rows: list[dict]) -> None:
-    cols = [("run", 14, "s"), ("executor", 30, "s"), ("workers", 7, "d"), ("points", 6, "d"), ("failed", 6, "d"),
+    cols = [("run", 22, "s"), ("executor", 30, "s"), ("workers", 7, "d"), ("points", 6, "d"), ("failed", 6, "d"),
             ("wall_time_s", 11, ".1f"), ("ms_per_point", 12, ".1f"), ("sum_point_time_s", 16, ".1f"),
             ("rhs_evaluations", 15, "d"), ("steps", 10, "d"), ("speedup", 7, ".2f")]
     print("  ".join(f"{c:>{w}s}" for c, w, _ in cols))
@@ -135,6 +136,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dask-workers", default="1,2", help="Dask worker counts to compare (default 1,2)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a fixed value for the local grid, e.g. dt_out=0.01 (coarser output)")
+    ap.add_argument("--batch", default="4", help="the sweep's batches (1: every point alone; 4: lockstep), one local "
+                                                 "run each, e.g. 1,4 (default 4)")
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask comparison")
     ap.add_argument("--no-local", action="store_true", help="skip the local grid")
     ap.add_argument("--no-plot", action="store_true", help="no index maps")
@@ -147,9 +150,11 @@ def main(argv=None) -> int:
     rows = []
     t0 = time.perf_counter()
     if not a.no_local:
-        print(f"local sweep: {shape[0]} x {shape[1]} = {shape[0] * shape[1]} points on {a.workers} workers", file=sys.stderr)
-        row, out = run_local(shape, a.workers, not a.no_progress, parse_set(a.set) if a.set else None)
-        rows.append(row)
+        for batch in (int(b) for b in a.batch.split(",")):
+            print(f"local sweep: {shape[0]} x {shape[1]} = {shape[0] * shape[1]} points on {a.workers} workers, "
+                  f"batch {batch}", file=sys.stderr)
+            row, out = run_local(shape, a.workers, not a.no_progress, parse_set(a.set) if a.set else None, batch)
+            rows.append(row)
         if not a.no_plot:
             plot(out, out.with_suffix(".png"))
     if not a.no_dask:
