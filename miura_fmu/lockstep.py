@@ -59,8 +59,8 @@ def _lockstep(group: Sequence[Prepared]) -> list[SimulationResult] | None:
     first = group[0]
     model, t, opts, u = first.model, first.t, first.opts, first.segs[0][1]
     L, nx = len(group), model.n_state
-    if SETTINGS != {"jacobian": "auto", "max_order": 5, "stability_detection": True}:
-        return None  # `cvode.settings` changed the method: the scenes run alone, as `simulate` runs them
+    if SETTINGS["jacobian"] == "dq":  # `cvode.settings(jacobian="dq")`: the lanes' Jacobian is the generated one
+        return None
     lib = glue()
     model.ensure_jacobian()
     fn = lambda name: ctypes.cast(getattr(model.lib, name), ctypes.c_void_p)  # noqa: E731
@@ -137,7 +137,7 @@ def simulate_many(scenes: Sequence[Scene | str | Path], library: str | Path | No
 
 
 def _alone(pr: Prepared, library) -> SimulationResult:
-    r = simulate(pr.scene, options=pr.opts, library=library)
+    r = simulate(pr.scene, options=pr.opts, library=library or pr.model.folder)
     r.stats["lanes"] = 1
     return r
 

@@ -168,6 +168,36 @@ def test_one_lane_is_simulate(nominal):
         np.testing.assert_array_equal(simulate(s).theta, r.theta)
 
 
+def test_lockstep_runs_take_the_cvode_settings(model, nominal):
+    """`cvode.settings` holds for the lanes as for a scene alone: max_order, and a difference-quotient Jacobian (which
+    the lanes do not have) makes them run alone."""
+    from miura_fmu import cvode
+
+    scenes = [nominal.with_overrides({**p, "t_end": 1.0}) for p in POINTS]
+    with cvode.settings(max_order=2):
+        low = simulate_many(scenes)
+        alone = simulate(scenes[0])
+    ref = simulate(scenes[0], options=dataclasses.replace(scenes[0].solver, method="cvode", rtol=1e-12, atol=1e-14))
+    assert low[0].stats["lanes"] == LANES and low[0].stats["order_last"] <= 2 and alone.stats["order_last"] <= 2
+    # order 2 is less accurate at rtol 1e-8: the lockstep run within twice the error of the scene alone
+    err_lock, err_alone = (np.max(np.abs(r.tip_x - ref.tip_x)) for r in (low[0], alone))
+    assert err_lock <= max(2 * err_alone, 1e-8), (err_lock, err_alone)
+    with cvode.settings(jacobian="dq"):
+        dq = simulate_many(scenes)
+        np.testing.assert_array_equal(dq[0].tip_x, simulate(scenes[0]).tip_x)
+    assert all(r.stats["lanes"] == 1 for r in dq)
+
+
+def test_a_batch_with_a_bad_point_records_it_and_runs_the_rest_in_lockstep(model, nominal):
+    res = sweep(nominal, points=[{"k": 0.02}, {"k": -1.0}, {"k": 0.03}, {"k": 0.04}], fixed={"t_end": 0.5},
+                workers=1, progress=False)
+    rows = {r["k"]: r for r in res.rows}
+    assert (res.computed, res.failed) == (4, 1)
+    assert rows[-1.0]["status"] == "error" and "k" in rows[-1.0]["message"]
+    assert all(rows[k]["status"] == "success" for k in (0.02, 0.03, 0.04))
+    assert len({rows[k]["rhs_evaluations"] for k in (0.02, 0.03, 0.04)}) == 1  # the three in one lockstep run
+
+
 @pytest.mark.parametrize("lanes", [0, 5, 2.0, True])
 def test_lanes_must_be_1_to_4(nominal, lanes):
     with pytest.raises(ValueError, match=r"`lanes` = .* is invalid: it must be a whole number from 1 to 4"):
