@@ -206,7 +206,7 @@ def generate_c(model: SymbolicModel, folder: Path, jacobian: bool = True, fmu_pr
         f"#define MIURA_ND {model.functions['derived'].size1_out(0)}",
         *[f"#define MIURA_{key.upper()}4 1" for key in lanes],
         # the lockstep runs' four-lane right-hand side, bound from its own library on first use (casadi_model.separate)
-        *(["#define MIURA_DYNAMICS4 1", *bound_stub("dynamics4")] if lanes else []),
+        *(["#define MIURA_DYNAMICS4 1", *bound_stub("dynamics4")] if not fmu_products and lanes_available() else []),
         *([] if jacobian else jacobian_stub(model.functions["jacobian"])),
         *([] if fmu_products else [line for key in FMU_ONLY for line in absent_stub(f"mz_{key}")]),
         f'#include "{SOLVER_SOURCE.name}"',

@@ -4,7 +4,7 @@ glibc's vector math (libmvec) for the transcendental functions.
 The outputs of a run are evaluated at thousands of stored states with the same parameters (`mz_post`, which gives
 the start reference too, so that the derived outputs at the start are exactly 0): four at a time,
 each arithmetic operation of the function is one vector instruction and each libm call (atan2, asin, acos, sin,
-cos, tan of the fold angles) one libmvec call for four. `lanes_c(f, name)` writes that C from the SX
+cos, tan of the fold angles, exp and log) one libmvec call for four. `lanes_c(f, name)` writes that C from the SX
 function's algorithm (CasADi's instruction list, in its order), the same operations on the same operands as
 CasADi's own code::
 
@@ -12,8 +12,11 @@ CasADi's own code::
                                                     of lane l (NULL: not written)
 
 Arithmetic (+, -, *, /, sqrt, negation) is IEEE and the same per lane as the scalar code (no FMA contraction:
-``-ffp-contract=off``); libmvec's functions are within 4 ulp of libm's, so the results agree with the scalar
-function to about 1e-15 relative (tests/test_lanes.py). The unit is compiled with ``-mavx2`` and called only where
+``-ffp-contract=off``), and so are the comparisons, logic, selection (if_else_zero), fabs, sign, fmin and fmax (the
+contact effect's), written with masks to the scalar code's own definitions (glibc's fmin and fmax with their NaN
+rule; of two zeros of either sign they give the second, where the compiler's own expansion of the scalar code may
+give the first); libmvec's functions are within 4 ulp of libm's, so the results agree with the scalar function to
+about 1e-15 relative (tests/test_lanes.py). The unit is compiled with ``-mavx2`` and called only where
 the processor has AVX2 (the caller checks); a function with an operation not listed here is not vectorized
 (`lanes_c` raises `NotVectorizable`; the model library then evaluates it one state at a time).
 """
@@ -31,17 +34,33 @@ LANES_LINK = ("-lmvec",)
 LANES = 4
 
 _BINARY = {ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
-           ca.OP_ATAN2: "mv_atan2({0}, {1})"}
+           ca.OP_ATAN2: "mv_atan2({0}, {1})", ca.OP_FMIN: "mv_fmin({0}, {1})", ca.OP_FMAX: "mv_fmax({0}, {1})",
+           ca.OP_LT: "mv_bool({0} < {1})", ca.OP_LE: "mv_bool({0} <= {1})", ca.OP_EQ: "mv_bool({0} == {1})",
+           ca.OP_NE: "mv_bool({0} != {1})", ca.OP_AND: "mv_bool(({0} != 0) & ({1} != 0))",
+           ca.OP_OR: "mv_bool(({0} != 0) | ({1} != 0))", ca.OP_IF_ELSE_ZERO: "mv_pick({0} != 0, {1}, ZERO)"}
 _UNARY = {ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "{0} + {0}", ca.OP_SQRT: "mv_sqrt({0})",
           ca.OP_SIN: "mv_sin({0})", ca.OP_COS: "mv_cos({0})", ca.OP_TAN: "mv_tan({0})", ca.OP_ASIN: "mv_asin({0})",
-          ca.OP_ACOS: "mv_acos({0})", ca.OP_INV: "1.0 / {0}", ca.OP_ASSIGN: "{0}"}
-_LIBMVEC = {"atan2": 2, "sin": 1, "cos": 1, "tan": 1, "asin": 1, "acos": 1}
+          ca.OP_ACOS: "mv_acos({0})", ca.OP_INV: "1.0 / {0}", ca.OP_ASSIGN: "{0}", ca.OP_FABS: "mv_fabs({0})",
+          ca.OP_SIGN: "mv_sign({0})", ca.OP_NOT: "mv_bool({0} == 0)", ca.OP_EXP: "mv_exp({0})",
+          ca.OP_LOG: "mv_log({0})"}
+_LIBMVEC = {"atan2": 2, "sin": 1, "cos": 1, "tan": 1, "asin": 1, "acos": 1, "exp": 1, "log": 1}
 
 _PRELUDE = """/* generated (casadi_model/lanes.py): four evaluations at once */
 #include <immintrin.h>
 typedef double v4 __attribute__((vector_size(32)));
+typedef long long m4 __attribute__((vector_size(32))); /* a comparison's lanes: all ones where true */
 {decls}
+static const v4 ZERO = {{0.0, 0.0, 0.0, 0.0}}, ONE = {{1.0, 1.0, 1.0, 1.0}};
 static inline v4 mv_sqrt(v4 a) {{ return (v4)_mm256_sqrt_pd((__m256d)a); }}
+/* the scalar code's c ? a : b, lane by lane */
+static inline v4 mv_pick(m4 c, v4 a, v4 b) {{ return (v4)((c & (m4)a) | (~c & (m4)b)); }}
+static inline v4 mv_bool(m4 c) {{ return mv_pick(c, ONE, ZERO); }}
+static inline v4 mv_fabs(v4 a) {{ return (v4)((m4)a & ~(m4)(-ZERO)); }}
+/* glibc's fmax and fmin: x where x > y (x < y) or y is NaN, else y */
+static inline v4 mv_fmax(v4 x, v4 y) {{ return mv_pick((x > y) | (y != y), x, y); }}
+static inline v4 mv_fmin(v4 x, v4 y) {{ return mv_pick((x < y) | (y != y), x, y); }}
+/* CasADi's sign: x < 0 ? -1 : x > 0 ? 1 : x */
+static inline v4 mv_sign(v4 x) {{ return mv_pick(x < 0, -ONE, mv_pick(x > 0, ONE, x)); }}
 """
 
 

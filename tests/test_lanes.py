@@ -85,10 +85,29 @@ def test_arithmetic_is_the_scalar_codes_bit_for_bit(tmp_path):
         np.testing.assert_array_equal(outs4[lane][0], outs1[lane][0])
 
 
+@needs_lanes
+def test_comparisons_selections_and_signs_are_the_scalar_codes_bit_for_bit(tmp_path):
+    """What the contact effect's functions use (fabs, fmax, if_else_zero, <, <=, not, sign) and the rest of the
+    logic, at values that hit every branch: negative, zero, positive, equal pairs, NaN."""
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    outs = [ca.fabs(x), ca.fmax(x, y), ca.fmin(x, y), ca.if_else(x < y, x * y, 0), x <= y, x == y, x != y,
+            ca.logic_not(x), ca.logic_and(x, y), ca.logic_or(x, y), ca.sign(x), ca.sign(x) * ca.fmax(x - y, 0)]
+    near = [ca.exp(x), ca.log(ca.fabs(y) + 1)]  # libmvec's: within 4 ulp
+    f = ca.Function("fc", [x, y], [ca.vertcat(*outs), ca.vertcat(*near)])
+    lib4, lib1 = compiled(tmp_path, f)
+    values = [(-1.5, 2.0), (0.0, 0.0), (3.0, -1.0), (2.0, 2.0), (-0.0, 1.0), (np.nan, 1.0), (1.0, np.nan), (0.0, -2.0)]
+    for k in range(0, len(values), 4):
+        lanes = [[np.array([a]), np.array([b])] for a, b in values[k:k + 4]]
+        outs4, outs1 = evaluate(f, lib4, lib1, lanes)
+        for lane in range(4):
+            np.testing.assert_array_equal(outs4[lane][0], outs1[lane][0], err_msg=str(values[k + lane]))
+            np.testing.assert_allclose(outs4[lane][1], outs1[lane][1], rtol=1e-15, atol=0)
+
+
 def test_what_the_lanes_code_refuses():
     x = ca.SX.sym("x", 2)
     with pytest.raises(NotVectorizable, match="operation"):
-        lanes_c(ca.Function("g", [x], [ca.fmin(x[0], x[1])]), "g4")
+        lanes_c(ca.Function("g", [x], [ca.tanh(x[0])]), "g4")
     with pytest.raises(NotVectorizable, match="not an SX function"):
         xm = ca.MX.sym("x", 2)
         lanes_c(ca.Function("h", [xm], [2 * xm]), "h4")

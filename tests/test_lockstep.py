@@ -8,7 +8,9 @@ Tolerances:
   weights hold each lane to its own tolerances, the shared steps are those of the hardest lane); the settling time
   within 1e-7 s (measured 1.3e-8 s);
 - a run that falls back (a lane that fails, scenes that cannot share a run, ``lanes=1``): bit for bit the scenes
-  alone.
+  alone;
+- the contact scenes (physical-deployment, ground-test) in lockstep: the tip within 2e-8 m of each alone (measured
+  4.4e-9 m), the same events, their times within 2 ms (contact events are resolved at the 1 ms output step).
 """
 from __future__ import annotations
 
@@ -133,6 +135,20 @@ def test_lockstep_runs_hold_each_scene_to_its_tolerance(model, nominal):
         assert np.all(np.isfinite(b.energy_residual)) and b.energy_residual[0] == 0.0
     assert len({b.stats["rhs_evaluations"] for b in many}) == 1  # every lane evaluated at every call
     assert len({b.indexes["settling_time_x"] for b in many}) == LANES
+
+
+@pytest.mark.parametrize("name", ["physical-deployment", "ground-test"])
+def test_scenes_with_contact_and_gravity_run_in_lockstep(model, name):
+    """The contact effect's functions (fabs, fmax, if_else_zero, comparisons, log) have lanes forms too: such scenes
+    share runs, within the tolerance of each alone, with the same events."""
+    sc = load_scene(name)
+    scenes = [sc.with_overrides({"k": k}) for k in (0.02, 0.021, 0.022, 0.023)]
+    for s, b in zip(scenes, simulate_many(scenes)):
+        a = simulate(s)
+        assert b.stats["lanes"] == LANES and a.success and b.success
+        assert np.max(np.abs(b.tip_x - a.tip_x)) <= 2e-8 and np.max(np.abs(b.tip_y - a.tip_y)) <= 2e-8
+        assert [e["kind"] for e in b.events] == [e["kind"] for e in a.events]
+        assert all(abs(eb["time"] - ea["time"]) <= 2e-3 for ea, eb in zip(a.events, b.events))
 
 
 def test_a_group_with_a_failing_lane_runs_its_scenes_alone(model, nominal):
