@@ -213,6 +213,11 @@ def settings(**kw):
         SETTINGS.update(old)
 
 
+def option_vector(options: SolverOptions, names) -> np.ndarray:
+    """The glue's options vector (mcv_layout's option names, in its order) of `options`."""
+    return np.array([float(getattr(options, n)) for n in names])
+
+
 def session_stats(lib: ctypes.CDLL, session, model: CompiledModel, ws) -> dict:
     """The work counts of a CVODE session (`CvodeInstance.stats`), the model's RHS evaluations those of workspace
     `ws` (a lane's own, in a lockstep session)."""
@@ -298,7 +303,7 @@ class CvodeInstance(Closing):
         X[0] = np.asarray(x0, dtype=float).reshape(-1)
         Y = np.full((t.size, m.n_out), np.nan) if outputs else None
         reached = ctypes.c_int(0)
-        opts = np.array([float(getattr(options, n)) for n in self._option_names])
+        opts = option_vector(options, self._option_names)
         st = self._lib.mcv_simulate(self._s, as_pointer(t), int(t.size), as_pointer(p), as_pointer(u), as_pointer(opts),
                                     as_pointer(X), None if Y is None else as_pointer(Y), ctypes.byref(reached))
         self.detail = self._lib.mcv_message(self._s).decode(errors="replace") if st else ""
@@ -322,5 +327,5 @@ class CvodeInstance(Closing):
         return buf.reshape(self.model.n_dof, n)
 
 
-__all__ = ["CvodeInstance", "CvodeUnavailable", "HEADERS", "SETTINGS", "STAT_FIELDS", "glue", "glue_layout", "session_stats",
+__all__ = ["CvodeInstance", "CvodeUnavailable", "HEADERS", "SETTINGS", "STAT_FIELDS", "glue", "glue_layout", "option_vector", "session_stats",
            "glue_library", "index_bytes", "load_sundials", "settings", "sundials_libraries"]

@@ -26,7 +26,7 @@ import numpy as np
 
 from .runtime.library import CompiledModel, as_pointer, monitor_columns
 from .scenes import Scene
-from .simulate import Prepared, SimulationResult, prepare, result, simulate
+from .simulate import Prepared, SimulationResult, prepare, result, run
 
 #: the scenes one lockstep run integrates at most (the width of the vector right-hand side)
 LANES = 4
@@ -54,7 +54,7 @@ def can_share(a: Prepared, b: Prepared) -> bool:
 
 def _lockstep(group: Sequence[Prepared]) -> list[SimulationResult] | None:
     """The results of one lockstep run of the group (2..LANES scenes that `can_share`), or None where it failed."""
-    from .cvode import SETTINGS, glue, glue_layout, session_stats
+    from .cvode import SETTINGS, glue, glue_layout, option_vector, session_stats
 
     first = group[0]
     model, t, opts, u = first.model, first.t, first.opts, first.segs[0][1]
@@ -78,8 +78,8 @@ def _lockstep(group: Sequence[Prepared]) -> list[SimulationResult] | None:
         for k, g in enumerate(group):
             X[k, 0] = g.x0
         uu = np.ascontiguousarray(u, dtype=float) if model.n_input else np.zeros(1)
-        names = glue_layout(lib)["option"]
-        ov = np.array([float(getattr(opts, n)) for n in names])
+        layout = glue_layout(lib)
+        ov = option_vector(opts, layout["option"])
         reached = ctypes.c_int(0)
         t0 = time.perf_counter()
         st = lib.mcv_simulate_lanes(session, as_pointer(t), int(t.size), (_dp * L)(*[as_pointer(v) for v in P]),
@@ -87,7 +87,7 @@ def _lockstep(group: Sequence[Prepared]) -> list[SimulationResult] | None:
         wall = (time.perf_counter() - t0) / L
         if st or reached.value != t.size - 1:
             return None
-        mon_names = glue_layout(lib)["monitor"]
+        mon_names = layout["monitor"]
         mon = np.zeros(L * model.n_dof * len(mon_names))
         lib.mcv_monitors(session, as_pointer(mon))
         mon = mon.reshape(L, model.n_dof, len(mon_names))
@@ -131,13 +131,13 @@ def simulate_many(scenes: Sequence[Scene | str | Path], library: str | Path | No
                 j += 1
         got = _lockstep(prepared[i:j]) if j - i > 1 else None
         for k in range(i, j):
-            results[k] = got[k - i] if got else _alone(prepared[k], library)
+            results[k] = got[k - i] if got else _alone(prepared[k])
         i = j
     return results  # type: ignore[return-value]
 
 
-def _alone(pr: Prepared, library) -> SimulationResult:
-    r = simulate(pr.scene, options=pr.opts, library=library or pr.model.folder)
+def _alone(pr: Prepared) -> SimulationResult:
+    r = run(pr)
     r.stats["lanes"] = 1
     return r
 

@@ -276,8 +276,12 @@ def prepare(scene: Scene | str | None = None, options: SolverOptions | None = No
 def simulate(scene: Scene | str | None = None, *, options: SolverOptions | None = None,
              library: str | Path | None = None) -> SimulationResult:
     """Simulate a scene (a Scene, a scene name or path; default paper-nominal)."""
-    pr = prepare(scene, options, library)
-    scene, model, p, x0, t, tt, segs, opts = pr.scene, pr.model, pr.p, pr.x0, pr.t, pr.tt, pr.segs, pr.opts
+    return run(prepare(scene, options, library))
+
+
+def run(pr: Prepared) -> SimulationResult:
+    """The integration and the result of a prepared scene (`prepare`): what `simulate` does after preparing."""
+    model, p, x0, t, tt, segs, opts = pr.model, pr.p, pr.x0, pr.t, pr.tt, pr.segs, pr.opts
     if opts.method_info.needs_jacobian:
         model.ensure_jacobian()  # a second cached library, built on first use (not timed as integration)
     inst = instance_for(opts.method_info, model)
@@ -376,4 +380,4 @@ def _auto_method(model: CompiledModel, x0: np.ndarray, p: np.ndarray, u: np.ndar
         inst.close()
 
 
-__all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "prepare", "Prepared", "result"]
+__all__ = ["simulate", "SimulationResult", "model_library", "initial_state", "prepare", "Prepared", "result", "run"]

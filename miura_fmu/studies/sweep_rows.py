@@ -97,7 +97,8 @@ def run_points(scene: Scene, points: Sequence[Mapping[str, Any]], libraries: Map
     for p in points:
         try:
             sc = scene.with_overrides(dict(p))
-            scenes.append((sc, _library(model_key(sc), (libraries or {}).get(model_key(sc)))))
+            key = model_key(sc)
+            scenes.append((sc, _library(key, (libraries or {}).get(key))))
         except Exception as e:
             scenes.append(error_row(f"{type(e).__name__}: {e}"))
     rows: list = list(scenes)

@@ -92,7 +92,8 @@ static inline void sschol_solve(const double *F, const double *V, double *b, int
 
 /* sschol of L <= 4 lanes at once, F[l] the factor of G[l]: their recurrences interleaved (one lane's latency hides
    behind the others'), the same operations in the same order per lane, so bit for bit sschol's; -1 on success, else
-   the first lane whose M is not positive definite */
+   the first lane whose M is not positive definite. (sschol stays a function of its own: as this one with L = 1 the
+   right-hand side took 1.78 us instead of 1.42 and the Jacobian 12.0 us instead of 7.5, rhs_cost.py at N = 6.) */
 static inline int sschol_lanes(double *const *F, const double *const *G, int L, int n, int r) {
   double P[4][16] = {{0}}, Pv[4][4], d[4];
   if (r > 4 || L > 4) return 0;

@@ -168,6 +168,17 @@ static void err_handler(int line, const char *func, const char *file, const char
   snprintf(s->msg, sizeof(s->msg), "%s: %s", func ? func : "CVODE", msg ? msg : "");
 }
 
+static void monitors_reset(mcv_t *s);
+
+/* the SUNDIALS context of a session with its error handler, and its monitors reset; nonzero on failure */
+static int session_start(mcv_t *s) {
+  if (SUNContext_Create(0, &s->ctx)) return 1;
+  SUNContext_ClearErrHandlers(s->ctx);
+  SUNContext_PushErrHandler(s->ctx, err_handler, s);
+  monitors_reset(s);
+  return 0;
+}
+
 static void monitors_reset(mcv_t *s) {
   memset(s->mon, 0, sizeof(double) * NMON * s->ndof * s->L);
   for (int i = 0; i < s->ndof * s->L; ++i) { s->mon[NMON * i + MON_FOLD_T] = -1.0; s->mon[NMON * i + MON_ZERO_T] = -1.0; }
@@ -180,15 +191,12 @@ API mcv_t *mcv_new(void *ws, void *rhs, void *jac, void *outputs, int nx, int nd
   s->ws = ws; s->rhs = (model_fn)rhs; s->jac = (model_fn)jac; s->outputs = (model_fn)outputs;
   s->nx = nx; s->ndof = ndof; s->ny = ny; s->max_order = 5; s->stab_detect = 0; s->L = 1; s->bad_lane = -1;
   s->mon = (double *)calloc(NMON * ndof, sizeof(double));
-  if (!s->mon || SUNContext_Create(0, &s->ctx)) { free(s->mon); free(s); return NULL; }
-  SUNContext_ClearErrHandlers(s->ctx);
-  SUNContext_PushErrHandler(s->ctx, err_handler, s);
-  monitors_reset(s);
+  if (!s->mon || session_start(s)) { mcv_free(s); return NULL; }
   return s;
 }
 
 /* lanes in lockstep (miura_cvode_lanes.h): L (2..4) workspaces of one model library, its miura_rhs4 and its
-   miura_jac (NULL: difference quotients, over the whole system), nx states and ndof DOF a lane; NULL on failure
+   miura_jac (required: the lanes' Jacobian is one lane's at a time), nx states and ndof DOF a lane; NULL on failure
    (also where the SUNDIALS loaded has no dense solver operations to take the places of) */
 API mcv_t *mcv_new_lanes(int L, void *const *ws, void *rhs4, void *jac, int nx, int ndof) {
   if (L < 2 || L > MCV_LANES || !rhs4 || !jac) return NULL;
@@ -204,14 +212,10 @@ API mcv_t *mcv_new_lanes(int L, void *const *ws, void *rhs4, void *jac, int nx, 
   s->Sc = (double *)malloc(sizeof(double) * ndof * ndof * L);
   s->Jl = (double *)malloc(sizeof(double) * nx * nx);
   s->piv = (int *)malloc(sizeof(int) * nx * L);
-  if (!s->mon || !s->E || !s->Sc || !s->Jl || !s->piv || SUNContext_Create(0, &s->ctx)) {
-    free(s->mon); free(s->E); free(s->Sc); free(s->Jl); free(s->piv); free(s);
+  if (!s->mon || !s->E || !s->Sc || !s->Jl || !s->piv || session_start(s) || lanes_slots(s->ctx)) {
+    mcv_free(s);
     return NULL;
   }
-  SUNContext_ClearErrHandlers(s->ctx);
-  SUNContext_PushErrHandler(s->ctx, err_handler, s);
-  if (lanes_slots(s->ctx)) { mcv_free(s); return NULL; }
-  monitors_reset(s);
   return s;
 }
 
